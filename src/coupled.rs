@@ -1,0 +1,193 @@
+//! The rigid reference model coupled with the flexible subsystem: one nonlinear function
+//! `x_dot = f(x, u)` with `x = [rigid states, eta, eta_dot, lag1, lag2]` (the flexible part only
+//! at the dynamic level) and `u` the [`Controls`]. Trim, linearization and the standalone time
+//! simulation all use it.
+
+use nalgebra::DVector;
+
+use crate::atmosphere::Air;
+use crate::flex::{FlexError, FlexStateSpace, FlowCondition, Level, Loads, RigidInputs};
+use crate::model::AircraftModel;
+use crate::rigid::{self, Controls, RigidState};
+
+/// One configuration with its dampings, at one modelling level.
+#[derive(Debug, Clone)]
+pub struct CoupledModel<'a> {
+    pub model: &'a AircraftModel,
+    pub zeta: Vec<f64>,
+    pub level: Level,
+}
+
+/// Everything one evaluation of `f` yields.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    pub x_dot: DVector<f64>,
+    pub loads: Loads,
+    /// eta: the state at the dynamic level, the static equilibrium at the quasi-static level.
+    pub eta: DVector<f64>,
+    pub alpha_dot: f64,
+    pub beta_dot: f64,
+}
+
+impl<'a> CoupledModel<'a> {
+    pub fn new(model: &'a AircraftModel, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
+        crate::flex::check_damping(model, &zeta)?;
+        Ok(CoupledModel { model, zeta, level })
+    }
+
+    pub fn n_flex_states(&self) -> usize {
+        if self.level == Level::Dynamic { 4 * self.model.n_modes() } else { 0 }
+    }
+
+    pub fn n_states(&self) -> usize {
+        RigidState::LEN + self.n_flex_states()
+    }
+
+    /// State names with units: the rigid states, then eta_i, eta_dot_i, lag1_i, lag2_i.
+    pub fn state_names(&self) -> Vec<(String, String)> {
+        let mut names: Vec<(String, String)> = RigidState::NAMES.iter().map(|(n, u)| (n.to_string(), u.to_string())).collect();
+        if self.level == Level::Dynamic {
+            for (prefix, unit) in [("eta", "1"), ("eta_dot", "1/s"), ("lag1", "1"), ("lag2", "1")] {
+                names.extend((1..=self.model.n_modes()).map(|i| (format!("{prefix}{i}"), unit.to_string())));
+            }
+        }
+        names
+    }
+
+    /// The full state from a rigid state and the flexible part (empty unless dynamic).
+    pub fn state(&self, rigid: &RigidState, flex: &DVector<f64>) -> DVector<f64> {
+        let mut x = DVector::zeros(self.n_states());
+        x.rows_mut(0, RigidState::LEN).copy_from_slice(&rigid.to_array());
+        if self.level == Level::Dynamic {
+            x.rows_mut(RigidState::LEN, flex.len()).copy_from(flex);
+        }
+        x
+    }
+
+    pub fn flow(rigid: &RigidState) -> FlowCondition {
+        FlowCondition { speed_m_s: rigid.v_m_s, density_kg_m3: Air::at(rigid.h_m).density_kg_m3 }
+    }
+
+    pub fn flex_inputs(rigid: &RigidState, controls: &Controls) -> RigidInputs {
+        RigidInputs {
+            alpha_rad: rigid.alpha_rad,
+            beta_rad: rigid.beta_rad,
+            p_rad_s: rigid.p_rad_s,
+            q_rad_s: rigid.q_rad_s,
+            r_rad_s: rigid.r_rad_s,
+            surfaces: controls.surfaces,
+        }
+    }
+
+    /// `f(x, u)` with the implicit alpha_dot and beta_dot of Eq 65 solved exactly.
+    pub fn evaluate(&self, x: &DVector<f64>, controls: &Controls) -> Result<Evaluation, FlexError> {
+        let rigid = RigidState::from_slice(x.as_slice());
+        let flow = Self::flow(&rigid);
+        let u = Self::flex_inputs(&rigid, controls).to_vector()?;
+        let nm = self.model.n_modes();
+        let (loads, eta, flex_dot) = match self.level {
+            Level::Rigid => {
+                flow.check()?;
+                (Loads::default(), DVector::zeros(nm), DVector::zeros(0))
+            }
+            Level::QuasiStatic => {
+                let space = FlexStateSpace::new(self.model, &self.zeta, flow)?;
+                let y = &space.static_loads * &u;
+                (Loads::from_slice(y.as_slice()), &space.static_gain * &u, DVector::zeros(0))
+            }
+            Level::Dynamic => {
+                let space = FlexStateSpace::new(self.model, &self.zeta, flow)?;
+                let xf = x.rows(RigidState::LEN, 4 * nm).into_owned();
+                let y = &space.c * &xf + &space.d * &u;
+                (Loads::from_slice(y.as_slice()), xf.rows(0, nm).into_owned(), &space.a * &xf + &space.b * &u)
+            }
+        };
+        let (t, mt) = rigid::thrust(self.model, controls.throttle, flow.density_kg_m3);
+        let qd = flow.dynamic_pressure_pa();
+        let rigid_dot = |ad: f64, bd: f64| {
+            let aero = rigid::rigid_aero(self.model, &rigid, ad, bd, &controls.surfaces, qd).plus(&loads);
+            rigid::derivatives(self.model, &rigid, &aero, t, mt)
+        };
+        // The forces are affine in (alpha_dot, beta_dot), so three evaluations give the
+        // fixed point alpha_dot = f_alpha(alpha_dot, beta_dot), beta_dot = f_beta(...) exactly.
+        let f0 = rigid_dot(0.0, 0.0);
+        let fa = rigid_dot(1.0, 0.0);
+        let fb = rigid_dot(0.0, 1.0);
+        let m = nalgebra::Matrix2::new(
+            1.0 - (fa.alpha_rad - f0.alpha_rad),
+            -(fb.alpha_rad - f0.alpha_rad),
+            -(fa.beta_rad - f0.beta_rad),
+            1.0 - (fb.beta_rad - f0.beta_rad),
+        );
+        let rhs = nalgebra::Vector2::new(f0.alpha_rad, f0.beta_rad);
+        let sol = m.lu().solve(&rhs).ok_or(FlexError::SingularMass { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 })?;
+        let (alpha_dot, beta_dot) = (sol[0], sol[1]);
+        let rd = rigid_dot(alpha_dot, beta_dot);
+
+        let mut x_dot = DVector::zeros(self.n_states());
+        x_dot.rows_mut(0, RigidState::LEN).copy_from_slice(&rd.to_array());
+        if self.level == Level::Dynamic {
+            x_dot.rows_mut(RigidState::LEN, flex_dot.len()).copy_from(&flex_dot);
+        }
+        Ok(Evaluation { x_dot, loads, eta, alpha_dot, beta_dot })
+    }
+
+    /// A standalone time simulation by classical RK4 with a fixed step (1 ms resolves the
+    /// fastest lag root of every configuration); `controls(t)` is sampled at each stage.
+    pub fn simulate(&self, x0: &DVector<f64>, controls: impl Fn(f64) -> Controls, dt_s: f64, duration_s: f64, mut record: impl FnMut(f64, &DVector<f64>, &Evaluation)) -> Result<DVector<f64>, FlexError> {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(FlexError::BadTimeStep(dt_s));
+        }
+        let steps = (duration_s / dt_s).round() as usize;
+        let mut x = x0.clone();
+        for k in 0..=steps {
+            let t = k as f64 * dt_s;
+            let e1 = self.evaluate(&x, &controls(t))?;
+            record(t, &x, &e1);
+            if k == steps {
+                break;
+            }
+            let k1 = e1.x_dot;
+            let k2 = self.evaluate(&(&x + &k1 * (dt_s / 2.0)), &controls(t + dt_s / 2.0))?.x_dot;
+            let k3 = self.evaluate(&(&x + &k2 * (dt_s / 2.0)), &controls(t + dt_s / 2.0))?.x_dot;
+            let k4 = self.evaluate(&(&x + &k3 * dt_s), &controls(t + dt_s))?.x_dot;
+            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt_s / 6.0);
+        }
+        Ok(x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn conf(name: &str) -> AircraftModel {
+        AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), name).unwrap()
+    }
+
+    #[test]
+    fn flexibility_reaches_the_rigid_body_only_through_the_load_tables() {
+        let mut m = conf("conf1");
+        for l in m.loads.iter_mut() {
+            l.fill(0.0);
+        }
+        let rigid = RigidState { v_m_s: 224.6, alpha_rad: 0.02, q_rad_s: 0.01, p_rad_s: 0.02, h_m: 10_000.0, ..Default::default() };
+        let controls = Controls { throttle: 0.3, surfaces: crate::flex::Surfaces::elevators(0.01) };
+        let r = CoupledModel::new(&m, m.damping_stable.clone(), Level::Rigid).unwrap();
+        let d = CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+        let er = r.evaluate(&r.state(&rigid, &DVector::zeros(0)), &controls).unwrap();
+        let ed = d.evaluate(&d.state(&rigid, &DVector::from_element(32, 0.1)), &controls).unwrap();
+        assert_eq!(er.x_dot, ed.x_dot.rows(0, 10).into_owned());
+        assert!(ed.x_dot.rows(10, 32).amax() > 0.0);
+    }
+
+    #[test]
+    fn alpha_dot_is_consistent_with_the_state_derivative() {
+        let m = conf("conf2");
+        let c = CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+        let rigid = RigidState { v_m_s: 220.0, alpha_rad: 0.05, beta_rad: 0.02, p_rad_s: 0.1, q_rad_s: 0.03, r_rad_s: -0.02, theta_rad: 0.03, h_m: 10_000.0, ..Default::default() };
+        let e = c.evaluate(&c.state(&rigid, &DVector::from_element(36, 0.01)), &Controls { throttle: 0.4, ..Default::default() }).unwrap();
+        assert!((e.alpha_dot - e.x_dot[1]).abs() < 1e-12 && (e.beta_dot - e.x_dot[2]).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,169 @@
+//! `flexsim`: the command line around the numerical core.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+
+use flexsim::analysis::{analyse, trim_at_paper_condition, DampingChoice};
+use flexsim::flex::Level;
+use flexsim::model::AircraftModel;
+use flexsim::poles::compare;
+use flexsim::report;
+
+#[derive(Parser)]
+#[command(name = "flexsim", version, about = "The flexible aircraft of da Silva, Paglione and Yoneyama, for JSBSim and for control design")]
+struct Cli {
+    /// Folder holding <conf>/flex-model.toml (default: ./aircraft, else the one this binary was built from).
+    #[arg(long, global = true, env = "FLEXSIM_AIRCRAFT_DIR")]
+    aircraft_dir: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum LevelArg {
+    Rigid,
+    QuasiStatic,
+    Dynamic,
+}
+
+impl From<LevelArg> for Level {
+    fn from(l: LevelArg) -> Level {
+        match l {
+            LevelArg::Rigid => Level::Rigid,
+            LevelArg::QuasiStatic => Level::QuasiStatic,
+            LevelArg::Dynamic => Level::Dynamic,
+        }
+    }
+}
+
+#[derive(clap::Args)]
+struct ConfArgs {
+    /// Configuration: conf1, conf2 or conf3.
+    #[arg(long)]
+    conf: String,
+    /// Generalized dampings: stable (section IV), flutter (conf1's Table 12 case) or z1,z2,...
+    #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
+    damping: DampingChoice,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The loaded data of a configuration.
+    Model {
+        #[arg(long)]
+        conf: String,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Straight level trim at the paper's condition, beside Table 10.
+    Trim {
+        #[command(flatten)]
+        args: ConfArgs,
+        #[arg(long, value_enum, default_value = "dynamic")]
+        level: LevelArg,
+    },
+    /// Poles of the linearized coupled model at trim, beside Table 11 (or 12).
+    Modes {
+        #[command(flatten)]
+        args: ConfArgs,
+    },
+    /// A, B, C, D at trim with named, unit-carrying states, inputs and outputs.
+    Linearize {
+        #[command(flatten)]
+        args: ConfArgs,
+        #[arg(long, value_enum, default_value = "dynamic")]
+        level: LevelArg,
+    },
+}
+
+fn main() {
+    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::from_default_env()).with_writer(std::io::stderr).init();
+    if let Err(e) = run(Cli::parse()) {
+        eprintln!("flexsim: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn aircraft_dir(cli: &Option<PathBuf>) -> PathBuf {
+    if let Some(dir) = cli {
+        return dir.clone();
+    }
+    let here = PathBuf::from("aircraft");
+    if here.is_dir() { here } else { PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft") }
+}
+
+fn load(dir: &std::path::Path, conf: &str) -> Result<AircraftModel> {
+    AircraftModel::load_named(dir, conf).with_context(|| format!("loading configuration {conf} from {}", dir.display()))
+}
+
+fn print_json(v: &impl serde::Serialize) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(v)?);
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let dir = aircraft_dir(&cli.aircraft_dir);
+    match cli.command {
+        Command::Model { conf, json } => {
+            let m = load(&dir, &conf)?;
+            if json {
+                print_json(&report::model_json(&m))?;
+            } else {
+                println!("{} ({}): {} flexible modes, mass {} kg, Sw {} m^2, bw {} m, cw {} m; use --json for every table", m.name, m.source.display(), m.n_modes(), m.mass.mass_kg, m.geometry.sw_m2, m.geometry.bw_m, m.geometry.cw_m);
+            }
+        }
+        Command::Trim { args, level } => {
+            let m = load(&dir, &args.conf)?;
+            let zeta = args.damping.resolve(&m)?;
+            let (_, trim) = trim_at_paper_condition(&m, zeta, level.into())?;
+            if args.json {
+                print_json(&report::trim_json(&trim))?;
+            } else {
+                print!("{}", report::trim_table(&m, &trim));
+            }
+        }
+        Command::Modes { args } => {
+            let m = load(&dir, &args.conf)?;
+            let zeta = args.damping.resolve(&m)?;
+            let a = analyse(&m, zeta, Level::Dynamic)?;
+            if args.json {
+                print_json(&report::poles_json(&a.poles))?;
+            } else if let Some((table, paper)) = args.damping.paper_poles(&m) {
+                println!("{}: poles at trim, dampings {:?}", m.name, args.damping.resolve(&m)?);
+                print!("{}", report::poles_table(table, &compare(&a.poles, paper), &a.poles));
+            } else {
+                println!("{}: poles at trim (custom dampings: the paper has no table to compare with)", m.name);
+                print!("{}", report::poles_table("-", &[], &a.poles));
+            }
+        }
+        Command::Linearize { args, level } => {
+            let m = load(&dir, &args.conf)?;
+            let zeta = args.damping.resolve(&m)?;
+            let (coupled, trim) = trim_at_paper_condition(&m, zeta.clone(), level.into())?;
+            let lin = flexsim::linear::linearize(&coupled, &trim)?;
+            if !args.json {
+                let names = |s: &[flexsim::linear::Signal]| s.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" ");
+                println!("{}: linear model at trim ({} level)", m.name, coupled.level.name());
+                println!("{} states: {}\n{} inputs: {}\n{} outputs: {}", lin.states.len(), names(&lin.states), lin.inputs.len(), names(&lin.inputs), lin.outputs.len(), names(&lin.outputs));
+                println!("add --json for A, B, C, D with units and the operating point");
+                return Ok(());
+            }
+            #[derive(serde::Serialize)]
+            struct Out<'a> {
+                conf: &'a str,
+                level: &'static str,
+                damping: Vec<f64>,
+                flight_condition: &'a flexsim::model::FlightCondition,
+                #[serde(flatten)]
+                model: flexsim::linear::LinearModel,
+            }
+            print_json(&Out { conf: &m.name, level: coupled.level.name(), damping: zeta, flight_condition: &m.flight, model: lin })?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,114 @@
+//! What the command line prints: the JSON layouts other tools read, and the tables that put
+//! computed numbers beside the paper's.
+
+use std::fmt::Write;
+
+use nalgebra::DMatrix;
+use serde_json::{json, Map, Value};
+
+use crate::model::{AircraftModel, FLEX_VARIABLES, RIGID_COLUMNS, RIGID_ROWS};
+use crate::poles::{Pole, PoleMatch};
+use crate::trim::Trim;
+
+fn matrix_rows(m: &DMatrix<f64>) -> Value {
+    Value::Array(m.row_iter().map(|r| json!(r.iter().copied().collect::<Vec<f64>>())).collect())
+}
+
+/// `flexsim model --json`: the loaded data in the documented layout.
+pub fn model_json(m: &AircraftModel) -> Value {
+    let mut rigid = Map::new();
+    for (i, row) in RIGID_ROWS.iter().enumerate() {
+        let cols: Map<String, Value> = RIGID_COLUMNS.iter().enumerate().map(|(j, c)| (c.to_string(), json!(m.rigid[(i, j)]))).collect();
+        rigid.insert(row.to_string(), Value::Object(cols));
+    }
+    let by_variable = |tables: &[DMatrix<f64>; 5]| -> Value {
+        Value::Object(FLEX_VARIABLES.iter().zip(tables).map(|(v, t)| (v.to_string(), matrix_rows(t))).collect())
+    };
+    json!({
+        "name": m.name,
+        "n_modes": m.n_modes(),
+        "mass_kg": m.mass.mass_kg,
+        "inertia_kg_m2": {
+            "ixx": m.mass.ixx_kg_m2,
+            "iyy": m.mass.iyy_kg_m2,
+            "izz": m.mass.izz_kg_m2,
+            "ixz": m.mass.ixz_kg_m2,
+        },
+        "geometry": { "sw_m2": m.geometry.sw_m2, "bw_m": m.geometry.bw_m, "cw_m": m.geometry.cw_m },
+        "rigid": rigid,
+        "modes": m.modes,
+        "loads": by_variable(&m.loads),
+        "genforce_rigid": matrix_rows(&m.genforce_rigid),
+        "genforce_flex": by_variable(&m.genforce_flex),
+    })
+}
+
+/// `flexsim trim --json`.
+pub fn trim_json(t: &Trim) -> Value {
+    json!({
+        "alpha_deg": t.rigid.alpha_rad.to_degrees(),
+        "theta_deg": t.rigid.theta_rad.to_degrees(),
+        "throttle": t.controls.throttle,
+        "dei_deg": t.controls.surfaces.dei_rad.to_degrees(),
+        "deo_deg": t.controls.surfaces.deo_rad.to_degrees(),
+        "eta": t.eta.iter().copied().collect::<Vec<f64>>(),
+    })
+}
+
+/// The trim beside Table 10.
+pub fn trim_table(m: &AircraftModel, t: &Trim) -> String {
+    let p = &m.paper.trim;
+    let mut rows = vec![
+        ("alpha (deg)", t.rigid.alpha_rad.to_degrees(), p.alpha_deg),
+        ("theta (deg)", t.rigid.theta_rad.to_degrees(), p.theta_deg),
+        ("throttle", t.controls.throttle, p.throttle),
+        ("dei (deg)", t.controls.surfaces.dei_rad.to_degrees(), p.dei_deg),
+        ("deo (deg)", t.controls.surfaces.deo_rad.to_degrees(), p.deo_deg),
+    ];
+    let names: Vec<String> = (1..=m.n_modes()).map(|i| format!("eta{i}")).collect();
+    rows.extend(names.iter().zip(t.eta.iter().zip(&p.eta)).map(|(n, (c, q))| (n.as_str(), *c, *q)));
+    let mut s = format!(
+        "{}: straight level flight at H = {} m, V = {} m/s (converged in {} iterations)\n{:<12} {:>10} {:>10} {:>10}\n",
+        m.name, m.flight.altitude_m, m.flight.speed_m_s, t.iterations, "", "flexsim", "Table 10", "diff"
+    );
+    for (name, computed, paper) in rows {
+        let _ = writeln!(s, "{name:<12} {computed:>10.4} {paper:>10.4} {:>10.4}", computed - paper);
+    }
+    s
+}
+
+/// `flexsim modes --json`: every pole.
+pub fn poles_json(poles: &[Pole]) -> Value {
+    json!({ "poles": poles })
+}
+
+/// The poles beside the paper's table, then those the paper leaves out (the lag states).
+pub fn poles_table(table: &str, matches: &[PoleMatch], poles: &[Pole]) -> String {
+    let mut s = format!(
+        "{:<18} {:>10} {:>10} {:>9} {:>8}   {:>10} {:>10} {:>8}\n",
+        "mode", "re (1/s)", "im (rad/s)", "w (rad/s)", "zeta", "paper re", "paper im", "error %"
+    );
+    let mut shown = Vec::new();
+    for m in matches {
+        let Some(c) = m.computed else {
+            let _ = writeln!(s, "{:<18} {:>10} {:>10} {:>9} {:>8}   {:>10.4} {:>10.4} {:>8}", m.label, "-", "-", "-", "-", m.paper.re, m.paper.im, "missing");
+            continue;
+        };
+        shown.push(c);
+        let pole = poles.iter().find(|p| p.value() == c).expect("a match is one of the poles");
+        let _ = writeln!(
+            s,
+            "{:<18} {:>10.4} {:>10.4} {:>9.4} {:>8.4}   {:>10.4} {:>10.4} {:>8.3}",
+            pole.label, c.re, c.im, pole.frequency_rad_s(), pole.damping_ratio(), m.paper.re, m.paper.im, 100.0 * m.relative_error
+        );
+    }
+    let _ = writeln!(s, "(error: |computed - paper| / |paper|, against Table {table}; one pole of each conjugate pair)");
+    let rest: Vec<&Pole> = poles.iter().filter(|p| p.im >= 0.0 && !shown.contains(&p.value())).collect();
+    if !rest.is_empty() {
+        let _ = writeln!(s, "\nnot in the paper's table:");
+        for p in rest {
+            let _ = writeln!(s, "{:<18} {:>10.4} {:>10.4} {:>9.4} {:>8.4}", p.label, p.re, p.im, p.frequency_rad_s(), p.damping_ratio());
+        }
+    }
+    s
+}

@@ -1,0 +1,157 @@
+//! The `flexsim` binary end to end: its JSON layouts and its errors.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+fn flexsim(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_flexsim")).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap()
+}
+
+fn json(args: &[&str]) -> Value {
+    let out = flexsim(args);
+    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn failure(args: &[&str]) -> String {
+    let out = flexsim(args);
+    assert!(!out.status.success(), "{args:?} should fail");
+    String::from_utf8(out.stderr).unwrap()
+}
+
+fn data_file(conf: &str) -> toml::Value {
+    let path = format!("{}/aircraft/{conf}/flex-model.toml", env!("CARGO_MANIFEST_DIR"));
+    let table: toml::Table = toml::from_str(&std::fs::read_to_string(path).unwrap()).expect("the data file is TOML");
+    toml::Value::Table(table)
+}
+
+fn num(v: &toml::Value) -> f64 {
+    v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).unwrap()
+}
+
+fn nums(v: &toml::Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(num).collect()
+}
+
+fn jnums(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
+/// Every number of the data file appears, unchanged, where the documented layout puts it.
+#[test]
+fn model_json_reproduces_every_table_exactly() {
+    for conf in ["conf1", "conf2", "conf3"] {
+        let j = json(&["model", "--conf", conf, "--json"]);
+        let t = data_file(conf);
+        let nm = t["n_modes"].as_integer().unwrap() as usize;
+        assert_eq!(j["name"], conf);
+        assert_eq!(j["n_modes"], nm);
+        assert_eq!(j["mass_kg"].as_f64().unwrap(), num(&t["mass"]["mass_kg"]));
+        for k in ["ixx", "iyy", "izz", "ixz"] {
+            assert_eq!(j["inertia_kg_m2"][k].as_f64().unwrap(), num(&t["mass"][&format!("{k}_kg_m2")]), "{conf} {k}");
+        }
+        for k in ["sw_m2", "bw_m", "cw_m"] {
+            assert_eq!(j["geometry"][k].as_f64().unwrap(), num(&t["geometry"][k]));
+        }
+        let cols: Vec<&str> = t["rigid"]["columns"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
+        for row in ["CL", "CD", "CY", "Cl", "Cm", "Cn"] {
+            for (c, v) in cols.iter().zip(nums(&t["rigid"][row])) {
+                assert_eq!(j["rigid"][row][c].as_f64().unwrap(), v, "{conf} {row} {c}");
+            }
+        }
+        let omega = nums(&t["modes"]["omega_rad_s"]);
+        let mu = nums(&t["modes"]["mu_kg_m2"]);
+        for i in 0..nm {
+            let mode = &j["modes"][i];
+            assert_eq!(mode["omega_rad_s"].as_f64().unwrap(), omega[i]);
+            assert_eq!(mode["mu_kg_m2"].as_f64().unwrap(), mu[i]);
+            assert_eq!(mode["symmetric"].as_bool().unwrap(), t["modes"]["type"][i].as_str() == Some("S"));
+        }
+        for var in ["eta", "eta_dot", "eta_ddot", "lag1", "lag2"] {
+            for (r, row) in ["dL", "dY", "dRoll", "dM", "dN"].iter().enumerate() {
+                assert_eq!(jnums(&j["loads"][var][r]), nums(&t["loads"][var][row]), "{conf} loads {var} {row}");
+            }
+            for i in 0..nm {
+                let row = format!("Q{}", i + 1);
+                assert_eq!(jnums(&j["genforce_flex"][var][i]), nums(&t["genforce_flex"][var][&row]), "{conf} genforce_flex {var} {row}");
+            }
+        }
+        for i in 0..nm {
+            let row = format!("Q{}", i + 1);
+            assert_eq!(jnums(&j["genforce_rigid"][i]), nums(&t["genforce_rigid"][&row]), "{conf} genforce_rigid {row}");
+        }
+    }
+}
+
+#[test]
+fn trim_json_has_the_documented_fields() {
+    let j = json(&["trim", "--conf", "conf2", "--json"]);
+    for k in ["alpha_deg", "theta_deg", "throttle", "dei_deg", "deo_deg"] {
+        assert!(j[k].as_f64().unwrap().is_finite(), "{k}");
+    }
+    assert_eq!(j["eta"].as_array().unwrap().len(), 9);
+}
+
+#[test]
+fn modes_json_lists_every_pole() {
+    let j = json(&["modes", "--conf", "conf1", "--json"]);
+    let poles = j["poles"].as_array().unwrap();
+    assert_eq!(poles.len(), 9 + 4 * 8);
+    for label in ["short period", "phugoid", "height", "dutch roll", "roll", "spiral", "flexible mode 1", "flexible mode 8", "lag"] {
+        assert!(poles.iter().any(|p| p["label"] == label), "no {label}");
+    }
+    // Conjugate pairs come together.
+    let im_sum: f64 = poles.iter().map(|p| p["im"].as_f64().unwrap()).sum();
+    assert!(im_sum.abs() < 1e-9);
+}
+
+#[test]
+fn linearize_json_names_every_row_and_column() {
+    let j = json(&["linearize", "--conf", "conf3", "--json"]);
+    let n = j["states"].as_array().unwrap().len();
+    let m = j["inputs"].as_array().unwrap().len();
+    let p = j["outputs"].as_array().unwrap().len();
+    assert_eq!((n, m, p), (10 + 36, 9, 10 + 9 + 5));
+    assert_eq!(j["states"][1]["name"], "alpha");
+    assert_eq!(j["states"][1]["unit"], "rad");
+    assert_eq!(j["outputs"][p - 1]["name"], "dN");
+    for (key, rows, cols) in [("A", n, n), ("B", n, m), ("C", p, n), ("D", p, m)] {
+        let mat = j[key].as_array().unwrap();
+        assert_eq!(mat.len(), rows, "{key}");
+        assert!(mat.iter().all(|r| r.as_array().unwrap().len() == cols), "{key}");
+    }
+}
+
+#[test]
+fn an_unknown_configuration_is_a_clear_error() {
+    let err = failure(&["trim", "--conf", "conf7"]);
+    assert!(err.contains("conf7") && err.contains("conf1, conf2 or conf3"), "{err}");
+}
+
+#[test]
+fn a_wrong_damping_count_is_a_clear_error() {
+    let err = failure(&["modes", "--conf", "conf1", "--damping", "0.1,0.1"]);
+    assert!(err.contains("2 dampings given for 8 modes"), "{err}");
+    let err = failure(&["modes", "--conf", "conf2", "--damping", "flutter"]);
+    assert!(err.contains("only conf1"), "{err}");
+    let err = failure(&["modes", "--conf", "conf2", "--damping", "lots"]);
+    assert!(err.contains("\"lots\" is not a number"), "{err}");
+}
+
+#[test]
+fn a_missing_data_folder_is_a_clear_error() {
+    let err = failure(&["model", "--conf", "conf1", "--aircraft-dir", "/nonexistent"]);
+    assert!(err.contains("/nonexistent does not exist") && err.contains("--aircraft-dir"), "{err}");
+}
+
+#[test]
+fn a_corrupted_data_file_names_the_entry() {
+    let dir = std::env::temp_dir().join(format!("flexsim-cli-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("conf1")).unwrap();
+    let text = std::fs::read_to_string(format!("{}/aircraft/conf1/flex-model.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    std::fs::write(dir.join("conf1/flex-model.toml"), text.replacen("omega_rad_s = [ 10.45,", "omega_rad_s = [ -10.45,", 1)).unwrap();
+    let err = failure(&["trim", "--conf", "conf1", "--aircraft-dir", dir.to_str().unwrap()]);
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(err.contains("mode 1: omega_rad_s") && err.contains("-10.45"), "{err}");
+}
