@@ -11,6 +11,19 @@ const GAMMA_AIR: f64 = 1.4;
 /// Top of the troposphere, where this model stops being valid.
 pub const TROPOPAUSE_M: f64 = 11_000.0;
 
+/// The Earth radius of the standard atmosphere's geopotential altitude (JSBSim uses the same).
+const GEOPOTENTIAL_RADIUS_M: f64 = 6_356_766.0;
+
+/// Geopotential altitude of a geometric altitude (both above sea level).
+pub fn geopotential_from_geometric_m(z_m: f64) -> f64 {
+    GEOPOTENTIAL_RADIUS_M * z_m / (GEOPOTENTIAL_RADIUS_M + z_m)
+}
+
+/// Geometric altitude of a geopotential altitude.
+pub fn geometric_from_geopotential_m(h_m: f64) -> f64 {
+    GEOPOTENTIAL_RADIUS_M * h_m / (GEOPOTENTIAL_RADIUS_M - h_m)
+}
+
 /// Air temperature, pressure and density at one altitude.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Air {
@@ -43,6 +56,14 @@ mod tests {
         let air = Air::at(10_000.0);
         assert!((air.density_kg_m3 - 0.41271).abs() < 5e-6, "{}", air.density_kg_m3);
         assert!((224.6 / air.speed_of_sound_m_s() - 0.75).abs() < 1e-3);
+    }
+
+    #[test]
+    fn jsbsims_altitude_for_the_paper_is_10000_m_geopotential() {
+        // DESIGN.md section 7: ic/h-sl-ft = 32860 gives the paper's density.
+        let h = geopotential_from_geometric_m(32_860.0 * 0.3048);
+        assert!((h - 10_000.0).abs() < 1.0, "{h}");
+        assert!((geometric_from_geopotential_m(h) - 32_860.0 * 0.3048).abs() < 1e-6);
     }
 
     #[test]

@@ -8,7 +8,7 @@ use nalgebra::DVector;
 use crate::atmosphere::Air;
 use crate::flex::{FlexError, FlexStateSpace, FlowCondition, Level, Loads, RigidInputs};
 use crate::model::AircraftModel;
-use crate::rigid::{self, Controls, RigidState};
+use crate::rigid::{self, Controls, RigidState, ThrustCoupling};
 
 /// One configuration with its dampings, at one modelling level.
 #[derive(Debug, Clone)]
@@ -16,6 +16,7 @@ pub struct CoupledModel<'a> {
     pub model: &'a AircraftModel,
     pub zeta: Vec<f64>,
     pub level: Level,
+    pub thrust: ThrustCoupling,
 }
 
 /// Everything one evaluation of `f` yields.
@@ -32,7 +33,7 @@ pub struct Evaluation {
 impl<'a> CoupledModel<'a> {
     pub fn new(model: &'a AircraftModel, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
         crate::flex::check_damping(model, &zeta)?;
-        Ok(CoupledModel { model, zeta, level })
+        Ok(CoupledModel { model, zeta, level, thrust: ThrustCoupling::Paper })
     }
 
     pub fn n_flex_states(&self) -> usize {
@@ -106,7 +107,7 @@ impl<'a> CoupledModel<'a> {
         let qd = flow.dynamic_pressure_pa();
         let rigid_dot = |ad: f64, bd: f64| {
             let aero = rigid::rigid_aero(self.model, &rigid, ad, bd, &controls.surfaces, qd).plus(&loads);
-            rigid::derivatives(self.model, &rigid, &aero, t, mt)
+            rigid::derivatives(self.model, &rigid, &aero, t, mt, self.thrust)
         };
         // The forces are affine in (alpha_dot, beta_dot), so three evaluations give the
         // fixed point alpha_dot = f_alpha(alpha_dot, beta_dot), beta_dot = f_beta(...) exactly.

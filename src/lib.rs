@@ -13,6 +13,7 @@ pub mod flex;
 pub mod linear;
 pub mod model;
 pub mod poles;
+pub mod replay;
 pub mod report;
 pub mod rigid;
 pub mod trim;

@@ -72,6 +72,16 @@ enum Command {
         #[command(flatten)]
         args: ConfArgs,
     },
+    /// Replays a recorded run's surfaces and throttle through the standalone reference model.
+    Replay {
+        /// A CSV written by the bridge (flexsim fly --out).
+        csv: PathBuf,
+        #[command(flatten)]
+        args: ConfArgs,
+        /// The level the run was flown at.
+        #[arg(long, value_enum, default_value = "dynamic")]
+        level: LevelArg,
+    },
     /// A, B, C, D at trim with named, unit-carrying states, inputs and outputs.
     Linearize {
         #[command(flatten)]
@@ -139,6 +149,25 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 println!("{}: poles at trim (custom dampings: the paper has no table to compare with)", m.name);
                 print!("{}", report::poles_table("-", &[], &a.poles));
+            }
+        }
+        Command::Replay { csv, args, level } => {
+            let m = load(&dir, &args.conf)?;
+            let zeta = args.damping.resolve(&m)?;
+            let text = std::fs::read_to_string(&csv).with_context(|| format!("reading the recording {}", csv.display()))?;
+            let rec = flexsim::replay::Recording::parse(&text).with_context(|| format!("reading the recording {}", csv.display()))?;
+            let mut coupled = flexsim::coupled::CoupledModel::new(&m, zeta, level.into())?;
+            // JSBSim is a full 6-DOF model: thrust enters the alpha equation there.
+            coupled.thrust = flexsim::rigid::ThrustCoupling::BodyAxis;
+            let result = flexsim::replay::replay(&coupled, &rec).with_context(|| format!("replaying {}", csv.display()))?;
+            if args.json {
+                print_json(&serde_json::json!({ "states": result }))?;
+            } else {
+                println!("{}: {} replayed through the reference model ({} frames)", m.name, csv.display(), rec.rows.len());
+                println!("{:<10} {:>14} {:>14} {:>12}", "state", "rms diff", "peak excursion", "rms / peak");
+                for r in &result {
+                    println!("{:<10} {:>14.6e} {:>14.6e} {:>11.3}%", r.state, r.rms_difference, r.peak_excursion, 100.0 * r.fraction);
+                }
             }
         }
         Command::Linearize { args, level } => {

@@ -156,8 +156,19 @@ pub fn thrust(model: &AircraftModel, throttle: f64, density_kg_m3: f64) -> (f64,
     (t, t * (model.mass.zcg_m - p.thrust_line_z_m))
 }
 
+/// Where thrust enters the translational equations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ThrustCoupling {
+    /// The paper's Eqs 22-24: Eq 23 (alpha) carries no thrust term. Used against its tables.
+    #[default]
+    Paper,
+    /// Thrust along body x projected into every wind-axis equation, as a 6-DOF code such as
+    /// JSBSim has it: Eq 23 gains -T sin(alpha) / (m V cos(beta)).
+    BodyAxis,
+}
+
 /// Eqs 22-27 and 31-34: the rigid state derivative under the given total forces.
-pub fn derivatives(model: &AircraftModel, s: &RigidState, aero: &AeroForces, thrust_n: f64, thrust_pitch_n_m: f64) -> RigidState {
+pub fn derivatives(model: &AircraftModel, s: &RigidState, aero: &AeroForces, thrust_n: f64, thrust_pitch_n_m: f64, coupling: ThrustCoupling) -> RigidState {
     let m = &model.mass;
     let (mass, g) = (m.mass_kg, G0_M_S2);
     let (ixx, iyy, izz, ixz) = (m.ixx_kg_m2, m.iyy_kg_m2, m.izz_kg_m2, m.ixz_kg_m2);
@@ -169,8 +180,11 @@ pub fn derivatives(model: &AircraftModel, s: &RigidState, aero: &AeroForces, thr
     let (t, a) = (thrust_n, aero);
 
     let v_dot = t / mass * ca * cb - a.drag_n / mass + g * (sf * ct * sb + cf * ct * sa * cb - ca * cb * st);
-    // Eq 23 as printed: the paper's alpha equation carries no thrust term.
-    let alpha_dot = q - p * ca * sb / cb - r * sa * sb / cb - a.lift_n / (mass * v * cb) + g / (v * cb) * (cf * ct * ca + sa * st);
+    let thrust_lift = match coupling {
+        ThrustCoupling::Paper => 0.0,
+        ThrustCoupling::BodyAxis => t * sa,
+    };
+    let alpha_dot = q - p * ca * sb / cb - r * sa * sb / cb - (a.lift_n + thrust_lift) / (mass * v * cb) + g / (v * cb) * (cf * ct * ca + sa * st);
     let beta_dot = p * sa - r * ca + a.side_n / (mass * v) - t / (mass * v) * sb * ca
         + g / v * (sf * ct * cb + sb * (st * ca - cf * ct * sa));
 
@@ -208,7 +222,7 @@ mod tests {
         let m = conf1();
         let s = RigidState { v_m_s: 224.6, ..Default::default() };
         let n = 1.0e5;
-        let d = derivatives(&m, &s, &AeroForces { yaw_n_m: n, ..Default::default() }, 0.0, 0.0);
+        let d = derivatives(&m, &s, &AeroForces { yaw_n_m: n, ..Default::default() }, 0.0, 0.0, ThrustCoupling::Paper);
         let (ixx, izz, ixz) = (m.mass.ixx_kg_m2, m.mass.izz_kg_m2, m.mass.ixz_kg_m2);
         let gamma = ixx * izz - ixz * ixz;
         assert!((d.p_rad_s - ixz * n / gamma).abs() < 1e-12);
@@ -220,7 +234,7 @@ mod tests {
         let m = conf1();
         let s = RigidState { v_m_s: 224.6, ..Default::default() };
         let w = m.mass.mass_kg * G0_M_S2;
-        let d = derivatives(&m, &s, &AeroForces { lift_n: w, drag_n: 1000.0, ..Default::default() }, 1000.0, 0.0);
+        let d = derivatives(&m, &s, &AeroForces { lift_n: w, drag_n: 1000.0, ..Default::default() }, 1000.0, 0.0, ThrustCoupling::Paper);
         assert!(d.alpha_rad.abs() < 1e-12 && d.v_m_s.abs() < 1e-12 && d.h_m.abs() < 1e-12);
     }
 

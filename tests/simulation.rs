@@ -46,3 +46,46 @@ fn a_small_elevator_step_follows_the_linear_model() {
         assert!(err < 0.02 * dx[i].abs(), "{name}: nonlinear {} vs linear {}", nonlinear[i], dx[i]);
     }
 }
+
+/// A recording made by the reference model itself replays with no difference: the plumbing
+/// (columns, units, initial state, held controls) is right.
+#[test]
+fn a_reference_recording_replays_exactly() {
+    use flexsim::replay::{replay, Recording};
+    use flexsim::rigid::ThrustCoupling;
+    let m = conf("conf1");
+    let (mut c, t) = trim_at_paper_condition(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+    c.thrust = ThrustCoupling::Paper;
+    let nm = m.n_modes();
+    let mut header: Vec<String> = ["time_s", "V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m", "nz_g"].iter().map(|s| s.to_string()).collect();
+    header.extend(["dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"].iter().map(|s| format!("{s}_rad")));
+    header.push("throttle".into());
+    header.extend((1..=nm).map(|i| format!("eta{i}")));
+    header.extend((1..=nm).map(|i| format!("eta_dot{i}_1_s")));
+    let mut csv = header.join(",") + "\n";
+    let dt = 1.0 / 120.0;
+    let controls = |time: f64| {
+        let mut u = t.controls;
+        if (0.5..1.5).contains(&time) {
+            u.surfaces.dei_rad += 0.5f64.to_radians();
+        }
+        u
+    };
+    let mut x = t.state.clone();
+    for k in 0..360 {
+        let time = k as f64 * dt;
+        let u = controls(time);
+        let mut row = vec![time];
+        row.extend(x.iter().take(9).copied());
+        row.push(flexsim::atmosphere::geometric_from_geopotential_m(x[9]));
+        row.push(1.0);
+        row.extend(u.to_array());
+        row.extend(x.iter().skip(10).take(2 * nm).copied());
+        csv += &(row.iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(",") + "\n");
+        x = c.simulate(&x, |_| u, dt / 9.0, dt, |_, _, _| {}).unwrap();
+    }
+    let rec = Recording::parse(&csv).unwrap();
+    for s in replay(&c, &rec).unwrap() {
+        assert!(s.fraction < 1e-6, "{}: {} of its peak", s.state, s.fraction);
+    }
+}

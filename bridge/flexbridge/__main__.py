@@ -1,0 +1,56 @@
+"""`python -m flexbridge run|trim ...`: normally started by `flexsim fly` and `flexsim trim --jsbsim`."""
+
+import argparse
+import json
+import os
+import sys
+
+from .client import DaemonError
+from .run import BridgeError, run, trim_only
+
+
+def damping(text: str):
+    if not text or text == "stable":
+        return []
+    try:
+        return [float(z) for z in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give stable or a comma-separated list z1,z2,...")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="flexbridge", description=__doc__)
+    p.add_argument("--root", default=os.getcwd(), help="JSBSim root (holds aircraft/ and scripts/)")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, required=True, help="the flexsim daemon's UDP port")
+    p.add_argument("--level", choices=["rigid", "quasi-static", "dynamic"], default="dynamic")
+    p.add_argument("--damping", type=damping, default=[], help="stable, or z1,z2,... one per mode")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="fly a JSBSim script (or an aircraft) in lockstep")
+    r.add_argument("script", nargs="?", help="a JSBSim script, e.g. scripts/conf1_doublet.xml")
+    r.add_argument("--aircraft", help="fly this aircraft from the paper's condition instead of a script")
+    r.add_argument("--duration", type=float, help="stop after this many seconds")
+    r.add_argument("--trim", action="store_true", help="coupled trim before the first frame")
+    r.add_argument("--out", help="CSV time history to write")
+    t = sub.add_parser("trim", help="coupled trim at the paper's condition, as JSON")
+    t.add_argument("--aircraft", required=True)
+    a = p.parse_args(argv)
+    try:
+        if a.command == "run":
+            if not a.script and not a.aircraft:
+                p.error("give a script or --aircraft")
+            result = run(a.root, port=a.port, host=a.host, script=a.script, aircraft=a.aircraft,
+                         duration_s=a.duration, level=a.level, damping=a.damping, out_csv=a.out,
+                         trim=a.trim)
+        else:
+            result = trim_only(a.root, port=a.port, host=a.host, aircraft=a.aircraft, level=a.level,
+                               damping=a.damping)
+    except (BridgeError, DaemonError) as e:
+        print(f"flexbridge: error: {e}", file=sys.stderr)
+        return 1
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,198 @@
+"""JSBSim in lockstep with the flexsim daemon.
+
+Each frame k: read the rigid state from JSBSim, send it as Step k, wait for the loads at t_k, set
+them as the magnitudes of the aircraft's external reactions, then `fdm.run()` advances JSBSim
+to t_{k+1}. The daemon advances the flexible state over the same interval.
+"""
+
+import csv
+import math
+import sys
+from typing import List, Optional, Sequence
+
+import jsbsim
+
+from . import wire
+from .client import Client, DaemonError
+
+FT_M = 0.3048
+LBF_N = 4.4482216152605
+LBF_FT_N_M = LBF_N * FT_M
+SLUG_FT3_KG_M3 = 515.378818
+
+SURFACES = ["dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"]
+# The incremental loads: (external-reaction magnitude property, SI to JSBSim unit factor).
+LOAD_PROPERTIES = [
+    ("external_reactions/flex-lift/magnitude", 1.0 / LBF_N),
+    ("external_reactions/flex-side/magnitude", 1.0 / LBF_N),
+    ("external_reactions/flex-roll/magnitude-lbsft", 1.0 / LBF_FT_N_M),
+    ("external_reactions/flex-pitch/magnitude-lbsft", 1.0 / LBF_FT_N_M),
+    ("external_reactions/flex-yaw/magnitude-lbsft", 1.0 / LBF_FT_N_M),
+]
+# The paper's flight condition: 10000 m geopotential (DESIGN.md section 7), 224.6 m/s.
+PAPER_ALTITUDE_FT = 32860.0
+PAPER_SPEED_M_S = 224.6
+
+
+class BridgeError(Exception):
+    """A run that cannot go on; the message says why and what to do."""
+
+
+class Aircraft:
+    """The JSBSim properties the bridge reads and writes, as cached nodes (no lookups per frame)."""
+
+    def __init__(self, fdm: jsbsim.FGFDMExec):
+        self.fdm = fdm
+        pm = fdm.get_property_manager()
+
+        def node(name: str):
+            n = pm.get_node(name, False)
+            if n is None:
+                raise BridgeError(f"aircraft {fdm.get_model_name()!r} has no property {name}: "
+                                  f"is it a flexsim aircraft (aircraft/confN/confN.xml, made by "
+                                  f"`flexsim gen-aircraft`)?")
+            return n
+
+        self.vt, self.rho = node("velocities/vt-fps"), node("atmosphere/rho-slugs_ft3")
+        self.alpha, self.beta = node("aero/alpha-rad"), node("aero/beta-rad")
+        self.p, self.q, self.r = (node(f"velocities/{a}-rad_sec") for a in "pqr")
+        self.alpha_dot, self.beta_dot = node("aero/alphadot-rad_sec"), node("aero/betadot-rad_sec")
+        self.phi, self.theta, self.psi = (node(f"attitude/{a}-rad") for a in ("phi", "theta", "psi"))
+        self.h, self.nz = node("position/h-sl-ft"), node("accelerations/Nz")
+        self.time = node("simulation/sim-time-sec")
+        self.surfaces = [node(f"fcs/{s}-rad") for s in SURFACES]
+        self.throttle = node("fcs/throttle-pos-norm")
+        self.loads = [(node(name), factor) for name, factor in LOAD_PROPERTIES]
+        self.trim_completed = node("simulation/trim-completed")
+
+    def flight_state(self) -> wire.FlightState:
+        g = lambda n: n.get_double_value()
+        return wire.FlightState(
+            v_m_s=g(self.vt) * FT_M, rho_kg_m3=g(self.rho) * SLUG_FT3_KG_M3,
+            alpha_rad=g(self.alpha), beta_rad=g(self.beta),
+            p_rad_s=g(self.p), q_rad_s=g(self.q), r_rad_s=g(self.r),
+            alpha_dot_rad_s=g(self.alpha_dot), beta_dot_rad_s=g(self.beta_dot),
+            surfaces_rad=[g(s) for s in self.surfaces], dt_s=self.fdm.get_delta_t())
+
+    def set_loads(self, loads: Sequence[float]):
+        for (n, factor), value in zip(self.loads, loads):
+            if not math.isfinite(value):
+                raise BridgeError(f"the daemon sent a non-finite load {value}; not passing it to JSBSim")
+            n.set_double_value(value * factor)
+
+    def row(self, state: wire.FlightState, reply: wire.StepReply) -> list:
+        g = lambda n: n.get_double_value()
+        return ([g(self.time), state.v_m_s, state.alpha_rad, state.beta_rad, state.p_rad_s,
+                 state.q_rad_s, state.r_rad_s, g(self.phi), g(self.theta), g(self.psi),
+                 g(self.h) * FT_M, g(self.nz)] + list(state.surfaces_rad) + [g(self.throttle)]
+                + list(reply.eta) + list(reply.eta_dot) + list(reply.loads))
+
+
+def csv_header(n_modes: int) -> List[str]:
+    return (["time_s", "V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad",
+             "theta_rad", "psi_rad", "h_m", "nz_g"] + [f"{s}_rad" for s in SURFACES] + ["throttle"]
+            + [f"eta{i + 1}" for i in range(n_modes)] + [f"eta_dot{i + 1}_1_s" for i in range(n_modes)]
+            + ["dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m"])
+
+
+def load_fdm(root: str, script: Optional[str], aircraft: Optional[str]) -> jsbsim.FGFDMExec:
+    fdm = jsbsim.FGFDMExec(root)
+    fdm.set_debug_level(0)
+    fdm.disable_output()
+    if script:
+        if not fdm.load_script(script):
+            raise BridgeError(f"JSBSim could not load the script {script}")
+    else:
+        if not fdm.load_model(aircraft):
+            raise BridgeError(f"JSBSim could not load aircraft {aircraft!r} from {root}/aircraft")
+        fdm["ic/h-sl-ft"] = PAPER_ALTITUDE_FT
+        fdm["ic/vt-fps"] = PAPER_SPEED_M_S / FT_M
+        fdm["ic/gamma-deg"] = 0.0
+    fdm.run_ic()
+    return fdm
+
+
+def coupled_trim(fdm, plane: Aircraft, client: Client, tolerance_n: float = 1e-3,
+                 max_iterations: int = 30) -> int:
+    """JSBSim trims with the current loads (its trim never reads sockets); the daemon returns the
+    static aeroelastic equilibrium of the trimmed state; repeat until the loads settle. Leaves the
+    daemon's flexible state at that equilibrium, so the run starts with no transient."""
+    previous = None
+    for i in range(1, max_iterations + 1):
+        try:
+            fdm["simulation/do_simple_trim"] = 1
+        except Exception as e:  # jsbsim raises its own TrimFailureError
+            raise BridgeError(f"JSBSim's trim failed at coupled-trim iteration {i}: {e}") from e
+        reply = client.equilibrium(i, plane.flight_state())
+        plane.set_loads(reply.loads)
+        change = math.inf if previous is None else max(abs(a - b) for a, b in zip(reply.loads, previous))
+        previous = reply.loads
+        if change < tolerance_n:
+            fdm["simulation/do_simple_trim"] = 1
+            plane.trim_completed.set_double_value(0)
+            return i
+    raise BridgeError(f"the coupled trim did not settle in {max_iterations} iterations "
+                      f"(last load change {change:.3g})")
+
+
+def run(root: str, *, port: int, host: str = "127.0.0.1", script: Optional[str] = None,
+        aircraft: Optional[str] = None, duration_s: Optional[float] = None, level: str = "dynamic",
+        damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False,
+        log=sys.stderr) -> dict:
+    fdm = load_fdm(root, script, aircraft)
+    plane = Aircraft(fdm)
+    client = Client(host, port)
+    try:
+        conf = fdm.get_model_name()
+        welcome = client.open(conf, level, damping, True, plane.flight_state())
+        trims = 0
+        if trim:
+            trims += coupled_trim(fdm, plane, client)
+        writer = None
+        out = open(out_csv, "w", newline="", buffering=1) if out_csv else None
+        if out:
+            writer = csv.writer(out)
+            writer.writerow(csv_header(welcome.n_modes))
+        seq, running = 0, True
+        while running:
+            if duration_s is not None and plane.time.get_double_value() > duration_s + 1e-9:
+                break
+            state = plane.flight_state()
+            reply = client.step(seq, state)
+            plane.set_loads(reply.loads)
+            if writer:
+                writer.writerow(plane.row(state, reply))
+            plane.trim_completed.set_double_value(0)
+            running = fdm.run()
+            if plane.trim_completed.get_double_value() == 1:
+                # The script trimmed JSBSim with stale loads: redo it with the flexibility.
+                trims += coupled_trim(fdm, plane, client)
+            seq += 1
+        if out:
+            out.close()
+        return {"frames": seq, "conf": conf, "level": level, "csv": out_csv, "trim_iterations": trims}
+    finally:
+        client.close()
+
+
+def trim_only(root: str, *, port: int, host: str = "127.0.0.1", aircraft: str, level: str = "dynamic",
+              damping: Sequence[float] = ()) -> dict:
+    """The coupled trim at the paper's condition, in the JSON of `flexsim trim`."""
+    fdm = load_fdm(root, None, aircraft)
+    plane = Aircraft(fdm)
+    client = Client(host, port)
+    try:
+        client.open(aircraft, level, damping, True, plane.flight_state())
+        iterations = coupled_trim(fdm, plane, client)
+        state = plane.flight_state()
+        reply = client.equilibrium(iterations + 1, state)
+        return {
+            "alpha_deg": math.degrees(state.alpha_rad),
+            "theta_deg": math.degrees(plane.theta.get_double_value()),
+            "throttle": plane.throttle.get_double_value(),
+            "dei_deg": math.degrees(state.surfaces_rad[0]),
+            "deo_deg": math.degrees(state.surfaces_rad[1]),
+            "eta": list(reply.eta),
+        }
+    finally:
+        client.close()

@@ -1,0 +1,167 @@
+"""The flexsim UDP protocol, version 1 (docs/protocol.md), with the standard library's struct.
+
+Every message is `magic, version, kind` then the fields of that kind, little-endian, fixed width.
+"""
+
+import struct
+from dataclasses import dataclass, field
+from typing import List, Optional, Sequence
+
+MAGIC = 0x53584C46  # b"FLXS"
+VERSION = 1
+MAX_DATAGRAM = 1024
+
+HELLO, STEP, EQUILIBRIUM, CLOSE, WELCOME, STEP_REPLY, CLOSED, ERROR = range(8)
+
+LEVELS = {"rigid": 0, "quasi-static": 1, "dynamic": 2}
+
+_HEADER = struct.Struct("<IHI")
+_STATE = struct.Struct("<17d")
+_U64 = struct.Struct("<Q")
+
+
+class WireError(Exception):
+    """A datagram that is not a valid protocol-1 message."""
+
+
+@dataclass
+class FlightState:
+    """The rigid state of one frame, SI (radians, m/s, kg/m^3, s)."""
+
+    v_m_s: float
+    rho_kg_m3: float
+    alpha_rad: float
+    beta_rad: float
+    p_rad_s: float
+    q_rad_s: float
+    r_rad_s: float
+    alpha_dot_rad_s: float
+    beta_dot_rad_s: float
+    surfaces_rad: Sequence[float]  # dei deo dasi daso daai daao drl dru
+    dt_s: float
+
+    def pack(self) -> bytes:
+        return _STATE.pack(self.v_m_s, self.rho_kg_m3, self.alpha_rad, self.beta_rad, self.p_rad_s,
+                           self.q_rad_s, self.r_rad_s, self.alpha_dot_rad_s, self.beta_dot_rad_s,
+                           *self.surfaces_rad, self.dt_s)
+
+
+@dataclass
+class Welcome:
+    nonce: int
+    token: int
+    n_modes: int
+    idle_timeout_s: float
+
+
+@dataclass
+class StepReply:
+    token: int
+    seq: int
+    loads: List[float]  # dL (N), dY (N), dRoll, dM, dN (N m)
+    eta: List[float] = field(default_factory=list)
+    eta_dot: List[float] = field(default_factory=list)
+
+
+@dataclass
+class Closed:
+    token: int
+
+
+@dataclass
+class Error:
+    token: int
+    seq: int
+    code: int
+    message: str
+
+
+def _header(kind: int) -> bytes:
+    return _HEADER.pack(MAGIC, VERSION, kind)
+
+
+def _string(s: str) -> bytes:
+    b = s.encode("utf-8")
+    return _U64.pack(len(b)) + b
+
+
+def _reals(xs: Sequence[float]) -> bytes:
+    return _U64.pack(len(xs)) + struct.pack(f"<{len(xs)}d", *xs)
+
+
+def hello(nonce: int, conf: str, level: str, damping: Sequence[float], initial_equilibrium: bool,
+          state: FlightState) -> bytes:
+    if level not in LEVELS:
+        raise ValueError(f"level {level!r}: expected one of {', '.join(LEVELS)}")
+    return (_header(HELLO) + _U64.pack(nonce) + _string(conf) + struct.pack("<B", LEVELS[level])
+            + _reals(damping) + struct.pack("<B", 1 if initial_equilibrium else 0) + state.pack())
+
+
+def step(token: int, seq: int, state: FlightState) -> bytes:
+    return _header(STEP) + struct.pack("<QQ", token, seq) + state.pack()
+
+
+def equilibrium(token: int, seq: int, state: FlightState) -> bytes:
+    return _header(EQUILIBRIUM) + struct.pack("<QQ", token, seq) + state.pack()
+
+
+def close(token: int) -> bytes:
+    return _header(CLOSE) + _U64.pack(token)
+
+
+class _Reader:
+    def __init__(self, data: bytes, offset: int):
+        self.data, self.at = data, offset
+
+    def take(self, fmt: str):
+        s = struct.Struct("<" + fmt)
+        if self.at + s.size > len(self.data):
+            raise WireError("truncated datagram")
+        values = s.unpack_from(self.data, self.at)
+        self.at += s.size
+        return values
+
+    def reals(self) -> List[float]:
+        (n,) = self.take("Q")
+        if n > MAX_DATAGRAM:
+            raise WireError(f"length {n} is absurd")
+        return list(self.take(f"{n}d")) if n else []
+
+    def string(self) -> str:
+        (n,) = self.take("Q")
+        if self.at + n > len(self.data):
+            raise WireError("truncated string")
+        s = self.data[self.at:self.at + n].decode("utf-8", errors="replace")
+        self.at += n
+        return s
+
+    def done(self):
+        if self.at != len(self.data):
+            raise WireError(f"{len(self.data) - self.at} trailing bytes")
+
+
+def decode_reply(data: bytes):
+    """A daemon reply: Welcome, StepReply, Closed or Error."""
+    if len(data) < _HEADER.size:
+        raise WireError(f"datagram of {len(data)} bytes is shorter than the header")
+    magic, version, kind = _HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise WireError(f"wrong magic 0x{magic:08x}")
+    if version != VERSION:
+        raise WireError(f"protocol version {version}, this bridge speaks {VERSION}")
+    r = _Reader(data, _HEADER.size)
+    if kind == WELCOME:
+        msg = Welcome(*r.take("QQId"))
+    elif kind == STEP_REPLY:
+        token, seq = r.take("QQ")
+        loads = list(r.take("5d"))
+        msg = StepReply(token, seq, loads, r.reals(), r.reals())
+    elif kind == CLOSED:
+        msg = Closed(*r.take("Q"))
+    elif kind == ERROR:
+        token, seq, code = r.take("QQH")
+        msg = Error(token, seq, code, r.string())
+    else:
+        raise WireError(f"message kind {kind} is not a reply")
+    r.done()
+    return msg
