@@ -10,6 +10,7 @@ pub mod atmosphere;
 pub mod coupled;
 pub mod discretize;
 pub mod flex;
+pub mod jsbsim_scripts;
 pub mod linear;
 pub mod model;
 pub mod poles;

@@ -55,6 +55,8 @@ class Aircraft:
 
         self.vt, self.rho = node("velocities/vt-fps"), node("atmosphere/rho-slugs_ft3")
         self.alpha, self.beta = node("aero/alpha-rad"), node("aero/beta-rad")
+        # The flexible model sees the air-relative rates (turbulence included); the CSV the body rates.
+        self.p_aero, self.q_aero, self.r_aero = (node(f"velocities/{a}-aero-rad_sec") for a in "pqr")
         self.p, self.q, self.r = (node(f"velocities/{a}-rad_sec") for a in "pqr")
         self.alpha_dot, self.beta_dot = node("aero/alphadot-rad_sec"), node("aero/betadot-rad_sec")
         self.phi, self.theta, self.psi = (node(f"attitude/{a}-rad") for a in ("phi", "theta", "psi"))
@@ -70,7 +72,7 @@ class Aircraft:
         return wire.FlightState(
             v_m_s=g(self.vt) * FT_M, rho_kg_m3=g(self.rho) * SLUG_FT3_KG_M3,
             alpha_rad=g(self.alpha), beta_rad=g(self.beta),
-            p_rad_s=g(self.p), q_rad_s=g(self.q), r_rad_s=g(self.r),
+            p_rad_s=g(self.p_aero), q_rad_s=g(self.q_aero), r_rad_s=g(self.r_aero),
             alpha_dot_rad_s=g(self.alpha_dot), beta_dot_rad_s=g(self.beta_dot),
             surfaces_rad=[g(s) for s in self.surfaces], dt_s=self.fdm.get_delta_t())
 
@@ -82,8 +84,8 @@ class Aircraft:
 
     def row(self, state: wire.FlightState, reply: wire.StepReply) -> list:
         g = lambda n: n.get_double_value()
-        return ([g(self.time), state.v_m_s, state.alpha_rad, state.beta_rad, state.p_rad_s,
-                 state.q_rad_s, state.r_rad_s, g(self.phi), g(self.theta), g(self.psi),
+        return ([g(self.time), state.v_m_s, state.alpha_rad, state.beta_rad, g(self.p),
+                 g(self.q), g(self.r), g(self.phi), g(self.theta), g(self.psi),
                  g(self.h) * FT_M, g(self.nz)] + list(state.surfaces_rad) + [g(self.throttle)]
                 + list(reply.eta) + list(reply.eta_dot) + list(reply.loads))
 
@@ -112,15 +114,18 @@ def load_fdm(root: str, script: Optional[str], aircraft: Optional[str]) -> jsbsi
     return fdm
 
 
-def coupled_trim(fdm, plane: Aircraft, client: Client, tolerance_n: float = 1e-3,
-                 max_iterations: int = 30) -> int:
+TRIM_FULL, TRIM_NONE = 1, 6  # JSBSim's TrimMode: tFull, tNone
+
+
+def coupled_trim(fdm, plane: Aircraft, client: Client, mode: int = TRIM_FULL,
+                 tolerance_n: float = 1e-3, max_iterations: int = 30) -> int:
     """JSBSim trims with the current loads (its trim never reads sockets); the daemon returns the
     static aeroelastic equilibrium of the trimmed state; repeat until the loads settle. Leaves the
     daemon's flexible state at that equilibrium, so the run starts with no transient."""
     previous = None
     for i in range(1, max_iterations + 1):
         try:
-            fdm["simulation/do_simple_trim"] = 1
+            fdm.do_trim(mode)
         except Exception as e:  # jsbsim raises its own TrimFailureError
             raise BridgeError(f"JSBSim's trim failed at coupled-trim iteration {i}: {e}") from e
         reply = client.equilibrium(i, plane.flight_state())
@@ -128,7 +133,7 @@ def coupled_trim(fdm, plane: Aircraft, client: Client, tolerance_n: float = 1e-3
         change = math.inf if previous is None else max(abs(a - b) for a, b in zip(reply.loads, previous))
         previous = reply.loads
         if change < tolerance_n:
-            fdm["simulation/do_simple_trim"] = 1
+            fdm.do_trim(mode)
             plane.trim_completed.set_double_value(0)
             return i
     raise BridgeError(f"the coupled trim did not settle in {max_iterations} iterations "
@@ -146,8 +151,9 @@ def run(root: str, *, port: int, host: str = "127.0.0.1", script: Optional[str] 
         conf = fdm.get_model_name()
         welcome = client.open(conf, level, damping, True, plane.flight_state())
         trims = 0
-        if trim:
-            trims += coupled_trim(fdm, plane, client)
+        requested = fdm.get_ic().trim_requested()  # an initialization file's <trim>
+        if trim or requested != TRIM_NONE:
+            trims += coupled_trim(fdm, plane, client, TRIM_FULL if requested == TRIM_NONE else requested)
         writer = None
         out = open(out_csv, "w", newline="", buffering=1) if out_csv else None
         if out:
