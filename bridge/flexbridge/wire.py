@@ -16,7 +16,7 @@ HELLO, STEP, EQUILIBRIUM, CLOSE, WELCOME, STEP_REPLY, CLOSED, ERROR = range(8)
 LEVELS = {"rigid": 0, "quasi-static": 1, "dynamic": 2}
 
 _HEADER = struct.Struct("<IHI")
-_STATE = struct.Struct("<17d")
+_STATE = struct.Struct("<18d")
 _U64 = struct.Struct("<Q")
 
 
