@@ -3,7 +3,8 @@
 //! The numerical core (no I/O beyond reading the data files): [`model`] holds the paper's data,
 //! [`flex`] the flexible subsystem and its frame stepper, [`discretize`] the exact
 //! zero-order hold, [`rigid`] and [`coupled`] the reference rigid-body model coupled with the
-//! flexibility, [`trim`], [`linear`] and [`poles`] the analyses control engineers use.
+//! flexibility, [`trim`], [`linear`] and [`poles`] the analyses control engineers use. At the
+//! edge, [`wire`] is the UDP protocol's encoding (the daemon comes next).
 
 pub mod analysis;
 pub mod atmosphere;
@@ -16,3 +17,4 @@ pub mod poles;
 pub mod report;
 pub mod rigid;
 pub mod trim;
+pub mod wire;
