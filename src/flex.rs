@@ -379,12 +379,22 @@ impl FlexStepper {
 
     /// Starts from the static aeroelastic equilibrium of a rigid state (zero at the rigid level).
     pub fn set_equilibrium(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<(), FlexError> {
+        self.equilibrium(flow, inputs).map(|_| ())
+    }
+
+    /// As [`Self::set_equilibrium`], returning the loads and modal state there (the coupled trim
+    /// feeds these loads back to the rigid side until they settle).
+    pub fn equilibrium(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<FrameOutput, FlexError> {
         let u = inputs.to_vector()?;
-        self.x = match self.level {
-            Level::Rigid => DVector::zeros(self.x.len()),
-            _ => FlexStateSpace::new(&self.model, &self.zeta, flow)?.equilibrium_state(&u),
-        };
-        Ok(())
+        let nm = self.model.n_modes();
+        if self.level == Level::Rigid {
+            self.x = DVector::zeros(self.x.len());
+            return Ok(FrameOutput { loads: Loads::default(), eta: vec![0.0; nm], eta_dot: vec![0.0; nm] });
+        }
+        let space = FlexStateSpace::new(&self.model, &self.zeta, flow)?;
+        self.x = space.equilibrium_state(&u);
+        let loads = &space.static_loads * &u;
+        Ok(FrameOutput { loads: Loads::from_slice(loads.as_slice()), eta: self.x.rows(0, nm).iter().copied().collect(), eta_dot: vec![0.0; nm] })
     }
 
     /// Loads at the start of the frame from (x_k, inputs_k); then x_k -> x_{k+1} with the
@@ -509,6 +519,20 @@ mod tests {
             assert!((a - b).abs() < 1e-6 * (1.0 + b.abs()), "{a} vs {b}");
         }
         assert!((d.loads.pitch_n_m - q.loads.pitch_n_m).abs() < 1e-3 * q.loads.pitch_n_m.abs());
+    }
+
+    #[test]
+    fn the_equilibrium_loads_are_those_of_the_quasi_static_level() {
+        let m = conf("conf2");
+        let mut quasi = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::QuasiStatic).unwrap();
+        let mut dynamic = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Dynamic).unwrap();
+        let q = quasi.step(cruise(), &inputs(), 0.01).unwrap();
+        let e = dynamic.equilibrium(cruise(), &inputs()).unwrap();
+        assert_eq!(e, q);
+        let first = dynamic.step(cruise(), &inputs(), 0.01).unwrap();
+        assert!((first.loads.pitch_n_m - e.loads.pitch_n_m).abs() < 1e-6 * e.loads.pitch_n_m.abs());
+        let mut rigid = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Rigid).unwrap();
+        assert_eq!(rigid.equilibrium(cruise(), &inputs()).unwrap().loads, Loads::default());
     }
 
     #[test]

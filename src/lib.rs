@@ -4,11 +4,13 @@
 //! [`flex`] the flexible subsystem and its frame stepper, [`discretize`] the exact
 //! zero-order hold, [`rigid`] and [`coupled`] the reference rigid-body model coupled with the
 //! flexibility, [`trim`], [`linear`] and [`poles`] the analyses control engineers use. At the
-//! edge, [`wire`] is the UDP protocol's encoding (the daemon comes next).
+//! edge, [`wire`] is the UDP protocol's encoding and [`daemon`] the server that steps one
+//! flexible aircraft per session for JSBSim.
 
 pub mod analysis;
 pub mod atmosphere;
 pub mod coupled;
+pub mod daemon;
 pub mod discretize;
 pub mod flex;
 pub mod linear;

@@ -1,0 +1,638 @@
+//! The UDP daemon behind `flexsim serve` (`docs/protocol.md`). [`Sessions`] holds every session
+//! and answers one datagram at a time: it is synchronous, takes the time as an argument and never
+//! touches a socket, so the protocol's rules (exactly-once frames, error codes, no amplification,
+//! idle expiry) are unit-tested without I/O. [`run`] is the thin async edge: it receives, asks
+//! [`Sessions`], sends the answer back to the sender, sweeps idle sessions, and stops when its
+//! shutdown future resolves. The caller binds the socket, so tests can use `127.0.0.1:0`.
+
+use std::collections::HashMap;
+use std::future::Future;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tokio::net::UdpSocket;
+use tracing::{debug, info, warn};
+
+use crate::flex::{check_damping, FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
+use crate::model::{AircraftModel, ModelError};
+use crate::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello, StepReply, Welcome, MAX_DATAGRAM};
+
+pub const DEFAULT_PORT: u16 = 5490;
+pub const DEFAULT_MAX_SESSIONS: usize = 256;
+pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
+/// The spec's bounds on a state: |alpha|, |beta| <= 90 deg, 0 < dt <= 1 s.
+const MAX_ANGLE_RAD: f64 = std::f64::consts::FRAC_PI_2;
+const MAX_DT_S: f64 = 1.0;
+/// At most one warning per peer per interval, so that a misbehaving client cannot flood the log.
+const WARN_INTERVAL: Duration = Duration::from_secs(1);
+/// Bounds the rate limiter's memory when datagrams come from very many addresses.
+const MAX_WARN_PEERS: usize = 4096;
+/// Echoed configuration names are cut to this many characters in messages.
+const MAX_ECHO_CHARS: usize = 40;
+
+/// What the daemon serves and its limits.
+#[derive(Debug, Clone)]
+pub struct DaemonConfig {
+    /// Folder holding `<conf>/flex-model.toml`.
+    pub aircraft_dir: PathBuf,
+    pub max_sessions: usize,
+    pub idle_timeout: Duration,
+}
+
+impl DaemonConfig {
+    /// The defaults of the spec: 256 sessions, 60 s idle timeout.
+    pub fn new(aircraft_dir: impl Into<PathBuf>) -> Self {
+        DaemonConfig { aircraft_dir: aircraft_dir.into(), max_sessions: DEFAULT_MAX_SESSIONS, idle_timeout: DEFAULT_IDLE_TIMEOUT }
+    }
+
+    pub fn check(&self) -> Result<(), DaemonError> {
+        if self.max_sessions == 0 {
+            return Err(DaemonError::NoSessions);
+        }
+        if self.idle_timeout.is_zero() {
+            return Err(DaemonError::ZeroIdleTimeout);
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("a session limit of 0 refuses every client: allow at least 1 session")]
+    NoSessions,
+    #[error("an idle timeout of 0 s closes every session at once: give a timeout > 0")]
+    ZeroIdleTimeout,
+    #[error("UDP socket failed: {0}")]
+    Socket(#[from] std::io::Error),
+}
+
+/// Serves the protocol on `socket` until `shutdown` resolves, then closes every session.
+pub async fn run(socket: UdpSocket, config: DaemonConfig, shutdown: impl Future<Output = ()>) -> Result<(), DaemonError> {
+    config.check()?;
+    let mut ticker = tokio::time::interval(sweep_period(config.idle_timeout));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut sessions = Sessions::new(config);
+    // One byte more than allowed, so that an oversized datagram is seen as such, not cut to fit.
+    let mut buf = vec![0u8; MAX_DATAGRAM + 1];
+    info!(addr = %socket.local_addr()?, "flexsim daemon serving");
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            () = &mut shutdown => break,
+            _ = ticker.tick() => {
+                sessions.expire(Instant::now());
+            }
+            received = socket.recv_from(&mut buf) => match received {
+                // The model work is a few small matrix products per frame (a matrix exponential
+                // when V, rho or dt move): short enough to do inline, which also keeps each
+                // session's frames in order.
+                Ok((n, from)) => {
+                    if let Some(reply) = sessions.handle(Instant::now(), from, &buf[..n])
+                        && let Err(e) = socket.send_to(&reply, from).await
+                    {
+                        debug!(%from, error = %e, "reply not sent");
+                    }
+                }
+                Err(e) if is_transient(&e) => debug!(error = %e, "receive failed; continuing"),
+                Err(e) => return Err(e.into()),
+            },
+        }
+    }
+    sessions.close_all("daemon shutdown");
+    Ok(())
+}
+
+/// Often enough that a session outlives its timeout by at most a quarter of it.
+fn sweep_period(idle_timeout: Duration) -> Duration {
+    (idle_timeout / 4).clamp(Duration::from_millis(10), Duration::from_secs(1))
+}
+
+/// ICMP errors from an earlier send surface on the next receive on some systems; they concern
+/// one peer, not the socket.
+fn is_transient(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(e.kind(), ConnectionReset | ConnectionRefused | Interrupted | WouldBlock)
+}
+
+/// One client's flexible aircraft and where its frames are.
+struct Session {
+    peer: SocketAddr,
+    conf: String,
+    level: Level,
+    stepper: FlexStepper,
+    /// The Hello and its Welcome, to answer a resent Hello (a lost Welcome) with the same session.
+    hello: Vec<u8>,
+    welcome: Vec<u8>,
+    next_seq: u64,
+    last_reply: Option<(u64, Vec<u8>)>,
+    last_active: Instant,
+}
+
+/// Why a request gets an Error reply. `in_session` marks requests with a valid token: only those
+/// may get a reply larger than themselves.
+#[derive(Debug)]
+struct Fault {
+    token: u64,
+    seq: u64,
+    code: ErrorCode,
+    message: String,
+    in_session: bool,
+}
+
+impl Fault {
+    fn new(code: ErrorCode, message: impl Into<String>) -> Self {
+        Fault { token: 0, seq: 0, code, message: message.into(), in_session: false }
+    }
+
+    fn about(self, token: u64, seq: u64) -> Self {
+        Fault { token, seq, ..self }
+    }
+
+    fn in_session(self) -> Self {
+        Fault { in_session: true, ..self }
+    }
+}
+
+/// Every open session, the loaded models, and the warning rate limiter.
+pub struct Sessions {
+    config: DaemonConfig,
+    sessions: HashMap<u64, Session>,
+    models: HashMap<String, Arc<AircraftModel>>,
+    warnings: Warnings,
+}
+
+impl Sessions {
+    pub fn new(config: DaemonConfig) -> Self {
+        Sessions { config, sessions: HashMap::new(), models: HashMap::new(), warnings: Warnings::default() }
+    }
+
+    pub fn len(&self) -> usize {
+        self.sessions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.sessions.is_empty()
+    }
+
+    /// The reply to one datagram from `from` received at `now`, if any.
+    pub fn handle(&mut self, now: Instant, from: SocketAddr, datagram: &[u8]) -> Option<Vec<u8>> {
+        let answer = match wire::decode(datagram) {
+            Ok(d) => self.dispatch(now, from, d.body, datagram),
+            Err(e) => Err(Fault::new(e.code(), e.to_string())),
+        };
+        match answer {
+            Ok(reply) => Some(reply),
+            Err(fault) => {
+                self.warnings.warn(now, from, &fault);
+                let budget = if fault.in_session { MAX_DATAGRAM } else { datagram.len() };
+                wire::encode_error(fault.token, fault.seq, fault.code, &fault.message, budget)
+            }
+        }
+    }
+
+    /// Closes the sessions idle for the timeout or longer; returns how many.
+    pub fn expire(&mut self, now: Instant) -> usize {
+        let timeout = self.config.idle_timeout;
+        let idle: Vec<u64> = self.sessions.iter().filter(|(_, s)| now.saturating_duration_since(s.last_active) >= timeout).map(|(t, _)| *t).collect();
+        for token in &idle {
+            self.end(*token, "idle timeout");
+        }
+        self.warnings.prune(now);
+        idle.len()
+    }
+
+    /// Closes every session and logs the warnings still held back.
+    pub fn close_all(&mut self, reason: &str) {
+        let tokens: Vec<u64> = self.sessions.keys().copied().collect();
+        for token in tokens {
+            self.end(token, reason);
+        }
+        self.warnings.prune(Instant::now() + WARN_INTERVAL);
+    }
+
+    fn dispatch(&mut self, now: Instant, from: SocketAddr, body: Body, raw: &[u8]) -> Result<Vec<u8>, Fault> {
+        match body {
+            Body::Hello(hello) => self.open(now, from, hello, raw),
+            Body::Step(frame) => self.step(now, from, frame),
+            Body::Equilibrium(frame) => self.equilibrium(now, from, frame),
+            Body::Close { token } => Ok(self.close(now, token)),
+            other => Err(Fault::new(ErrorCode::NotAccepted, format!("{} is a reply; send Hello, Step, Equilibrium or Close", kind_name(&other)))),
+        }
+    }
+
+    fn open(&mut self, now: Instant, from: SocketAddr, hello: Hello, raw: &[u8]) -> Result<Vec<u8>, Fault> {
+        if let Some(welcome) = self.resent_hello(now, from, raw) {
+            return Ok(welcome);
+        }
+        if self.sessions.len() >= self.config.max_sessions {
+            self.expire(now);
+        }
+        if self.sessions.len() >= self.config.max_sessions {
+            let n = self.config.max_sessions;
+            return Err(Fault::new(ErrorCode::SessionLimit, format!("all {n} sessions in use: Close one, or raise --max-sessions")));
+        }
+        let level = level_of(hello.level)?;
+        let (flow, inputs) = checked_state(&hello.state, false)?;
+        let model = self.model(&hello.conf)?;
+        let zeta = if hello.damping.is_empty() { model.damping_stable.clone() } else { hello.damping };
+        check_damping(&model, &zeta).map_err(flex_fault)?;
+        let mut stepper = FlexStepper::new(model.clone(), zeta, level).map_err(flex_fault)?;
+        match hello.initial {
+            0 => {}
+            1 => stepper.set_equilibrium(flow, &inputs).map_err(flex_fault)?,
+            other => return Err(Fault::new(ErrorCode::BadDamping, format!("initial {other} is not 0 (zero) or 1 (static equilibrium)"))),
+        }
+        let token = self.new_token()?;
+        let welcome = Welcome { nonce: hello.nonce, token, n_modes: model.n_modes() as u32, idle_timeout_s: self.config.idle_timeout.as_secs_f64() };
+        let welcome = wire::encode(&Datagram::new(Body::Welcome(welcome)));
+        info!(token = %format_args!("{token:016x}"), peer = %from, conf = %model.name, level = level.name(), sessions = self.sessions.len() + 1, "session opened");
+        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), welcome: welcome.clone(), next_seq: 0, last_reply: None, last_active: now };
+        self.sessions.insert(token, session);
+        Ok(welcome)
+    }
+
+    /// The Welcome already sent for this very Hello from this peer, while no frame has run.
+    fn resent_hello(&mut self, now: Instant, from: SocketAddr, raw: &[u8]) -> Option<Vec<u8>> {
+        let s = self.sessions.values_mut().find(|s| s.peer == from && s.next_seq == 0 && s.hello == raw)?;
+        s.last_active = now;
+        Some(s.welcome.clone())
+    }
+
+    fn step(&mut self, now: Instant, from: SocketAddr, frame: Frame) -> Result<Vec<u8>, Fault> {
+        let echo = |f: Fault| f.about(frame.token, frame.seq).in_session();
+        let session = self.session(now, from, frame.token, frame.seq)?;
+        if let Some((seq, reply)) = &session.last_reply
+            && *seq == frame.seq
+        {
+            return Ok(reply.clone());
+        }
+        if frame.seq != session.next_seq {
+            return Err(echo(Fault::new(ErrorCode::SequenceGap, gap_message(frame.seq, session.next_seq))));
+        }
+        let (flow, inputs) = checked_state(&frame.state, true).map_err(echo)?;
+        let out = session.stepper.step(flow, &inputs, frame.state.dt_s).map_err(|e| echo(flex_fault(e)))?;
+        let reply = step_reply(frame.token, frame.seq, out);
+        session.last_reply = Some((frame.seq, reply.clone()));
+        session.next_seq += 1;
+        Ok(reply)
+    }
+
+    fn equilibrium(&mut self, now: Instant, from: SocketAddr, frame: Frame) -> Result<Vec<u8>, Fault> {
+        let echo = |f: Fault| f.about(frame.token, frame.seq).in_session();
+        let session = self.session(now, from, frame.token, frame.seq)?;
+        let (flow, inputs) = checked_state(&frame.state, false).map_err(echo)?;
+        let out = session.stepper.equilibrium(flow, &inputs).map_err(|e| echo(flex_fault(e)))?;
+        Ok(step_reply(frame.token, frame.seq, out))
+    }
+
+    /// Closed whether or not the token was open: a client resending a Close whose Closed was lost
+    /// learns the same thing, and the reply is no larger than the request.
+    fn close(&mut self, now: Instant, token: u64) -> Vec<u8> {
+        let idle = self.sessions.get(&token).is_some_and(|s| now.saturating_duration_since(s.last_active) >= self.config.idle_timeout);
+        self.end(token, if idle { "idle timeout" } else { "closed by client" });
+        wire::encode(&Datagram::new(Body::Closed { token }))
+    }
+
+    /// The live session of `token`, marked active; an expired one is closed first.
+    fn session(&mut self, now: Instant, from: SocketAddr, token: u64, seq: u64) -> Result<&mut Session, Fault> {
+        let timeout = self.config.idle_timeout;
+        if self.sessions.get(&token).is_some_and(|s| now.saturating_duration_since(s.last_active) >= timeout) {
+            self.end(token, "idle timeout");
+        }
+        match self.sessions.get_mut(&token) {
+            Some(s) => {
+                s.last_active = now;
+                s.peer = from;
+                Ok(s)
+            }
+            None => Err(Fault::new(ErrorCode::UnknownToken, format!("unknown or expired session token {token:#x}: send a Hello to open a session")).about(token, seq)),
+        }
+    }
+
+    fn end(&mut self, token: u64, reason: &str) {
+        if let Some(s) = self.sessions.remove(&token) {
+            info!(token = %format_args!("{token:016x}"), peer = %s.peer, conf = %s.conf, level = s.level.name(), frames = s.next_seq, reason, "session closed");
+        }
+    }
+
+    fn model(&mut self, conf: &str) -> Result<Arc<AircraftModel>, Fault> {
+        if let Some(m) = self.models.get(conf) {
+            return Ok(m.clone());
+        }
+        let model = AircraftModel::load_named(&self.config.aircraft_dir, conf).map_err(model_fault)?;
+        let model = Arc::new(model);
+        self.models.insert(conf.to_string(), model.clone());
+        Ok(model)
+    }
+
+    fn new_token(&self) -> Result<u64, Fault> {
+        loop {
+            let token = getrandom::u64().map_err(|e| Fault::new(ErrorCode::Internal, format!("no random session token: {e}")))?;
+            if token != 0 && !self.sessions.contains_key(&token) {
+                return Ok(token);
+            }
+        }
+    }
+}
+
+fn kind_name(body: &Body) -> &'static str {
+    match body {
+        Body::Hello(_) => "Hello",
+        Body::Step(_) => "Step",
+        Body::Equilibrium(_) => "Equilibrium",
+        Body::Close { .. } => "Close",
+        Body::Welcome(_) => "Welcome",
+        Body::StepReply(_) => "StepReply",
+        Body::Closed { .. } => "Closed",
+        Body::Error(_) => "Error",
+    }
+}
+
+fn level_of(level: u8) -> Result<Level, Fault> {
+    match level {
+        0 => Ok(Level::Rigid),
+        1 => Ok(Level::QuasiStatic),
+        2 => Ok(Level::Dynamic),
+        other => Err(Fault::new(ErrorCode::BadDamping, format!("level {other} is not 0 (rigid), 1 (quasi-static) or 2 (dynamic)"))),
+    }
+}
+
+fn gap_message(got: u64, expected: u64) -> String {
+    match expected.checked_sub(1) {
+        Some(last) => format!("sequence gap: got seq {got}, expected {expected} (or {last} to repeat the last frame)"),
+        None => format!("sequence gap: got seq {got}, expected {expected} (the first frame of a session)"),
+    }
+}
+
+/// The wire state as the core's types, after the spec's value checks. `uses_dt`: only a Step
+/// uses `dt_s`, so only a Step is refused for its range (it must still be finite everywhere).
+fn checked_state(s: &FlightState, uses_dt: bool) -> Result<(FlowCondition, RigidInputs), Fault> {
+    let bad = |m: String| Err(Fault::new(ErrorCode::BadValue, m));
+    if let Some((name, v)) = s.named_fields().into_iter().find(|(_, v)| !v.is_finite()) {
+        return bad(format!("state.{name} = {v} must be finite"));
+    }
+    if s.v_m_s <= 0.0 {
+        return bad(format!("state.v_m_s = {} m/s must be > 0", s.v_m_s));
+    }
+    if s.rho_kg_m3 <= 0.0 {
+        return bad(format!("state.rho_kg_m3 = {} kg/m^3 must be > 0", s.rho_kg_m3));
+    }
+    for (name, v) in [("alpha_rad", s.alpha_rad), ("beta_rad", s.beta_rad)] {
+        if v.abs() > MAX_ANGLE_RAD {
+            return bad(format!("state.{name} = {v} ({:.1} deg) must be within +-90 deg", v.to_degrees()));
+        }
+    }
+    if uses_dt && !(s.dt_s > 0.0 && s.dt_s <= MAX_DT_S) {
+        return bad(format!("state.dt_s = {} s must be > 0 and <= {MAX_DT_S} s", s.dt_s));
+    }
+    let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
+    let inputs = RigidInputs { alpha_rad: s.alpha_rad, beta_rad: s.beta_rad, p_rad_s: s.p_rad_s, q_rad_s: s.q_rad_s, r_rad_s: s.r_rad_s, surfaces: Surfaces::from_array(s.surfaces_rad) };
+    Ok((flow, inputs))
+}
+
+fn step_reply(token: u64, seq: u64, out: FrameOutput) -> Vec<u8> {
+    let reply = StepReply { token, seq, loads: out.loads.to_array(), eta: out.eta, eta_dot: out.eta_dot };
+    wire::encode(&Datagram::new(Body::StepReply(reply)))
+}
+
+fn flex_fault(e: FlexError) -> Fault {
+    match e {
+        FlexError::BadSpeed(_) | FlexError::BadDensity(_) | FlexError::BadTimeStep(_) | FlexError::BadInput { .. } => Fault::new(ErrorCode::BadValue, e.to_string()),
+        FlexError::DampingCount { .. } | FlexError::BadDamping { .. } => Fault::new(ErrorCode::BadDamping, format!("{e}: send one zeta per mode, or none for the paper's stable set")),
+        FlexError::SingularMass { .. } | FlexError::NoEquilibrium { .. } => Fault::new(ErrorCode::Internal, e.to_string()),
+    }
+}
+
+fn model_fault(e: ModelError) -> Fault {
+    match e {
+        ModelError::UnknownConfiguration { name, known, .. } => {
+            let shown: String = name.chars().take(MAX_ECHO_CHARS).collect();
+            Fault::new(ErrorCode::UnknownConfiguration, format!("unknown configuration {shown:?}: this daemon has {}", known.join(", ")))
+        }
+        other => {
+            warn!(error = %other, "configuration could not be loaded");
+            Fault::new(ErrorCode::Internal, format!("the daemon could not load the configuration: {other}"))
+        }
+    }
+}
+
+/// When a peer was last warned about, and how many of its errors were not logged since.
+struct Muted {
+    since: Instant,
+    suppressed: u64,
+}
+
+#[derive(Default)]
+struct Warnings {
+    peers: HashMap<SocketAddr, Muted>,
+    /// Errors from peers the table had no room for.
+    unlisted: u64,
+}
+
+impl Warnings {
+    fn warn(&mut self, now: Instant, peer: SocketAddr, f: &Fault) {
+        let full = self.peers.len() >= MAX_WARN_PEERS;
+        let suppressed = match self.peers.get_mut(&peer) {
+            Some(m) if now.saturating_duration_since(m.since) < WARN_INTERVAL => {
+                m.suppressed += 1;
+                return;
+            }
+            Some(m) => std::mem::replace(m, Muted { since: now, suppressed: 0 }).suppressed,
+            None if full => {
+                self.unlisted += 1;
+                return;
+            }
+            None => {
+                self.peers.insert(peer, Muted { since: now, suppressed: 0 });
+                0
+            }
+        };
+        warn!(%peer, code = f.code.as_u16(), token = %format_args!("{:016x}", f.token), seq = f.seq, suppressed, "{}", f.message);
+    }
+
+    fn prune(&mut self, now: Instant) {
+        self.peers.retain(|peer, m| {
+            let quiet = now.saturating_duration_since(m.since) >= WARN_INTERVAL;
+            if quiet && m.suppressed > 0 {
+                warn!(%peer, suppressed = m.suppressed, "further errors from this peer were not logged");
+            }
+            !quiet
+        });
+        if self.unlisted > 0 {
+            warn!(suppressed = self.unlisted, "errors from more peers than the log keeps apart were not logged");
+            self.unlisted = 0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sessions(max_sessions: usize) -> Sessions {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft");
+        Sessions::new(DaemonConfig { max_sessions, ..DaemonConfig::new(dir) })
+    }
+
+    fn peer(port: u16) -> SocketAddr {
+        SocketAddr::from(([127, 0, 0, 1], port))
+    }
+
+    fn cruise() -> FlightState {
+        FlightState { v_m_s: 224.6, rho_kg_m3: 0.41271, alpha_rad: 0.02, surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt_s: 1.0 / 120.0, ..Default::default() }
+    }
+
+    fn hello(nonce: u64, level: u8) -> Vec<u8> {
+        let h = Hello { nonce, conf: "conf1".into(), level, damping: vec![], initial: 0, state: cruise() };
+        wire::encode(&Datagram::new(Body::Hello(h)))
+    }
+
+    fn frame(kind: fn(Frame) -> Body, token: u64, seq: u64, state: FlightState) -> Vec<u8> {
+        wire::encode(&Datagram::new(kind(Frame { token, seq, state })))
+    }
+
+    fn body(reply: Option<Vec<u8>>) -> Body {
+        wire::decode(&reply.expect("a reply")).expect("a valid reply").body
+    }
+
+    fn code(reply: Option<Vec<u8>>) -> u16 {
+        match body(reply) {
+            Body::Error(e) => e.code,
+            other => panic!("not an Error: {other:?}"),
+        }
+    }
+
+    fn open(s: &mut Sessions, now: Instant, nonce: u64) -> u64 {
+        match body(s.handle(now, peer(1), &hello(nonce, 2))) {
+            Body::Welcome(w) => {
+                assert_eq!((w.nonce, w.n_modes, w.idle_timeout_s), (nonce, 8, 60.0));
+                assert_ne!(w.token, 0);
+                w.token
+            }
+            other => panic!("not a Welcome: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn idle_sessions_expire_and_active_ones_do_not() {
+        let mut s = sessions(4);
+        let t0 = Instant::now();
+        let busy = open(&mut s, t0, 1);
+        let idle = open(&mut s, t0, 2);
+        let later = t0 + Duration::from_secs(40);
+        assert!(matches!(body(s.handle(later, peer(1), &frame(Body::Step, busy, 0, cruise()))), Body::StepReply(_)));
+        assert_eq!(s.expire(t0 + Duration::from_secs(61)), 1);
+        assert_eq!(code(s.handle(t0 + Duration::from_secs(62), peer(1), &frame(Body::Step, idle, 0, cruise()))), 4);
+        // Expiry holds exactly even before a sweep runs.
+        assert_eq!(code(s.handle(later + Duration::from_secs(60), peer(1), &frame(Body::Step, busy, 1, cruise()))), 4);
+        assert!(s.is_empty());
+    }
+
+    #[test]
+    fn the_session_cap_refuses_with_code_9_until_one_closes() {
+        let mut s = sessions(2);
+        let now = Instant::now();
+        let a = open(&mut s, now, 1);
+        open(&mut s, now, 2);
+        assert_eq!(code(s.handle(now, peer(1), &hello(3, 2))), 9);
+        assert!(matches!(body(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Close { token: a })))), Body::Closed { token } if token == a));
+        open(&mut s, now, 3);
+        assert_eq!(s.len(), 2);
+    }
+
+    #[test]
+    fn a_resent_hello_gets_the_same_welcome_until_the_first_frame() {
+        let mut s = sessions(4);
+        let now = Instant::now();
+        let first = s.handle(now, peer(1), &hello(5, 2));
+        assert_eq!(s.handle(now, peer(1), &hello(5, 2)), first);
+        assert_eq!(s.len(), 1);
+        assert_ne!(s.handle(now, peer(2), &hello(5, 2)), first);
+        assert_eq!(s.len(), 2);
+    }
+
+    #[test]
+    fn bad_level_initial_and_reply_kinds_are_refused() {
+        let mut s = sessions(4);
+        let now = Instant::now();
+        assert_eq!(code(s.handle(now, peer(1), &hello(1, 3))), 8);
+        let h = Hello { nonce: 1, conf: "conf1".into(), level: 2, damping: vec![], initial: 2, state: cruise() };
+        assert_eq!(code(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(h))))), 8);
+        let welcome = Welcome { nonce: 1, token: 2, n_modes: 8, idle_timeout_s: 1.0 };
+        assert_eq!(code(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Welcome(welcome))))), 10);
+        // A Closed (18 bytes) cannot carry an Error back: no reply at all.
+        assert_eq!(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Closed { token: 2 }))), None);
+        assert!(s.is_empty());
+    }
+
+    #[test]
+    fn values_are_checked_with_the_field_named() {
+        let mut s = sessions(4);
+        let now = Instant::now();
+        let token = open(&mut s, now, 1);
+        type Spoil = fn(&mut FlightState);
+        let cases: [(Spoil, &str); 6] = [
+            (|st| st.v_m_s = 0.0, "v_m_s"),
+            (|st| st.rho_kg_m3 = -1.0, "rho_kg_m3"),
+            (|st| st.beta_rad = 1.6, "beta_rad"),
+            (|st| st.dt_s = 1.5, "dt_s"),
+            (|st| st.surfaces_rad[6] = f64::INFINITY, "drl"),
+            (|st| st.alpha_dot_rad_s = f64::NAN, "alpha_dot_rad_s"),
+        ];
+        for (spoil, name) in cases {
+            let mut st = cruise();
+            spoil(&mut st);
+            match body(s.handle(now, peer(1), &frame(Body::Step, token, 0, st))) {
+                Body::Error(e) => assert!(e.code == 5 && e.message.contains(name) && e.token == token, "{e:?}"),
+                other => panic!("{other:?}"),
+            }
+        }
+        // Nothing advanced: frame 0 is still expected.
+        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, token, 0, cruise()))), Body::StepReply(_)));
+        let mut no_dt = cruise();
+        no_dt.dt_s = 0.0;
+        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, token, 9, no_dt))), Body::StepReply(r) if r.seq == 9));
+    }
+
+    #[test]
+    fn no_reply_outside_a_session_is_larger_than_its_request() {
+        let mut s = sessions(4);
+        let now = Instant::now();
+        let mut x: u64 = 12345;
+        for n in 0..400usize {
+            let mut bytes: Vec<u8> = (0..n % 300).map(|_| {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (x >> 56) as u8
+            }).collect();
+            if n % 2 == 0 && bytes.len() >= 6 {
+                bytes[..6].copy_from_slice(b"FLXS\x01\x00");
+            }
+            if let Some(reply) = s.handle(now, peer(3), &bytes) {
+                assert!(reply.len() <= bytes.len(), "{} bytes answered with {}", bytes.len(), reply.len());
+            }
+        }
+        let mut long_conf = Hello { nonce: 1, conf: "x".repeat(100), level: 2, damping: vec![], initial: 0, state: cruise() };
+        long_conf.damping = vec![0.1; 3];
+        let request = wire::encode(&Datagram::new(Body::Hello(long_conf)));
+        let reply = s.handle(now, peer(3), &request).unwrap();
+        assert!(reply.len() <= request.len());
+        assert!(s.is_empty());
+    }
+
+    #[test]
+    fn warnings_are_limited_per_peer() {
+        let mut w = Warnings::default();
+        let now = Instant::now();
+        let f = Fault::new(ErrorCode::Malformed, "x");
+        for _ in 0..5 {
+            w.warn(now, peer(1), &f);
+        }
+        assert_eq!(w.peers[&peer(1)].suppressed, 4);
+        w.warn(now + WARN_INTERVAL, peer(1), &f);
+        assert_eq!(w.peers[&peer(1)].suppressed, 0);
+        w.prune(now + 3 * WARN_INTERVAL);
+        assert!(w.peers.is_empty());
+    }
+}
