@@ -1,11 +1,16 @@
 //! `flexsim`: the command line around the numerical core.
 
-use std::path::PathBuf;
+use std::io::IsTerminal;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
+use tracing_subscriber::filter::{EnvFilter, LevelFilter};
 
 use flexsim::analysis::{analyse, trim_at_paper_condition, DampingChoice};
+use flexsim::daemon::{self, DaemonConfig};
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
 use flexsim::poles::compare;
@@ -79,11 +84,26 @@ enum Command {
         #[arg(long, value_enum, default_value = "dynamic")]
         level: LevelArg,
     },
+    /// The UDP daemon JSBSim's bridge talks to (docs/protocol.md); Ctrl-C stops it.
+    Serve {
+        /// Address to listen on; anything but loopback lets other machines drive the daemon.
+        #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], daemon::DEFAULT_PORT)))]
+        bind: SocketAddr,
+        #[arg(long, default_value_t = daemon::DEFAULT_MAX_SESSIONS)]
+        max_sessions: usize,
+        /// Sessions without a message for this long are closed.
+        #[arg(long, default_value_t = daemon::DEFAULT_IDLE_TIMEOUT.as_secs_f64())]
+        idle_timeout_s: f64,
+    },
 }
 
 fn main() {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::from_default_env()).with_writer(std::io::stderr).init();
-    if let Err(e) = run(Cli::parse()) {
+    let cli = Cli::parse();
+    // A daemon's session lines are its normal output; the analyses stay quiet unless asked.
+    let default = if matches!(cli.command, Command::Serve { .. }) { LevelFilter::INFO } else { LevelFilter::ERROR };
+    let filter = EnvFilter::builder().with_default_directive(default.into()).from_env_lossy();
+    tracing_subscriber::fmt().with_env_filter(filter).with_ansi(std::io::stderr().is_terminal()).with_writer(std::io::stderr).init();
+    if let Err(e) = run(cli) {
         eprintln!("flexsim: error: {e:#}");
         std::process::exit(1);
     }
@@ -97,7 +117,7 @@ fn aircraft_dir(cli: &Option<PathBuf>) -> PathBuf {
     if here.is_dir() { here } else { PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft") }
 }
 
-fn load(dir: &std::path::Path, conf: &str) -> Result<AircraftModel> {
+fn load(dir: &Path, conf: &str) -> Result<AircraftModel> {
     AircraftModel::load_named(dir, conf).with_context(|| format!("loading configuration {conf} from {}", dir.display()))
 }
 
@@ -164,6 +184,40 @@ fn run(cli: Cli) -> Result<()> {
             }
             print_json(&Out { conf: &m.name, level: coupled.level.name(), damping: zeta, flight_condition: &m.flight, model: lin })?;
         }
+        Command::Serve { bind, max_sessions, idle_timeout_s } => {
+            let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
+            serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout })?;
+        }
     }
     Ok(())
+}
+
+/// The daemon on its own tokio runtime: only this subcommand needs one.
+fn serve(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
+    config.check()?;
+    if AircraftModel::available(&config.aircraft_dir).is_empty() {
+        anyhow::bail!("no configurations under {}: run from the repository root or pass --aircraft-dir", config.aircraft_dir.display());
+    }
+    if !bind.ip().is_loopback() {
+        tracing::warn!(%bind, "listening beyond loopback: anyone who can reach this address can open sessions");
+    }
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    runtime.block_on(async {
+        let socket = tokio::net::UdpSocket::bind(bind)
+            .await
+            .with_context(|| format!("cannot listen on UDP {bind}: is another `flexsim serve` using it? pass --bind 127.0.0.1:PORT with a free port (0 picks one)"))?;
+        println!("flexsim serve: listening on {}", socket.local_addr()?);
+        daemon::run(socket, config, ctrl_c()).await?;
+        Ok(())
+    })
+}
+
+/// Resolves on Ctrl-C. If the handler cannot be installed the daemon runs on (until killed)
+/// rather than stopping at once.
+async fn ctrl_c() {
+    if let Err(e) = tokio::signal::ctrl_c().await {
+        tracing::warn!(error = %e, "no Ctrl-C handler; stop the daemon with a signal");
+        std::future::pending::<()>().await;
+    }
+    tracing::info!("Ctrl-C: shutting down");
 }
