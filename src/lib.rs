@@ -3,11 +3,14 @@
 //! The numerical core (no I/O beyond reading the data files): [`model`] holds the paper's data,
 //! [`flex`] the flexible subsystem and its frame stepper, [`discretize`] the exact
 //! zero-order hold, [`rigid`] and [`coupled`] the reference rigid-body model coupled with the
-//! flexibility, [`trim`], [`linear`] and [`poles`] the analyses control engineers use.
+//! flexibility, [`trim`], [`linear`] and [`poles`] the analyses control engineers use. At the
+//! edge, [`wire`] is the UDP protocol's encoding and [`daemon`] the server that steps one
+//! flexible aircraft per session for JSBSim.
 
 pub mod analysis;
 pub mod atmosphere;
 pub mod coupled;
+pub mod daemon;
 pub mod discretize;
 pub mod flex;
 pub mod jsbsim_scripts;
@@ -18,3 +21,4 @@ pub mod replay;
 pub mod report;
 pub mod rigid;
 pub mod trim;
+pub mod wire;
