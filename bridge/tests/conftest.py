@@ -1,0 +1,33 @@
+"""Shared fixtures: the repository root, the built flexsim binary, a running daemon."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+sys.path.insert(0, os.path.join(ROOT, "bridge"))
+FLEXSIM = os.environ.get("FLEXSIM_BIN", os.path.join(ROOT, "target", "release", "flexsim"))
+
+
+@pytest.fixture(scope="session")
+def flexsim_bin():
+    if not os.path.exists(FLEXSIM):
+        pytest.fail(f"{FLEXSIM} is missing: build it with `cargo build --release` (make test does)")
+    return FLEXSIM
+
+
+@pytest.fixture()
+def daemon(flexsim_bin):
+    """A `flexsim serve` on a free loopback port; yields the port."""
+    proc = subprocess.Popen([flexsim_bin, "serve", "--bind", "127.0.0.1:0"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    line = proc.stdout.readline()
+    if "listening on" not in line:
+        proc.kill()
+        pytest.fail(f"flexsim serve did not start: {line!r}")
+    port = int(line.rsplit(":", 1)[1])
+    yield port
+    proc.terminate()
+    proc.wait(timeout=10)
