@@ -11,6 +11,8 @@ use tracing_subscriber::filter::{EnvFilter, LevelFilter};
 
 use flexsim::analysis::{analyse, trim_at_paper_condition, DampingChoice};
 use flexsim::daemon::{self, DaemonConfig};
+
+mod fly;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
 use flexsim::poles::compare;
@@ -71,6 +73,30 @@ enum Command {
         args: ConfArgs,
         #[arg(long, value_enum, default_value = "dynamic")]
         level: LevelArg,
+        /// The coupled trim of JSBSim and the daemon (through the bridge) instead of the reference model.
+        #[arg(long)]
+        jsbsim: bool,
+        /// The Python that has jsbsim (default: $FLEXSIM_PYTHON, else .venv/bin/python).
+        #[arg(long)]
+        python: Option<PathBuf>,
+    },
+    /// Flies a JSBSim script in lockstep with the flexible model and writes its time history.
+    Fly {
+        /// A JSBSim script, e.g. scripts/conf1_elevator_doublet.xml.
+        script: PathBuf,
+        #[arg(long, value_enum, default_value = "dynamic")]
+        level: LevelArg,
+        /// Generalized dampings: stable, flutter (conf1) or z1,z2,...
+        #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
+        damping: DampingChoice,
+        /// The CSV to write (default: runs/<script>-<level>.csv).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Trim (the coupled trim) before the first frame even if the script does not ask.
+        #[arg(long)]
+        trim: bool,
+        #[arg(long)]
+        python: Option<PathBuf>,
     },
     /// Poles of the linearized coupled model at trim, beside Table 11 (or 12).
     Modes {
@@ -119,6 +145,17 @@ fn main() {
     }
 }
 
+/// The bridge's options before its subcommand: level and dampings (empty: the stable set).
+fn bridge_args(level: Level, zeta: &[f64], rest: &[String]) -> Vec<String> {
+    let mut args = vec!["--level".to_string(), level.name().to_string()];
+    if !zeta.is_empty() {
+        args.push("--damping".into());
+        args.push(zeta.iter().map(f64::to_string).collect::<Vec<_>>().join(","));
+    }
+    args.extend_from_slice(rest);
+    args
+}
+
 fn aircraft_dir(cli: &Option<PathBuf>) -> PathBuf {
     if let Some(dir) = cli {
         return dir.clone();
@@ -147,15 +184,47 @@ fn run(cli: Cli) -> Result<()> {
                 println!("{} ({}): {} flexible modes, mass {} kg, Sw {} m^2, bw {} m, cw {} m; use --json for every table", m.name, m.source.display(), m.n_modes(), m.mass.mass_kg, m.geometry.sw_m2, m.geometry.bw_m, m.geometry.cw_m);
             }
         }
-        Command::Trim { args, level } => {
+        Command::Trim { args, level, jsbsim, python } => {
             let m = load(&dir, &args.conf)?;
             let zeta = args.damping.resolve(&m)?;
-            let (_, trim) = trim_at_paper_condition(&m, zeta, level.into())?;
-            if args.json {
-                print_json(&report::trim_json(&trim))?;
+            let level: Level = level.into();
+            let (summary, how) = if jsbsim {
+                let bridge = fly::BridgeSetup::find(&dir, python)?;
+                let out = bridge.run(&bridge_args(level, &zeta, &["trim".into(), "--aircraft".into(), m.name.clone()]))?;
+                (serde_json::from_value(out).context("reading the bridge's trim")?, "coupled trim of JSBSim and the daemon")
             } else {
-                print!("{}", report::trim_table(&m, &trim));
+                let (_, trim) = trim_at_paper_condition(&m, zeta, level)?;
+                (report::TrimSummary::from(&trim), "reference model")
+            };
+            if args.json {
+                print_json(&summary)?;
+            } else {
+                print!("{}", report::trim_table(&m, &summary, how));
             }
+        }
+        Command::Fly { script, level, damping, out, trim, python } => {
+            let bridge = fly::BridgeSetup::find(&dir, python)?;
+            let level: Level = level.into();
+            let zeta = match &damping {
+                DampingChoice::Stable => Vec::new(),
+                choice => {
+                    let conf = fly::script_aircraft(&script)?;
+                    choice.resolve(&load(&dir, &conf)?)?
+                }
+            };
+            let stem = script.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
+            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{stem}-{}.csv", level.name())));
+            if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+                std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+            }
+            let script = script.canonicalize().with_context(|| format!("no script at {}", script.display()))?;
+            let out_abs = std::path::absolute(&out)?;
+            let mut args = vec!["run".to_string(), script.display().to_string(), "--out".into(), out_abs.display().to_string()];
+            if trim {
+                args.push("--trim".into());
+            }
+            let result = bridge.run(&bridge_args(level, &zeta, &args))?;
+            println!("flexsim fly: {} frames of {} at the {} level: {}", result["frames"], result["conf"].as_str().unwrap_or("?"), level.name(), out.display());
         }
         Command::Modes { args } => {
             let m = load(&dir, &args.conf)?;

@@ -43,33 +43,45 @@ pub fn model_json(m: &AircraftModel) -> Value {
     })
 }
 
-/// `flexsim trim --json`.
-pub fn trim_json(t: &Trim) -> Value {
-    json!({
-        "alpha_deg": t.rigid.alpha_rad.to_degrees(),
-        "theta_deg": t.rigid.theta_rad.to_degrees(),
-        "throttle": t.controls.throttle,
-        "dei_deg": t.controls.surfaces.dei_rad.to_degrees(),
-        "deo_deg": t.controls.surfaces.deo_rad.to_degrees(),
-        "eta": t.eta.iter().copied().collect::<Vec<f64>>(),
-    })
+/// A trim as `flexsim trim` prints it, from the reference model or from JSBSim.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrimSummary {
+    pub alpha_deg: f64,
+    pub theta_deg: f64,
+    pub throttle: f64,
+    pub dei_deg: f64,
+    pub deo_deg: f64,
+    pub eta: Vec<f64>,
 }
 
-/// The trim beside Table 10.
-pub fn trim_table(m: &AircraftModel, t: &Trim) -> String {
+impl From<&Trim> for TrimSummary {
+    fn from(t: &Trim) -> Self {
+        TrimSummary {
+            alpha_deg: t.rigid.alpha_rad.to_degrees(),
+            theta_deg: t.rigid.theta_rad.to_degrees(),
+            throttle: t.controls.throttle,
+            dei_deg: t.controls.surfaces.dei_rad.to_degrees(),
+            deo_deg: t.controls.surfaces.deo_rad.to_degrees(),
+            eta: t.eta.iter().copied().collect(),
+        }
+    }
+}
+
+/// The trim beside Table 10; `how` says where it comes from.
+pub fn trim_table(m: &AircraftModel, t: &TrimSummary, how: &str) -> String {
     let p = &m.paper.trim;
     let mut rows = vec![
-        ("alpha (deg)", t.rigid.alpha_rad.to_degrees(), p.alpha_deg),
-        ("theta (deg)", t.rigid.theta_rad.to_degrees(), p.theta_deg),
-        ("throttle", t.controls.throttle, p.throttle),
-        ("dei (deg)", t.controls.surfaces.dei_rad.to_degrees(), p.dei_deg),
-        ("deo (deg)", t.controls.surfaces.deo_rad.to_degrees(), p.deo_deg),
+        ("alpha (deg)", t.alpha_deg, p.alpha_deg),
+        ("theta (deg)", t.theta_deg, p.theta_deg),
+        ("throttle", t.throttle, p.throttle),
+        ("dei (deg)", t.dei_deg, p.dei_deg),
+        ("deo (deg)", t.deo_deg, p.deo_deg),
     ];
     let names: Vec<String> = (1..=m.n_modes()).map(|i| format!("eta{i}")).collect();
     rows.extend(names.iter().zip(t.eta.iter().zip(&p.eta)).map(|(n, (c, q))| (n.as_str(), *c, *q)));
     let mut s = format!(
-        "{}: straight level flight at H = {} m, V = {} m/s (converged in {} iterations)\n{:<12} {:>10} {:>10} {:>10}\n",
-        m.name, m.flight.altitude_m, m.flight.speed_m_s, t.iterations, "", "flexsim", "Table 10", "diff"
+        "{}: straight level flight at H = {} m, V = {} m/s ({how})\n{:<12} {:>10} {:>10} {:>10}\n",
+        m.name, m.flight.altitude_m, m.flight.speed_m_s, "", "flexsim", "Table 10", "diff"
     );
     for (name, computed, paper) in rows {
         let _ = writeln!(s, "{name:<12} {computed:>10.4} {paper:>10.4} {:>10.4}", computed - paper);

@@ -17,7 +17,7 @@ fn check_trim(name: &str, dei_tolerance: impl Fn(f64) -> f64) {
     let m = conf(name);
     let (_, t) = trim_at_paper_condition(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
     let p = &m.paper.trim;
-    let table = report::trim_table(&m, &t);
+    let table = report::trim_table(&m, &(&t).into(), "reference model");
     let alpha = t.rigid.alpha_rad.to_degrees();
     assert!((alpha - p.alpha_deg).abs() < 0.01, "alpha off\n{table}");
     assert!((t.rigid.theta_rad.to_degrees() - p.theta_deg).abs() < 0.01, "theta off\n{table}");

@@ -1,0 +1,89 @@
+//! Flying JSBSim from the command line: a daemon in-process on a free loopback port, and the
+//! Python bridge (bridge/flexbridge, the jsbsim module) as a child process talking to it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+
+use flexsim::daemon::{self, DaemonConfig};
+
+/// Where the bridge runs: the JSBSim root (holding aircraft/ and scripts/) and its Python.
+pub struct BridgeSetup {
+    pub root: PathBuf,
+    pub python: PathBuf,
+}
+
+impl BridgeSetup {
+    /// `python`: an explicit interpreter, else $FLEXSIM_PYTHON, else the project venv.
+    pub fn find(aircraft_dir: &Path, python: Option<PathBuf>) -> Result<Self> {
+        let root = aircraft_dir.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+        let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
+        let root = root.canonicalize().with_context(|| format!("the JSBSim root {} does not exist", root.display()))?;
+        let python = python
+            .or_else(|| std::env::var_os("FLEXSIM_PYTHON").map(PathBuf::from))
+            .unwrap_or_else(|| root.join(".venv/bin/python"));
+        if !python.exists() {
+            bail!("no Python with jsbsim at {}: run `make venv` in {} (it creates .venv from bridge/requirements.txt), or pass --python", python.display(), root.display());
+        }
+        Ok(BridgeSetup { root, python })
+    }
+
+    /// Runs `python -m flexbridge --port PORT ARGS...` against a daemon started here, and
+    /// returns what the bridge printed on stdout (one JSON line).
+    pub fn run(&self, args: &[String]) -> Result<serde_json::Value> {
+        with_daemon(&self.root.join("aircraft"), |port| {
+            let out = Command::new(&self.python)
+                .arg("-m")
+                .arg("flexbridge")
+                .arg("--root")
+                .arg(&self.root)
+                .arg("--port")
+                .arg(port.to_string())
+                .args(args)
+                .env("PYTHONPATH", self.root.join("bridge"))
+                .stdin(Stdio::null())
+                .stderr(Stdio::inherit())
+                .output()
+                .with_context(|| format!("starting the bridge with {}", self.python.display()))?;
+            if !out.status.success() {
+                bail!("the bridge failed ({}); its message is above", out.status);
+            }
+            let text = String::from_utf8_lossy(&out.stdout);
+            let last = text.lines().last().unwrap_or_default();
+            serde_json::from_str(last).with_context(|| format!("the bridge printed {last:?}, not its JSON result"))
+        })
+    }
+}
+
+/// A daemon on 127.0.0.1 (a free port) for the duration of `f`.
+fn with_daemon<T>(aircraft_dir: &Path, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
+    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    let socket = runtime.block_on(tokio::net::UdpSocket::bind("127.0.0.1:0")).context("binding a loopback UDP port for the daemon")?;
+    let port = socket.local_addr()?.port();
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = std::thread::spawn(move || {
+        runtime.block_on(daemon::run(socket, config, async {
+            let _ = stopped.await;
+        }))
+    });
+    let result = f(port);
+    let _ = stop.send(());
+    match server.join() {
+        Ok(Ok(())) => result,
+        Ok(Err(e)) => result.and(Err(e).context("the in-process daemon failed")),
+        Err(_) => result.and(Err(anyhow::anyhow!("the in-process daemon panicked"))),
+    }
+}
+
+/// The aircraft a JSBSim script flies (its `<use aircraft="...">`).
+pub fn script_aircraft(script: &Path) -> Result<String> {
+    let text = std::fs::read_to_string(script).with_context(|| format!("reading the script {}", script.display()))?;
+    let start = text.find("aircraft=\"").map(|i| i + "aircraft=\"".len());
+    match start.and_then(|s| text[s..].find('"').map(|e| text[s..s + e].to_string())) {
+        Some(name) => Ok(name),
+        None => bail!("{} has no <use aircraft=\"...\"/>: is it a JSBSim script?", script.display()),
+    }
+}
