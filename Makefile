@@ -1,17 +1,32 @@
-# flexsim: every target does its own set-up on a fresh machine (a Rust toolchain is assumed).
+# flexsim: every target does its own set-up on a fresh machine (a Rust toolchain and python3 are
+# assumed; `venv` installs JSBSim from PyPI).
 CARGO ?= cargo
+PYTHON ?= python3
 FLEXSIM := target/release/flexsim
+VENV := .venv
 
-.PHONY: all build test demo clean
+.PHONY: all build venv test demo gen-aircraft clean
 
 all: build
 
 build:
 	$(CARGO) build --release --locked
 
-# Every test: unit tests, the paper's Tables 10-12, the command line end to end.
-test:
+# The project's Python with the pinned jsbsim and pytest; redone only when the pins change.
+venv: $(VENV)/.installed
+$(VENV)/.installed: bridge/requirements.txt
+	$(PYTHON) -m venv $(VENV) && $(VENV)/bin/pip install -r bridge/requirements.txt
+	touch $@
+
+# Every test: unit tests, the paper's Tables 10-12, the command line end to end, the committed
+# JSBSim aircraft not stale; then the aircraft in the real JSBSim against the reference model.
+test: venv build
 	$(CARGO) test --release --locked
+	$(VENV)/bin/pytest -q bridge/tests
+
+# Rewrites aircraft/confN/ (confN.xml, Engines/, cruise.xml) from the data files.
+gen-aircraft: build
+	$(FLEXSIM) gen-aircraft
 
 # The main job for now: conf1 trimmed and its poles, each beside the paper's table.
 demo: build

@@ -1,15 +1,16 @@
 //! `flexsim`: the command line around the numerical core.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use flexsim::analysis::{analyse, trim_at_paper_condition, DampingChoice};
-use flexsim::flex::Level;
+use flexsim::flex::{Level, Surfaces};
 use flexsim::model::AircraftModel;
 use flexsim::poles::compare;
 use flexsim::report;
+use flexsim::rigid::{self, RigidState};
 
 #[derive(Parser)]
 #[command(name = "flexsim", version, about = "The flexible aircraft of da Silva, Paglione and Yoneyama, for JSBSim and for control design")]
@@ -79,6 +80,72 @@ enum Command {
         #[arg(long, value_enum, default_value = "dynamic")]
         level: LevelArg,
     },
+    /// Write the JSBSim aircraft of every configuration: <conf>/<conf>.xml, <conf>/Engines/ and
+    /// the initial condition <conf>/cruise.xml.
+    GenAircraft {
+        /// Folder to write into (default: the aircraft folder the data files are read from).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Diagnostic: the reference model's rigid aerodynamics, thrust and state derivative at one
+    /// state, as JSON in SI units (the JSBSim aircraft tests compare against it).
+    RigidForces {
+        #[arg(long)]
+        conf: String,
+        /// {"v_m_s", "alpha_rad", "beta_rad", "density_kg_m3" (required), "p_rad_s", "q_rad_s",
+        /// "r_rad_s", "phi_rad", "theta_rad", "alpha_dot_rad_s", "beta_dot_rad_s", "throttle",
+        /// "surfaces_rad": {"dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"}} (default 0),
+        /// "gravity_m_s2" (default 9.80665)
+        #[arg(long)]
+        state_json: String,
+    },
+}
+
+/// The `rigid-forces` state: SI units, the paper's signs.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StateInput {
+    v_m_s: f64,
+    alpha_rad: f64,
+    beta_rad: f64,
+    density_kg_m3: f64,
+    #[serde(default)]
+    p_rad_s: f64,
+    #[serde(default)]
+    q_rad_s: f64,
+    #[serde(default)]
+    r_rad_s: f64,
+    #[serde(default)]
+    phi_rad: f64,
+    #[serde(default)]
+    theta_rad: f64,
+    #[serde(default)]
+    alpha_dot_rad_s: f64,
+    #[serde(default)]
+    beta_dot_rad_s: f64,
+    #[serde(default)]
+    throttle: f64,
+    #[serde(default = "standard_gravity")]
+    gravity_m_s2: f64,
+    #[serde(default)]
+    surfaces_rad: SurfacesInput,
+}
+
+fn standard_gravity() -> f64 {
+    flexsim::atmosphere::G0_M_S2
+}
+
+#[derive(Default, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct SurfacesInput {
+    dei: f64,
+    deo: f64,
+    dasi: f64,
+    daso: f64,
+    daai: f64,
+    daao: f64,
+    drl: f64,
+    dru: f64,
 }
 
 fn main() {
@@ -164,6 +231,46 @@ fn run(cli: Cli) -> Result<()> {
             }
             print_json(&Out { conf: &m.name, level: coupled.level.name(), damping: zeta, flight_condition: &m.flight, model: lin })?;
         }
+        Command::GenAircraft { out } => gen_aircraft(&dir, out.as_deref().unwrap_or(&dir))?,
+        Command::RigidForces { conf, state_json } => {
+            let m = load(&dir, &conf)?;
+            let s: StateInput = serde_json::from_str(&state_json).context("--state-json")?;
+            print_json(&rigid_forces(&m, &s)?)?;
+        }
     }
     Ok(())
+}
+
+fn gen_aircraft(dir: &Path, out: &Path) -> Result<()> {
+    let confs = AircraftModel::available(dir);
+    if confs.is_empty() {
+        anyhow::bail!("no <conf>/flex-model.toml under {}: run from the repository root or pass --aircraft-dir", dir.display());
+    }
+    for conf in confs {
+        let m = load(dir, &conf)?;
+        for f in flexsim::jsbsim_xml::generate(&m) {
+            let path = out.join(&f.relative_path);
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+            }
+            std::fs::write(&path, &f.text).with_context(|| format!("writing {}", path.display()))?;
+            println!("wrote {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+fn rigid_forces(m: &AircraftModel, s: &StateInput) -> Result<serde_json::Value> {
+    let values = [s.v_m_s, s.alpha_rad, s.beta_rad, s.density_kg_m3, s.p_rad_s, s.q_rad_s, s.r_rad_s, s.phi_rad, s.theta_rad, s.alpha_dot_rad_s, s.beta_dot_rad_s, s.throttle, s.gravity_m_s2];
+    if values.iter().any(|v| !v.is_finite()) || !(s.v_m_s > 0.0 && s.density_kg_m3 > 0.0) {
+        anyhow::bail!("--state-json: every value must be finite, v_m_s and density_kg_m3 > 0");
+    }
+    let rigid = RigidState { v_m_s: s.v_m_s, alpha_rad: s.alpha_rad, beta_rad: s.beta_rad, p_rad_s: s.p_rad_s, q_rad_s: s.q_rad_s, r_rad_s: s.r_rad_s, phi_rad: s.phi_rad, theta_rad: s.theta_rad, ..Default::default() };
+    let d = &s.surfaces_rad;
+    let surfaces = Surfaces::from_array([d.dei, d.deo, d.dasi, d.daso, d.daai, d.daao, d.drl, d.dru]);
+    let qd_pa = 0.5 * s.density_kg_m3 * s.v_m_s * s.v_m_s;
+    let aero = rigid::rigid_aero(m, &rigid, s.alpha_dot_rad_s, s.beta_dot_rad_s, &surfaces, qd_pa);
+    let thrust = rigid::thrust(m, s.throttle, s.density_kg_m3);
+    let derivatives = rigid::derivatives_in_gravity(m, &rigid, &aero, thrust.0, thrust.1, s.gravity_m_s2);
+    Ok(report::rigid_forces_json(&aero, aero.body_force_n(s.alpha_rad, s.beta_rad), thrust, &derivatives))
 }

@@ -112,3 +112,22 @@ pub fn poles_table(table: &str, matches: &[PoleMatch], poles: &[Pole]) -> String
     }
     s
 }
+
+/// `flexsim rigid-forces`: the reference model's rigid aerodynamics, thrust and state derivative
+/// at one state, SI units, for comparison with JSBSim.
+pub fn rigid_forces_json(aero: &crate::rigid::AeroForces, body_force_n: [f64; 3], thrust: (f64, f64), d: &crate::rigid::RigidState) -> Value {
+    json!({
+        "aero_wind_n": { "lift": aero.lift_n, "drag": aero.drag_n, "side": aero.side_n },
+        "aero_body_n": { "x": body_force_n[0], "y": body_force_n[1], "z": body_force_n[2] },
+        "aero_moments_n_m": { "roll": aero.roll_n_m, "pitch": aero.pitch_n_m, "yaw": aero.yaw_n_m },
+        "thrust": { "force_n": thrust.0, "pitch_n_m": thrust.1 },
+        "derivatives": {
+            "v_dot_m_s2": d.v_m_s,
+            "alpha_dot_rad_s": d.alpha_rad,
+            "beta_dot_rad_s": d.beta_rad,
+            "p_dot_rad_s2": d.p_rad_s,
+            "q_dot_rad_s2": d.q_rad_s,
+            "r_dot_rad_s2": d.r_rad_s,
+        },
+    })
+}

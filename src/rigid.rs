@@ -117,6 +117,17 @@ impl AeroForces {
     }
 }
 
+impl AeroForces {
+    /// The aerodynamic force in body axes (x forward, y right, z down): the wind-axis force
+    /// (-D, Y, -L) rotated by alpha and beta, as in Stevens and Lewis.
+    pub fn body_force_n(&self, alpha_rad: f64, beta_rad: f64) -> [f64; 3] {
+        let (sa, ca) = alpha_rad.sin_cos();
+        let (sb, cb) = beta_rad.sin_cos();
+        let (d, y, l) = (self.drag_n, self.side_n, self.lift_n);
+        [-d * ca * cb - y * ca * sb + l * sa, -d * sb + y * cb, -d * sa * cb - y * sa * sb - l * ca]
+    }
+}
+
 /// The rigid aerodynamics of Eq 65 at dynamic pressure `qd_pa`.
 pub fn rigid_aero(model: &AircraftModel, s: &RigidState, alpha_dot: f64, beta_dot: f64, surfaces: &Surfaces, qd_pa: f64) -> AeroForces {
     let g = &model.geometry;
@@ -158,8 +169,14 @@ pub fn thrust(model: &AircraftModel, throttle: f64, density_kg_m3: f64) -> (f64,
 
 /// Eqs 22-27 and 31-34: the rigid state derivative under the given total forces.
 pub fn derivatives(model: &AircraftModel, s: &RigidState, aero: &AeroForces, thrust_n: f64, thrust_pitch_n_m: f64) -> RigidState {
+    derivatives_in_gravity(model, s, aero, thrust_n, thrust_pitch_n_m, G0_M_S2)
+}
+
+/// [`derivatives`] under another uniform gravity `g_m_s2` (the paper's is [`G0_M_S2`]): a round
+/// Earth's, to compare with JSBSim.
+pub fn derivatives_in_gravity(model: &AircraftModel, s: &RigidState, aero: &AeroForces, thrust_n: f64, thrust_pitch_n_m: f64, g_m_s2: f64) -> RigidState {
     let m = &model.mass;
-    let (mass, g) = (m.mass_kg, G0_M_S2);
+    let (mass, g) = (m.mass_kg, g_m_s2);
     let (ixx, iyy, izz, ixz) = (m.ixx_kg_m2, m.iyy_kg_m2, m.izz_kg_m2, m.ixz_kg_m2);
     let (v, p, q, r) = (s.v_m_s, s.p_rad_s, s.q_rad_s, s.r_rad_s);
     let (sa, ca) = s.alpha_rad.sin_cos();
@@ -222,6 +239,18 @@ mod tests {
         let w = m.mass.mass_kg * G0_M_S2;
         let d = derivatives(&m, &s, &AeroForces { lift_n: w, drag_n: 1000.0, ..Default::default() }, 1000.0, 0.0);
         assert!(d.alpha_rad.abs() < 1e-12 && d.v_m_s.abs() < 1e-12 && d.h_m.abs() < 1e-12);
+    }
+
+    #[test]
+    fn lift_is_up_and_drag_aft_in_body_axes_at_alpha() {
+        let f = AeroForces { lift_n: 1000.0, drag_n: 100.0, side_n: 10.0, ..Default::default() };
+        let [x, y, z] = f.body_force_n(0.1, 0.0);
+        assert!((x - (1000.0 * 0.1f64.sin() - 100.0 * 0.1f64.cos())).abs() < 1e-9 && (y - 10.0).abs() < 1e-12);
+        assert!((z + 1000.0 * 0.1f64.cos() + 100.0 * 0.1f64.sin()).abs() < 1e-9);
+        // A pure side force at sideslip stays perpendicular to the airspeed.
+        let s = AeroForces { side_n: 1.0, ..Default::default() }.body_force_n(0.05, 0.2);
+        let v = [0.05f64.cos() * 0.2f64.cos(), 0.2f64.sin(), 0.05f64.sin() * 0.2f64.cos()];
+        assert!((s[0] * v[0] + s[1] * v[1] + s[2] * v[2]).abs() < 1e-12);
     }
 
     #[test]

@@ -155,3 +155,21 @@ fn a_corrupted_data_file_names_the_entry() {
     std::fs::remove_dir_all(&dir).unwrap();
     assert!(err.contains("mode 1: omega_rad_s") && err.contains("-10.45"), "{err}");
 }
+
+#[test]
+fn rigid_forces_prints_eq_65_at_one_state() {
+    let state = r#"{"v_m_s": 224.6, "alpha_rad": 0.0, "beta_rad": 0.0, "density_kg_m3": 0.41271, "throttle": 0.5}"#;
+    let j = json(&["rigid-forces", "--conf", "conf1", "--state-json", state]);
+    let qs = 0.5 * 0.41271 * 224.6 * 224.6 * 95.0;
+    assert!((j["aero_wind_n"]["lift"].as_f64().unwrap() - qs * 0.382).abs() < 1e-6, "{j}");
+    assert!((j["aero_body_n"]["z"].as_f64().unwrap() + qs * 0.382).abs() < 1e-6, "{j}");
+    assert!((j["aero_moments_n_m"]["pitch"].as_f64().unwrap() - qs * 3.67 * 0.0622).abs() < 1e-6, "{j}");
+    assert_eq!(j["thrust"]["force_n"].as_f64().unwrap(), 35_000.0);
+    for k in ["v_dot_m_s2", "alpha_dot_rad_s", "beta_dot_rad_s", "p_dot_rad_s2", "q_dot_rad_s2", "r_dot_rad_s2"] {
+        assert!(j["derivatives"][k].is_f64(), "{k}");
+    }
+    let err = failure(&["rigid-forces", "--conf", "conf1", "--state-json", r#"{"v_m_s": 0, "alpha_rad": 0, "beta_rad": 0, "density_kg_m3": 0.4}"#]);
+    assert!(err.contains("v_m_s and density_kg_m3 > 0"), "{err}");
+    let err = failure(&["rigid-forces", "--conf", "conf1", "--state-json", r#"{"v_m_s": 200, "alpha": 0}"#]);
+    assert!(err.contains("unknown field `alpha`"), "{err}");
+}

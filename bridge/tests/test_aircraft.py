@@ -1,0 +1,429 @@
+"""The generated JSBSim aircraft (aircraft/confN/confN.xml) in the real JSBSim (the jsbsim PyPI
+package, and its command-line program): they load without warnings, their conventions (external
+reaction directions, Ixz, surface signs, thrust) are what docs/conventions.md says, and their
+rigid aerodynamics, thrust and dynamics equal the Rust reference model's (`flexsim rigid-forces`),
+state by state; a JSBSim trim lands where `flexsim trim --level rigid` does.
+
+Run from anywhere: `make test` (or `.venv/bin/pytest bridge/tests` after `cargo build --release`).
+"""
+
+import json
+import math
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import jsbsim
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+FLEXSIM = ROOT / "target" / "release" / "flexsim"
+# The jsbsim package's command-line program, beside the interpreter running the tests (.venv/bin).
+JSBSIM_CLI = Path(sys.executable).parent / "jsbsim"
+CONFS = ["conf1", "conf2", "conf3"]
+SURFACES = ["dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"]
+
+# Exact conversions, as in src/jsbsim_xml.rs.
+FT = 0.3048
+LBF = 4.4482216152605
+LBF_FT = LBF * FT
+KG_M3_PER_SLUG_FT3 = LBF / FT / FT**3
+
+# The paper's condition: 10000 m geopotential is 32860.09 ft geometric in JSBSim's atmosphere
+# (rho = 0.41271 kg/m^3), V = 224.6 m/s. At the North Pole JSBSim's gravity is closest to the
+# paper's 9.80665 and there is no centrifugal term.
+H_FT = 32860.09
+V_FPS = 224.6 / FT
+LATITUDE_DEG = 90.0
+
+ELEVATOR_MAX = math.radians(20.0)
+AILERON_MAX = math.radians(20.0)
+RUDDER_MAX = math.radians(25.0)
+
+
+class RecordingLogger(jsbsim.FGLogger):
+    """Keeps every JSBSim log record with its level, so a test can demand that none is a warning."""
+
+    def __init__(self):
+        super().__init__()
+        self.records = []
+        self._current = None
+
+    def set_level(self, level):
+        self._current = [level, ""]
+
+    def file_location(self, filename, line):
+        if self._current is not None:
+            self._current[1] += f"{filename}:{line}: "
+
+    def message(self, message):
+        if self._current is None:
+            self._current = [jsbsim.LogLevel.INFO, ""]
+        self._current[1] += message
+
+    def format(self, log_format):
+        pass
+
+    def flush(self):
+        if self._current is not None:
+            self.records.append(tuple(self._current))
+            self._current = None
+
+    def problems(self):
+        bad = (jsbsim.LogLevel.WARN, jsbsim.LogLevel.ERROR, jsbsim.LogLevel.FATAL)
+        return [(jsbsim.LogLevel(level).name, text.strip()) for level, text in self.records if level in bad]
+
+
+@pytest.fixture(autouse=True)
+def logger():
+    """Every test records JSBSim's log; any warning or error fails it."""
+    log = RecordingLogger()
+    jsbsim.set_logger(log)
+    yield log
+    jsbsim.set_logger(jsbsim.DefaultLogger())
+    assert log.problems() == [], f"JSBSim warned: {log.problems()}"
+
+
+def load(conf, debug_level=0):
+    fdm = jsbsim.FGFDMExec(str(ROOT))
+    fdm.set_debug_level(debug_level)
+    assert fdm.load_model(conf), f"JSBSim could not load aircraft/{conf}/{conf}.xml"
+    return fdm
+
+
+def at_state(conf, *, alpha_deg=0.0, beta_deg=0.0, p=0.0, q=0.0, r=0.0, phi_deg=0.0, theta_deg=None,
+             h_ft=H_FT, throttle=0.0, commands=None, direct=None, loads=None):
+    """A JSBSim instance at one flight state (integration suspended: run_ic does not move it)."""
+    fdm = load(conf)
+    fdm["ic/lat-geod-deg"] = LATITUDE_DEG
+    fdm["ic/h-sl-ft"] = h_ft
+    fdm["ic/vt-fps"] = V_FPS
+    fdm["ic/alpha-deg"] = alpha_deg
+    fdm["ic/beta-deg"] = beta_deg
+    fdm["ic/phi-deg"] = phi_deg
+    fdm["ic/theta-deg"] = alpha_deg if theta_deg is None else theta_deg
+    fdm["ic/p-rad_sec"] = p
+    fdm["ic/q-rad_sec"] = q
+    fdm["ic/r-rad_sec"] = r
+    fdm["fcs/throttle-cmd-norm"] = throttle
+    for name, value in (commands or {}).items():
+        fdm[f"fcs/{name}"] = value
+    for s, value in (direct or {}).items():
+        fdm[f"fcs/{s}-cmd-rad"] = value
+    for name, value in (loads or {}).items():
+        fdm[f"external_reactions/{name}"] = value
+    fdm.run_ic()
+    return fdm
+
+
+def rigid_forces(conf, state):
+    assert FLEXSIM.exists(), f"{FLEXSIM} is missing: run `cargo build --release` (make test does)"
+    out = subprocess.run([str(FLEXSIM), "rigid-forces", "--conf", conf, "--state-json", json.dumps(state)],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def jsbsim_state(fdm):
+    """The state JSBSim's aerodynamics used this frame, in the reference model's SI layout."""
+    return {
+        "v_m_s": fdm["velocities/vt-fps"] * FT,
+        "alpha_rad": fdm["aero/alpha-rad"],
+        "beta_rad": fdm["aero/beta-rad"],
+        "density_kg_m3": fdm["atmosphere/rho-slugs_ft3"] * KG_M3_PER_SLUG_FT3,
+        "p_rad_s": fdm["velocities/p-aero-rad_sec"],
+        "q_rad_s": fdm["velocities/q-aero-rad_sec"],
+        "r_rad_s": fdm["velocities/r-aero-rad_sec"],
+        "phi_rad": fdm["attitude/phi-rad"],
+        "theta_rad": fdm["attitude/theta-rad"],
+        "alpha_dot_rad_s": fdm["aero/alphadot-rad_sec"],
+        "beta_dot_rad_s": fdm["aero/betadot-rad_sec"],
+        "throttle": fdm["fcs/throttle-cmd-norm"],
+        "gravity_m_s2": fdm["accelerations/gravity-ft_sec2"] * FT,
+        "surfaces_rad": {s: fdm[f"fcs/{s}-rad"] for s in SURFACES},
+    }
+
+
+def model_json(conf):
+    out = subprocess.run([str(FLEXSIM), "model", "--conf", conf, "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def trimmed_rigid(conf):
+    out = subprocess.run([str(FLEXSIM), "trim", "--conf", conf, "--level", "rigid", "--json"],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+# --- loading -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("conf", CONFS)
+def test_loads_in_the_python_module_without_warnings(conf, logger, capfd):
+    fdm = load(conf, debug_level=1)
+    fdm.load_ic("cruise", True)
+    fdm.run_ic()
+    fdm.run()
+    printed = capfd.readouterr()
+    assert logger.records, "the recording logger saw nothing: it is not installed"
+    text = "\n".join(t for _, t in logger.records) + printed.out + printed.err
+    for word in ["warning", "error", "could not", "not found", "ignored", "unknown", "invalid"]:
+        assert word not in text.lower(), f"JSBSim printed {word!r} loading {conf}:\n{text}"
+
+
+@pytest.mark.parametrize("conf", CONFS)
+def test_loads_and_trims_in_the_command_line_program(conf, tmp_path):
+    assert JSBSIM_CLI.exists(), f"{JSBSIM_CLI} is missing: run `make venv`"
+    # With highlighting on, JSBSim colours errors and most warnings red (ESC[31m).
+    out = subprocess.run([str(JSBSIM_CLI), f"--root={ROOT}", f"--aircraft={conf}", "--initfile=cruise", "--end=1"],
+                         capture_output=True, cwd=tmp_path, timeout=120)
+    text = (out.stdout + out.stderr).replace(b"\0", b"").decode()
+    assert out.returncode == 0, text
+    assert "Trim successful" in text, text
+    assert "\x1b[31m" not in text, f"JSBSim printed something in red:\n{text}"
+    for word in ["warning", "error", "could not", "not found", "ignored", "unknown", "invalid", "failed"]:
+        assert word not in text.lower(), f"JSBSim printed {word!r}:\n{text}"
+
+
+def test_the_aircraft_declare_no_sockets():
+    """Sockets bind their ports at load: two runs side by side would clash (DESIGN.md 7)."""
+    for conf in CONFS:
+        root = ET.parse(ROOT / "aircraft" / conf / f"{conf}.xml").getroot()
+        assert root.tag == "fdm_config"
+        assert [c.tag for c in root if c.tag in ("input", "output")] == [], conf
+
+
+# --- conventions -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("beta_deg", [0.0, 3.0])
+def test_external_forces_act_along_the_wind_axes(beta_deg):
+    alpha = math.radians(5.0)
+    beta = math.radians(beta_deg)
+    fdm = at_state("conf1", alpha_deg=5.0, beta_deg=beta_deg, loads={"flex-lift/magnitude": 1000.0})
+    got = [fdm[f"forces/fb{a}-external-lbs"] for a in "xyz"]
+    # Lift increment: minus the wind z axis, (sin a, 0, -cos a) in body axes whatever beta.
+    assert got == pytest.approx([1000 * math.sin(alpha), 0.0, -1000 * math.cos(alpha)], abs=1e-9)
+    assert [fdm[f"moments/{a}-external-lbsft"] for a in "lmn"] == pytest.approx([0, 0, 0], abs=1e-6)
+
+    fdm = at_state("conf1", alpha_deg=5.0, beta_deg=beta_deg, loads={"flex-side/magnitude": 1000.0})
+    got = [fdm[f"forces/fb{a}-external-lbs"] for a in "xyz"]
+    # Side-force increment: the wind y axis (-cos a sin b, cos b, -sin a sin b) in body axes.
+    want = [-1000 * math.cos(alpha) * math.sin(beta), 1000 * math.cos(beta), -1000 * math.sin(alpha) * math.sin(beta)]
+    assert got == pytest.approx(want, abs=1e-9)
+
+
+def test_external_moments_act_about_the_body_axes():
+    loads = {"flex-roll/magnitude-lbsft": 100.0, "flex-pitch/magnitude-lbsft": -200.0, "flex-yaw/magnitude-lbsft": 300.0}
+    fdm = at_state("conf1", alpha_deg=5.0, beta_deg=3.0, loads=loads)
+    assert [fdm[f"moments/{a}-external-lbsft"] for a in "lmn"] == pytest.approx([100, -200, 300], abs=1e-9)
+    assert [fdm[f"forces/fb{a}-external-lbs"] for a in "xyz"] == pytest.approx([0, 0, 0], abs=1e-9)
+
+
+@pytest.mark.parametrize("conf", CONFS)
+def test_ixz_has_the_papers_sign(conf):
+    """A pure yawing moment N gives p_dot = Ixz N / (Ixx Izz - Ixz^2), r_dot = Ixx N / (...) with
+    the paper's (Stevens-Lewis) Ixz, negative: the roll acceleration opposes the yaw."""
+    inertia = model_json(conf)["inertia_kg_m2"]
+    ixx, izz, ixz = inertia["ixx"], inertia["izz"], inertia["ixz"]
+    assert ixz < 0
+    n_lbf_ft = 1.0e5
+    base = at_state(conf, alpha_deg=1.0)
+    kicked = at_state(conf, alpha_deg=1.0, loads={"flex-yaw/magnitude-lbsft": n_lbf_ft})
+    n = n_lbf_ft * LBF_FT
+    gamma = ixx * izz - ixz * ixz
+    p_dot = kicked["accelerations/pdot-rad_sec2"] - base["accelerations/pdot-rad_sec2"]
+    r_dot = kicked["accelerations/rdot-rad_sec2"] - base["accelerations/rdot-rad_sec2"]
+    assert p_dot == pytest.approx(ixz * n / gamma, rel=1e-9)
+    assert r_dot == pytest.approx(ixx * n / gamma, rel=1e-9)
+
+
+def test_surface_properties_map_jsbsim_commands_to_the_papers_signs():
+    commands = {"elevator-cmd-norm": 0.3, "pitch-trim-cmd-norm": 0.1, "aileron-cmd-norm": 0.5, "rudder-cmd-norm": 0.4}
+    direct = {s: 0.001 * (i + 1) for i, s in enumerate(SURFACES)}
+    fdm = at_state("conf1", commands=commands, direct=direct)
+    want = {
+        "dei": 0.4 * ELEVATOR_MAX, "deo": 0.4 * ELEVATOR_MAX, "dasi": 0.0, "daso": 0.0,
+        "daai": -0.5 * AILERON_MAX, "daao": -0.5 * AILERON_MAX, "drl": -0.4 * RUDDER_MAX, "dru": -0.4 * RUDDER_MAX,
+    }
+    for s in SURFACES:
+        assert fdm[f"fcs/{s}-rad"] == pytest.approx(want[s] + direct[s], abs=1e-12), s
+    # Full stick saturates the pilot part only; the direct command still adds.
+    fdm = at_state("conf1", commands={"elevator-cmd-norm": 1.0, "pitch-trim-cmd-norm": 0.5}, direct={"dei": 0.01})
+    assert fdm["fcs/dei-rad"] == pytest.approx(ELEVATOR_MAX + 0.01, abs=1e-12)
+
+
+@pytest.mark.parametrize("command, moment, sign", [
+    ("elevator-cmd-norm", "m", -1),   # stick forward: nose down
+    ("aileron-cmd-norm", "l", +1),    # stick right: roll right
+    ("rudder-cmd-norm", "n", -1),     # JSBSim's positive rudder: nose left
+])
+def test_jsbsim_pilot_commands_keep_jsbsims_conventions(command, moment, sign):
+    base = at_state("conf1", alpha_deg=1.0)
+    moved = at_state("conf1", alpha_deg=1.0, commands={command: 0.2})
+    delta = moved[f"moments/{moment}-aero-lbsft"] - base[f"moments/{moment}-aero-lbsft"]
+    assert sign * delta > 1000.0, f"{command}: {moment} moment changed by {delta} lbf ft"
+
+
+@pytest.mark.parametrize("conf", CONFS)
+@pytest.mark.parametrize("h_ft, throttle", [(H_FT, 0.3), (H_FT, 0.9), (20000.0, 0.3), (20000.0, 0.9)])
+def test_thrust_is_linear_in_throttle_with_the_density_lapse(conf, h_ft, throttle):
+    fdm = at_state(conf, h_ft=h_ft, throttle=throttle)
+    rho = fdm["atmosphere/rho-slugs_ft3"] * KG_M3_PER_SLUG_FT3
+    thrust_n = throttle * 70_000.0 * (rho / 0.41271) ** 0.75
+    assert fdm["propulsion/engine/thrust-lbs"] * LBF == pytest.approx(thrust_n, rel=1e-12)
+    assert fdm["forces/fbx-prop-lbs"] * LBF == pytest.approx(thrust_n, rel=1e-12)
+    assert [fdm["forces/fby-prop-lbs"], fdm["forces/fbz-prop-lbs"]] == pytest.approx([0, 0], abs=1e-9)
+    # On the thrust line 2 m below the fuselage axis, below the cg: nose up, as in the reference.
+    ref = rigid_forces(conf, jsbsim_state(fdm))["thrust"]
+    assert fdm["moments/m-prop-lbsft"] > 0
+    assert fdm["moments/m-prop-lbsft"] * LBF_FT == pytest.approx(ref["pitch_n_m"], rel=RELATIVE)
+    assert ref["force_n"] == pytest.approx(thrust_n, rel=1e-12)
+
+
+# --- against the reference model ---------------------------------------------------------------
+
+STATES = [
+    dict(alpha_deg=2.0, beta_deg=1.5, p=0.05, q=0.02, r=-0.03, phi_deg=10.0, theta_deg=4.0, throttle=0.6,
+         commands={"elevator-cmd-norm": 0.1, "pitch-trim-cmd-norm": 0.05, "aileron-cmd-norm": 0.2,
+                   "rudder-cmd-norm": -0.15},
+         direct={"dei": 0.01, "deo": -0.005, "dasi": 0.02, "daso": -0.01, "daai": 0.003, "daao": -0.004,
+                 "drl": 0.006, "dru": -0.002}),
+    dict(alpha_deg=-1.0, beta_deg=-2.5, p=-0.1, q=-0.05, r=0.04, phi_deg=-20.0, theta_deg=-3.0, throttle=0.2,
+         commands={"elevator-cmd-norm": -0.2, "aileron-cmd-norm": -0.3, "rudder-cmd-norm": 0.25},
+         direct={"dei": -0.004, "dasi": -0.015, "daso": 0.012, "daao": 0.02, "dru": 0.03}),
+    dict(alpha_deg=0.5, beta_deg=0.2, p=0.01, q=0.005, r=0.002, throttle=0.38,
+         commands={"pitch-trim-cmd-norm": 0.075}, direct={"drl": -0.01, "dru": 0.01}),
+]
+
+
+def advanced(conf, state):
+    """The state after two frames, so that alpha_dot and beta_dot (JSBSim takes them from the
+    previous frame's accelerations) are not zero."""
+    fdm = at_state(conf, **state)
+    fdm.run()
+    fdm.run()
+    return fdm
+
+
+# JSBSim's unit table converts metres to feet by 3.2808399, 1.5e-9 short of exact: a force
+# (area) or moment (area times length) carries up to 5e-9 of it.
+RELATIVE = 1e-8
+
+
+def relative_error(got, want):
+    scale = max(math.sqrt(sum(w * w for w in want)), 1e-300)
+    return max(abs(g - w) for g, w in zip(got, want)) / scale
+
+
+@pytest.mark.parametrize("conf", CONFS)
+@pytest.mark.parametrize("index", range(len(STATES)))
+def test_rigid_aerodynamics_equal_the_reference_model(conf, index):
+    fdm = advanced(conf, STATES[index])
+    state = jsbsim_state(fdm)
+    assert abs(state["alpha_dot_rad_s"]) > 1e-4 and abs(state["beta_dot_rad_s"]) > 1e-5, state
+    if index < 2:
+        assert all(abs(v) > 1e-4 for v in state["surfaces_rad"].values()), state["surfaces_rad"]
+    ref = rigid_forces(conf, state)
+    # JSBSim's LIFT is up, DRAG aft, SIDE along the wind y axis (right): the paper's L, D, Y.
+    wind = [fdm["forces/fwz-aero-lbs"] * LBF, fdm["forces/fwx-aero-lbs"] * LBF, fdm["forces/fwy-aero-lbs"] * LBF]
+    want = [ref["aero_wind_n"][k] for k in ("lift", "drag", "side")]
+    assert relative_error(wind, want) < RELATIVE, (wind, want)
+    body = [fdm[f"forces/fb{a}-aero-lbs"] * LBF for a in "xyz"]
+    want = [ref["aero_body_n"][a] for a in "xyz"]
+    assert relative_error(body, want) < RELATIVE, (body, want)
+    moments = [fdm[f"moments/{a}-aero-lbsft"] * LBF_FT for a in "lmn"]
+    want = [ref["aero_moments_n_m"][k] for k in ("roll", "pitch", "yaw")]
+    assert relative_error(moments, want) < RELATIVE, (moments, want)
+
+
+@pytest.mark.parametrize("conf", CONFS)
+@pytest.mark.parametrize("index", range(len(STATES)))
+def test_rigid_dynamics_equal_the_reference_model(conf, index):
+    fdm = advanced(conf, STATES[index])
+    state = jsbsim_state(fdm)
+    d = rigid_forces(conf, state)["derivatives"]
+    # Rotation: Eqs 25-27 against JSBSim's Euler equations. JSBSim's rates are relative to the
+    # rotating Earth (Omega = 7.3e-5 rad/s): its gyroscopic and frame terms differ by about
+    # 2 omega Omega, 1e-5 rad/s^2 at omega = 0.1 rad/s, against accelerations of 0.1 to 0.5.
+    got = [fdm[f"accelerations/{a}dot-rad_sec2"] for a in "pqr"]
+    want = [d["p_dot_rad_s2"], d["q_dot_rad_s2"], d["r_dot_rad_s2"]]
+    assert got == pytest.approx(want, abs=1e-5), (got, want)
+    # Translation: V_dot, alpha_dot, beta_dot from JSBSim's body accelerations, against Eqs
+    # 22-24 in JSBSim's gravity, plus what the paper leaves out: the thrust term of the alpha
+    # equation, and the rotating Earth's Coriolis acceleration (2 Omega V = 0.033 m/s^2).
+    u, v, w = (fdm[f"velocities/{a}-aero-fps"] * FT for a in "uvw")
+    accel = [fdm[f"accelerations/{a}dot-ft_sec2"] * FT for a in "uvw"]
+    got = wind_rates([u, v, w], accel)
+    coriolis = wind_rates([u, v, w], coriolis_body(fdm))
+    thrust_n = rigid_forces(conf, state)["thrust"]["force_n"]
+    mass_kg = model_json(conf)["mass_kg"]
+    alpha, beta = state["alpha_rad"], state["beta_rad"]
+    want = [
+        d["v_dot_m_s2"] + coriolis[0],
+        d["alpha_dot_rad_s"] - thrust_n * math.sin(alpha) / (mass_kg * state["v_m_s"] * math.cos(beta)) + coriolis[1],
+        d["beta_dot_rad_s"] + coriolis[2],
+    ]
+    assert got == pytest.approx(want, abs=1e-6), (got, want)
+
+
+OMEGA_EARTH_RAD_S = 7.292115e-5  # JSBSim's FGInertial
+
+
+def wind_rates(uvw, accel):
+    """(V_dot, alpha_dot, beta_dot) that a body-axis acceleration gives at body velocity uvw."""
+    (u, v, w), (ud, vd, wd) = uvw, accel
+    vt = math.sqrt(u * u + v * v + w * w)
+    v_dot = (u * ud + v * vd + w * wd) / vt
+    return [v_dot, (u * wd - w * ud) / (u * u + w * w), (vd * vt - v * v_dot) / (vt * math.sqrt(u * u + w * w))]
+
+
+def coriolis_body(fdm):
+    """-2 Omega x v in body axes: NED velocity and Earth rate, rotated by psi, theta, phi."""
+    lat = fdm["position/lat-geod-rad"]
+    omega = [OMEGA_EARTH_RAD_S * math.cos(lat), 0.0, -OMEGA_EARTH_RAD_S * math.sin(lat)]
+    vel = [fdm[f"velocities/v-{a}-fps"] * FT for a in ("north", "east", "down")]
+    a = [-2 * (omega[1] * vel[2] - omega[2] * vel[1]), -2 * (omega[2] * vel[0] - omega[0] * vel[2]),
+         -2 * (omega[0] * vel[1] - omega[1] * vel[0])]
+    cf, sf = math.cos(fdm["attitude/phi-rad"]), math.sin(fdm["attitude/phi-rad"])
+    ct, st = math.cos(fdm["attitude/theta-rad"]), math.sin(fdm["attitude/theta-rad"])
+    cp, sp = math.cos(fdm["attitude/psi-rad"]), math.sin(fdm["attitude/psi-rad"])
+    rows = [
+        [ct * cp, ct * sp, -st],
+        [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
+        [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct],
+    ]
+    return [sum(r[i] * a[i] for i in range(3)) for r in rows]
+
+
+@pytest.mark.parametrize("conf", CONFS)
+def test_jsbsim_trim_lands_on_the_reference_trim(conf):
+    fdm = load(conf)
+    fdm["ic/lat-geod-deg"] = LATITUDE_DEG
+    fdm["ic/h-sl-ft"] = H_FT
+    fdm["ic/vt-fps"] = V_FPS
+    fdm["ic/gamma-deg"] = 0.0
+    fdm.run_ic()
+    fdm["simulation/do_simple_trim"] = 1
+    ref = trimmed_rigid(conf)
+    alpha = fdm["aero/alpha-deg"]
+    dei, deo = (math.degrees(fdm[f"fcs/{s}-rad"]) for s in ("dei", "deo"))
+    throttle = fdm["fcs/throttle-cmd-norm"]
+    diffs = {"alpha_deg": alpha - ref["alpha_deg"], "dei_deg": dei - ref["dei_deg"], "throttle": throttle - ref["throttle"]}
+    print(f"{conf}: JSBSim trim - flexsim trim = {diffs}")
+    # JSBSim adds T sin(alpha) to the lift (the paper's Eq 23 does not) and its gravity at the pole
+    # is 9.8013, not 9.80665: each lowers alpha by about 0.0025 deg; the elevator follows.
+    assert dei == pytest.approx(deo, abs=1e-12)
+    assert -0.012 < diffs["alpha_deg"] < -0.002, diffs
+    assert abs(diffs["dei_deg"]) < 0.03, diffs
+    assert abs(diffs["throttle"]) < 1e-3, diffs
+    # The moment balance has no gravity and no lift-thrust coupling: at JSBSim's trim the
+    # reference model's q_dot vanishes too; its lift balance misses exactly T sin(alpha).
+    d = rigid_forces(conf, jsbsim_state(fdm))
+    assert abs(d["derivatives"]["q_dot_rad_s2"]) < 1e-6, d
+    mass_kg = model_json(conf)["mass_kg"]
+    t_sin_alpha = d["thrust"]["force_n"] * math.sin(math.radians(alpha))
+    assert d["derivatives"]["alpha_dot_rad_s"] == pytest.approx(t_sin_alpha / (mass_kg * 224.6), rel=0.05, abs=2e-7)

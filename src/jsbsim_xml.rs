@@ -1,0 +1,563 @@
+//! The JSBSim aircraft of one configuration, as text: `confN/confN.xml` (metrics, mass balance,
+//! propulsion, the external reactions the bridge drives, the flight controls, the rigid
+//! aerodynamics of Eq 65), its engine and thruster under `confN/Engines/`, and the initial
+//! condition `confN/cruise.xml` at the paper's flight condition. Pure: an [`AircraftModel`] in,
+//! file names and contents out; `flexsim gen-aircraft` writes them. The property names other
+//! programs use are in [`property`]; `docs/conventions.md` explains every frame and sign.
+
+use std::path::PathBuf;
+
+use crate::model::{AircraftModel, Coef, RIGID_COLUMNS, SURFACES};
+
+/// Exact unit conversions (international foot and pound). JSBSim's own `unit=` table is rounded
+/// in places (KG*M2 to SLUG*FT2 by 1.35594, 0.009 % off), so inertias are converted here.
+pub mod units {
+    pub const M_PER_FT: f64 = 0.3048;
+    pub const N_PER_LBF: f64 = 4.448_221_615_260_5;
+    pub const KG_PER_SLUG: f64 = N_PER_LBF / M_PER_FT;
+    pub const KG_M2_PER_SLUG_FT2: f64 = N_PER_LBF * M_PER_FT;
+    pub const N_M_PER_LBF_FT: f64 = N_PER_LBF * M_PER_FT;
+    pub const KG_M3_PER_SLUG_FT3: f64 = KG_PER_SLUG / (M_PER_FT * M_PER_FT * M_PER_FT);
+    pub const PA_PER_PSF: f64 = N_PER_LBF / (M_PER_FT * M_PER_FT);
+}
+
+/// JSBSim property names, with their units, that the bridge and users read and write.
+pub mod property {
+    /// Lift increment dL (lbf), applied at the cg along minus the wind z axis (up).
+    pub const FLEX_LIFT_LBF: &str = "external_reactions/flex-lift/magnitude";
+    /// Side-force increment dY (lbf), at the cg along the wind y axis (right).
+    pub const FLEX_SIDE_LBF: &str = "external_reactions/flex-side/magnitude";
+    /// Rolling-moment increment (lbf ft) about the body x axis.
+    pub const FLEX_ROLL_LBFFT: &str = "external_reactions/flex-roll/magnitude-lbsft";
+    /// Pitching-moment increment dM (lbf ft) about the body y axis.
+    pub const FLEX_PITCH_LBFFT: &str = "external_reactions/flex-pitch/magnitude-lbsft";
+    /// Yawing-moment increment dN (lbf ft) about the body z axis.
+    pub const FLEX_YAW_LBFFT: &str = "external_reactions/flex-yaw/magnitude-lbsft";
+    /// The thrust density lapse `(rho / rho_ref)^n` (dimensionless).
+    pub const THRUST_LAPSE: &str = "fcs/thrust-lapse";
+
+    /// The deflection of a surface of Table 5 (rad, the paper's sign): pilot plus direct command.
+    pub fn surface_rad(surface: &str) -> String {
+        format!("fcs/{surface}-rad")
+    }
+
+    /// The direct, additive command of a surface (rad, the paper's sign, default 0).
+    pub fn surface_cmd_rad(surface: &str) -> String {
+        format!("fcs/{surface}-cmd-rad")
+    }
+}
+
+/// Largest pilot deflections (not in the paper, which gives none): full stick or pedal.
+pub const ELEVATOR_MAX_DEG: f64 = 20.0;
+pub const AILERON_MAX_DEG: f64 = 20.0;
+pub const RUDDER_MAX_DEG: f64 = 25.0;
+
+/// JSBSim's electric engine delivers `power * throttle` with 745.7 W per hp, and its direct
+/// thruster turns 1 hp into 550 lbf (FGElectric.cpp, FGThruster.h): thrust is exactly linear.
+const JSBSIM_W_PER_HP: f64 = 745.7;
+const JSBSIM_LBF_PER_HP_DIRECT: f64 = 550.0;
+/// The Earth radius JSBSim's standard atmosphere converts geometric to geopotential altitude
+/// with (FGStandardAtmosphere.h), the US 1976 r0.
+const JSBSIM_GEOPOTENTIAL_RADIUS_M: f64 = 6_356_766.0;
+
+const ENGINE_FILE: &str = "flexsim_electric";
+const THRUSTER_FILE: &str = "flexsim_direct";
+/// Where the initial condition puts the aircraft (geodetic latitude): see [`generate`]'s cruise.xml.
+pub const CRUISE_LATITUDE_DEG: f64 = 90.0;
+/// The initial-condition file (without `.xml`), for `JSBSim --initfile` and `fdm.load_ic`.
+pub const CRUISE_IC: &str = "cruise";
+
+/// One generated file: its path under the aircraft folder and its text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AircraftFile {
+    pub relative_path: PathBuf,
+    pub text: String,
+}
+
+/// Every file of one configuration.
+pub fn generate(model: &AircraftModel) -> Vec<AircraftFile> {
+    let dir = PathBuf::from(&model.name);
+    vec![
+        AircraftFile { relative_path: dir.join(format!("{}.xml", model.name)), text: aircraft_xml(model) },
+        AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
+        AircraftFile { relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")), text: thruster_xml(model) },
+        AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
+    ]
+}
+
+/// The geometric altitude above sea level (m) that JSBSim's atmosphere maps to a geopotential one.
+pub fn jsbsim_geometric_altitude_m(geopotential_m: f64) -> f64 {
+    geopotential_m * JSBSIM_GEOPOTENTIAL_RADIUS_M / (JSBSIM_GEOPOTENTIAL_RADIUS_M - geopotential_m)
+}
+
+/// The electric power (W) whose direct thruster gives `thrust_n` at full throttle.
+pub fn engine_power_w(thrust_n: f64) -> f64 {
+    thrust_n / units::N_PER_LBF / JSBSIM_LBF_PER_HP_DIRECT * JSBSIM_W_PER_HP
+}
+
+/// A minimal XML writer: indentation, escaping, nothing else.
+struct Xml {
+    text: String,
+    depth: usize,
+}
+
+impl Xml {
+    fn new(model: &AircraftModel) -> Self {
+        // The header comes first, with no XML declaration before it (optional, and a comment
+        // may not precede one), so that the first thing anyone sees is not to edit the file.
+        let mut x = Xml { text: String::new(), depth: 0 };
+        x.comment(&format!(
+            "Generated by `flexsim gen-aircraft` from aircraft/{}/flex-model.toml: do not edit. Change the data \
+             file (or the generator, src/jsbsim_xml.rs) and run `flexsim gen-aircraft`; a test fails when this \
+             file is stale. Frames, signs, units and property names: docs/conventions.md.",
+            model.name
+        ));
+        x
+    }
+
+    fn line(&mut self, s: &str) {
+        for _ in 0..self.depth {
+            self.text.push_str("  ");
+        }
+        self.text.push_str(s);
+        self.text.push('\n');
+    }
+
+    fn comment(&mut self, s: &str) {
+        // "--" may not appear inside an XML comment.
+        self.line(&format!("<!-- {} -->", s.replace("--", "- -")));
+    }
+
+    fn open(&mut self, tag: &str, attrs: &[(&str, &str)]) {
+        self.line(&format!("<{tag}{}>", attributes(attrs)));
+        self.depth += 1;
+    }
+
+    fn close(&mut self, tag: &str) {
+        self.depth = self.depth.saturating_sub(1);
+        self.line(&format!("</{tag}>"));
+    }
+
+    fn leaf(&mut self, tag: &str, attrs: &[(&str, &str)], text: &str) {
+        self.line(&format!("<{tag}{}>{}</{tag}>", attributes(attrs), escape(text)));
+    }
+
+    fn empty(&mut self, tag: &str, attrs: &[(&str, &str)]) {
+        self.line(&format!("<{tag}{}/>", attributes(attrs)));
+    }
+
+    fn num(&mut self, tag: &str, unit: Option<&str>, v: f64) {
+        match unit {
+            Some(u) => self.leaf(tag, &[("unit", u)], &num(v)),
+            None => self.leaf(tag, &[], &num(v)),
+        }
+    }
+
+    fn triplet(&mut self, tag: &str, attrs: &[(&str, &str)], v: [f64; 3]) {
+        self.open(tag, attrs);
+        for (axis, value) in ["x", "y", "z"].iter().zip(v) {
+            self.num(axis, None, value);
+        }
+        self.close(tag);
+    }
+}
+
+fn attributes(attrs: &[(&str, &str)]) -> String {
+    attrs.iter().map(|(k, v)| format!(" {k}=\"{}\"", escape(v))).collect()
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// Shortest text that reads back as the same f64, so the files carry the data exactly.
+fn num(v: f64) -> String {
+    if v == 0.0 { "0".to_string() } else { format!("{v}") }
+}
+
+fn aircraft_xml(m: &AircraftModel) -> String {
+    let mut x = Xml::new(m);
+    x.open("fdm_config", &[("name", &m.name), ("version", "2.0"), ("release", "PRODUCTION")]);
+    fileheader(&mut x, m);
+    metrics(&mut x, m);
+    mass_balance(&mut x, m);
+    // JSBSim requires the section; the paper's aircraft only flies (no gear, no contact points).
+    x.open("ground_reactions", &[]);
+    x.comment("None: the paper models the aircraft in flight only.");
+    x.close("ground_reactions");
+    propulsion(&mut x, m);
+    external_reactions(&mut x, m);
+    flight_control(&mut x, m);
+    aerodynamics(&mut x, m);
+    x.close("fdm_config");
+    x.text
+}
+
+fn fileheader(x: &mut Xml, m: &AircraftModel) {
+    x.open("fileheader", &[]);
+    x.leaf("author", &[], "flexsim gen-aircraft");
+    x.leaf("description", &[], &format!(
+        "{}: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama \
+         (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in DESIGN.md). The flexible \
+         increments dL, dY, dRoll, dM, dN enter through external_reactions, set every frame by the flexsim bridge.",
+        m.name
+    ));
+    x.empty("reference", &[
+        ("refID", "daSilva"),
+        ("author", "A. L. da Silva, P. Paglione, T. Yoneyama"),
+        ("title", "Conceptual Flexible Aircraft Model for Modeling, Analysis and Control Studies (AIAA)"),
+        ("date", "2010"),
+    ]);
+    x.close("fileheader");
+}
+
+/// The cg in the structural frame (Table 6: origin at the nose, x aft, z up; y = 0), metres.
+fn cg_m(m: &AircraftModel) -> [f64; 3] {
+    [m.mass.xcg_m, 0.0, m.mass.zcg_m]
+}
+
+fn metrics(x: &mut Xml, m: &AircraftModel) {
+    let g = &m.geometry;
+    x.open("metrics", &[]);
+    x.comment("Table 1; chord is the mean aerodynamic chord cw. AERORP at the cg: Eq 65's moments are about the cg.");
+    x.num("wingarea", Some("M2"), g.sw_m2);
+    x.num("wingspan", Some("M"), g.bw_m);
+    x.num("chord", Some("M"), g.cw_m);
+    x.num("htailarea", Some("M2"), g.sh_m2);
+    x.num("htailarm", Some("M"), g.ht_arm_m);
+    x.num("vtailarea", Some("M2"), g.sv_m2);
+    x.num("vtailarm", Some("M"), g.vt_arm_m);
+    x.triplet("location", &[("name", "AERORP"), ("unit", "M")], cg_m(m));
+    x.close("metrics");
+}
+
+fn mass_balance(x: &mut Xml, m: &AircraftModel) {
+    let k = &m.mass;
+    let slug_ft2 = |v: f64| v / units::KG_M2_PER_SLUG_FT2;
+    // negated_crossproduct_inertia="false": ixz is the integral of x z dm, the paper's Stevens-Lewis
+    // sign, so the printed value goes in unchanged (with JSBSim's default "true" it would be negated).
+    x.open("mass_balance", &[("negated_crossproduct_inertia", "false")]);
+    x.comment(&format!(
+        "Table 8 in kg m^2: Ixx {}, Iyy {}, Izz {}, Ixz {} (integral of x z dm); written in SLUG*FT2, converted \
+         exactly, because JSBSim's KG*M2 factor is rounded. Constant mass: no fuel, no point masses.",
+        num(k.ixx_kg_m2), num(k.iyy_kg_m2), num(k.izz_kg_m2), num(k.ixz_kg_m2)
+    ));
+    x.num("ixx", Some("SLUG*FT2"), slug_ft2(k.ixx_kg_m2));
+    x.num("iyy", Some("SLUG*FT2"), slug_ft2(k.iyy_kg_m2));
+    x.num("izz", Some("SLUG*FT2"), slug_ft2(k.izz_kg_m2));
+    x.num("ixy", Some("SLUG*FT2"), 0.0);
+    x.num("ixz", Some("SLUG*FT2"), slug_ft2(k.ixz_kg_m2));
+    x.num("iyz", Some("SLUG*FT2"), 0.0);
+    x.num("emptywt", Some("KG"), k.mass_kg);
+    x.comment("Table 6, structural frame: origin at the nose, x aft, y right, z up.");
+    x.triplet("location", &[("name", "CG"), ("unit", "M")], cg_m(m));
+    x.close("mass_balance");
+}
+
+fn propulsion(x: &mut Xml, m: &AircraftModel) {
+    let p = &m.propulsion;
+    x.open("propulsion", &[]);
+    x.comment(&format!(
+        "Not from the paper (DESIGN.md): T = throttle * {} N * (rho / {} kg/m^3)^{} along body x, on the thrust \
+         line z = {} m. The electric engine and direct thruster give power-proportional thrust, exactly linear in \
+         the throttle position; the Throttle channel below sets that position to throttle-cmd times the density lapse.",
+        num(p.max_thrust_n), num(p.rho_ref_kg_m3), num(p.density_exponent), num(p.thrust_line_z_m)
+    ));
+    x.open("engine", &[("file", ENGINE_FILE)]);
+    x.open("thruster", &[("file", THRUSTER_FILE)]);
+    x.triplet("location", &[("unit", "M")], [m.mass.xcg_m, 0.0, p.thrust_line_z_m]);
+    x.open("orient", &[("unit", "DEG")]);
+    for angle in ["roll", "pitch", "yaw"] {
+        x.num(angle, None, 0.0);
+    }
+    x.close("orient");
+    x.close("thruster");
+    x.close("engine");
+    x.close("propulsion");
+}
+
+fn external_reactions(x: &mut Xml, m: &AircraftModel) {
+    x.open("external_reactions", &[]);
+    x.comment(
+        "The flexible increments of Eqs 52-56, magnitudes set every frame by the bridge. Forces at the cg in the \
+         WIND frame (x along the airspeed, y right, z down): lift up is (0,0,-1). Moments about the body axes.",
+    );
+    let forces = [("flex-lift", [0.0, 0.0, -1.0]), ("flex-side", [0.0, 1.0, 0.0])];
+    for (name, direction) in forces {
+        x.open("force", &[("name", name), ("frame", "WIND")]);
+        x.triplet("location", &[("unit", "M")], cg_m(m));
+        x.triplet("direction", &[], direction);
+        x.close("force");
+    }
+    let moments = [("flex-roll", [1.0, 0.0, 0.0]), ("flex-pitch", [0.0, 1.0, 0.0]), ("flex-yaw", [0.0, 0.0, 1.0])];
+    for (name, direction) in moments {
+        x.open("moment", &[("name", name), ("frame", "BODY")]);
+        x.triplet("direction", &[], direction);
+        x.close("moment");
+    }
+    x.close("external_reactions");
+}
+
+/// One pilot channel: the normalized commands summed and clipped to +-1, then scaled to radians.
+struct PilotChannel {
+    name: &'static str,
+    commands: [&'static str; 2],
+    sum: &'static str,
+    pilot_rad: &'static str,
+    gain_rad: f64,
+    why: &'static str,
+    surfaces: &'static [&'static str],
+}
+
+const PILOT_CHANNELS: [PilotChannel; 3] = [
+    PilotChannel {
+        name: "Pitch",
+        commands: ["fcs/elevator-cmd-norm", "fcs/pitch-trim-cmd-norm"],
+        sum: "fcs/pitch-pilot-norm",
+        pilot_rad: "fcs/elevator-pilot-rad",
+        gain_rad: ELEVATOR_MAX_DEG * std::f64::consts::PI / 180.0,
+        why: "JSBSim's positive elevator command is trailing edge down, nose down; so is the paper's positive \
+              dei, deo (Cm_dei < 0). Both elevators move together, as in the paper's trim.",
+        surfaces: &["dei", "deo"],
+    },
+    PilotChannel {
+        name: "Roll",
+        commands: ["fcs/aileron-cmd-norm", "fcs/roll-trim-cmd-norm"],
+        sum: "fcs/roll-pilot-norm",
+        pilot_rad: "fcs/aileron-pilot-rad",
+        gain_rad: -AILERON_MAX_DEG * std::f64::consts::PI / 180.0,
+        why: "JSBSim's positive aileron command rolls right; the paper's positive daai, daao (right-hand rule \
+              about a hinge line pointing right: right aileron trailing edge down) roll left (Cl_daai < 0).",
+        surfaces: &["daai", "daao"],
+    },
+    PilotChannel {
+        name: "Yaw",
+        commands: ["fcs/rudder-cmd-norm", "fcs/yaw-trim-cmd-norm"],
+        sum: "fcs/yaw-pilot-norm",
+        pilot_rad: "fcs/rudder-pilot-rad",
+        gain_rad: -RUDDER_MAX_DEG * std::f64::consts::PI / 180.0,
+        why: "JSBSim's positive rudder command is trailing edge left, nose left (FlightGear passes minus its \
+              right-pedal-positive rudder); the paper's positive drl, dru (right-hand rule about a hinge line \
+              pointing up) are trailing edge right, nose right (Cn_drl > 0).",
+        surfaces: &["drl", "dru"],
+    },
+];
+
+fn flight_control(x: &mut Xml, m: &AircraftModel) {
+    x.open("flight_control", &[("name", &format!("{} surfaces", m.name))]);
+    x.comment(
+        "Every surface s of Table 5 is fcs/s-rad (radians, the paper's sign) = pilot contribution + fcs/s-cmd-rad \
+         (a direct, additive command, default 0, for flexible-mode control studies). No actuator dynamics and no \
+         clipping of the sum: the paper models none.",
+    );
+    for s in SURFACES {
+        x.leaf("property", &[("value", "0")], &property::surface_cmd_rad(s));
+    }
+    for c in &PILOT_CHANNELS {
+        x.open("channel", &[("name", c.name)]);
+        x.open("summer", &[("name", c.sum)]);
+        for cmd in c.commands {
+            x.leaf("input", &[], cmd);
+        }
+        x.open("clipto", &[]);
+        x.num("min", None, -1.0);
+        x.num("max", None, 1.0);
+        x.close("clipto");
+        x.close("summer");
+        x.comment(c.why);
+        x.open("pure_gain", &[("name", c.pilot_rad)]);
+        x.leaf("input", &[], c.sum);
+        x.num("gain", None, c.gain_rad);
+        x.close("pure_gain");
+        for s in c.surfaces {
+            surface_sum(x, s, Some(c.pilot_rad));
+        }
+        x.close("channel");
+    }
+    x.open("channel", &[("name", "Symmetric ailerons")]);
+    x.comment("dasi, daso have no pilot command (neutral in the paper's trim): direct command only.");
+    for s in ["dasi", "daso"] {
+        surface_sum(x, s, None);
+    }
+    x.close("channel");
+    throttle_channel(x, m);
+    x.close("flight_control");
+}
+
+fn surface_sum(x: &mut Xml, surface: &str, pilot: Option<&str>) {
+    x.open("summer", &[("name", &property::surface_rad(surface))]);
+    if let Some(p) = pilot {
+        x.leaf("input", &[], p);
+    }
+    x.leaf("input", &[], &property::surface_cmd_rad(surface));
+    x.close("summer");
+}
+
+fn throttle_channel(x: &mut Xml, m: &AircraftModel) {
+    let p = &m.propulsion;
+    x.open("channel", &[("name", "Throttle")]);
+    x.comment(&format!(
+        "Thrust lapse (rho / rho_ref)^{} with rho_ref = {} kg/m^3 in slug/ft^3; the engine's throttle position is \
+         the command times the lapse, so thrust-lbs = throttle-cmd * Tmax * lapse and JSBSim's trim still moves \
+         fcs/throttle-cmd-norm.",
+        num(p.density_exponent), num(p.rho_ref_kg_m3)
+    ));
+    x.open("fcs_function", &[("name", property::THRUST_LAPSE)]);
+    x.open("function", &[]);
+    x.open("pow", &[]);
+    x.open("quotient", &[]);
+    x.leaf("property", &[], "atmosphere/rho-slugs_ft3");
+    x.num("value", None, p.rho_ref_kg_m3 / units::KG_M3_PER_SLUG_FT3);
+    x.close("quotient");
+    x.num("value", None, p.density_exponent);
+    x.close("pow");
+    x.close("function");
+    x.close("fcs_function");
+    x.open("fcs_function", &[("name", "fcs/throttle-lapsed-norm")]);
+    x.open("function", &[]);
+    x.open("product", &[]);
+    x.leaf("property", &[], "fcs/throttle-cmd-norm[0]");
+    x.leaf("property", &[], property::THRUST_LAPSE);
+    x.close("product");
+    x.close("function");
+    x.leaf("output", &[], "fcs/throttle-pos-norm[0]");
+    x.close("fcs_function");
+    x.close("channel");
+}
+
+/// What multiplies a Table 4/5 derivative in Eq 65, as JSBSim properties.
+fn variable(column: &str) -> Vec<String> {
+    let v: &[&str] = match column {
+        "0" => &[],
+        "alpha" => &["aero/alpha-rad"],
+        "alpha_dot" => &["aero/ci2vel", "aero/alphadot-rad_sec"],
+        "beta" => &["aero/beta-rad"],
+        "beta_dot" => &["aero/bi2vel", "aero/betadot-rad_sec"],
+        "p" => &["aero/bi2vel", "velocities/p-aero-rad_sec"],
+        "q" => &["aero/ci2vel", "velocities/q-aero-rad_sec"],
+        "r" => &["aero/bi2vel", "velocities/r-aero-rad_sec"],
+        surface => return vec![property::surface_rad(surface)],
+    };
+    v.iter().map(|s| s.to_string()).collect()
+}
+
+/// The JSBSim axis of each row of Tables 4/5, its reference length, and the coefficient's name.
+/// LIFT is up and DRAG aft in the wind frame, SIDE along the wind y axis (right): the paper's L,
+/// D, Y; the moments are about the body axes through the cg (AERORP = CG).
+const AXES: [(&str, Coef, Option<&str>, &str); 6] = [
+    ("DRAG", Coef::CD, None, "CD"),
+    ("SIDE", Coef::CY, None, "CY"),
+    ("LIFT", Coef::CL, None, "CL"),
+    ("ROLL", Coef::Cl, Some("metrics/bw-ft"), "Cl"),
+    ("PITCH", Coef::Cm, Some("metrics/cbarw-ft"), "Cm"),
+    ("YAW", Coef::Cn, Some("metrics/bw-ft"), "Cn"),
+];
+
+fn aerodynamics(x: &mut Xml, m: &AircraftModel) {
+    x.open("aerodynamics", &[]);
+    x.comment(
+        "Eq 65 with Tables 4 and 5: each nonzero derivative is one function, qbar Sw [bw or cw] C_x x, with \
+         the paper's normalizations (cw/2V for alpha_dot and q, bw/2V for beta_dot, p and r). Zero entries are \
+         left out. Angles in radians, surfaces as fcs/s-rad.",
+    );
+    for (axis, row, length, coef) in AXES {
+        x.open("axis", &[("name", axis)]);
+        for (j, column) in RIGID_COLUMNS.iter().enumerate() {
+            let value = m.rigid[(row as usize, j)];
+            if value == 0.0 {
+                continue;
+            }
+            let name = if *column == "0" { format!("aero/coefficient/{coef}0") } else { format!("aero/coefficient/{coef}_{column}") };
+            x.open("function", &[("name", &name)]);
+            x.leaf("description", &[], &format!("{coef} {column} = {} (Table {})", num(value), if j < 8 { 4 } else { 5 }));
+            x.open("product", &[]);
+            x.leaf("property", &[], "aero/qbar-area");
+            if let Some(l) = length {
+                x.leaf("property", &[], l);
+            }
+            for p in variable(column) {
+                x.leaf("property", &[], &p);
+            }
+            x.num("value", None, value);
+            x.close("product");
+            x.close("function");
+        }
+        x.close("axis");
+    }
+    x.close("aerodynamics");
+}
+
+fn engine_xml(m: &AircraftModel) -> String {
+    let mut x = Xml::new(m);
+    let p = &m.propulsion;
+    x.comment(&format!(
+        "Full-throttle thrust {} N ({} lbf): power = thrust_lbf / 550 * 745.7 W, JSBSim's direct-thruster conversion.",
+        num(p.max_thrust_n), num(p.max_thrust_n / units::N_PER_LBF)
+    ));
+    x.open("electric_engine", &[("name", "flexsim-thrust")]);
+    x.num("power", Some("WATTS"), engine_power_w(p.max_thrust_n));
+    x.close("electric_engine");
+    x.text
+}
+
+fn thruster_xml(m: &AircraftModel) -> String {
+    let mut x = Xml::new(m);
+    x.comment("A direct thruster: thrust (lbf) is the engine's power (ft lbf/s) as a number.");
+    x.empty("direct", &[("name", "flexsim-direct")]);
+    x.text
+}
+
+fn cruise_xml(m: &AircraftModel) -> String {
+    let mut x = Xml::new(m);
+    let f = &m.flight;
+    let h_m = jsbsim_geometric_altitude_m(f.altitude_m);
+    x.comment(&format!(
+        "The paper's flight condition: V = {} m/s at geopotential altitude {} m, i.e. {} m geometric in JSBSim's \
+         atmosphere; straight and level, heading north, full rigid trim requested. At the North Pole JSBSim's \
+         gravity (9.8013 m/s^2 there, no centrifugal part) is closest to the paper's 9.80665; at the equator it is \
+         0.6 % lower, and trim alpha 0.03 deg lower. Earth's rotation banks the full trim by 0.19 deg here.",
+        num(f.speed_m_s), num(f.altitude_m), num(h_m)
+    ));
+    x.open("initialize", &[("name", CRUISE_IC)]);
+    x.leaf("latitude", &[("unit", "DEG"), ("type", "geodetic")], &num(CRUISE_LATITUDE_DEG));
+    x.num("longitude", Some("DEG"), 0.0);
+    x.num("altitudeMSL", Some("FT"), h_m / units::M_PER_FT);
+    x.num("vt", Some("FT/SEC"), f.speed_m_s / units::M_PER_FT);
+    x.num("gamma", Some("DEG"), 0.0);
+    x.num("psi", Some("DEG"), 0.0);
+    x.num("phi", Some("DEG"), 0.0);
+    x.num("beta", Some("DEG"), 0.0);
+    // "full" is do_simple_trim = 1; an initfile's "1" would mean the ground trim.
+    x.leaf("trim", &[], "full");
+    x.close("initialize");
+    x.text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_papers_altitude_is_32860_ft_in_jsbsims_atmosphere() {
+        let h_ft = jsbsim_geometric_altitude_m(10_000.0) / units::M_PER_FT;
+        assert!((h_ft - 32_860.09).abs() < 0.01, "{h_ft}");
+    }
+
+    #[test]
+    fn the_engine_power_gives_the_full_throttle_thrust_back() {
+        let lbf = engine_power_w(70_000.0) / JSBSIM_W_PER_HP * JSBSIM_LBF_PER_HP_DIRECT;
+        assert!((lbf * units::N_PER_LBF - 70_000.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn numbers_read_back_exactly_and_text_is_escaped() {
+        for v in [6.29, -0.0465, 1.06e5, 0.3490658503988659, 78181.58782339013] {
+            assert_eq!(num(v).parse::<f64>().unwrap(), v);
+        }
+        assert_eq!(num(-0.0), "0");
+        assert_eq!(escape("a < b & \"c\""), "a &lt; b &amp; &quot;c&quot;");
+        let mut x = Xml { text: String::new(), depth: 0 };
+        x.comment("no -- inside");
+        assert_eq!(x.text, "<!-- no - - inside -->\n");
+    }
+}
