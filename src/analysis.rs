@@ -4,7 +4,7 @@
 use std::str::FromStr;
 
 use crate::coupled::CoupledModel;
-use crate::flex::{FlexError, Level};
+use crate::flex::FlexError;
 use crate::linear::{linearize, LinearModel};
 use crate::model::{self, AircraftModel};
 use crate::poles::{poles, Pole, PoleError};
@@ -78,15 +78,14 @@ pub struct Analysis {
     pub poles: Vec<Pole>,
 }
 
-pub fn trim_at_paper_condition(m: &AircraftModel, zeta: Vec<f64>, level: Level) -> Result<(CoupledModel<'_>, Trim), AnalysisError> {
-    let coupled = CoupledModel::new(m, zeta, level)?;
-    let trim = trim_level(&coupled, m.flight.speed_m_s, m.flight.altitude_m)?;
-    Ok((coupled, trim))
+pub fn trim_at_paper_condition(coupled: &CoupledModel) -> Result<Trim, AnalysisError> {
+    let fc = &coupled.model.flight;
+    Ok(trim_level(coupled, fc.speed_m_s, fc.altitude_m)?)
 }
 
-pub fn analyse(m: &AircraftModel, zeta: Vec<f64>, level: Level) -> Result<Analysis, AnalysisError> {
-    let (coupled, trim) = trim_at_paper_condition(m, zeta, level)?;
-    let linear = linearize(&coupled, &trim)?;
+pub fn analyse(coupled: &CoupledModel) -> Result<Analysis, AnalysisError> {
+    let trim = trim_at_paper_condition(coupled)?;
+    let linear = linearize(coupled, &trim)?;
     let poles = poles(&linear.without_states(&["psi"]))?;
     Ok(Analysis { trim, linear, poles })
 }

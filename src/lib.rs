@@ -6,6 +6,7 @@
 //! flexibility, [`trim`], [`linear`] and [`poles`] the analyses control engineers use. At the
 //! edge, [`wire`] is the UDP protocol's encoding and [`daemon`] the server that steps one
 //! flexible aircraft per session for JSBSim.
+//! [`jsbsim_xml`] and [`jsbsim_scripts`] turn a configuration into its JSBSim aircraft and scripts.
 
 pub mod analysis;
 pub mod atmosphere;
@@ -14,6 +15,7 @@ pub mod daemon;
 pub mod discretize;
 pub mod flex;
 pub mod jsbsim_scripts;
+pub mod jsbsim_xml;
 pub mod linear;
 pub mod model;
 pub mod poles;

@@ -10,13 +10,16 @@ use clap::{Parser, Subcommand, ValueEnum};
 use tracing_subscriber::filter::{EnvFilter, LevelFilter};
 
 use flexsim::analysis::{analyse, trim_at_paper_condition, DampingChoice};
+use flexsim::coupled::CoupledModel;
+use flexsim::rigid::ThrustCoupling;
 use flexsim::daemon::{self, DaemonConfig};
 
 mod fly;
-use flexsim::flex::Level;
+use flexsim::flex::{Level, Surfaces};
 use flexsim::model::AircraftModel;
 use flexsim::poles::compare;
 use flexsim::report;
+use flexsim::rigid::{self, RigidState};
 
 #[derive(Parser)]
 #[command(name = "flexsim", version, about = "The flexible aircraft of da Silva, Paglione and Yoneyama, for JSBSim and for control design")]
@@ -56,6 +59,32 @@ struct ConfArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Thrust in the translational equations: as in the paper's Eqs 22-24 (no thrust term in the
+    /// alpha equation), or along body x in all of them as in JSBSim.
+    #[arg(long, value_enum, default_value = "paper")]
+    thrust: ThrustArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ThrustArg {
+    Paper,
+    BodyAxis,
+}
+
+impl From<ThrustArg> for ThrustCoupling {
+    fn from(t: ThrustArg) -> ThrustCoupling {
+        match t {
+            ThrustArg::Paper => ThrustCoupling::Paper,
+            ThrustArg::BodyAxis => ThrustCoupling::BodyAxis,
+        }
+    }
+}
+
+/// The coupled model a command analyses.
+fn coupled<'m>(m: &'m AircraftModel, args: &ConfArgs, level: Level) -> Result<CoupledModel<'m>> {
+    let mut c = CoupledModel::new(m, args.damping.resolve(m)?, level)?;
+    c.thrust = args.thrust.into();
+    Ok(c)
 }
 
 #[derive(Subcommand)]
@@ -131,6 +160,65 @@ enum Command {
         #[arg(long, default_value_t = daemon::DEFAULT_IDLE_TIMEOUT.as_secs_f64())]
         idle_timeout_s: f64,
     },
+    /// Write the JSBSim files of every configuration: aircraft/<conf>/<conf>.xml, its Engines/,
+    /// the initial condition aircraft/<conf>/cruise.xml and the scripts scripts/<conf>_*.xml.
+    GenAircraft {
+        /// The JSBSim root to write into (default: the one holding the aircraft folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Diagnostic: the reference model's rigid aerodynamics, thrust and state derivative at one
+    /// state, as JSON in SI units (the JSBSim aircraft tests compare against it).
+    RigidForces {
+        #[arg(long)]
+        conf: String,
+        /// {"v_m_s", "alpha_rad", "beta_rad", "density_kg_m3" (required), "p_rad_s", "q_rad_s",
+        /// "r_rad_s", "phi_rad", "theta_rad", "alpha_dot_rad_s", "beta_dot_rad_s", "throttle",
+        /// "surfaces_rad": {"dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"}} (default 0)
+        #[arg(long)]
+        state_json: String,
+    },
+}
+
+/// The `rigid-forces` state: SI units, the paper's signs.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StateInput {
+    v_m_s: f64,
+    alpha_rad: f64,
+    beta_rad: f64,
+    density_kg_m3: f64,
+    #[serde(default)]
+    p_rad_s: f64,
+    #[serde(default)]
+    q_rad_s: f64,
+    #[serde(default)]
+    r_rad_s: f64,
+    #[serde(default)]
+    phi_rad: f64,
+    #[serde(default)]
+    theta_rad: f64,
+    #[serde(default)]
+    alpha_dot_rad_s: f64,
+    #[serde(default)]
+    beta_dot_rad_s: f64,
+    #[serde(default)]
+    throttle: f64,
+    #[serde(default)]
+    surfaces_rad: SurfacesInput,
+}
+
+#[derive(Default, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct SurfacesInput {
+    dei: f64,
+    deo: f64,
+    dasi: f64,
+    daso: f64,
+    daai: f64,
+    daao: f64,
+    drl: f64,
+    dru: f64,
 }
 
 fn main() {
@@ -193,7 +281,7 @@ fn run(cli: Cli) -> Result<()> {
                 let out = bridge.run(&bridge_args(level, &zeta, &["trim".into(), "--aircraft".into(), m.name.clone()]))?;
                 (serde_json::from_value(out).context("reading the bridge's trim")?, "coupled trim of JSBSim and the daemon")
             } else {
-                let (_, trim) = trim_at_paper_condition(&m, zeta, level)?;
+                let trim = trim_at_paper_condition(&coupled(&m, &args, level)?)?;
                 (report::TrimSummary::from(&trim), "reference model")
             };
             if args.json {
@@ -228,12 +316,12 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Modes { args } => {
             let m = load(&dir, &args.conf)?;
-            let zeta = args.damping.resolve(&m)?;
-            let a = analyse(&m, zeta, Level::Dynamic)?;
+            let c = coupled(&m, &args, Level::Dynamic)?;
+            let a = analyse(&c)?;
             if args.json {
                 print_json(&report::poles_json(&a.poles))?;
             } else if let Some((table, paper)) = args.damping.paper_poles(&m) {
-                println!("{}: poles at trim, dampings {:?}", m.name, args.damping.resolve(&m)?);
+                println!("{}: poles at trim, dampings {:?}", m.name, c.zeta);
                 print!("{}", report::poles_table(table, &compare(&a.poles, paper), &a.poles));
             } else {
                 println!("{}: poles at trim (custom dampings: the paper has no table to compare with)", m.name);
@@ -262,7 +350,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Linearize { args, level } => {
             let m = load(&dir, &args.conf)?;
             let zeta = args.damping.resolve(&m)?;
-            let (coupled, trim) = trim_at_paper_condition(&m, zeta.clone(), level.into())?;
+            let coupled = coupled(&m, &args, level.into())?;
+            let trim = trim_at_paper_condition(&coupled)?;
             let lin = flexsim::linear::linearize(&coupled, &trim)?;
             if !args.json {
                 let names = |s: &[flexsim::linear::Signal]| s.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" ");
@@ -286,6 +375,14 @@ fn run(cli: Cli) -> Result<()> {
             let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
             serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout })?;
         }
+        Command::GenAircraft { out } => {
+            let root = out.unwrap_or_else(|| dir.parent().map(Path::to_path_buf).unwrap_or_default());
+            gen_aircraft(&dir, &root)?
+        }
+        Command::RigidForces { conf, state_json } => {
+            let m = load(&dir, &conf)?;
+            let s: StateInput = serde_json::from_str(&state_json).context("--state-json")?;
+            print_json(&rigid_forces(&m, &s)?)?;        }
     }
     Ok(())
 }
@@ -318,4 +415,39 @@ async fn ctrl_c() {
         std::future::pending::<()>().await;
     }
     tracing::info!("Ctrl-C: shutting down");
+}
+
+fn gen_aircraft(dir: &Path, out: &Path) -> Result<()> {
+    let confs = AircraftModel::available(dir);
+    if confs.is_empty() {
+        anyhow::bail!("no <conf>/flex-model.toml under {}: run from the repository root or pass --aircraft-dir", dir.display());
+    }
+    for conf in confs {
+        let m = load(dir, &conf)?;
+        for f in flexsim::jsbsim_xml::generate(&m).into_iter().chain(flexsim::jsbsim_scripts::scripts(&m)) {
+            let path = out.join(&f.relative_path);
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+            }
+            std::fs::write(&path, &f.text).with_context(|| format!("writing {}", path.display()))?;
+            println!("wrote {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+fn rigid_forces(m: &AircraftModel, s: &StateInput) -> Result<serde_json::Value> {
+    let values = [s.v_m_s, s.alpha_rad, s.beta_rad, s.density_kg_m3, s.p_rad_s, s.q_rad_s, s.r_rad_s, s.phi_rad, s.theta_rad, s.alpha_dot_rad_s, s.beta_dot_rad_s, s.throttle];
+    if values.iter().any(|v| !v.is_finite()) || !(s.v_m_s > 0.0 && s.density_kg_m3 > 0.0) {
+        anyhow::bail!("--state-json: every value must be finite, v_m_s and density_kg_m3 > 0");
+    }
+    let rigid = RigidState { v_m_s: s.v_m_s, alpha_rad: s.alpha_rad, beta_rad: s.beta_rad, p_rad_s: s.p_rad_s, q_rad_s: s.q_rad_s, r_rad_s: s.r_rad_s, phi_rad: s.phi_rad, theta_rad: s.theta_rad, ..Default::default() };
+    let d = &s.surfaces_rad;
+    let surfaces = Surfaces::from_array([d.dei, d.deo, d.dasi, d.daso, d.daai, d.daao, d.drl, d.dru]);
+    let qd_pa = 0.5 * s.density_kg_m3 * s.v_m_s * s.v_m_s;
+    let aero = rigid::rigid_aero(m, &rigid, s.alpha_dot_rad_s, s.beta_dot_rad_s, &surfaces, qd_pa);
+    let thrust = rigid::thrust(m, s.throttle, s.density_kg_m3);
+    // JSBSim is a full 6-DOF model: thrust enters the alpha equation there.
+    let derivatives = rigid::derivatives(m, &rigid, &aero, thrust.0, thrust.1, rigid::ThrustCoupling::BodyAxis);
+    Ok(report::rigid_forces_json(&aero, aero.body_force_n(s.alpha_rad, s.beta_rad), thrust, &derivatives))
 }

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use flexsim::analysis::{analyse, trim_at_paper_condition, DampingChoice};
+use flexsim::coupled::CoupledModel;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
 use flexsim::poles::compare;
@@ -15,7 +16,7 @@ fn conf(name: &str) -> AircraftModel {
 
 fn check_trim(name: &str, dei_tolerance: impl Fn(f64) -> f64) {
     let m = conf(name);
-    let (_, t) = trim_at_paper_condition(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+    let t = trim_at_paper_condition(&CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap()).unwrap();
     let p = &m.paper.trim;
     let table = report::trim_table(&m, &(&t).into(), "reference model");
     let alpha = t.rigid.alpha_rad.to_degrees();
@@ -60,7 +61,7 @@ fn tolerance(label: &str) -> f64 {
 
 fn check_poles(name: &str, choice: DampingChoice) {
     let m = conf(name);
-    let a = analyse(&m, choice.resolve(&m).unwrap(), Level::Dynamic).unwrap();
+    let a = analyse(&CoupledModel::new(&m, choice.resolve(&m).unwrap(), Level::Dynamic).unwrap()).unwrap();
     let (table, paper) = choice.paper_poles(&m).unwrap();
     let matches = compare(&a.poles, paper);
     let shown = report::poles_table(table, &matches, &a.poles);
@@ -96,8 +97,8 @@ fn conf1_flutter_poles_match_table_12() {
 fn the_rigid_level_trims_without_flexible_loads() {
     // The rigid aircraft needs a different elevator: the elastic increments of Table 10 matter.
     let m = conf("conf1");
-    let (_, rigid) = trim_at_paper_condition(&m, m.damping_stable.clone(), Level::Rigid).unwrap();
-    let (_, flex) = trim_at_paper_condition(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+    let rigid = trim_at_paper_condition(&CoupledModel::new(&m, m.damping_stable.clone(), Level::Rigid).unwrap()).unwrap();
+    let flex = trim_at_paper_condition(&CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap()).unwrap();
     assert!(rigid.eta.iter().all(|e| *e == 0.0));
     assert!((rigid.elevator_rad() - flex.elevator_rad()).abs().to_degrees() > 0.1);
 }

@@ -4,6 +4,7 @@ use std::path::Path;
 
 use flexsim::analysis::trim_at_paper_condition;
 use flexsim::discretize::zoh;
+use flexsim::coupled::CoupledModel;
 use flexsim::flex::Level;
 use flexsim::linear::linearize;
 use flexsim::model::AircraftModel;
@@ -17,7 +18,8 @@ fn conf(name: &str) -> AircraftModel {
 #[test]
 fn a_trimmed_flight_stays_trimmed() {
     let m = conf("conf3");
-    let (c, t) = trim_at_paper_condition(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+    let c = CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+    let t = trim_at_paper_condition(&c).unwrap();
     let end = c.simulate(&t.state, |_| t.controls, 1e-3, 10.0, |_, _, _| {}).unwrap();
     let drift = (&end - &t.state).abs();
     assert!(drift[1] < 1e-9 && drift[9] < 1e-6, "alpha drift {} rad, h drift {} m", drift[1], drift[9]);
@@ -26,7 +28,8 @@ fn a_trimmed_flight_stays_trimmed() {
 #[test]
 fn a_small_elevator_step_follows_the_linear_model() {
     let m = conf("conf1");
-    let (c, t) = trim_at_paper_condition(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+    let c = CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+    let t = trim_at_paper_condition(&c).unwrap();
     let lin = linearize(&c, &t).unwrap();
     let step = 0.1f64.to_radians();
     let mut controls = t.controls;
@@ -52,10 +55,9 @@ fn a_small_elevator_step_follows_the_linear_model() {
 #[test]
 fn a_reference_recording_replays_exactly() {
     use flexsim::replay::{replay, Recording};
-    use flexsim::rigid::ThrustCoupling;
     let m = conf("conf1");
-    let (mut c, t) = trim_at_paper_condition(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
-    c.thrust = ThrustCoupling::Paper;
+    let c = CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
+    let t = trim_at_paper_condition(&c).unwrap();
     let nm = m.n_modes();
     let mut header: Vec<String> = ["time_s", "V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m", "nz_g"].iter().map(|s| s.to_string()).collect();
     header.extend(["dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"].iter().map(|s| format!("{s}_rad")));

@@ -22,7 +22,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="flexbridge", description=__doc__)
     p.add_argument("--root", default=os.getcwd(), help="JSBSim root (holds aircraft/ and scripts/)")
     p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, required=True, help="the flexsim daemon's UDP port")
+    p.add_argument("--port", type=int, help="the flexsim daemon's UDP port (run: none flies JSBSim alone)")
     p.add_argument("--level", choices=["rigid", "quasi-static", "dynamic"], default="dynamic")
     p.add_argument("--damping", type=damping, default=[], help="stable, or z1,z2,... one per mode")
     sub = p.add_subparsers(dest="command", required=True)
@@ -43,6 +43,8 @@ def main(argv=None) -> int:
                          duration_s=a.duration, level=a.level, damping=a.damping, out_csv=a.out,
                          trim=a.trim)
         else:
+            if a.port is None:
+                p.error("trim needs --port")
             result = trim_only(a.root, port=a.port, host=a.host, aircraft=a.aircraft, level=a.level,
                                damping=a.damping)
     except (BridgeError, DaemonError) as e:

@@ -140,45 +140,58 @@ def coupled_trim(fdm, plane: Aircraft, client: Client, mode: int = TRIM_FULL,
                       f"(last load change {change:.3g})")
 
 
-def run(root: str, *, port: int, host: str = "127.0.0.1", script: Optional[str] = None,
+def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Optional[str] = None,
         aircraft: Optional[str] = None, duration_s: Optional[float] = None, level: str = "dynamic",
-        damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False,
-        log=sys.stderr) -> dict:
+        damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False) -> dict:
+    """Flies the script frame by frame; `port=None` flies JSBSim alone (no daemon, no loads set),
+    the reference for the rigid level."""
     fdm = load_fdm(root, script, aircraft)
     plane = Aircraft(fdm)
-    client = Client(host, port)
+    client = Client(host, port) if port is not None else None
     try:
         conf = fdm.get_model_name()
-        welcome = client.open(conf, level, damping, True, plane.flight_state())
-        trims = 0
+        n_modes, trims = 0, 0
+        if client:
+            n_modes = client.open(conf, level, damping, True, plane.flight_state()).n_modes
         requested = fdm.get_ic().trim_requested()  # an initialization file's <trim>
         if trim or requested != TRIM_NONE:
-            trims += coupled_trim(fdm, plane, client, TRIM_FULL if requested == TRIM_NONE else requested)
-        writer = None
+            trims += trim_jsbsim(fdm, plane, client, TRIM_FULL if requested == TRIM_NONE else requested)
         out = open(out_csv, "w", newline="", buffering=1) if out_csv else None
-        if out:
-            writer = csv.writer(out)
-            writer.writerow(csv_header(welcome.n_modes))
+        writer = csv.writer(out) if out else None
+        if writer:
+            writer.writerow(csv_header(n_modes))
+        no_reply = wire.StepReply(0, 0, [0.0] * 5, [], [])
         seq, running = 0, True
         while running:
             if duration_s is not None and plane.time.get_double_value() > duration_s + 1e-9:
                 break
             state = plane.flight_state()
-            reply = client.step(seq, state)
-            plane.set_loads(reply.loads)
+            reply = client.step(seq, state) if client else no_reply
+            if client:
+                plane.set_loads(reply.loads)
             if writer:
                 writer.writerow(plane.row(state, reply))
             plane.trim_completed.set_double_value(0)
             running = fdm.run()
-            if plane.trim_completed.get_double_value() == 1:
+            if client and plane.trim_completed.get_double_value() == 1:
                 # The script trimmed JSBSim with stale loads: redo it with the flexibility.
                 trims += coupled_trim(fdm, plane, client)
             seq += 1
         if out:
             out.close()
-        return {"frames": seq, "conf": conf, "level": level, "csv": out_csv, "trim_iterations": trims}
+        return {"frames": seq, "conf": conf, "level": level if client else "jsbsim alone",
+                "csv": out_csv, "trim_iterations": trims}
     finally:
-        client.close()
+        if client:
+            client.close()
+
+
+def trim_jsbsim(fdm, plane: Aircraft, client: Optional[Client], mode: int) -> int:
+    """The coupled trim, or JSBSim's own when there is no daemon."""
+    if client:
+        return coupled_trim(fdm, plane, client, mode)
+    fdm.do_trim(mode)
+    return 1
 
 
 def trim_only(root: str, *, port: int, host: str = "127.0.0.1", aircraft: str, level: str = "dynamic",
