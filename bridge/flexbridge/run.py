@@ -7,10 +7,13 @@ to t_{k+1}. The daemon advances the flexible state over the same interval.
 
 import csv
 import math
+import os
 import sys
 from typing import List, Optional, Sequence
 
-import jsbsim
+# JSBSim prints a banner when an executive is built, before any set_debug_level can stop it.
+os.environ.setdefault("JSBSIM_DEBUG", "0")
+import jsbsim  # noqa: E402
 
 from . import wire
 from .client import Client, DaemonError
