@@ -9,7 +9,7 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector};
 
 use crate::discretize::{zoh, Discrete};
-use crate::model::{AircraftModel, FlexVar, GENFORCE_COLUMNS, SURFACES};
+use crate::model::{AircraftModel, FlexVar, GENFORCE_COLUMNS};
 
 /// Number of rigid inputs to the flexible subsystem: the 14 columns of Table 14 (the first is
 /// the constant 1 that carries `C_eta_i_0`).
@@ -303,11 +303,6 @@ fn load_scale(model: &AircraftModel, qd: f64) -> DMatrix<f64> {
     let g = &model.geometry;
     let s = qd * g.sw_m2;
     DMatrix::from_diagonal(&DVector::from_vec(vec![s, s, s * g.bw_m, s * g.cw_m, s * g.bw_m]))
-}
-
-/// The surface names in Table 5 order, re-exported for shells that print them.
-pub fn surface_names() -> [&'static str; 8] {
-    SURFACES
 }
 
 /// When the cached discrete matrices may be reused: relative changes of V and rho, and of dt.

@@ -282,7 +282,7 @@ fn run(cli: Cli) -> Result<()> {
                 (serde_json::from_value(out).context("reading the bridge's trim")?, "coupled trim of JSBSim and the daemon")
             } else {
                 let trim = trim_at_paper_condition(&coupled(&m, &args, level)?)?;
-                (report::TrimSummary::from(&trim), "reference model")
+                (flexsim::model::TrimValues::from(&trim), "reference model")
             };
             if args.json {
                 print_json(&summary)?;

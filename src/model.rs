@@ -179,7 +179,8 @@ pub mod raw {
 
     #[derive(Debug, Clone, Deserialize, serde::Serialize)]
     #[serde(deny_unknown_fields)]
-    pub struct Trim {
+    /// A level-flight trim in the layout of Table 10 (also what `flexsim trim --json` prints).
+    pub struct TrimValues {
         pub alpha_deg: f64,
         pub theta_deg: f64,
         pub throttle: f64,
@@ -205,13 +206,13 @@ pub mod raw {
     #[derive(Debug, Deserialize)]
     #[serde(deny_unknown_fields)]
     pub struct Paper {
-        pub trim: Trim,
+        pub trim: TrimValues,
         pub poles_stable: PoleList,
         pub poles_flutter: Option<PoleList>,
     }
 }
 
-pub use raw::{FlightCondition, Geometry, Mass, Pole, Propulsion, Trim as PaperTrim};
+pub use raw::{FlightCondition, Geometry, Mass, Pole, Propulsion, TrimValues};
 
 /// One flexible mode of Table 9.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -224,7 +225,7 @@ pub struct Mode {
 /// The paper's own results, which the tests compare against.
 #[derive(Debug, Clone)]
 pub struct PaperResults {
-    pub trim: PaperTrim,
+    pub trim: TrimValues,
     pub poles_stable: Vec<Pole>,
     pub poles_flutter: Option<Vec<Pole>>,
 }

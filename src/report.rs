@@ -6,7 +6,7 @@ use std::fmt::Write;
 use nalgebra::DMatrix;
 use serde_json::{json, Map, Value};
 
-use crate::model::{AircraftModel, FLEX_VARIABLES, RIGID_COLUMNS, RIGID_ROWS};
+use crate::model::{AircraftModel, TrimValues, FLEX_VARIABLES, RIGID_COLUMNS, RIGID_ROWS};
 use crate::poles::{Pole, PoleMatch};
 use crate::trim::Trim;
 
@@ -43,20 +43,11 @@ pub fn model_json(m: &AircraftModel) -> Value {
     })
 }
 
-/// A trim as `flexsim trim` prints it, from the reference model or from JSBSim.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TrimSummary {
-    pub alpha_deg: f64,
-    pub theta_deg: f64,
-    pub throttle: f64,
-    pub dei_deg: f64,
-    pub deo_deg: f64,
-    pub eta: Vec<f64>,
-}
-
-impl From<&Trim> for TrimSummary {
+/// A trim as `flexsim trim` prints it (from the reference model here; the JSBSim one comes from
+/// the bridge in the same layout).
+impl From<&Trim> for TrimValues {
     fn from(t: &Trim) -> Self {
-        TrimSummary {
+        TrimValues {
             alpha_deg: t.rigid.alpha_rad.to_degrees(),
             theta_deg: t.rigid.theta_rad.to_degrees(),
             throttle: t.controls.throttle,
@@ -68,7 +59,7 @@ impl From<&Trim> for TrimSummary {
 }
 
 /// The trim beside Table 10; `how` says where it comes from.
-pub fn trim_table(m: &AircraftModel, t: &TrimSummary, how: &str) -> String {
+pub fn trim_table(m: &AircraftModel, t: &TrimValues, how: &str) -> String {
     let p = &m.paper.trim;
     let mut rows = vec![
         ("alpha (deg)", t.alpha_deg, p.alpha_deg),
