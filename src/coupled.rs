@@ -48,7 +48,7 @@ impl<'a> CoupledModel<'a> {
     pub fn state_names(&self) -> Vec<(String, String)> {
         let mut names: Vec<(String, String)> = RigidState::NAMES.iter().map(|(n, u)| (n.to_string(), u.to_string())).collect();
         if self.level == Level::Dynamic {
-            for (prefix, unit) in [("eta", "1"), ("eta_dot", "1/s"), ("lag1", "1"), ("lag2", "1")] {
+            for (prefix, unit) in [("eta", "1"), ("eta_dot", "1/s"), ("lag1_", "1"), ("lag2_", "1")] {
                 names.extend((1..=self.model.n_modes()).map(|i| (format!("{prefix}{i}"), unit.to_string())));
             }
         }

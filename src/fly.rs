@@ -8,6 +8,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 
 use flexsim::daemon::{self, DaemonConfig};
+use flexsim::flex::Level;
 
 /// Where the bridge runs: the JSBSim root (holding aircraft/ and scripts/) and its Python.
 pub struct BridgeSetup {
@@ -34,26 +35,61 @@ impl BridgeSetup {
     /// returns what the bridge printed on stdout (one JSON line).
     pub fn run(&self, args: &[String]) -> Result<serde_json::Value> {
         with_daemon(&self.root.join("aircraft"), |port| {
-            let out = Command::new(&self.python)
-                .arg("-m")
-                .arg("flexbridge")
-                .arg("--root")
-                .arg(&self.root)
-                .arg("--port")
-                .arg(port.to_string())
-                .args(args)
-                .env("PYTHONPATH", self.root.join("bridge"))
-                .stdin(Stdio::null())
-                .stderr(Stdio::inherit())
-                .output()
-                .with_context(|| format!("starting the bridge with {}", self.python.display()))?;
-            if !out.status.success() {
-                bail!("the bridge failed ({}); its message is above", out.status);
-            }
-            let text = String::from_utf8_lossy(&out.stdout);
-            let last = text.lines().last().unwrap_or_default();
-            serde_json::from_str(last).with_context(|| format!("the bridge printed {last:?}, not its JSON result"))
+            let mut all = vec!["--port".to_string(), port.to_string()];
+            all.extend_from_slice(args);
+            self.bridge(&all)
         })
+    }
+
+    /// `python -m flexbridge --root ROOT ARGS...`, its JSON result line.
+    pub fn bridge(&self, args: &[String]) -> Result<serde_json::Value> {
+        let out = Command::new(&self.python)
+            .arg("-m")
+            .arg("flexbridge")
+            .arg("--root")
+            .arg(&self.root)
+            .args(args)
+            .env("PYTHONPATH", self.root.join("bridge"))
+            .stdin(Stdio::null())
+            .stderr(Stdio::inherit())
+            .output()
+            .with_context(|| format!("starting the bridge with {}", self.python.display()))?;
+        if !out.status.success() {
+            bail!("the bridge failed ({}); its message is above", out.status);
+        }
+        let text = String::from_utf8_lossy(&out.stdout);
+        let last = text.lines().last().unwrap_or_default();
+        serde_json::from_str(last).with_context(|| format!("the bridge printed {last:?}, not its JSON result"))
+    }
+}
+
+/// How to fly a script.
+pub struct FlyOptions {
+    pub level: Level,
+    /// Empty: the paper's stable set.
+    pub zeta: Vec<f64>,
+    /// Trim before the first frame even if the script does not ask.
+    pub trim: bool,
+}
+
+impl BridgeSetup {
+    /// Flies `script` and writes its time history to `out` (folders created); the bridge's result.
+    pub fn fly(&self, script: &Path, out: &Path, opts: &FlyOptions) -> Result<serde_json::Value> {
+        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+        }
+        let script = script.canonicalize().with_context(|| format!("no script at {}", script.display()))?;
+        let out = std::path::absolute(out)?;
+        let mut args = vec!["--level".to_string(), opts.level.name().to_string()];
+        if !opts.zeta.is_empty() {
+            args.push("--damping".into());
+            args.push(opts.zeta.iter().map(f64::to_string).collect::<Vec<_>>().join(","));
+        }
+        args.extend(["run".to_string(), script.display().to_string(), "--out".into(), out.display().to_string()]);
+        if opts.trim {
+            args.push("--trim".into());
+        }
+        self.run(&args)
     }
 }
 
@@ -86,4 +122,10 @@ pub fn script_aircraft(script: &Path) -> Result<String> {
         Some(name) => Ok(name),
         None => bail!("{} has no <use aircraft=\"...\"/>: is it a JSBSim script?", script.display()),
     }
+}
+
+/// `DIR/<script stem>-<level>.csv`.
+pub fn default_csv(dir: &Path, script: &Path, level: Level) -> PathBuf {
+    let stem = script.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
+    dir.join(format!("{stem}-{}.csv", level.name()))
 }

@@ -14,6 +14,7 @@ use flexsim::coupled::CoupledModel;
 use flexsim::rigid::ThrustCoupling;
 use flexsim::daemon::{self, DaemonConfig};
 
+mod compare;
 mod fly;
 use flexsim::flex::{Level, Surfaces};
 use flexsim::model::AircraftModel;
@@ -132,6 +133,20 @@ enum Command {
         #[command(flatten)]
         args: ConfArgs,
     },
+    /// The README's results: trim and poles of every configuration beside Tables 10-12 (Markdown).
+    Results,
+    /// Flies a script rigid, quasi-static and dynamic: three CSVs, a figure and a summary.
+    Compare {
+        /// A JSBSim script, e.g. scripts/conf1_elevator_doublet.xml.
+        script: PathBuf,
+        /// Folder for the CSVs, the PNG and the summary (default: runs/).
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+        #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
+        damping: DampingChoice,
+        #[arg(long)]
+        python: Option<PathBuf>,
+    },
     /// Replays a recorded run's surfaces and throttle through the standalone reference model.
     Replay {
         /// A CSV written by the bridge (flexsim fly --out).
@@ -148,6 +163,9 @@ enum Command {
         args: ConfArgs,
         #[arg(long, value_enum, default_value = "dynamic")]
         level: LevelArg,
+        /// Also write DIR/<conf>_linear.json (python-control, numpy) and DIR/<conf>_linear.m (MATLAB, Octave).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// The UDP daemon JSBSim's bridge talks to (docs/protocol.md); Ctrl-C stops it.
     Serve {
@@ -300,19 +318,29 @@ fn run(cli: Cli) -> Result<()> {
                     choice.resolve(&load(&dir, &conf)?)?
                 }
             };
-            let stem = script.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
-            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{stem}-{}.csv", level.name())));
-            if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-                std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-            }
-            let script = script.canonicalize().with_context(|| format!("no script at {}", script.display()))?;
-            let out_abs = std::path::absolute(&out)?;
-            let mut args = vec!["run".to_string(), script.display().to_string(), "--out".into(), out_abs.display().to_string()];
-            if trim {
-                args.push("--trim".into());
-            }
-            let result = bridge.run(&bridge_args(level, &zeta, &args))?;
+            let out = out.unwrap_or_else(|| fly::default_csv(Path::new("runs"), &script, level));
+            let result = bridge.fly(&script, &out, &fly::FlyOptions { level, zeta, trim })?;
             println!("flexsim fly: {} frames of {} at the {} level: {}", result["frames"], result["conf"].as_str().unwrap_or("?"), level.name(), out.display());
+        }
+        Command::Results => {
+            let models = AircraftModel::available(&dir).iter().map(|c| load(&dir, c)).collect::<Result<Vec<_>>>()?;
+            let mut analyses = Vec::new();
+            for m in &models {
+                let stable = analyse(&CoupledModel::new(m, m.damping_stable.clone(), Level::Dynamic)?)?;
+                let flutter = m.damping_flutter.clone().map(|z| CoupledModel::new(m, z, Level::Dynamic).map_err(anyhow::Error::from).and_then(|c| Ok(analyse(&c)?))).transpose()?;
+                analyses.push((m, stable, flutter));
+            }
+            let refs: Vec<_> = analyses.iter().map(|(m, a, f)| (*m, a, f.as_ref())).collect();
+            print!("{}", report::results_markdown(&refs));
+        }
+        Command::Compare { script, out, damping, python } => {
+            let bridge = fly::BridgeSetup::find(&dir, python)?;
+            let w = compare::compare(&dir, &bridge, &script, &out, &damping)?;
+            println!("{}", w.markdown);
+            println!("figure:  {}\nsummary: {}", w.figure.display(), w.summary.display());
+            for c in &w.csvs {
+                println!("csv:     {}", c.display());
+            }
         }
         Command::Modes { args } => {
             let m = load(&dir, &args.conf)?;
@@ -347,29 +375,44 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
         }
-        Command::Linearize { args, level } => {
+        Command::Linearize { args, level, out } => {
             let m = load(&dir, &args.conf)?;
-            let zeta = args.damping.resolve(&m)?;
             let coupled = coupled(&m, &args, level.into())?;
             let trim = trim_at_paper_condition(&coupled)?;
             let lin = flexsim::linear::linearize(&coupled, &trim)?;
-            if !args.json {
-                let names = |s: &[flexsim::linear::Signal]| s.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" ");
-                println!("{}: linear model at trim ({} level)", m.name, coupled.level.name());
-                println!("{} states: {}\n{} inputs: {}\n{} outputs: {}", lin.states.len(), names(&lin.states), lin.inputs.len(), names(&lin.inputs), lin.outputs.len(), names(&lin.outputs));
-                println!("add --json for A, B, C, D with units and the operating point");
-                return Ok(());
-            }
             #[derive(serde::Serialize)]
             struct Out<'a> {
                 conf: &'a str,
                 level: &'static str,
-                damping: Vec<f64>,
+                damping: &'a [f64],
+                thrust: &'static str,
                 flight_condition: &'a flexsim::model::FlightCondition,
                 #[serde(flatten)]
-                model: flexsim::linear::LinearModel,
+                model: &'a flexsim::linear::LinearModel,
             }
-            print_json(&Out { conf: &m.name, level: coupled.level.name(), damping: zeta, flight_condition: &m.flight, model: lin })?;
+            let thrust = match coupled.thrust {
+                ThrustCoupling::Paper => "paper",
+                ThrustCoupling::BodyAxis => "body-axis",
+            };
+            let doc = Out { conf: &m.name, level: coupled.level.name(), damping: &coupled.zeta, thrust, flight_condition: &m.flight, model: &lin };
+            if let Some(dir) = out {
+                std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                let stem = format!("{}_linear", m.name);
+                let json_path = dir.join(format!("{stem}.json"));
+                std::fs::write(&json_path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("writing {}", json_path.display()))?;
+                let title = format!("{} linearized at trim ({} level), {} states", m.name, coupled.level.name(), lin.states.len());
+                let m_path = dir.join(format!("{stem}.m"));
+                std::fs::write(&m_path, report::matlab_script(&lin, &title)).with_context(|| format!("writing {}", m_path.display()))?;
+                eprintln!("wrote {} and {}", json_path.display(), m_path.display());
+            }
+            if args.json {
+                print_json(&doc)?;
+            } else {
+                let names = |s: &[flexsim::linear::Signal]| s.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" ");
+                println!("{}: linear model at trim ({} level)", m.name, coupled.level.name());
+                println!("{} states: {}\n{} inputs: {}\n{} outputs: {}", lin.states.len(), names(&lin.states), lin.inputs.len(), names(&lin.inputs), lin.outputs.len(), names(&lin.outputs));
+                println!("add --json for A, B, C, D with units and the operating point, --out DIR for files python-control and MATLAB load");
+            }
         }
         Command::Serve { bind, max_sessions, idle_timeout_s } => {
             let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;

@@ -175,10 +175,12 @@ pub fn compare(computed: &[Pole], paper: &[model::Pole]) -> Vec<PoleMatch> {
     let upper: Vec<&Pole> = computed.iter().filter(|p| p.im >= 0.0).collect();
     let mut used = vec![false; upper.len()];
     let mut out: Vec<Option<PoleMatch>> = vec![None; paper.len()];
+    // A flexible row takes the computed pole's label, which names the mode.
     let make = |p: &model::Pole, c: Option<&Pole>| {
         let pv = Complex::new(p.re, p.im);
         let cv = c.map(|c| c.value());
-        PoleMatch { label: p.label.clone(), paper: pv, computed: cv, relative_error: cv.map_or(f64::INFINITY, |c| (c - pv).norm() / pv.norm()) }
+        let label = c.filter(|_| p.label == "flexible").map_or_else(|| p.label.clone(), |c| c.label.clone());
+        PoleMatch { label, paper: pv, computed: cv, relative_error: cv.map_or(f64::INFINITY, |c| (c - pv).norm() / pv.norm()) }
     };
     for (i, p) in paper.iter().enumerate().filter(|(_, p)| p.label != "flexible") {
         let found = upper.iter().position(|c| c.label == p.label);

@@ -66,7 +66,8 @@ class Aircraft:
         self.h, self.nz = node("position/h-sl-ft"), node("accelerations/Nz")
         self.time = node("simulation/sim-time-sec")
         self.surfaces = [node(f"fcs/{s}-rad") for s in SURFACES]
-        self.throttle = node("fcs/throttle-pos-norm")
+        # The pilot's throttle: the engine position is it times the density lapse (docs/conventions.md).
+        self.throttle = node("fcs/throttle-cmd-norm")
         self.loads = [(node(name), factor) for name, factor in LOAD_PROPERTIES]
         self.trim_completed = node("simulation/trim-completed")
 

@@ -1,0 +1,125 @@
+//! The rigid-versus-flexible study of one script: from the runs at the three levels, the peak
+//! excursions from trim, and the short-period and first flexible mode identified in the dynamic
+//! run's free response beside the linear model's poles. Pure: recordings in, a summary out.
+
+use std::fmt::Write;
+
+use nalgebra::Complex;
+
+use crate::identify::{closest, matrix_pencil};
+use crate::poles::Pole;
+use crate::replay::{Recording, ReplayError};
+
+/// The signals whose peaks the summary shows: (CSV column, label, factor to the shown unit).
+const PEAK_SIGNALS: [(&str, &str, f64); 6] = [
+    ("alpha_rad", "alpha (deg)", 180.0 / std::f64::consts::PI),
+    ("q_rad_s", "q (deg/s)", 180.0 / std::f64::consts::PI),
+    ("nz_g", "nz (g)", 1.0),
+    ("theta_rad", "theta (deg)", 180.0 / std::f64::consts::PI),
+    ("h_m", "h (m)", 1.0),
+    ("eta1", "eta1", 1.0),
+];
+
+/// A mode as frequency and damping ratio.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ModeEstimate {
+    pub frequency_rad_s: f64,
+    pub damping_ratio: f64,
+}
+
+impl From<Complex<f64>> for ModeEstimate {
+    fn from(p: Complex<f64>) -> Self {
+        ModeEstimate { frequency_rad_s: p.norm(), damping_ratio: -p.re / p.norm() }
+    }
+}
+
+/// One mode: as identified in the dynamic run (None when the run does not excite it) and in the
+/// linear model.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ModeComparison {
+    pub mode: String,
+    pub signal: String,
+    pub identified: Option<ModeEstimate>,
+    pub linear: Option<ModeEstimate>,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Summary {
+    pub title: String,
+    pub levels: Vec<String>,
+    /// (label, peak excursion from the first frame per level; None where the column is absent).
+    pub peaks: Vec<(String, Vec<Option<f64>>)>,
+    pub modes: Vec<ModeComparison>,
+    /// When the last control input moved: the free response starts there.
+    pub free_from_s: f64,
+}
+
+/// Summarizes `runs` (label, recording); the last is the dynamic run. `poles` are the linear
+/// model's at trim.
+pub fn summarize(title: &str, runs: &[(&str, &Recording)], poles: &[Pole]) -> Result<Summary, ReplayError> {
+    let mut peaks = Vec::new();
+    for (column, label, factor) in PEAK_SIGNALS {
+        let per_level = runs.iter().map(|(_, r)| r.column(column).ok().map(|c| factor * peak_excursion(&c))).collect();
+        peaks.push((label.to_string(), per_level));
+    }
+    let (_, dynamic) = runs.last().ok_or(ReplayError::TooShort)?;
+    let time = dynamic.column("time_s")?;
+    let free_from_s = last_input_change(dynamic, &time)?;
+    let linear = |label: &str| poles.iter().find(|p| p.label == label && p.im > 0.0).map(|p| ModeEstimate::from(p.value()));
+    let modes = vec![
+        identify(dynamic, &time, free_from_s, "q_rad_s", "short period", 8.0, 20.0, linear("short period"))?,
+        identify(dynamic, &time, free_from_s, "eta1", "flexible mode 1", 6.0, 60.0, linear("flexible mode 1"))?,
+    ];
+    Ok(Summary { title: title.to_string(), levels: runs.iter().map(|(l, _)| l.to_string()).collect(), peaks, modes, free_from_s })
+}
+
+fn peak_excursion(c: &[f64]) -> f64 {
+    c.iter().map(|v| (v - c[0]).abs()).fold(0.0, f64::max)
+}
+
+/// The time of the last frame at which a surface or the throttle changed.
+fn last_input_change(r: &Recording, time: &[f64]) -> Result<f64, ReplayError> {
+    let inputs: Vec<Vec<f64>> = r.columns.iter().filter(|c| c.ends_with("_rad") && c.starts_with('d') || *c == "throttle").map(|c| r.column(c)).collect::<Result<_, _>>()?;
+    let last = (1..time.len()).rev().find(|&k| inputs.iter().any(|c| (c[k] - c[k - 1]).abs() > 1e-12)).unwrap_or(0);
+    Ok(time[last])
+}
+
+/// The mode of `signal` nearest the linear model's, identified over `window_s` of free response
+/// resampled at about `rate_hz`.
+#[allow(clippy::too_many_arguments)]
+fn identify(r: &Recording, time: &[f64], from_s: f64, signal: &str, mode: &str, window_s: f64, rate_hz: f64, linear: Option<ModeEstimate>) -> Result<ModeComparison, ReplayError> {
+    let y = r.column(signal)?;
+    let dt = (time[time.len() - 1] - time[0]) / (time.len() - 1).max(1) as f64;
+    let stride = ((1.0 / rate_hz) / dt).round().max(1.0) as usize;
+    let samples: Vec<f64> = time.iter().zip(&y).filter(|(t, _)| **t > from_s + 0.25 && **t <= from_s + 0.25 + window_s).map(|(_, v)| *v).step_by(stride).collect();
+    let identified = match (linear, matrix_pencil(&samples, dt * stride as f64, 10)) {
+        (Some(l), Ok(p)) => {
+            let target = Complex::new(-l.damping_ratio * l.frequency_rad_s, l.frequency_rad_s * (1.0 - l.damping_ratio.powi(2)).max(0.0).sqrt());
+            closest(&p, target).map(ModeEstimate::from)
+        }
+        _ => None,
+    };
+    Ok(ModeComparison { mode: mode.to_string(), signal: signal.to_string(), identified, linear })
+}
+
+impl Summary {
+    pub fn markdown(&self) -> String {
+        let mut s = format!("# {}\n\n", self.title);
+        let _ = writeln!(s, "| peak excursion from trim | {} |", self.levels.join(" | "));
+        let _ = writeln!(s, "| --- |{}", " ---: |".repeat(self.levels.len()));
+        for (label, values) in &self.peaks {
+            let cells: Vec<String> = values.iter().map(|v| v.map_or("-".into(), |v| format!("{v:.4}"))).collect();
+            let _ = writeln!(s, "| {label} | {} |", cells.join(" | "));
+        }
+        let _ = writeln!(s, "\nModes of the dynamic run, identified (matrix pencil) in its free response from t = {:.2} s, beside the linear model at trim:\n", self.free_from_s);
+        let _ = writeln!(s, "| mode | signal | identified w (rad/s) | identified zeta | linear w (rad/s) | linear zeta |");
+        let _ = writeln!(s, "| --- | --- | ---: | ---: | ---: | ---: |");
+        let cell = |m: Option<ModeEstimate>| m.map_or(("not excited".to_string(), "-".to_string()), |m| (format!("{:.3}", m.frequency_rad_s), format!("{:.3}", m.damping_ratio)));
+        for m in &self.modes {
+            let (iw, iz) = cell(m.identified);
+            let (lw, lz) = cell(m.linear);
+            let _ = writeln!(s, "| {} | {} | {iw} | {iz} | {lw} | {lz} |", m.mode, m.signal);
+        }
+        s
+    }
+}
