@@ -173,3 +173,14 @@ fn rigid_forces_prints_eq_65_at_one_state() {
     let err = failure(&["rigid-forces", "--conf", "conf1", "--state-json", r#"{"v_m_s": 200, "alpha": 0}"#]);
     assert!(err.contains("unknown field `alpha`"), "{err}");
 }
+
+#[test]
+fn the_readme_results_are_what_flexsim_results_prints() {
+    let out = flexsim(&["results"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let readme = std::fs::read_to_string(format!("{}/README.md", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let begin = "<!-- results:begin -->\n";
+    let start = readme.find(begin).expect("README has a results block") + begin.len();
+    let end = readme.find("<!-- results:end -->").expect("README's results block ends");
+    assert_eq!(&readme[start..end], String::from_utf8(out.stdout).unwrap(), "README.md's results are stale: paste the output of `flexsim results` between the markers");
+}
