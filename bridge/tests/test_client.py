@@ -64,3 +64,60 @@ def test_an_unreachable_daemon_is_a_clear_error():
     c = Client("127.0.0.1", port, timeout_s=0.05, retries=3)
     with pytest.raises(DaemonError, match="not reachable.*flexsim serve"):
         c.open("conf1", "dynamic", [], False, cruise())
+
+
+class LossyProxy:
+    """A UDP relay to the daemon that drops every third datagram in each direction."""
+
+    def __init__(self, daemon_port):
+        import threading
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.port = self.sock.getsockname()[1]
+        self.daemon = ("127.0.0.1", daemon_port)
+        self.client = None
+        self.count = 0
+        self.running = True
+        self.thread = threading.Thread(target=self._relay, daemon=True)
+        self.thread.start()
+
+    def _relay(self):
+        while self.running:
+            try:
+                data, addr = self.sock.recvfrom(2048)
+            except socket.timeout:
+                continue
+            self.count += 1
+            if self.count % 3 == 0:
+                continue  # lost
+            if addr == self.daemon:
+                if self.client:
+                    self.sock.sendto(data, self.client)
+            else:
+                self.client = addr
+                self.sock.sendto(data, self.daemon)
+
+    def stop(self):
+        self.running = False
+        self.thread.join()
+        self.sock.close()
+
+
+def test_lost_datagrams_are_resent_and_stepped_exactly_once(daemon):
+    def run(port):
+        c = Client("127.0.0.1", port, timeout_s=0.05, retries=20)
+        c.open("conf1", "dynamic", [], True, cruise())
+        replies = [c.step(k, cruise(surfaces_rad=[0.0229 + 0.01 * (k > 10)] * 2 + [0] * 6)) for k in range(60)]
+        c.close()
+        return replies
+
+    lossless = run(daemon)
+    proxy = LossyProxy(daemon)
+    try:
+        lossy = run(proxy.port)
+    finally:
+        proxy.stop()
+    assert proxy.count > 120  # datagrams were really dropped and resent
+    assert [r.loads for r in lossy] == [r.loads for r in lossless]
+    assert [r.eta for r in lossy] == [r.eta for r in lossless]
