@@ -1,4 +1,5 @@
-"""`python -m flexbridge run|trim ...`: normally started by `flexsim fly` and `flexsim trim --jsbsim`."""
+"""`python -m flexbridge run|trim|plot ...`: run and trim are normally started by `flexsim fly` and
+`flexsim trim --jsbsim`; plot draws the CSVs they write (plot.py)."""
 
 import argparse
 import json
@@ -18,6 +19,25 @@ def damping(text: str):
         raise argparse.ArgumentTypeError(f"{text!r}: give stable or a comma-separated list z1,z2,...")
 
 
+def labels(text: str):
+    names = [n.strip() for n in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"{text!r}: give comma-separated labels, none empty")
+    return names
+
+
+def plot_command(a) -> int:
+    # matplotlib is imported here only: `run` and `trim` start without it.
+    from .plot import PlotError, plot
+    try:
+        result = plot(a.csvs, a.out, labels=a.labels, title=a.title)
+    except PlotError as e:
+        print(f"flexbridge: error: {e}", file=sys.stderr)
+        return 1
+    print(json.dumps(result))
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="flexbridge", description=__doc__)
     p.add_argument("--root", default=os.getcwd(), help="JSBSim root (holds aircraft/ and scripts/)")
@@ -34,7 +54,16 @@ def main(argv=None) -> int:
     r.add_argument("--out", help="CSV time history to write")
     t = sub.add_parser("trim", help="coupled trim at the paper's condition, as JSON")
     t.add_argument("--aircraft", required=True)
+    f = sub.add_parser("plot", help="overlay CSV time histories (flexsim fly --out) in one figure")
+    f.add_argument("csvs", nargs="+", metavar="CSV", help="e.g. RIGID.csv QUASI.csv DYNAMIC.csv")
+    f.add_argument("--out", required=True, metavar="FIG.png", help="the figure to write (PNG)")
+    f.add_argument("--title", help="the figure's title (default: the run name in the file names)")
+    f.add_argument("--labels", type=labels, metavar="A,B,...",
+                   help="one legend label per CSV (default: rigid,quasi-static,dynamic for three "
+                        "CSVs, else the file names)")
     a = p.parse_args(argv)
+    if a.command == "plot":
+        return plot_command(a)
     try:
         if a.command == "run":
             if not a.script and not a.aircraft:

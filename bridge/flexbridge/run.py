@@ -2,14 +2,18 @@
 
 Each frame k: read the rigid state from JSBSim, send it as Step k, wait for the loads at t_k, set
 them as the magnitudes of the aircraft's external reactions, then `fdm.run()` advances JSBSim
-to t_{k+1}. The daemon advances the flexible state over the same interval.
+to t_{k+1}. The daemon advances the flexible state over the same interval. On a terminal, a
+one-line progress bar on stderr (`_Progress`) shows how far the run is.
 """
 
 import csv
 import math
 import os
+import shutil
 import sys
-from typing import List, Optional, Sequence
+import time
+import xml.etree.ElementTree as ET
+from typing import List, Optional, Sequence, TextIO
 
 # JSBSim prints a banner when an executive is built, before any set_debug_level can stop it.
 os.environ.setdefault("JSBSIM_DEBUG", "0")
@@ -143,6 +147,89 @@ def coupled_trim(fdm, plane: Aircraft, client: Client, mode: int = TRIM_FULL,
                       f"(last load change {change:.3g})")
 
 
+def script_end_s(root: str, script: str) -> Optional[float]:
+    """The `end` of the script's `<run>`, or None when it cannot be read (JSBSim has loaded the
+    script already, so only the progress bar loses its percentage). A relative path is under the
+    JSBSim root, as JSBSim resolves it."""
+    path = script if os.path.isabs(script) else os.path.join(root, script)
+    try:
+        element = ET.parse(path).getroot().find("run")
+        return float(element.get("end")) if element is not None else None
+    except (OSError, ET.ParseError, TypeError, ValueError):
+        return None
+
+
+class _Progress:
+    """A single-line bar on a terminal: `\r`, the bar, percentage, sim time / end time, frames per
+    second. Drawn only after `delay_s` of wall time (a short run stays quiet) and at most every
+    `interval_s`; `finish` draws the last state and ends the line. The caller calls `update` only
+    every EVERY frames, so the per-frame cost is one modulo."""
+
+    EVERY = 16  # frames between looks at the clock: about 100 a second at JSBSim's pace
+
+    def __init__(self, end_s: Optional[float], stream: TextIO, *, delay_s: float = 0.5,
+                 interval_s: float = 0.25, width: Optional[int] = None, clock=time.monotonic):
+        self.end_s = end_s if end_s is not None and end_s > 0 else None
+        self.stream, self.clock = stream, clock
+        self.delay_s, self.interval_s, self.width = delay_s, interval_s, width
+        self.start = clock()
+        self.next_draw = self.start + delay_s
+        self.drawn = False
+        self.last_length = 0
+        self.frames, self.sim_s = 0, 0.0
+
+    @classmethod
+    def for_stderr(cls, end_s: Optional[float]) -> Optional["_Progress"]:
+        """A bar when stderr is a terminal; None (nothing at all) in tests, CI and pipes."""
+        stream = sys.stderr
+        try:
+            tty = stream is not None and stream.isatty()
+        except (AttributeError, ValueError):
+            tty = False
+        return cls(end_s, stream) if tty else None
+
+    def update(self, frames: int, sim_s: float):
+        self.frames, self.sim_s = frames, sim_s
+        now = self.clock()
+        if now >= self.next_draw:
+            self.next_draw = now + self.interval_s
+            self._draw(now)
+
+    def finish(self, frames: Optional[int] = None, sim_s: Optional[float] = None):
+        """Ends the line if a bar was drawn; a run too short for one prints nothing."""
+        if frames is not None:
+            self.frames, self.sim_s = frames, sim_s
+        if self.drawn:
+            self._draw(self.clock())
+            self.stream.write("\n")
+            self.stream.flush()
+            self.drawn = False
+
+    def line(self, now: float) -> str:
+        elapsed = now - self.start
+        fps = f"{self.frames / elapsed:.0f} frames/s" if elapsed > 0 else "- frames/s"
+        if self.end_s is None:
+            return f"t = {self.sim_s:.1f} s  {fps}"
+        fraction = min(max(self.sim_s / self.end_s, 0.0), 1.0)
+        text = f" {100 * fraction:3.0f}%  t = {self.sim_s:.1f} / {self.end_s:.1f} s  {fps}"
+        columns = self.width or shutil.get_terminal_size((80, 24)).columns
+        # Never as wide as the terminal: a line that wraps breaks `\r`.
+        bar = max(min(40, columns - len(text) - 3), 0)
+        if not bar:
+            return text.strip()
+        full = round(fraction * bar)
+        return f"[{'#' * full}{'.' * (bar - full)}]{text}"
+
+    def _draw(self, now: float):
+        line = self.line(now)
+        # \r, the line, and blanks over what a longer previous line left.
+        pad = max(self.last_length - len(line), 0)
+        self.last_length = len(line)
+        self.stream.write("\r" + line + " " * pad)
+        self.stream.flush()
+        self.drawn = True
+
+
 def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Optional[str] = None,
         aircraft: Optional[str] = None, duration_s: Optional[float] = None, level: str = "dynamic",
         damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False) -> dict:
@@ -151,6 +238,7 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
     fdm = load_fdm(root, script, aircraft)
     plane = Aircraft(fdm)
     client = Client(host, port) if port is not None else None
+    progress = None
     try:
         conf = fdm.get_model_name()
         n_modes, trims = 0, 0
@@ -164,8 +252,15 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
         if writer:
             writer.writerow(csv_header(n_modes))
         no_reply = wire.StepReply(0, 0, [0.0] * 5, [], [])
+        end_s = script_end_s(root, script) if script else None
+        if duration_s is not None:
+            end_s = duration_s if end_s is None else min(end_s, duration_s)
+        progress = _Progress.for_stderr(end_s)
+        every = _Progress.EVERY
         seq, running = 0, True
         while running:
+            if progress is not None and seq % every == 0:
+                progress.update(seq, plane.time.get_double_value())
             if duration_s is not None and plane.time.get_double_value() > duration_s + 1e-9:
                 break
             state = plane.flight_state()
@@ -180,11 +275,16 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
                 # The script trimmed JSBSim with stale loads: redo it with the flexibility.
                 trims += coupled_trim(fdm, plane, client)
             seq += 1
+        if progress is not None:
+            progress.finish(seq, plane.time.get_double_value())
+            progress = None
         if out:
             out.close()
         return {"frames": seq, "conf": conf, "level": level if client else "jsbsim alone",
                 "csv": out_csv, "trim_iterations": trims}
     finally:
+        if progress is not None:  # an error mid-run: the message then starts on its own line
+            progress.finish()
         if client:
             client.close()
 
