@@ -24,14 +24,14 @@ test: venv build
 	$(CARGO) test --release --locked
 	$(VENV)/bin/pytest -q bridge/tests
 
-# Rewrites aircraft/confN/ (confN.xml, Engines/, cruise.xml) from the data files.
+# Rewrites aircraft/confN/ (confN.xml, Engines/, cruise.xml) and scripts/ from the data files.
 gen-aircraft: build
 	$(FLEXSIM) gen-aircraft
 
-# The main job for now: conf1 trimmed and its poles, each beside the paper's table.
-demo: build
-	$(FLEXSIM) trim --conf conf1
-	$(FLEXSIM) modes --conf conf1
+# The main job: conf1's elevator doublet flown rigid, quasi-static and dynamic through JSBSim;
+# the figure, the three CSVs and the summary land in runs/.
+demo: venv build
+	$(FLEXSIM) compare scripts/conf1_elevator_doublet.xml --out runs
 
 clean:
 	$(CARGO) clean

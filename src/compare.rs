@@ -52,6 +52,8 @@ pub fn compare(aircraft_dir: &Path, bridge: &BridgeSetup, script: &Path, out_dir
     let markdown = summary.markdown();
     let summary_path = out_dir.join(format!("{stem}-summary.md"));
     std::fs::write(&summary_path, &markdown).with_context(|| format!("writing {}", summary_path.display()))?;
+    let json_path = out_dir.join(format!("{stem}-summary.json"));
+    std::fs::write(&json_path, serde_json::to_string_pretty(&summary)?).with_context(|| format!("writing {}", json_path.display()))?;
 
     let figure = out_dir.join(format!("{stem}.png"));
     let mut args = vec!["plot".to_string(), "--out".into(), std::path::absolute(&figure)?.display().to_string(), "--title".into(), title];

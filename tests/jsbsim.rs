@@ -138,3 +138,34 @@ fn flying_a_missing_script_is_a_clear_error() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("scripts/nonexistent.xml"), "{err}");
 }
+
+/// What a newcomer does from the README: copy a script, make the doublet bigger, compare.
+#[test]
+fn compare_flies_a_modified_script_at_three_levels() {
+    let dir = temp_csv("compare");
+    std::fs::create_dir_all(&dir).unwrap();
+    let original = std::fs::read_to_string(root().join("scripts/conf3_elevator_doublet.xml")).unwrap();
+    let bigger = original.replace("value=\"-0.05\"", "value=\"-0.15\"").replace("value=\"0.05\"", "value=\"0.15\"");
+    assert_ne!(bigger, original);
+    let script = dir.join("my_doublet.xml");
+    std::fs::write(&script, bigger).unwrap();
+    flexsim(&["compare", script.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+    for f in ["my_doublet-rigid.csv", "my_doublet-quasi-static.csv", "my_doublet-dynamic.csv", "my_doublet-summary.md"] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    let png = std::fs::read(dir.join("my_doublet.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 50_000, "not a figure");
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("my_doublet-summary.json")).unwrap()).unwrap();
+    // The flexible aircraft answers a 3 deg doublet less in alpha than the rigid one, and its
+    // modes, identified in JSBSim's free response, are the linear model's.
+    let alpha = &s["peaks"][0][1];
+    assert!(alpha[2].as_f64().unwrap() < alpha[0].as_f64().unwrap(), "{alpha}");
+    assert!(alpha[0].as_f64().unwrap() > 1.0, "a 3 deg doublet should move alpha by more than 1 deg: {alpha}");
+    for m in s["modes"].as_array().unwrap() {
+        let (id, lin) = (&m["identified"], &m["linear"]);
+        let (wi, wl) = (id["frequency_rad_s"].as_f64().unwrap(), lin["frequency_rad_s"].as_f64().unwrap());
+        let (zi, zl) = (id["damping_ratio"].as_f64().unwrap(), lin["damping_ratio"].as_f64().unwrap());
+        // The coupling holds the loads over each 1/120 s frame: light dampings shift by a few 1e-3.
+        assert!((wi - wl).abs() < 0.01 * wl && (zi - zl).abs() < 0.01, "{m}");
+    }
+}
