@@ -371,7 +371,11 @@ fn run(cli: Cli) -> Result<()> {
                 println!("{}: {} replayed through the reference model ({} frames)", m.name, csv.display(), rec.rows.len());
                 println!("{:<10} {:>14} {:>14} {:>12}", "state", "rms diff", "peak excursion", "rms / peak");
                 for r in &result {
-                    println!("{:<10} {:>14.6e} {:>14.6e} {:>11.3}%", r.state, r.rms_difference, r.peak_excursion, 100.0 * r.fraction);
+                    if r.peak_excursion > flexsim::replay::STILL {
+                        println!("{:<10} {:>14.6e} {:>14.6e} {:>11.3}%", r.state, r.rms_difference, r.peak_excursion, 100.0 * r.fraction);
+                    } else {
+                        println!("{:<10} {:>14.6e} {:>14.6e}  did not move", r.state, r.rms_difference, r.peak_excursion);
+                    }
                 }
             }
         }

@@ -63,13 +63,16 @@ impl Recording {
     }
 }
 
+/// A peak excursion at or below this (in the state's SI unit) means the state did not move.
+pub const STILL: f64 = 1e-9;
+
 /// How one state's replayed history compares with the recorded one.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct StateComparison {
     pub state: String,
     pub rms_difference: f64,
     pub peak_excursion: f64,
-    /// rms_difference / peak_excursion (0 when the state never moved).
+    /// rms_difference / peak_excursion (0 when the state did not move: peak <= [`STILL`]).
     pub fraction: f64,
 }
 
@@ -150,7 +153,10 @@ fn compare(name: &str, recorded: &[f64], replayed: &[f64]) -> StateComparison {
     let n = recorded.len() as f64;
     let rms = (recorded.iter().zip(replayed).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / n).sqrt();
     let peak = recorded.iter().map(|v| (v - recorded[0]).abs()).fold(0.0, f64::max);
-    StateComparison { state: name.to_string(), rms_difference: rms, peak_excursion: peak, fraction: if peak > 0.0 { rms / peak } else { 0.0 } }
+    // Below this a state only carries rounding noise (an anti-symmetric mode in a doublet): a
+    // fraction of it would be noise over noise.
+    let moved = peak > STILL;
+    StateComparison { state: name.to_string(), rms_difference: rms, peak_excursion: peak, fraction: if moved { rms / peak } else { 0.0 } }
 }
 
 #[cfg(test)]
