@@ -24,7 +24,8 @@ test: venv build
 	$(CARGO) test --release --locked
 	$(VENV)/bin/pytest -q bridge/tests
 
-# Rewrites aircraft/confN/ (confN.xml, Engines/, cruise.xml) from the data files.
+# Rewrites aircraft/confN/ and the real-time aircraft/confN-rt/ (aircraft, Engines/, cruise.xml) and
+# scripts/ from the data files.
 gen-aircraft: build
 	$(FLEXSIM) gen-aircraft
 

@@ -328,11 +328,12 @@ pub struct FrameOutput {
     pub eta_dot: Vec<f64>,
 }
 
+/// The state-space at one flow condition, and its discretization over one time step (kept apart:
+/// a listener that steps by the host's time stamps changes dt without changing the flow).
 struct Cached {
     flow: FlowCondition,
-    dt_s: f64,
     space: FlexStateSpace,
-    discrete: Discrete,
+    discrete: Option<(f64, Discrete)>,
 }
 
 /// Advances one aircraft's flexible states frame by frame (one per session or run).
@@ -393,51 +394,81 @@ impl FlexStepper {
     }
 
     /// Loads at the start of the frame from (x_k, inputs_k); then x_k -> x_{k+1} with the
-    /// inputs held over `dt_s` (exact zero-order hold).
+    /// inputs held over `dt_s` (exact zero-order hold): [`Self::output`] then [`Self::advance`].
     pub fn step(&mut self, flow: FlowCondition, inputs: &RigidInputs, dt_s: f64) -> Result<FrameOutput, FlexError> {
+        // Checked before anything changes, so that an error leaves the state as it was.
+        check_time_step(dt_s)?;
+        let out = self.output(flow, inputs)?;
+        self.advance(flow, inputs, dt_s)?;
+        Ok(out)
+    }
+
+    /// The loads and modal state now, from the current state and `inputs`, without advancing.
+    /// At the quasi-static level the state is first put at the static equilibrium of `inputs`.
+    pub fn output(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<FrameOutput, FlexError> {
         flow.check()?;
-        if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(FlexError::BadTimeStep(dt_s));
-        }
         let u = inputs.to_vector()?;
         let nm = self.model.n_modes();
         if self.level == Level::Rigid {
             return Ok(FrameOutput { loads: Loads::default(), eta: vec![0.0; nm], eta_dot: vec![0.0; nm] });
         }
-        self.refresh(flow, dt_s)?;
-        let cached = self.cache.as_ref().expect("refreshed above");
+        let space = &refresh(&mut self.cache, &self.model, &self.zeta, self.tolerance.relative_flow, flow)?.space;
         if self.level == Level::QuasiStatic {
-            self.x = cached.space.equilibrium_state(&u);
-            let loads = &cached.space.static_loads * &u;
+            let x = space.equilibrium_state(&u);
+            let loads = &space.static_loads * &u;
+            self.x = x;
             return Ok(FrameOutput { loads: Loads::from_slice(loads.as_slice()), eta: self.x.rows(0, nm).iter().copied().collect(), eta_dot: vec![0.0; nm] });
         }
-        let y = &cached.space.c * &self.x + &cached.space.d * &u;
-        let out = FrameOutput {
+        let y = &space.c * &self.x + &space.d * &u;
+        Ok(FrameOutput {
             loads: Loads::from_slice(y.as_slice()),
             eta: self.x.rows(0, nm).iter().copied().collect(),
             eta_dot: self.x.rows(nm, nm).iter().copied().collect(),
-        };
-        self.x = &cached.discrete.ad * &self.x + &cached.discrete.bd * &u;
-        Ok(out)
+        })
     }
 
-    fn refresh(&mut self, flow: FlowCondition, dt_s: f64) -> Result<(), FlexError> {
-        let tol = self.tolerance;
-        let near = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b.abs();
-        if let Some(c) = &self.cache {
-            if near(flow.speed_m_s, c.flow.speed_m_s, tol.relative_flow)
-                && near(flow.density_kg_m3, c.flow.density_kg_m3, tol.relative_flow)
-                && near(dt_s, c.dt_s, tol.relative_dt)
-            {
-                return Ok(());
-            }
+    /// x -> x after `dt_s` with `inputs` held (exact zero-order hold). Only the dynamic level has
+    /// a state of its own to advance; the others are set by [`Self::output`].
+    pub fn advance(&mut self, flow: FlowCondition, inputs: &RigidInputs, dt_s: f64) -> Result<(), FlexError> {
+        flow.check()?;
+        check_time_step(dt_s)?;
+        let u = inputs.to_vector()?;
+        if self.level != Level::Dynamic {
+            return Ok(());
         }
-        let space = FlexStateSpace::new(&self.model, &self.zeta, flow)?;
-        let discrete = zoh(&space.a, &space.b, dt_s);
-        self.discretizations += 1;
-        self.cache = Some(Cached { flow, dt_s, space, discrete });
+        let relative_dt = self.tolerance.relative_dt;
+        let cached = refresh(&mut self.cache, &self.model, &self.zeta, self.tolerance.relative_flow, flow)?;
+        let entry = match cached.discrete.take() {
+            Some((cached_dt, d)) if near(dt_s, cached_dt, relative_dt) => (cached_dt, d),
+            _ => {
+                self.discretizations += 1;
+                (dt_s, zoh(&cached.space.a, &cached.space.b, dt_s))
+            }
+        };
+        let (_, d) = cached.discrete.insert(entry);
+        self.x = &d.ad * &self.x + &d.bd * &u;
         Ok(())
     }
+}
+
+/// The cached state-space, rebuilt (and its discretization dropped) when the flow moved beyond
+/// the tolerance. A free function over the fields, so that the state can be updated while the
+/// cache is borrowed.
+fn refresh<'c>(cache: &'c mut Option<Cached>, model: &AircraftModel, zeta: &[f64], relative_flow: f64, flow: FlowCondition) -> Result<&'c mut Cached, FlexError> {
+    let kept = cache.take().filter(|c| near(flow.speed_m_s, c.flow.speed_m_s, relative_flow) && near(flow.density_kg_m3, c.flow.density_kg_m3, relative_flow));
+    let cached = match kept {
+        Some(c) => c,
+        None => Cached { flow, space: FlexStateSpace::new(model, zeta, flow)?, discrete: None },
+    };
+    Ok(cache.insert(cached))
+}
+
+fn near(a: f64, b: f64, relative: f64) -> bool {
+    (a - b).abs() <= relative * b.abs()
+}
+
+fn check_time_step(dt_s: f64) -> Result<(), FlexError> {
+    if dt_s.is_finite() && dt_s > 0.0 { Ok(()) } else { Err(FlexError::BadTimeStep(dt_s)) }
 }
 
 #[cfg(test)]

@@ -1,13 +1,19 @@
 //! The JSBSim scripts of each configuration: cruise with the coupled trim and 60 s hands-off, an
 //! elevator doublet, an aileron pulse, a rudder doublet, and moderate turbulence; all start from
 //! the aircraft's `cruise` initial condition (the paper's flight condition, see `jsbsim_xml`).
+//! Each also comes as `confN-rt_<manoeuvre>.xml` for the real-time variant ([`native_scripts`]),
+//! which starts from the coupled trim's loads because JSBSim's trim never reads its sockets.
 //! Pure text generation; `flexsim gen-aircraft` writes the files.
 
 use std::fmt::Write;
 use std::path::PathBuf;
 
-use crate::jsbsim_xml::AircraftFile;
+use crate::analysis::{trim_at_paper_condition, AnalysisError};
+use crate::coupled::CoupledModel;
+use crate::flex::{FlexStateSpace, Level, Loads};
+use crate::jsbsim_xml::{native_name, property, units, AircraftFile};
 use crate::model::AircraftModel;
+use crate::rigid::ThrustCoupling;
 
 /// JSBSim's default rate, and the frame rate of every script.
 const FRAME_HZ: f64 = 120.0;
@@ -69,15 +75,61 @@ const MANOEUVRES: [Manoeuvre; 5] = [
 
 /// `scripts/<conf>_<manoeuvre>.xml` for every manoeuvre.
 pub fn scripts(m: &AircraftModel) -> Vec<AircraftFile> {
-    MANOEUVRES.iter().map(|man| script(m, man)).collect()
+    MANOEUVRES.iter().map(|man| script(m, man, None)).collect()
 }
 
-fn script(m: &AircraftModel, man: &Manoeuvre) -> AircraftFile {
-    let name = format!("{}_{}", m.name, man.file);
+/// `scripts/<conf>-rt_<manoeuvre>.xml`: the same manoeuvres on the real-time variant, which
+/// JSBSim trims with the coupled trim's loads already applied (see [`coupled_trim_loads`]).
+pub fn native_scripts(m: &AircraftModel) -> Result<Vec<AircraftFile>, AnalysisError> {
+    let loads = coupled_trim_loads(m)?;
+    Ok(MANOEUVRES.iter().map(|man| script(m, man, Some(&loads))).collect())
+}
+
+/// The flexible loads at the coupled trim of the paper's condition, from the reference model
+/// with thrust along body x as in JSBSim (whose trim then lands on the same state, to its
+/// tolerance). JSBSim's trim never reads its sockets, so a real-time run that did not start
+/// with these loads would start at the rigid trim and jump when the first reply lands.
+pub fn coupled_trim_loads(m: &AircraftModel) -> Result<Loads, AnalysisError> {
+    let mut coupled = CoupledModel::new(m, m.damping_stable.clone(), Level::Dynamic)?;
+    coupled.thrust = ThrustCoupling::BodyAxis;
+    let trim = trim_at_paper_condition(&coupled)?;
+    let space = FlexStateSpace::new(m, &coupled.zeta, CoupledModel::flow(&trim.rigid))?;
+    let u = CoupledModel::flex_inputs(&trim.rigid, &trim.controls).to_vector()?;
+    Ok(Loads::from_slice((&space.static_loads * &u).as_slice()))
+}
+
+/// A load in JSBSim's unit, to 1e-4 lbf (lbf ft): far below what moves the trim, and a text
+/// that does not change with the last bits of a platform's arithmetic.
+fn preset(value: f64) -> String {
+    let v = format!("{value:.4}");
+    if v.trim_start_matches('-').trim_start_matches(['0', '.']).is_empty() { "0".to_string() } else { v }
+}
+
+fn script(m: &AircraftModel, man: &Manoeuvre, native: Option<&Loads>) -> AircraftFile {
+    let aircraft = if native.is_some() { native_name(m) } else { m.name.clone() };
+    let name = format!("{aircraft}_{}", man.file);
     let mut t = header(m, man.title);
-    let _ = writeln!(t, "<runscript name=\"{}: {}\">", m.name, man.title);
-    let _ = writeln!(t, "  <use aircraft=\"{}\" initialize=\"cruise\"/>", m.name);
-    let _ = writeln!(t, "  <run start=\"0\" end=\"{}\" dt=\"{:.12}\">", man.duration_s, 1.0 / FRAME_HZ);
+    let _ = writeln!(t, "<runscript name=\"{aircraft}: {}\">", man.title);
+    let _ = writeln!(t, "  <use aircraft=\"{aircraft}\" initialize=\"cruise\"/>");
+    // The shortest text that reads back as 1/120 exactly: JSBSim's own default step, which the
+    // PyPI `jsbsim` program imposes on every script, so that both runs take the same steps.
+    let _ = writeln!(t, "  <run start=\"0\" end=\"{}\" dt=\"{}\">", man.duration_s, 1.0 / FRAME_HZ);
+    if let Some(l) = native {
+        t.push_str(
+            "    <!-- The coupled trim's flexible loads (flexsim's reference model), so that JSBSim's trim, which never \
+             reads its sockets, lands on the aeroelastic equilibrium; the listener starts the modes there. -->\n",
+        );
+        let values = [
+            (property::FLEX_LIFT_LBF, l.lift_n / units::N_PER_LBF),
+            (property::FLEX_SIDE_LBF, l.side_n / units::N_PER_LBF),
+            (property::FLEX_ROLL_LBFFT, l.roll_n_m / units::N_M_PER_LBF_FT),
+            (property::FLEX_PITCH_LBFFT, l.pitch_n_m / units::N_M_PER_LBF_FT),
+            (property::FLEX_YAW_LBFFT, l.yaw_n_m / units::N_M_PER_LBF_FT),
+        ];
+        for (property, value) in values {
+            let _ = writeln!(t, "    <property value=\"{}\"> {property} </property>", preset(value));
+        }
+    }
     for (property, value) in man.setup {
         let _ = writeln!(t, "    <property value=\"{value}\"> {property} </property>");
     }
@@ -103,5 +155,21 @@ mod tests {
         let s = scripts(&m);
         assert_eq!(s.len(), 5);
         assert!(s.iter().all(|f| f.relative_path.to_string_lossy().starts_with("scripts/conf3_") && f.text.contains("<use aircraft=\"conf3\"")));
+        let rt = native_scripts(&m).unwrap();
+        assert_eq!(rt.len(), 5);
+        assert!(rt.iter().all(|f| f.relative_path.to_string_lossy().starts_with("scripts/conf3-rt_") && f.text.contains("<use aircraft=\"conf3-rt\"")));
+    }
+
+    #[test]
+    fn the_real_time_scripts_start_from_the_coupled_trim_loads() {
+        let m = AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), "conf1").unwrap();
+        let l = coupled_trim_loads(&m).unwrap();
+        // The static aeroelastic lift of the trim is a fraction of the weight, and not zero.
+        let weight_n = m.mass.mass_kg * 9.80665;
+        assert!(l.lift_n.abs() > 1e-3 * weight_n && l.lift_n.abs() < weight_n, "{l:?}");
+        let text = &native_scripts(&m).unwrap()[1].text;
+        let lift = format!("<property value=\"{}\"> {} </property>", preset(l.lift_n / units::N_PER_LBF), property::FLEX_LIFT_LBF);
+        assert!(text.contains(&lift), "{text}");
+        assert_eq!((preset(-0.00001), preset(12.345678)), ("0".to_string(), "12.3457".to_string()));
     }
 }

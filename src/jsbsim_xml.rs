@@ -1,13 +1,16 @@
 //! The JSBSim aircraft of one configuration, as text: `confN/confN.xml` (metrics, mass balance,
 //! propulsion, the external reactions the bridge drives, the flight controls, the rigid
 //! aerodynamics of Eq 65), its engine and thruster under `confN/Engines/`, and the initial
-//! condition `confN/cruise.xml` at the paper's flight condition. Pure: an [`AircraftModel`] in,
+//! condition `confN/cruise.xml` at the paper's flight condition; and the real-time variant
+//! `confN-rt/` ([`generate_native`]): the same aircraft, plus JSBSim's own sockets for
+//! `flexsim serve --jsbsim-native` and a FlightGear `-set.xml`. Pure: an [`AircraftModel`] in,
 //! file names and contents out; `flexsim gen-aircraft` writes them. The property names other
 //! programs use are in [`property`]; `docs/conventions.md` explains every frame and sign.
 
 use std::path::PathBuf;
 
 use crate::model::{AircraftModel, Coef, RIGID_COLUMNS, SURFACES};
+use crate::native;
 
 /// Exact unit conversions (international foot and pound). JSBSim's own `unit=` table is rounded
 /// in places (KG*M2 to SLUG*FT2 by 1.35594, 0.009 % off), so inertias are converted here.
@@ -79,10 +82,46 @@ pub struct AircraftFile {
 pub fn generate(model: &AircraftModel) -> Vec<AircraftFile> {
     let dir = PathBuf::from("aircraft").join(&model.name);
     vec![
-        AircraftFile { relative_path: dir.join(format!("{}.xml", model.name)), text: aircraft_xml(model) },
+        AircraftFile { relative_path: dir.join(format!("{}.xml", model.name)), text: aircraft_xml(model, None) },
         AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
         AircraftFile { relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")), text: thruster_xml(model) },
         AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
+    ]
+}
+
+/// Where the real-time variant's sockets point (docs/protocol.md, "The native JSBSim exchange").
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NativeSockets {
+    /// The address the host sends its state lines to: the listener's (`--listen`) address.
+    pub listener_host: String,
+    /// The listener's port, the host's `<output>` port.
+    pub state_port: u16,
+    /// The host's `<input>` port, where the listener replies (`--reply`).
+    pub loads_port: u16,
+}
+
+impl Default for NativeSockets {
+    fn default() -> Self {
+        NativeSockets { listener_host: "127.0.0.1".into(), state_port: native::DEFAULT_STATE_PORT, loads_port: native::DEFAULT_LOADS_PORT }
+    }
+}
+
+/// The real-time variant's name, `confN-rt`: JSBSim and FlightGear load it by this name.
+pub fn native_name(model: &AircraftModel) -> String {
+    format!("{}-rt", model.name)
+}
+
+/// The real-time variant `aircraft/confN-rt/`: the aircraft with its sockets, its engine and
+/// initial condition (the same as confN's), and `confN-rt-set.xml` for FlightGear.
+pub fn generate_native(model: &AircraftModel, sockets: &NativeSockets) -> Vec<AircraftFile> {
+    let name = native_name(model);
+    let dir = PathBuf::from("aircraft").join(&name);
+    vec![
+        AircraftFile { relative_path: dir.join(format!("{name}.xml")), text: aircraft_xml(model, Some(sockets)) },
+        AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
+        AircraftFile { relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")), text: thruster_xml(model) },
+        AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
+        AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) },
     ]
 }
 
@@ -176,10 +215,16 @@ fn num(v: f64) -> String {
     if v == 0.0 { "0".to_string() } else { format!("{v}") }
 }
 
-fn aircraft_xml(m: &AircraftModel) -> String {
+/// The aircraft; with `sockets`, the real-time variant, identical but for its name, the
+/// description and the exchange at the end.
+fn aircraft_xml(m: &AircraftModel, sockets: Option<&NativeSockets>) -> String {
     let mut x = Xml::new(m);
-    x.open("fdm_config", &[("name", &m.name), ("version", "2.0"), ("release", "PRODUCTION")]);
-    fileheader(&mut x, m);
+    let name = match sockets {
+        Some(_) => native_name(m),
+        None => m.name.clone(),
+    };
+    x.open("fdm_config", &[("name", &name), ("version", "2.0"), ("release", "PRODUCTION")]);
+    fileheader(&mut x, m, sockets.is_some());
     planet(&mut x, m);
     metrics(&mut x, m);
     mass_balance(&mut x, m);
@@ -191,17 +236,79 @@ fn aircraft_xml(m: &AircraftModel) -> String {
     external_reactions(&mut x, m);
     flight_control(&mut x, m);
     aerodynamics(&mut x, m);
+    if let Some(s) = sockets {
+        native_exchange(&mut x, m, s);
+    }
     x.close("fdm_config");
     x.text
 }
 
-fn fileheader(x: &mut Xml, m: &AircraftModel) {
+/// JSBSim's own sockets in place of the lockstep bridge: the state out every frame, the five
+/// loads (and eta, for display) in every frame.
+fn native_exchange(x: &mut Xml, m: &AircraftModel, s: &NativeSockets) {
+    x.comment(&format!(
+        "The real-time exchange with the flexsim listener (`flexsim serve` in its JSBSim-native mode, docs/protocol.md): \
+         each frame JSBSim sends \
+         its state to {host}:{state} and reads the loads the listener sends to port {loads}. {echo} carries back the \
+         host time of the state each applied reply answers; {conf} names the configuration.",
+        host = s.listener_host, state = s.state_port, loads = s.loads_port, echo = native::LOADS_TIME, conf = native::CONF_NUMBER
+    ));
+    x.open("system", &[("name", "flexsim native exchange")]);
+    x.leaf("property", &[("value", "-1")], native::LOADS_TIME);
+    let number = native::conf_number(&m.name).unwrap_or(0).to_string();
+    x.leaf("property", &[("value", &number)], native::CONF_NUMBER);
+    for i in 1..=m.n_modes() {
+        x.leaf("property", &[("value", "0")], &native::eta_property(i));
+    }
+    x.close("system");
+    let rate = native::SOCKET_RATE_HZ.to_string();
+    let (state_port, loads_port, precision) = (s.state_port.to_string(), s.loads_port.to_string(), native::STATE_PRECISION.to_string());
+    x.comment("Captions are the property names: JSBSim's own labels keep only the last part of a name.");
+    x.open("output", &[("type", "SOCKET"), ("protocol", "UDP"), ("name", &s.listener_host), ("port", &state_port), ("rate", &rate), ("precision", &precision)]);
+    for p in native::state_properties() {
+        x.leaf("property", &[("caption", p)], p);
+    }
+    x.close("output");
+    x.comment("JSBSim's UDP input (FGUDPInputSocket): one `stamp,value,...` datagram a frame, older stamps dropped.");
+    x.open("input", &[("type", "QTJSBSIM"), ("port", &loads_port), ("rate", &rate)]);
+    for p in native::loads_properties(m.n_modes()) {
+        x.leaf("property", &[], &p);
+    }
+    x.close("input");
+}
+
+/// A minimal FlightGear aircraft: the flight model is JSBSim's, from `confN-rt.xml` beside it.
+/// No 3D model or panel: FlightGear shows the property browser and HUD.
+fn flightgear_set_xml(m: &AircraftModel, s: &NativeSockets) -> String {
+    let mut x = Xml::new(m);
+    let name = native_name(m);
+    x.open("PropertyList", &[]);
+    x.open("sim", &[]);
+    x.leaf("description", &[], &format!(
+        "{}: the flexible aircraft of da Silva, Paglione and Yoneyama; run `flexsim serve --jsbsim-native --conf {}` \
+         (state lines to {}:{}, loads to port {})",
+        name, m.name, s.listener_host, s.state_port, s.loads_port
+    ));
+    x.leaf("author", &[], "flexsim gen-aircraft");
+    x.leaf("flight-model", &[], "jsb");
+    x.leaf("aero", &[], &name);
+    x.close("sim");
+    x.close("PropertyList");
+    x.text
+}
+
+fn fileheader(x: &mut Xml, m: &AircraftModel, native: bool) {
     x.open("fileheader", &[]);
     x.leaf("author", &[], "flexsim gen-aircraft");
+    let how = if native {
+        "set every frame through JSBSim's own sockets by `flexsim serve --jsbsim-native` (the real-time variant)"
+    } else {
+        "set every frame by the flexsim bridge"
+    };
     x.leaf("description", &[], &format!(
         "{}: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama \
          (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in DESIGN.md). The flexible \
-         increments dL, dY, dRoll, dM, dN enter through external_reactions, set every frame by the flexsim bridge.",
+         increments dL, dY, dRoll, dM, dN enter through external_reactions, {how}.",
         m.name
     ));
     x.empty("reference", &[

@@ -5,7 +5,8 @@
 //! zero-order hold, [`rigid`] and [`coupled`] the reference rigid-body model coupled with the
 //! flexibility, [`trim`], [`linear`] and [`poles`] the analyses control engineers use. At the
 //! edge, [`wire`] is the UDP protocol's encoding and [`daemon`] the server that steps one
-//! flexible aircraft per session for JSBSim.
+//! flexible aircraft per session for JSBSim; [`native`] serves a real-time host (`jsbsim
+//! --realtime`, FlightGear) through JSBSim's own sockets.
 //! [`jsbsim_xml`] and [`jsbsim_scripts`] turn a configuration into its JSBSim aircraft and scripts.
 
 pub mod analysis;
@@ -19,6 +20,7 @@ pub mod jsbsim_scripts;
 pub mod jsbsim_xml;
 pub mod linear;
 pub mod model;
+pub mod native;
 pub mod poles;
 pub mod replay;
 pub mod report;

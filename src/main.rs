@@ -167,23 +167,36 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// The UDP daemon JSBSim's bridge talks to (docs/protocol.md); Ctrl-C stops it.
+    /// The UDP daemon JSBSim's bridge talks to (docs/protocol.md); Ctrl-C stops it. With
+    /// --jsbsim-native, the listener for a real-time host's own sockets instead.
     Serve {
         /// Address to listen on; anything but loopback lets other machines drive the daemon.
-        #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], daemon::DEFAULT_PORT)))]
+        #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], daemon::DEFAULT_PORT)), conflicts_with = "jsbsim_native")]
         bind: SocketAddr,
-        #[arg(long, default_value_t = daemon::DEFAULT_MAX_SESSIONS)]
+        #[arg(long, default_value_t = daemon::DEFAULT_MAX_SESSIONS, conflicts_with = "jsbsim_native")]
         max_sessions: usize,
         /// Sessions without a message for this long are closed.
-        #[arg(long, default_value_t = daemon::DEFAULT_IDLE_TIMEOUT.as_secs_f64())]
+        #[arg(long, default_value_t = daemon::DEFAULT_IDLE_TIMEOUT.as_secs_f64(), conflicts_with = "jsbsim_native")]
         idle_timeout_s: f64,
+        #[command(flatten)]
+        native: NativeArgs,
     },
     /// Write the JSBSim files of every configuration: aircraft/<conf>/<conf>.xml, its Engines/,
-    /// the initial condition aircraft/<conf>/cruise.xml and the scripts scripts/<conf>_*.xml.
+    /// the initial condition aircraft/<conf>/cruise.xml and the scripts scripts/<conf>_*.xml;
+    /// the real-time variants aircraft/<conf>-rt/ and scripts/<conf>-rt_*.xml.
     GenAircraft {
         /// The JSBSim root to write into (default: the one holding the aircraft folder).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// The address the real-time aircraft send their state lines to (the listener's).
+        #[arg(long, default_value = "127.0.0.1")]
+        native_listener_host: String,
+        /// The real-time aircraft's <output> port: `serve --jsbsim-native --listen`.
+        #[arg(long, default_value_t = flexsim::native::DEFAULT_STATE_PORT)]
+        native_state_port: u16,
+        /// The real-time aircraft's <input> port: `serve --jsbsim-native --reply`.
+        #[arg(long, default_value_t = flexsim::native::DEFAULT_LOADS_PORT)]
+        native_loads_port: u16,
     },
     /// Diagnostic: the reference model's rigid aerodynamics, thrust and state derivative at one
     /// state, as JSON in SI units (the JSBSim aircraft tests compare against it).
@@ -196,6 +209,32 @@ enum Command {
         #[arg(long)]
         state_json: String,
     },
+}
+
+/// `serve --jsbsim-native`: one real-time host flying aircraft/<conf>-rt through its own sockets.
+#[derive(clap::Args)]
+struct NativeArgs {
+    /// Serve a real-time host (`jsbsim --realtime`, FlightGear) through JSBSim's own UDP sockets
+    /// (docs/protocol.md, "The native JSBSim exchange").
+    #[arg(long)]
+    jsbsim_native: bool,
+    /// The configuration the host flies (its aircraft is <conf>-rt).
+    #[arg(long, default_value = "conf1", requires = "jsbsim_native")]
+    conf: String,
+    /// Where the host's <output> sends its state lines.
+    #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], flexsim::native::DEFAULT_STATE_PORT)), requires = "jsbsim_native")]
+    listen: SocketAddr,
+    /// The host's <input> port, where the loads go.
+    #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], flexsim::native::DEFAULT_LOADS_PORT)), requires = "jsbsim_native")]
+    reply: SocketAddr,
+    #[arg(long, value_enum, default_value = "dynamic", requires = "jsbsim_native")]
+    level: LevelArg,
+    /// Generalized dampings: stable, flutter (conf1) or z1,z2,...
+    #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice), requires = "jsbsim_native")]
+    damping: DampingChoice,
+    /// Write every frame (host time, wall time, state, loads, eta) to this CSV.
+    #[arg(long, requires = "jsbsim_native")]
+    record: Option<PathBuf>,
 }
 
 /// The `rigid-forces` state: SI units, the paper's signs.
@@ -414,13 +453,15 @@ fn run(cli: Cli) -> Result<()> {
                 println!("add --json for A, B, C, D with units and the operating point, --out DIR for files python-control and MATLAB load");
             }
         }
-        Command::Serve { bind, max_sessions, idle_timeout_s } => {
+        Command::Serve { native, .. } if native.jsbsim_native => serve_native(&dir, native)?,
+        Command::Serve { bind, max_sessions, idle_timeout_s, .. } => {
             let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
             serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout })?;
         }
-        Command::GenAircraft { out } => {
+        Command::GenAircraft { out, native_listener_host, native_state_port, native_loads_port } => {
             let root = out.unwrap_or_else(|| dir.parent().map(Path::to_path_buf).unwrap_or_default());
-            gen_aircraft(&dir, &root)?
+            let sockets = flexsim::jsbsim_xml::NativeSockets { listener_host: native_listener_host, state_port: native_state_port, loads_port: native_loads_port };
+            gen_aircraft(&dir, &root, &sockets)?
         }
         Command::RigidForces { conf, state_json } => {
             let m = load(&dir, &conf)?;
@@ -450,6 +491,36 @@ fn serve(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
     })
 }
 
+/// The native listener on its own tokio runtime.
+fn serve_native(dir: &Path, args: NativeArgs) -> Result<()> {
+    let m = load(dir, &args.conf)?;
+    let zeta = args.damping.resolve(&m)?;
+    let config = flexsim::native::NativeConfig { model: std::sync::Arc::new(m), zeta, level: args.level.into(), reply_to: args.reply };
+    let exchange = flexsim::native::Exchange::new(config, std::time::Instant::now())?;
+    let record: Option<Box<dyn std::io::Write + Send>> = match &args.record {
+        Some(path) => {
+            if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+                std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+            }
+            let file = std::fs::File::create(path).with_context(|| format!("creating the record {}", path.display()))?;
+            Some(Box::new(std::io::BufWriter::new(file)))
+        }
+        None => None,
+    };
+    if !args.listen.ip().is_loopback() {
+        tracing::warn!(listen = %args.listen, "listening beyond loopback: anyone who can reach this address can feed the flexible model");
+    }
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    runtime.block_on(async {
+        let socket = tokio::net::UdpSocket::bind(args.listen)
+            .await
+            .with_context(|| format!("cannot listen on UDP {}: is another listener using it? pass --listen 127.0.0.1:PORT with the port of the host's <output>", args.listen))?;
+        println!("flexsim serve --jsbsim-native: listening on {}, replying to {}", socket.local_addr()?, args.reply);
+        flexsim::native::run(socket, exchange, record, ctrl_c()).await?;
+        Ok(())
+    })
+}
+
 /// Resolves on Ctrl-C. If the handler cannot be installed the daemon runs on (until killed)
 /// rather than stopping at once.
 async fn ctrl_c() {
@@ -460,14 +531,16 @@ async fn ctrl_c() {
     tracing::info!("Ctrl-C: shutting down");
 }
 
-fn gen_aircraft(dir: &Path, out: &Path) -> Result<()> {
+fn gen_aircraft(dir: &Path, out: &Path, sockets: &flexsim::jsbsim_xml::NativeSockets) -> Result<()> {
     let confs = AircraftModel::available(dir);
     if confs.is_empty() {
         anyhow::bail!("no <conf>/flex-model.toml under {}: run from the repository root or pass --aircraft-dir", dir.display());
     }
     for conf in confs {
         let m = load(dir, &conf)?;
-        for f in flexsim::jsbsim_xml::generate(&m).into_iter().chain(flexsim::jsbsim_scripts::scripts(&m)) {
+        let native = flexsim::jsbsim_scripts::native_scripts(&m).with_context(|| format!("the coupled trim of {conf} for its real-time scripts"))?;
+        let files = flexsim::jsbsim_xml::generate(&m).into_iter().chain(flexsim::jsbsim_scripts::scripts(&m)).chain(flexsim::jsbsim_xml::generate_native(&m, sockets)).chain(native);
+        for f in files {
             let path = out.join(&f.relative_path);
             if let Some(parent) = path.parent() {
                 std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;

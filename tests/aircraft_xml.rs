@@ -1,13 +1,14 @@
-//! The committed JSBSim aircraft under `aircraft/` are exactly what `flexsim gen-aircraft` makes
-//! of the data files (a stale file fails here, naming the command that fixes it), they are
-//! well-formed XML, and they carry the paper's numbers unchanged. JSBSim itself loads and flies
-//! them in `bridge/tests/test_aircraft.py`.
+//! The committed JSBSim aircraft under `aircraft/` (and their real-time variants under
+//! `aircraft/confN-rt/`) are exactly what `flexsim gen-aircraft` makes of the data files (a stale
+//! file fails here, naming the command that fixes it), they are well-formed XML, and they carry
+//! the paper's numbers unchanged. JSBSim itself loads and flies them in
+//! `bridge/tests/test_aircraft.py` and, the real-time variants, in `tests/realtime.rs`.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use flexsim::jsbsim_xml::{self, property, AircraftFile};
+use flexsim::jsbsim_xml::{self, property, AircraftFile, NativeSockets};
 use flexsim::model::{AircraftModel, RIGID_COLUMNS, RIGID_ROWS, SURFACES};
 
 fn aircraft_dir() -> PathBuf {
@@ -26,7 +27,16 @@ fn root() -> PathBuf {
 }
 
 fn files() -> Vec<AircraftFile> {
-    models().iter().flat_map(|m| jsbsim_xml::generate(m).into_iter().chain(flexsim::jsbsim_scripts::scripts(m))).collect()
+    models()
+        .iter()
+        .flat_map(|m| {
+            jsbsim_xml::generate(m)
+                .into_iter()
+                .chain(flexsim::jsbsim_scripts::scripts(m))
+                .chain(jsbsim_xml::generate_native(m, &NativeSockets::default()))
+                .chain(flexsim::jsbsim_scripts::native_scripts(m).unwrap())
+        })
+        .collect()
 }
 
 #[test]
@@ -75,6 +85,8 @@ fn every_file_is_well_formed_and_says_it_is_generated() {
         let root = doc.root_element().tag_name().name();
         let expected = if name.starts_with("scripts/") {
             "runscript"
+        } else if name.ends_with("-set.xml") {
+            "PropertyList"
         } else if name.ends_with("cruise.xml") {
             "initialize"
         } else if name.contains("Engines") {
@@ -83,6 +95,39 @@ fn every_file_is_well_formed_and_says_it_is_generated() {
             "fdm_config"
         };
         assert_eq!(root, expected, "{name}");
+    }
+}
+
+#[test]
+fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
+    for m in models() {
+        let plain = aircraft_doc_text(&m);
+        let sockets = NativeSockets { listener_host: "10.0.0.7".into(), state_port: 6001, loads_port: 6002 };
+        let files = jsbsim_xml::generate_native(&m, &sockets);
+        let rt = &files[0].text;
+        assert!(files[0].relative_path.ends_with(format!("{0}-rt/{0}-rt.xml", m.name)));
+        // Without its exchange block and under the plain name, only the description differs.
+        let start = rt.find("  <!-- The real-time exchange").unwrap();
+        let end = rt.find("  </input>\n").unwrap() + "  </input>\n".len();
+        let stripped = format!("{}{}", &rt[..start], &rt[end..]).replacen(&format!("name=\"{}-rt\"", m.name), &format!("name=\"{}\"", m.name), 1);
+        assert_eq!(stripped.lines().count(), plain.lines().count(), "{}", m.name);
+        let differing: Vec<(&str, &str)> = stripped.lines().zip(plain.lines()).filter(|(a, b)| a != b).collect();
+        assert!(differing.len() == 1 && differing[0].0.contains("<description>"), "{}: {differing:#?}", m.name);
+        let doc = roxmltree::Document::parse(rt).unwrap();
+        let root = doc.root_element();
+        assert_eq!(root.attribute("name"), Some(format!("{}-rt", m.name).as_str()));
+        let output = root.children().find(|c| c.has_tag_name("output")).unwrap();
+        assert_eq!((output.attribute("name"), output.attribute("port"), output.attribute("rate"), output.attribute("precision")), (Some("10.0.0.7"), Some("6001"), Some("120"), Some("12")));
+        let input = root.children().find(|c| c.has_tag_name("input")).unwrap();
+        assert_eq!((input.attribute("type"), input.attribute("port"), input.attribute("rate")), (Some("QTJSBSIM"), Some("6002"), Some("120")));
+        // The engine and the initial condition are the plain aircraft's.
+        let plain_files = jsbsim_xml::generate(&m);
+        for k in 1..4 {
+            assert_eq!(files[k].text, plain_files[k].text);
+        }
+        let set = roxmltree::Document::parse(&files[4].text).unwrap();
+        let aero = set.descendants().find(|n| n.has_tag_name("aero")).and_then(|n| n.text());
+        assert_eq!(aero, Some(format!("{}-rt", m.name).as_str()), "FlightGear loads <aircraft-dir>/<aero>.xml");
     }
 }
 

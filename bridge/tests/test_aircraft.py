@@ -9,6 +9,7 @@ Run from anywhere: `make test` (or `.venv/bin/pytest bridge/tests` after `cargo 
 
 import json
 import math
+import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -178,9 +179,11 @@ def test_loads_in_the_python_module_without_warnings(conf, logger, capfd):
 @pytest.mark.parametrize("conf", CONFS)
 def test_loads_and_trims_in_the_command_line_program(conf, tmp_path):
     assert JSBSIM_CLI.exists(), f"{JSBSIM_CLI} is missing: run `make venv`"
-    # With highlighting on, JSBSim colours errors and most warnings red (ESC[31m).
+    # With highlighting on, JSBSim colours errors and most warnings red (ESC[31m). The bridge sets
+    # JSBSIM_DEBUG=0 in this process when a test imports it; the program must print its messages.
+    env = {k: v for k, v in os.environ.items() if k != "JSBSIM_DEBUG"}
     out = subprocess.run([str(JSBSIM_CLI), f"--root={ROOT}", f"--aircraft={conf}", "--initfile=cruise", "--end=1"],
-                         capture_output=True, cwd=tmp_path, timeout=120)
+                         capture_output=True, cwd=tmp_path, timeout=120, env=env)
     text = (out.stdout + out.stderr).replace(b"\0", b"").decode()
     assert out.returncode == 0, text
     assert "Trim successful" in text, text

@@ -1,0 +1,1125 @@
+//! JSBSim's own sockets as the bridge, for real-time hosts (`jsbsim --realtime`, FlightGear):
+//! `flexsim serve --jsbsim-native` (docs/protocol.md, "The native JSBSim exchange").
+//!
+//! The host's `<output type="SOCKET" protocol="UDP">` sends one text line per frame, after a
+//! `<LABELS>` line sent once when it initializes; its `<input type="QTJSBSIM">` reads one
+//! `stamp,v1,v2,...` datagram per frame and drops any whose stamp is older than the newest it
+//! took. This module owns both layouts (the generator of the real-time aircraft writes them from
+//! the constants here) and [`Exchange`], the listener's state: it maps labels to inputs, advances
+//! the flexible state by the time-stamp difference with the same [`FlexStepper`] as the lockstep
+//! daemon, tells a new flight from a late packet, and holds a reply back when the host has not
+//! read the previous one yet (its input reads one datagram per frame, so an unread reply would
+//! otherwise add a frame of lag for good). [`Exchange`] takes the time as an argument and never
+//! touches a socket; [`run`] is the thin tokio loop around it.
+
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::future::Future;
+use std::io::Write;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tokio::net::UdpSocket;
+use tracing::{debug, info, warn};
+
+use crate::flex::{FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
+use crate::jsbsim_xml::{property, units};
+use crate::model::AircraftModel;
+
+/// Where the host's `<output>` sends its state lines: the listener's port (`--listen`).
+pub const DEFAULT_STATE_PORT: u16 = 5491;
+/// Where the host's `<input>` reads the loads: the listener's `--reply` port.
+pub const DEFAULT_LOADS_PORT: u16 = 5492;
+/// Both sockets run at this rate. JSBSim turns a rate into "every n frames", rounded, so at its
+/// default 120 Hz (FlightGear's too) this is every frame, and at higher frame rates every frame
+/// or two.
+pub const SOCKET_RATE_HZ: u32 = 120;
+/// Significant digits of the state lines. JSBSim's default of 7 leaves a time stamp of 1000 s
+/// with 1 ms of resolution and 10000 s with 10 ms: frames would share stamps.
+pub const STATE_PRECISION: u32 = 12;
+/// JSBSim reads at most this many bytes of one input datagram (`char buf[1024]` in FGfdmSocket).
+pub const MAX_REPLY_BYTES: usize = 1024;
+
+/// Set by each reply to the host time of the state it answers; the state lines carry it back,
+/// so the listener knows which reply the host last applied. -1 until the first one.
+pub const LOADS_TIME: &str = "flexsim/loads-time-sec";
+/// The configuration number of the aircraft (N of confN), so that a listener serving another
+/// configuration refuses the host instead of flying it with the wrong modes.
+pub const CONF_NUMBER: &str = "flexsim/conf-number";
+
+/// The modal coordinate i (from 1) as the host shows it, for display (FlightGear's property
+/// browser): set by each reply, not used by JSBSim.
+pub fn eta_property(mode: usize) -> String {
+    format!("flexsim/eta-{mode}")
+}
+
+/// The state the flexible model needs, in the order the generated aircraft sends it (after
+/// the time stamp). Air-relative rates, as the lockstep bridge reads them.
+pub const REQUIRED_STATE: [&str; 15] = [
+    "velocities/vt-fps",
+    "atmosphere/rho-slugs_ft3",
+    "aero/alpha-rad",
+    "aero/beta-rad",
+    "velocities/p-aero-rad_sec",
+    "velocities/q-aero-rad_sec",
+    "velocities/r-aero-rad_sec",
+    "fcs/dei-rad",
+    "fcs/deo-rad",
+    "fcs/dasi-rad",
+    "fcs/daso-rad",
+    "fcs/daai-rad",
+    "fcs/daao-rad",
+    "fcs/drl-rad",
+    "fcs/dru-rad",
+];
+
+/// Sent after the required state and used when present: alpha_dot and beta_dot (recorded),
+/// the reply the host last applied (the hold-back), the configuration (checked) and the five
+/// loads the host is applying (recorded).
+pub const OPTIONAL_STATE: [&str; 9] = [
+    "aero/alphadot-rad_sec",
+    "aero/betadot-rad_sec",
+    LOADS_TIME,
+    CONF_NUMBER,
+    property::FLEX_LIFT_LBF,
+    property::FLEX_SIDE_LBF,
+    property::FLEX_ROLL_LBFFT,
+    property::FLEX_PITCH_LBFFT,
+    property::FLEX_YAW_LBFFT,
+];
+const ALPHA_DOT: usize = 0;
+const BETA_DOT: usize = 1;
+const ECHO: usize = 2;
+const CONF: usize = 3;
+const APPLIED: usize = 4;
+
+/// Every state property of the generated aircraft's `<output>`, in order.
+pub fn state_properties() -> Vec<&'static str> {
+    REQUIRED_STATE.iter().chain(OPTIONAL_STATE.iter()).copied().collect()
+}
+
+/// The properties of the generated aircraft's `<input>`, in the order of a reply's values
+/// (after its stamp): the host time answered, the five loads (lbf, lbf ft), eta_1..eta_n.
+pub fn loads_properties(n_modes: usize) -> Vec<String> {
+    let loads = [property::FLEX_LIFT_LBF, property::FLEX_SIDE_LBF, property::FLEX_ROLL_LBFFT, property::FLEX_PITCH_LBFFT, property::FLEX_YAW_LBFFT];
+    std::iter::once(LOADS_TIME.to_string()).chain(loads.iter().map(|s| s.to_string())).chain((1..=n_modes).map(eta_property)).collect()
+}
+
+/// N of a configuration named confN.
+pub fn conf_number(name: &str) -> Option<u32> {
+    name.strip_prefix("conf")?.parse().ok()
+}
+
+/// A host time that went back by more than this is a new flight; by less, a late packet.
+pub const REORDER_WINDOW_S: f64 = 0.5;
+/// A gap between frames longer than this (frames lost, the listener away) re-initializes the
+/// flexible state at the static equilibrium instead of stepping over it.
+pub const MAX_GAP_S: f64 = 0.5;
+/// At most this many replies in a row are held back, so that a host that never reads them
+/// (a wrong or taken `<input>` port) still gets the loads now and then.
+pub const MAX_HELD_IN_ROW: u32 = 3;
+/// Replies sent without the host's echo moving before the listener warns that none arrive.
+pub const STUCK_REPLIES: u32 = 240;
+/// No state line for this long while flying: the host stopped, paused or crashed.
+pub const SILENCE: Duration = Duration::from_secs(1);
+/// The echo is a printed number (12 digits): replies within this are the same reply.
+const TIME_EPS_S: f64 = 1e-6;
+/// At most one warning of a kind per interval.
+const WARN_INTERVAL: Duration = Duration::from_secs(1);
+
+#[derive(Debug, thiserror::Error)]
+pub enum NativeError {
+    #[error("the host's <LABELS> line lacks {}: fly a flexsim real-time aircraft (aircraft/confN-rt, made by `flexsim gen-aircraft`), whose <output> sends them", .0.join(", "))]
+    MissingLabels(Vec<String>),
+    #[error("a <LABELS> line must start with Time, this one starts with {0:?}")]
+    NoTimeLabel(String),
+    #[error("a state line of {got} values does not fit the {expected} columns of {origin}")]
+    ColumnCount { got: usize, expected: usize, origin: &'static str },
+    #[error("state line value {index} ({label}) is {text:?}, not a number")]
+    NotANumber { index: usize, label: String, text: String },
+    #[error("{label} = {value} {problem}")]
+    BadValue { label: &'static str, value: f64, problem: &'static str },
+    #[error("the state line is not text: {0}")]
+    NotText(String),
+    #[error("one state line per datagram: this one holds {0}")]
+    SeveralLines(usize),
+    #[error("the host flies configuration {host} ({CONF_NUMBER}) but this listener serves {serving}: restart it with --conf conf{host}")]
+    WrongConfiguration { host: String, serving: String },
+    #[error("a reply would be {0} bytes; JSBSim reads at most {MAX_REPLY_BYTES}")]
+    ReplyTooLong(usize),
+    #[error("a load or eta is not finite ({0}); nothing sent to the host")]
+    NotFinite(f64),
+    #[error("the flexible model failed: {0}")]
+    Model(#[from] FlexError),
+    #[error("UDP socket failed: {0}")]
+    Socket(std::io::Error),
+    #[error("writing the record failed: {0}")]
+    Record(std::io::Error),
+}
+
+/// Where each input sits in a state line (column 0 is the time stamp).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Layout {
+    labels: Vec<String>,
+    required: [usize; REQUIRED_STATE.len()],
+    optional: [Option<usize>; OPTIONAL_STATE.len()],
+    origin: &'static str,
+}
+
+impl Layout {
+    /// From a `<LABELS>` line: JSBSim writes `<LABELS> ,Time,label,...` (its first value is
+    /// appended after a separator), the labels being the captions of the generated aircraft.
+    pub fn from_labels(line: &str) -> Result<Layout, NativeError> {
+        let body = line.trim().strip_prefix("<LABELS>").unwrap_or(line);
+        let mut labels: Vec<String> = body.split(',').map(|s| s.trim().to_string()).collect();
+        while labels.first().is_some_and(|s| s.is_empty()) {
+            labels.remove(0);
+        }
+        match labels.first() {
+            Some(first) if first == "Time" => {}
+            other => return Err(NativeError::NoTimeLabel(other.cloned().unwrap_or_default())),
+        }
+        let find = |name: &str| labels.iter().position(|l| l == name);
+        let missing: Vec<String> = REQUIRED_STATE.iter().filter(|p| find(p).is_none()).map(|p| p.to_string()).collect();
+        if !missing.is_empty() {
+            return Err(NativeError::MissingLabels(missing));
+        }
+        let mut required = [0; REQUIRED_STATE.len()];
+        for (slot, name) in required.iter_mut().zip(REQUIRED_STATE) {
+            *slot = find(name).unwrap_or_default();
+        }
+        let optional = OPTIONAL_STATE.map(find);
+        Ok(Layout { labels, required, optional, origin: "the host's <LABELS> line" })
+    }
+
+    /// The layout the generated real-time aircraft sends, for a listener that starts after the
+    /// host and so never sees its `<LABELS>` line.
+    pub fn generated() -> Layout {
+        let labels: Vec<String> = std::iter::once("Time").chain(state_properties()).map(String::from).collect();
+        let mut required = [0; REQUIRED_STATE.len()];
+        for (i, slot) in required.iter_mut().enumerate() {
+            *slot = 1 + i;
+        }
+        let mut optional = [None; OPTIONAL_STATE.len()];
+        for (i, slot) in optional.iter_mut().enumerate() {
+            *slot = Some(1 + REQUIRED_STATE.len() + i);
+        }
+        Layout { labels, required, optional, origin: "the generated real-time aircraft (no <LABELS> line seen)" }
+    }
+
+    pub fn columns(&self) -> usize {
+        self.labels.len()
+    }
+
+    pub fn has(&self, optional_property: &str) -> bool {
+        OPTIONAL_STATE.iter().position(|p| *p == optional_property).is_some_and(|i| self.optional[i].is_some())
+    }
+
+    /// One state line, converted to SI and checked.
+    pub fn parse(&self, line: &str) -> Result<HostFrame, NativeError> {
+        let fields: Vec<&str> = line.trim().split(',').collect();
+        if fields.len() != self.columns() {
+            return Err(NativeError::ColumnCount { got: fields.len(), expected: self.columns(), origin: self.origin });
+        }
+        let mut values = Vec::with_capacity(fields.len());
+        for (index, text) in fields.iter().enumerate() {
+            let v: f64 = text.trim().parse().map_err(|_| NativeError::NotANumber { index, label: self.labels[index].clone(), text: text.trim().chars().take(40).collect() })?;
+            values.push(v);
+        }
+        let req = |i: usize| values[self.required[i]];
+        let opt = |i: usize| self.optional[i].map(|c| values[c]);
+        for (i, label) in REQUIRED_STATE.into_iter().enumerate() {
+            finite(label, req(i))?;
+        }
+        for (i, label) in OPTIONAL_STATE.into_iter().enumerate() {
+            if let Some(v) = opt(i) {
+                finite(label, v)?;
+            }
+        }
+        let time_s = values[0];
+        if !(time_s.is_finite() && time_s >= 0.0) {
+            return Err(NativeError::BadValue { label: "Time", value: time_s, problem: "s must be finite and >= 0" });
+        }
+        if req(0) <= 0.0 {
+            return Err(NativeError::BadValue { label: REQUIRED_STATE[0], value: req(0), problem: "ft/s must be > 0" });
+        }
+        if req(1) <= 0.0 {
+            return Err(NativeError::BadValue { label: REQUIRED_STATE[1], value: req(1), problem: "slug/ft^3 must be > 0" });
+        }
+        for i in [2, 3] {
+            if req(i).abs() > std::f64::consts::FRAC_PI_2 {
+                return Err(NativeError::BadValue { label: REQUIRED_STATE[i], value: req(i), problem: "rad must be within +-90 deg" });
+            }
+        }
+        let mut surfaces = [0.0; 8];
+        for (k, s) in surfaces.iter_mut().enumerate() {
+            *s = req(7 + k);
+        }
+        let applied = match (opt(APPLIED), opt(APPLIED + 1), opt(APPLIED + 2), opt(APPLIED + 3), opt(APPLIED + 4)) {
+            (Some(l), Some(y), Some(roll), Some(m), Some(n)) => Some([l * units::N_PER_LBF, y * units::N_PER_LBF, roll * units::N_M_PER_LBF_FT, m * units::N_M_PER_LBF_FT, n * units::N_M_PER_LBF_FT]),
+            _ => None,
+        };
+        Ok(HostFrame {
+            time_s,
+            flow: FlowCondition { speed_m_s: req(0) * units::M_PER_FT, density_kg_m3: req(1) * units::KG_M3_PER_SLUG_FT3 },
+            inputs: RigidInputs { alpha_rad: req(2), beta_rad: req(3), p_rad_s: req(4), q_rad_s: req(5), r_rad_s: req(6), surfaces: Surfaces::from_array(surfaces) },
+            alpha_dot_rad_s: opt(ALPHA_DOT),
+            beta_dot_rad_s: opt(BETA_DOT),
+            loads_time_s: opt(ECHO),
+            conf_number: opt(CONF),
+            applied_loads: applied,
+        })
+    }
+}
+
+fn finite(label: &'static str, v: f64) -> Result<(), NativeError> {
+    if v.is_finite() { Ok(()) } else { Err(NativeError::BadValue { label, value: v, problem: "must be finite" }) }
+}
+
+/// One state line of the host, in SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostFrame {
+    pub time_s: f64,
+    pub flow: FlowCondition,
+    pub inputs: RigidInputs,
+    pub alpha_dot_rad_s: Option<f64>,
+    pub beta_dot_rad_s: Option<f64>,
+    /// The host time answered by the reply the host last applied.
+    pub loads_time_s: Option<f64>,
+    pub conf_number: Option<f64>,
+    /// The loads the host is applying, SI, in the order of [`crate::flex::Loads::to_array`].
+    pub applied_loads: Option<[f64; 5]>,
+}
+
+/// The reply datagram for FGUDPInputSocket: `stamp,time,dL,dY,dRoll,dM,dN,eta_1,...,eta_n` and
+/// a newline, loads in lbf and lbf ft. Every value is written so that JSBSim's number check
+/// (`[+-]?digits[.digits][e[+-]digits]`) accepts it and it reads back exactly.
+pub fn reply_text(stamp_s: f64, time_s: f64, out: &FrameOutput) -> Result<Vec<u8>, NativeError> {
+    let l = out.loads;
+    let loads = [l.lift_n / units::N_PER_LBF, l.side_n / units::N_PER_LBF, l.roll_n_m / units::N_M_PER_LBF_FT, l.pitch_n_m / units::N_M_PER_LBF_FT, l.yaw_n_m / units::N_M_PER_LBF_FT];
+    if let Some(bad) = loads.iter().chain(out.eta.iter()).chain([stamp_s, time_s].iter()).find(|v| !v.is_finite()) {
+        return Err(NativeError::NotFinite(*bad));
+    }
+    let mut text = format!("{stamp_s},{time_s}");
+    for v in loads.iter().chain(out.eta.iter()) {
+        let _ = write!(text, ",{v:e}");
+    }
+    text.push('\n');
+    if text.len() > MAX_REPLY_BYTES {
+        return Err(NativeError::ReplyTooLong(text.len()));
+    }
+    Ok(text.into_bytes())
+}
+
+/// What one datagram did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// A `<LABELS>` line: the columns of the lines that follow; a new flight begins.
+    Labels,
+    /// JSBSim's initial-condition frame (time 0, sent before it trims): a flight begins with the
+    /// next frame. No reply: the host keeps the loads it trimmed with.
+    InitialCondition,
+    /// The flexible state was set at the static equilibrium of this frame; reply sent.
+    Started(Start),
+    /// Advanced by the time-stamp difference; reply sent unless `held`.
+    Stepped { held: bool },
+    /// The same time stamp as the last frame: ignored.
+    Duplicate,
+    /// Older than the last frame by less than [`REORDER_WINDOW_S`]: a late packet, ignored.
+    Stale,
+    /// Not used (the log says why): a bad line, no layout yet, the wrong configuration.
+    Rejected,
+}
+
+/// Why the flexible state was (re)set at the static equilibrium.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// The first frame of a flight: after the host's initial condition or `<LABELS>`, or the
+    /// first the listener sees.
+    NewFlight,
+    /// State lines from another address: another host process.
+    NewHost,
+    /// The host time went back by more than [`REORDER_WINDOW_S`]: the host was reset.
+    TimeWentBack,
+    /// More than [`MAX_GAP_S`] since the last frame, within the same flight.
+    Gap,
+}
+
+/// What the listener did with one datagram; `reply` goes to the host's input port.
+#[derive(Debug, Clone)]
+pub struct Handled {
+    pub event: Event,
+    pub reply: Option<Vec<u8>>,
+    /// A record row for every frame the model used.
+    pub row: Option<Row>,
+}
+
+impl Handled {
+    fn bare(event: Event) -> Self {
+        Handled { event, reply: None, row: None }
+    }
+}
+
+/// One frame as the listener saw and answered it (`--record`).
+#[derive(Debug, Clone)]
+pub struct Row {
+    pub wall_s: f64,
+    pub flight: u64,
+    pub event: Event,
+    pub replied: bool,
+    pub frame: HostFrame,
+    pub out: FrameOutput,
+}
+
+/// The record's header; units in the names, rates air-relative.
+pub fn record_header(n_modes: usize) -> String {
+    let mut h = String::from("wall_s,flight,time_s,event,replied,loads_time_s,V_m_s,rho_kg_m3,alpha_rad,beta_rad,p_aero_rad_s,q_aero_rad_s,r_aero_rad_s,alpha_dot_rad_s,beta_dot_rad_s");
+    for s in crate::model::SURFACES {
+        let _ = write!(h, ",{s}_rad");
+    }
+    for name in ["host_dL_N", "host_dY_N", "host_dRoll_N_m", "host_dM_N_m", "host_dN_N_m", "dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m"] {
+        let _ = write!(h, ",{name}");
+    }
+    for i in 1..=n_modes {
+        let _ = write!(h, ",eta{i}");
+    }
+    for i in 1..=n_modes {
+        let _ = write!(h, ",eta_dot{i}_1_s");
+    }
+    h
+}
+
+impl Row {
+    pub fn csv(&self) -> String {
+        let f = &self.frame;
+        let event = match self.event {
+            Event::Started(Start::NewFlight) => "start",
+            Event::Started(Start::NewHost) => "new-host",
+            Event::Started(Start::TimeWentBack) => "time-back",
+            Event::Started(Start::Gap) => "gap",
+            _ => "step",
+        };
+        let opt = |v: Option<f64>| v.map_or_else(|| "nan".to_string(), number);
+        let mut t = format!("{},{},{},{event},{},{}", self.wall_s, self.flight, f.time_s, u8::from(self.replied), opt(f.loads_time_s));
+        let i = &f.inputs;
+        for v in [f.flow.speed_m_s, f.flow.density_kg_m3, i.alpha_rad, i.beta_rad, i.p_rad_s, i.q_rad_s, i.r_rad_s] {
+            let _ = write!(t, ",{}", number(v));
+        }
+        let _ = write!(t, ",{},{}", opt(f.alpha_dot_rad_s), opt(f.beta_dot_rad_s));
+        for v in i.surfaces.to_array() {
+            let _ = write!(t, ",{}", number(v));
+        }
+        for k in 0..5 {
+            let _ = write!(t, ",{}", opt(f.applied_loads.map(|a| a[k])));
+        }
+        for v in self.out.loads.to_array().iter().chain(&self.out.eta).chain(&self.out.eta_dot) {
+            let _ = write!(t, ",{}", number(*v));
+        }
+        t
+    }
+}
+
+/// The shortest text that reads back exactly; in exponent form when plain digits would run long.
+fn number(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e15).contains(&v.abs()) { v.to_string() } else { format!("{v:e}") }
+}
+
+/// Counts for the log and the tests.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Stats {
+    pub lines: u64,
+    pub flights: u64,
+    pub replies: u64,
+    pub held: u64,
+    pub duplicates: u64,
+    pub stale: u64,
+    pub gaps: u64,
+    pub rejected: u64,
+}
+
+/// What the listener serves.
+#[derive(Debug, Clone)]
+pub struct NativeConfig {
+    pub model: Arc<AircraftModel>,
+    /// One zeta per mode.
+    pub zeta: Vec<f64>,
+    pub level: Level,
+    /// Where replies go, for the messages.
+    pub reply_to: SocketAddr,
+}
+
+/// A flight under way: the flexible state at the host time of the last frame, and that frame.
+struct Flying {
+    number: u64,
+    stepper: FlexStepper,
+    last: HostFrame,
+    /// The host time of the newest reply sent in this flight.
+    last_sent_s: Option<f64>,
+    held_in_row: u32,
+    /// The echo last seen, and how many replies went out since it moved.
+    echo: Option<f64>,
+    replies_since_echo: u32,
+    warned_stuck: bool,
+}
+
+/// What a frame is, from its time stamp and the last frame's.
+enum Next {
+    Start(Start),
+    Step,
+    Duplicate,
+    Stale,
+}
+
+impl Next {
+    fn after(last_s: f64, t: f64) -> Next {
+        if t == last_s {
+            Next::Duplicate
+        } else if t < last_s - REORDER_WINDOW_S {
+            Next::Start(Start::TimeWentBack)
+        } else if t < last_s {
+            Next::Stale
+        } else if t - last_s > MAX_GAP_S {
+            Next::Start(Start::Gap)
+        } else {
+            Next::Step
+        }
+    }
+}
+
+enum Phase {
+    /// Nothing seen yet, or a flight announced (initial condition, labels) but not begun.
+    Waiting,
+    Flying(Box<Flying>),
+}
+
+/// The listener's state: the layout, the flight, the reply stamps. One host at a time.
+pub struct Exchange {
+    config: NativeConfig,
+    conf_number: Option<u32>,
+    started_at: Instant,
+    layout: Option<Layout>,
+    peer: Option<SocketAddr>,
+    phase: Phase,
+    /// Stamps never go back while the listener runs: JSBSim keeps its newest stamp for good, so
+    /// a host reset in-process would otherwise drop every reply until its clock caught up.
+    stamp_offset_s: f64,
+    last_stamp_s: f64,
+    last_line: Option<Instant>,
+    silent: bool,
+    warnings: HashMap<&'static str, (Instant, u64)>,
+    stats: Stats,
+}
+
+impl Exchange {
+    pub fn new(config: NativeConfig, now: Instant) -> Result<Self, NativeError> {
+        crate::flex::check_damping(&config.model, &config.zeta)?;
+        let conf_number = conf_number(&config.model.name);
+        Ok(Exchange {
+            config,
+            conf_number,
+            started_at: now,
+            layout: None,
+            peer: None,
+            phase: Phase::Waiting,
+            stamp_offset_s: 0.0,
+            last_stamp_s: 0.0,
+            last_line: None,
+            silent: false,
+            warnings: HashMap::new(),
+            stats: Stats::default(),
+        })
+    }
+
+    pub fn n_modes(&self) -> usize {
+        self.config.model.n_modes()
+    }
+
+    pub fn stats(&self) -> &Stats {
+        &self.stats
+    }
+
+    /// One datagram from `from`, received at `now`.
+    pub fn handle(&mut self, now: Instant, from: SocketAddr, datagram: &[u8]) -> Handled {
+        self.stats.lines += 1;
+        if self.silent {
+            let quiet = self.last_line.map_or(0.0, |t| now.saturating_duration_since(t).as_secs_f64());
+            info!(%from, after_s = format_args!("{quiet:.1}"), "state lines again");
+            self.silent = false;
+        }
+        self.last_line = Some(now);
+        let text = match std::str::from_utf8(datagram) {
+            Ok(t) => t.trim_end_matches(['\r', '\n']),
+            Err(e) => return self.reject(now, "not-text", NativeError::NotText(e.to_string())),
+        };
+        if text.contains('\n') {
+            return self.reject(now, "lines", NativeError::SeveralLines(text.lines().count()));
+        }
+        if text.trim_start().starts_with("<LABELS>") {
+            return self.labels(from, text);
+        }
+        let frame = match self.layout_for(text).and_then(|l| l.parse(text)) {
+            Ok(f) => f,
+            Err(e) => return self.reject(now, "line", e),
+        };
+        if let (Some(host), Some(serving)) = (frame.conf_number, self.conf_number)
+            && host != f64::from(serving)
+        {
+            let e = NativeError::WrongConfiguration { host: host.to_string(), serving: self.config.model.name.clone() };
+            return self.reject(now, "conf", e);
+        }
+        let new_host = self.peer.is_some_and(|p| p != from);
+        if new_host {
+            info!(%from, was = %self.peer.map(|p| p.to_string()).unwrap_or_default(), "state lines from another address: a new host, a new flight");
+        }
+        self.peer = Some(from);
+        if frame.time_s <= 0.0 {
+            info!(%from, "the host's initial condition (time 0, before its trim): a new flight begins with its next frame");
+            self.phase = Phase::Waiting;
+            return Handled::bare(Event::InitialCondition);
+        }
+        self.dispatch(now, frame, new_host)
+    }
+
+    /// A frame of the current host: a start, a step, or nothing.
+    fn dispatch(&mut self, now: Instant, frame: HostFrame, new_host: bool) -> Handled {
+        let next = match &self.phase {
+            Phase::Waiting => Next::Start(Start::NewFlight),
+            Phase::Flying(_) if new_host => Next::Start(Start::NewHost),
+            Phase::Flying(f) => Next::after(f.last.time_s, frame.time_s),
+        };
+        let answer = match next {
+            Next::Duplicate => {
+                self.stats.duplicates += 1;
+                debug!(time_s = frame.time_s, "duplicate frame ignored");
+                return Handled::bare(Event::Duplicate);
+            }
+            Next::Stale => {
+                self.stats.stale += 1;
+                debug!(time_s = frame.time_s, "late frame ignored");
+                return Handled::bare(Event::Stale);
+            }
+            Next::Start(Start::TimeWentBack) => {
+                info!(to_s = frame.time_s, "the host time went back: the host was reset, a new flight");
+                self.start(now, frame, Start::TimeWentBack)
+            }
+            Next::Start(Start::Gap) => {
+                self.stats.gaps += 1;
+                warn!(time_s = frame.time_s, "no frames for longer than {MAX_GAP_S} s (lost, or the listener was away): the flexible state restarts at the static equilibrium");
+                self.start(now, frame, Start::Gap)
+            }
+            Next::Start(why) => self.start(now, frame, why),
+            Next::Step => self.step(now, frame),
+        };
+        answer.unwrap_or_else(|e| self.reject(now, "model", e))
+    }
+
+    /// Called now and then: notices a host that went quiet.
+    pub fn tick(&mut self, now: Instant) {
+        if let (Phase::Flying(f), Some(last)) = (&self.phase, self.last_line)
+            && !self.silent
+            && now.saturating_duration_since(last) >= SILENCE
+        {
+            warn!(last_time_s = f.last.time_s, "no state lines from the host for {} s: it stopped, paused or crashed; the flight goes on when its lines come back, a new one starts when it restarts", SILENCE.as_secs_f64());
+            self.silent = true;
+        }
+        let quiet: Vec<(&'static str, u64)> = self.warnings.iter().filter(|(_, (since, _))| now.saturating_duration_since(*since) >= WARN_INTERVAL).map(|(k, (_, n))| (*k, *n)).collect();
+        for (kind, suppressed) in quiet {
+            if suppressed > 0 {
+                warn!(kind, suppressed, "further errors of this kind were not logged");
+            }
+            self.warnings.remove(kind);
+        }
+    }
+
+    fn labels(&mut self, from: SocketAddr, text: &str) -> Handled {
+        match Layout::from_labels(text) {
+            Ok(layout) => {
+                let missing: Vec<&str> = OPTIONAL_STATE.iter().filter(|p| !layout.has(p)).copied().collect();
+                info!(%from, columns = layout.columns(), "the host announced its columns (<LABELS>): it has just started");
+                if missing.contains(&LOADS_TIME) {
+                    warn!("no {LOADS_TIME} in the host's lines: replies are never held back, so a late reply adds a frame of lag for the rest of the flight");
+                }
+                if !missing.is_empty() {
+                    debug!(?missing, "optional columns absent");
+                }
+                self.layout = Some(layout);
+                self.peer = Some(from);
+                self.phase = Phase::Waiting;
+                Handled::bare(Event::Labels)
+            }
+            Err(e) => {
+                warn!(%from, "{e}");
+                self.stats.rejected += 1;
+                Handled::bare(Event::Rejected)
+            }
+        }
+    }
+
+    /// The announced layout, or the generated one when no `<LABELS>` line came (a listener
+    /// started after the host) and the column count fits it.
+    fn layout_for(&mut self, text: &str) -> Result<&Layout, NativeError> {
+        if self.layout.is_none() {
+            let generated = Layout::generated();
+            let got = text.split(',').count();
+            if got != generated.columns() {
+                return Err(NativeError::ColumnCount { got, expected: generated.columns(), origin: "the generated real-time aircraft, and no <LABELS> line came: restart the host, or start the listener before it" });
+            }
+            info!(columns = got, "no <LABELS> line seen (the host started first): reading its lines in the layout of the generated real-time aircraft");
+            self.layout = Some(generated);
+        }
+        Ok(self.layout.get_or_insert_with(Layout::generated))
+    }
+
+    fn start(&mut self, now: Instant, frame: HostFrame, why: Start) -> Result<Handled, NativeError> {
+        let mut stepper = FlexStepper::new(self.config.model.clone(), self.config.zeta.clone(), self.config.level)?;
+        let out = stepper.equilibrium(frame.flow, &frame.inputs)?;
+        let number = match (&self.phase, why) {
+            (Phase::Flying(f), Start::Gap) => f.number,
+            _ => {
+                self.stats.flights += 1;
+                self.stamp_offset_s = self.last_stamp_s;
+                info!(flight = self.stats.flights, time_s = frame.time_s, conf = %self.config.model.name, level = self.config.level.name(), "flight started at the static aeroelastic equilibrium of the host's state");
+                self.stats.flights
+            }
+        };
+        let (held_in_row, last_sent_s, echo) = match &self.phase {
+            Phase::Flying(f) if why == Start::Gap => (f.held_in_row, f.last_sent_s, f.echo),
+            _ => (0, None, None),
+        };
+        let flying = Flying { number, stepper, last: frame.clone(), last_sent_s, held_in_row, echo, replies_since_echo: 0, warned_stuck: false };
+        self.phase = Phase::Flying(Box::new(flying));
+        self.answer(now, frame, out, Event::Started(why), false)
+    }
+
+    fn step(&mut self, now: Instant, frame: HostFrame) -> Result<Handled, NativeError> {
+        let Phase::Flying(f) = &mut self.phase else { return self.start(now, frame, Start::NewFlight) };
+        // The lockstep order: x advanced from the last frame with its inputs held over the
+        // interval, then the loads at this frame from the advanced state and its inputs.
+        f.stepper.advance(f.last.flow, &f.last.inputs, frame.time_s - f.last.time_s)?;
+        let out = f.stepper.output(frame.flow, &frame.inputs)?;
+        f.last = frame.clone();
+        // The host reads one datagram per frame: when it has not applied the newest reply yet,
+        // one more would wait behind it and every later one a frame longer, for good.
+        let unread = match (frame.loads_time_s, f.last_sent_s) {
+            (Some(echo), Some(sent)) => echo < sent - TIME_EPS_S,
+            _ => false,
+        };
+        let hold = unread && f.held_in_row < MAX_HELD_IN_ROW;
+        self.answer(now, frame, out, Event::Stepped { held: hold }, hold)
+    }
+
+    fn answer(&mut self, now: Instant, frame: HostFrame, out: FrameOutput, event: Event, hold: bool) -> Result<Handled, NativeError> {
+        let Phase::Flying(f) = &mut self.phase else { return Ok(Handled::bare(event)) };
+        let number = f.number;
+        let reply = if hold {
+            f.held_in_row += 1;
+            self.stats.held += 1;
+            debug!(time_s = frame.time_s, "reply held back: the host has not read the last one yet");
+            None
+        } else {
+            let stamp = (self.stamp_offset_s + frame.time_s).max(self.last_stamp_s);
+            let text = reply_text(stamp, frame.time_s, &out)?;
+            self.last_stamp_s = stamp;
+            f.held_in_row = 0;
+            f.last_sent_s = Some(frame.time_s);
+            self.stats.replies += 1;
+            watch_echo(f, frame.loads_time_s, self.config.reply_to);
+            Some(text)
+        };
+        let row = Row { wall_s: now.saturating_duration_since(self.started_at).as_secs_f64(), flight: number, event, replied: reply.is_some(), frame, out };
+        Ok(Handled { event, reply, row: Some(row) })
+    }
+
+    fn reject(&mut self, now: Instant, kind: &'static str, e: NativeError) -> Handled {
+        self.stats.rejected += 1;
+        match self.warnings.get_mut(kind) {
+            Some((since, suppressed)) if now.saturating_duration_since(*since) < WARN_INTERVAL => *suppressed += 1,
+            _ => {
+                warn!("{e}");
+                self.warnings.insert(kind, (now, 0));
+            }
+        }
+        Handled::bare(Event::Rejected)
+    }
+}
+
+/// Warns once per flight when the host's echo stays put while replies go out: they do not
+/// reach its input.
+fn watch_echo(f: &mut Flying, echo: Option<f64>, reply_to: SocketAddr) {
+    let Some(echo) = echo else { return };
+    if f.echo != Some(echo) {
+        f.echo = Some(echo);
+        f.replies_since_echo = 0;
+        return;
+    }
+    f.replies_since_echo += 1;
+    if f.replies_since_echo >= STUCK_REPLIES && !f.warned_stuck {
+        f.warned_stuck = true;
+        warn!(%reply_to, echo_s = echo, "the host applied none of the last {STUCK_REPLIES} replies ({LOADS_TIME} stays put): is its <input> port the --reply port, and free? (JSBSim says \"Could not bind\" when it is taken)");
+    }
+}
+
+/// Serves the host on `socket` (bound by the caller to the host's `<output>` address), replying
+/// to `reply_to` (its `<input>` port), until `shutdown` resolves; writes a row per frame to
+/// `record` when given.
+pub async fn run(socket: UdpSocket, mut exchange: Exchange, mut record: Option<Box<dyn Write + Send>>, shutdown: impl Future<Output = ()>) -> Result<Stats, NativeError> {
+    let reply_to = exchange.config.reply_to;
+    if let Some(w) = record.as_mut() {
+        writeln!(w, "{}", record_header(exchange.n_modes())).map_err(NativeError::Record)?;
+    }
+    let mut ticker = tokio::time::interval(Duration::from_millis(250));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // JSBSim's state lines are a few hundred bytes; a larger datagram is read whole and refused.
+    let mut buf = vec![0u8; 65536];
+    let addr = socket.local_addr().map_err(NativeError::Socket)?;
+    info!(listen = %addr, %reply_to, conf = %exchange.config.model.name, level = exchange.config.level.name(), "waiting for the host's state lines (its <output> port) ; loads go to its <input> port");
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            () = &mut shutdown => break,
+            _ = ticker.tick() => {
+                exchange.tick(Instant::now());
+                if let Some(w) = record.as_mut() {
+                    w.flush().map_err(NativeError::Record)?;
+                }
+            }
+            received = socket.recv_from(&mut buf) => match received {
+                Ok((n, from)) => {
+                    let handled = exchange.handle(Instant::now(), from, &buf[..n]);
+                    if let Some(reply) = &handled.reply
+                        && let Err(e) = socket.send_to(reply, reply_to).await
+                    {
+                        debug!(%reply_to, error = %e, "reply not sent");
+                    }
+                    if let (Some(w), Some(row)) = (record.as_mut(), &handled.row) {
+                        writeln!(w, "{}", row.csv()).map_err(NativeError::Record)?;
+                    }
+                }
+                // A reply to a host that is not there comes back as ICMP on the next receive.
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::ConnectionRefused | std::io::ErrorKind::ConnectionReset | std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock) => {
+                    debug!(error = %e, "receive failed; continuing");
+                }
+                Err(e) => return Err(NativeError::Socket(e)),
+            },
+        }
+    }
+    if let Some(w) = record.as_mut() {
+        w.flush().map_err(NativeError::Record)?;
+    }
+    let s = exchange.stats().clone();
+    info!(lines = s.lines, flights = s.flights, replies = s.replies, held = s.held, duplicates = s.duplicates, stale = s.stale, gaps = s.gaps, rejected = s.rejected, "native listener stopped");
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    const DT_S: f64 = 1.0 / 120.0;
+
+    fn model(name: &str) -> Arc<AircraftModel> {
+        Arc::new(AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), name).unwrap())
+    }
+
+    fn exchange(now: Instant) -> Exchange {
+        let m = model("conf1");
+        let config = NativeConfig { zeta: m.damping_stable.clone(), model: m, level: Level::Dynamic, reply_to: host(9) };
+        Exchange::new(config, now).unwrap()
+    }
+
+    fn host(port: u16) -> SocketAddr {
+        SocketAddr::from(([127, 0, 0, 1], port))
+    }
+
+    /// A host state at cruise, alpha and q varying with `k`, in JSBSim's units.
+    struct Host {
+        time_s: f64,
+        alpha_rad: f64,
+        q_rad_s: f64,
+        echo_s: f64,
+        conf: f64,
+    }
+
+    impl Host {
+        fn at(k: usize) -> Host {
+            let s = k as f64 * DT_S;
+            Host { time_s: s, alpha_rad: 0.008 + 0.002 * (3.0 * s).sin(), q_rad_s: 0.006 * (3.0 * s).cos(), echo_s: (k as f64 - 1.0) * DT_S, conf: 1.0 }
+        }
+
+        /// The values of [`state_properties`] after the time stamp.
+        fn values(&self) -> Vec<f64> {
+            let surfaces = [0.023, 0.023, 0.0, 0.0, 0.001, 0.001, 0.0, 0.0];
+            let mut v = vec![736.8766, 0.412708 / units::KG_M3_PER_SLUG_FT3, self.alpha_rad, 0.0, 0.0, self.q_rad_s, 0.0];
+            v.extend(surfaces);
+            v.extend([0.001, 0.0, self.echo_s, self.conf, 726.5, 0.0, 0.0, -16170.0, 0.0]);
+            v
+        }
+
+        /// As JSBSim prints it: width 12, 12 significant digits.
+        fn line(&self) -> String {
+            std::iter::once(self.time_s).chain(self.values()).map(|v| format!("{:>12}", format!("{v}"))).collect::<Vec<_>>().join(",") + "\n"
+        }
+    }
+
+    fn labels() -> String {
+        let names: Vec<&str> = std::iter::once("Time").chain(state_properties()).collect();
+        format!("<LABELS> ,{}\n", names.join(","))
+    }
+
+    /// The reply's values as FGUDPInputSocket takes them, after checking each against its
+    /// number format `^\s*[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?\s*$`.
+    fn jsbsim_reads(reply: &[u8]) -> Vec<f64> {
+        assert!(reply.len() <= MAX_REPLY_BYTES);
+        let text = std::str::from_utf8(reply).unwrap();
+        text.split(',')
+            .map(|token| {
+                let s = token.trim();
+                let (mantissa, exponent) = s.split_once(['e', 'E']).unwrap_or((s, "0"));
+                let m = mantissa.trim_start_matches(['+', '-']);
+                let (int, frac) = m.split_once('.').unwrap_or((m, ""));
+                let digits = |d: &str| d.chars().all(|c| c.is_ascii_digit());
+                assert!(!(int.is_empty() && frac.is_empty()) && digits(int) && digits(frac), "{token:?} is not a JSBSim number");
+                let e = exponent.trim_start_matches(['+', '-']);
+                assert!(!e.is_empty() && digits(e), "{token:?} has a bad exponent");
+                s.parse().unwrap()
+            })
+            .collect()
+    }
+
+    fn fly(x: &mut Exchange, now: Instant, h: &Host) -> Handled {
+        x.handle(now, host(1), h.line().as_bytes())
+    }
+
+    #[test]
+    fn the_generated_aircraft_sends_and_reads_these_layouts() {
+        let m = model("conf2");
+        let files = crate::jsbsim_xml::generate_native(&m, &crate::jsbsim_xml::NativeSockets::default());
+        let doc = roxmltree::Document::parse(&files[0].text).unwrap();
+        let element = |tag: &str| doc.root_element().children().find(|c| c.has_tag_name(tag)).unwrap();
+        let output = element("output");
+        assert_eq!((output.attribute("type"), output.attribute("protocol"), output.attribute("port")), (Some("SOCKET"), Some("UDP"), Some("5491")));
+        let sent: Vec<(&str, &str)> = output.children().filter(|c| c.has_tag_name("property")).map(|p| (p.attribute("caption").unwrap(), p.text().unwrap())).collect();
+        assert!(sent.iter().all(|(caption, name)| caption == name));
+        assert_eq!(sent.iter().map(|(_, n)| *n).collect::<Vec<_>>(), state_properties());
+        let input = element("input");
+        assert_eq!((input.attribute("type"), input.attribute("port")), (Some("QTJSBSIM"), Some("5492")));
+        let read: Vec<&str> = input.children().filter(|c| c.has_tag_name("property")).map(|p| p.text().unwrap()).collect();
+        assert_eq!(read, loads_properties(9));
+        for (k, s) in crate::model::SURFACES.iter().enumerate() {
+            assert_eq!(REQUIRED_STATE[7 + k], property::surface_rad(s));
+        }
+        assert_eq!(Layout::generated().labels, std::iter::once("Time").chain(state_properties()).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn labels_map_to_inputs_in_any_order_and_every_missing_one_is_named() {
+        let mut names: Vec<&str> = state_properties();
+        names.reverse();
+        let line = format!("<LABELS> ,Time,{}", names.join(","));
+        let layout = Layout::from_labels(&line).unwrap();
+        let mut values = Host::at(3).values();
+        values.reverse();
+        let text = std::iter::once(Host::at(3).time_s).chain(values).map(|v| v.to_string()).collect::<Vec<_>>().join(",");
+        let f = layout.parse(&text).unwrap();
+        assert_eq!((f.inputs.alpha_rad, f.inputs.q_rad_s, f.loads_time_s, f.conf_number), (Host::at(3).alpha_rad, Host::at(3).q_rad_s, Some(2.0 * DT_S), Some(1.0)));
+        assert!((f.flow.speed_m_s - 736.8766 * 0.3048).abs() < 1e-9 && (f.flow.density_kg_m3 - 0.412708).abs() < 1e-9);
+        assert_eq!(f.inputs.surfaces.dei_rad, 0.023);
+        assert!((f.applied_loads.unwrap()[3] - -16170.0 * units::N_M_PER_LBF_FT).abs() < 1e-6);
+
+        let err = Layout::from_labels("<LABELS> ,Time,vt-fps,aero/alpha-rad,velocities/q-aero-rad_sec").unwrap_err().to_string();
+        for missing in ["velocities/vt-fps", "atmosphere/rho-slugs_ft3", "aero/beta-rad", "fcs/dru-rad"] {
+            assert!(err.contains(missing), "{err}");
+        }
+        assert!(!err.contains("aero/alpha-rad,") && err.contains("confN-rt"), "{err}");
+        assert!(Layout::from_labels("<LABELS> ,time,a").unwrap_err().to_string().contains("Time"));
+        // Only the required ones: the optional columns are simply absent.
+        let minimal = Layout::from_labels(&format!("<LABELS> ,Time,{}", REQUIRED_STATE.join(","))).unwrap();
+        assert!(!minimal.has(LOADS_TIME) && Layout::generated().has(LOADS_TIME));
+    }
+
+    #[test]
+    fn bad_values_are_refused_with_the_property_named() {
+        let layout = Layout::generated();
+        let mut h = Host::at(1);
+        h.alpha_rad = 2.0;
+        assert!(layout.parse(&h.line()).unwrap_err().to_string().contains("aero/alpha-rad = 2"));
+        let mut values = Host::at(1).values();
+        values[1] = f64::NAN;
+        let text = std::iter::once(0.1).chain(values).map(|v| v.to_string()).collect::<Vec<_>>().join(",");
+        assert!(layout.parse(&text).unwrap_err().to_string().contains("atmosphere/rho-slugs_ft3 = NaN"));
+        let e = layout.parse("0.1,oops").unwrap_err().to_string();
+        assert!(e.contains("2 values") && e.contains("25 columns"), "{e}");
+        let e = layout.parse(&Host::at(1).line().replacen("736.8766", "x7", 1)).unwrap_err().to_string();
+        assert!(e.contains("velocities/vt-fps") && e.contains("x7"), "{e}");
+    }
+
+    #[test]
+    fn a_flight_answers_exactly_what_the_lockstep_stepper_does() {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        assert_eq!(x.handle(t0, host(1), labels().as_bytes()).event, Event::Labels);
+        // JSBSim's initial-condition frame comes before its trim: no reply, the host keeps its loads.
+        let ic = fly(&mut x, t0, &Host { alpha_rad: 0.0, ..Host::at(0) });
+        assert_eq!((ic.event, ic.reply.is_none()), (Event::InitialCondition, true));
+
+        let m = model("conf1");
+        let mut lockstep = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Dynamic).unwrap();
+        let layout = Layout::generated();
+        for k in 1..=240 {
+            let h = Host::at(k);
+            let handled = fly(&mut x, t0 + Duration::from_secs_f64(h.time_s), &h);
+            let f = layout.parse(&h.line()).unwrap();
+            if k == 1 {
+                assert_eq!(handled.event, Event::Started(Start::NewFlight));
+                lockstep.set_equilibrium(f.flow, &f.inputs).unwrap();
+            } else {
+                assert_eq!(handled.event, Event::Stepped { held: false });
+            }
+            let expected = lockstep.step(f.flow, &f.inputs, DT_S).unwrap();
+            let got = jsbsim_reads(handled.reply.as_deref().unwrap());
+            assert_eq!(got.len(), 1 + loads_properties(8).len());
+            assert_eq!((got[0], got[1]), (h.time_s, h.time_s), "stamp and the host time answered");
+            let lbf = [expected.loads.lift_n / units::N_PER_LBF, expected.loads.pitch_n_m / units::N_M_PER_LBF_FT, expected.eta[0]];
+            for (g, e) in [got[2], got[5], got[7]].iter().zip(lbf) {
+                assert!((g - e).abs() <= 1e-9 * e.abs().max(1.0), "frame {k}: {g} vs {e}");
+            }
+            let row = handled.row.unwrap();
+            assert!(row.replied && row.flight == 1 && row.csv().split(',').count() == record_header(8).split(',').count());
+        }
+        assert_eq!(x.stats().replies, 240);
+        assert!(x.stats().held == 0 && x.stats().flights == 1);
+    }
+
+    #[test]
+    fn duplicates_and_late_frames_are_ignored_and_time_going_back_is_a_new_flight() {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        for k in 1..=100 {
+            fly(&mut x, t0, &Host::at(k));
+        }
+        assert_eq!(fly(&mut x, t0, &Host::at(100)).event, Event::Duplicate);
+        let late = fly(&mut x, t0, &Host::at(97));
+        assert_eq!((late.event, late.reply.is_none(), late.row.is_none()), (Event::Stale, true, true));
+        // Nothing advanced: the next frame steps over one interval.
+        assert_eq!(fly(&mut x, t0, &Host::at(101)).event, Event::Stepped { held: false });
+        let restarted = fly(&mut x, t0, &Host::at(3));
+        assert_eq!(restarted.event, Event::Started(Start::TimeWentBack));
+        assert_eq!(restarted.row.unwrap().flight, 2);
+        // The host's initial condition after a restart announces the new flight too.
+        assert_eq!(fly(&mut x, t0, &Host::at(0)).event, Event::InitialCondition);
+        assert_eq!(fly(&mut x, t0, &Host::at(1)).event, Event::Started(Start::NewFlight));
+        assert_eq!((x.stats().duplicates, x.stats().stale, x.stats().flights), (1, 1, 3));
+    }
+
+    #[test]
+    fn another_address_is_a_new_host_and_a_long_gap_restarts_at_the_equilibrium() {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        for k in 1..=10 {
+            fly(&mut x, t0, &Host::at(k));
+        }
+        let other = x.handle(t0, host(2), Host::at(11).line().as_bytes());
+        assert_eq!(other.event, Event::Started(Start::NewHost));
+        let gap = x.handle(t0, host(2), Host::at(11 + 61).line().as_bytes());
+        assert_eq!(gap.event, Event::Started(Start::Gap));
+        let row = gap.row.unwrap();
+        assert!(row.replied && row.flight == 2, "a gap is the same flight");
+        assert_eq!(row.out.eta_dot, vec![0.0; 8], "at the static equilibrium");
+        assert_eq!(x.stats().gaps, 1);
+    }
+
+    #[test]
+    fn a_reply_is_held_back_while_the_host_has_not_read_the_last_one() {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        for k in 1..=5 {
+            assert!(fly(&mut x, t0, &Host::at(k)).reply.is_some());
+        }
+        // Frame 6 ran before reply 5 arrived (a catch-up burst): its echo is still frame 4.
+        let burst = fly(&mut x, t0, &Host { echo_s: 4.0 * DT_S, ..Host::at(6) });
+        assert_eq!((burst.event, burst.reply.is_none()), (Event::Stepped { held: true }, true));
+        // Frame 7 read reply 5, the only one waiting: answered again, one frame of lag restored.
+        let next = fly(&mut x, t0, &Host { echo_s: 5.0 * DT_S, ..Host::at(7) });
+        assert_eq!(next.event, Event::Stepped { held: false });
+        // A host that never reads still gets one reply in MAX_HELD_IN_ROW + 1.
+        let mut replies = 0;
+        for k in 8..8 + 4 * (MAX_HELD_IN_ROW as usize + 1) {
+            replies += usize::from(fly(&mut x, t0, &Host { echo_s: 5.0 * DT_S, ..Host::at(k) }).reply.is_some());
+        }
+        assert_eq!(replies, 4);
+        assert_eq!(x.stats().held, 1 + 4 * u64::from(MAX_HELD_IN_ROW));
+    }
+
+    #[test]
+    fn without_labels_the_generated_layout_is_assumed_and_another_width_refused() {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        // A listener started after the host sees no <LABELS> line, and starts mid-flight.
+        let first = fly(&mut x, t0, &Host::at(500));
+        assert_eq!(first.event, Event::Started(Start::NewFlight));
+        let mut y = exchange(t0);
+        assert_eq!(y.handle(t0, host(1), b"4.1,736.8,0.01").event, Event::Rejected);
+        assert_eq!(y.stats().rejected, 1);
+        assert_eq!(y.handle(t0, host(1), b"\xff\xfe").event, Event::Rejected);
+        assert_eq!(y.handle(t0, host(1), b"1,2\n3,4\n").event, Event::Rejected);
+    }
+
+    #[test]
+    fn another_configuration_is_refused() {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        let h = Host { conf: 3.0, ..Host::at(1) };
+        assert_eq!(fly(&mut x, t0, &h).event, Event::Rejected);
+        assert_eq!(x.stats().flights, 0);
+        let e = NativeError::WrongConfiguration { host: "3".into(), serving: "conf1".into() }.to_string();
+        assert!(e.contains("--conf conf3"), "{e}");
+    }
+
+    #[test]
+    fn stamps_never_go_back_while_the_listener_runs() {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        let mut last = 0.0;
+        let mut stamps = Vec::new();
+        for flight in 0..3 {
+            let start = if flight == 0 { 1 } else { 0 };
+            for k in start..=120 {
+                if let Some(r) = fly(&mut x, t0, &Host::at(k)).reply {
+                    let v = jsbsim_reads(&r);
+                    assert!(v[0] >= last, "stamp {} after {last}", v[0]);
+                    last = v[0];
+                    stamps.push(v[0]);
+                }
+            }
+        }
+        assert_eq!(x.stats().flights, 3);
+        assert!(last > 2.0 * 120.0 * DT_S, "each flight's stamps continue the last's: {last}");
+    }
+
+    #[test]
+    fn a_quiet_host_is_noticed_once() {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        fly(&mut x, t0, &Host::at(1));
+        x.tick(t0 + SILENCE / 2);
+        assert!(!x.silent);
+        x.tick(t0 + SILENCE);
+        assert!(x.silent);
+        fly(&mut x, t0 + 2 * SILENCE, &Host::at(2));
+        assert!(!x.silent);
+    }
+
+    #[test]
+    fn replies_fit_jsbsims_buffer_and_refuse_non_finite_values() {
+        let out = FrameOutput { loads: crate::flex::Loads { lift_n: -1.234_567_890_123_456_7e-300, side_n: 1e300, roll_n_m: 0.0, pitch_n_m: -0.0, yaw_n_m: 5.0 }, eta: vec![-1.234_567_890_123_456_7e-300; 9], eta_dot: vec![] };
+        let reply = reply_text(123456.789, 123456.789, &out).unwrap();
+        assert!(reply.len() < 600, "{}", reply.len());
+        let v = jsbsim_reads(&reply);
+        assert_eq!(v.len(), 16);
+        assert_eq!((v[2], v[3], v[7]), (out.loads.lift_n / units::N_PER_LBF, out.loads.side_n / units::N_PER_LBF, out.eta[0]), "read back exactly");
+        let bad = FrameOutput { eta: vec![f64::NAN], ..out };
+        assert!(matches!(reply_text(1.0, 1.0, &bad), Err(NativeError::NotFinite(_))));
+    }
+}
