@@ -5,7 +5,7 @@ PYTHON ?= python3
 FLEXSIM := target/release/flexsim
 VENV := .venv
 
-.PHONY: all build venv test demo gen-aircraft clean
+.PHONY: all build venv test demo gen-aircraft fuzz clean
 
 all: build
 
@@ -32,6 +32,23 @@ gen-aircraft: build
 # the figure, the three CSVs and the summary land in runs/.
 demo: venv build
 	$(FLEXSIM) compare scripts/conf1_elevator_doublet.xml --out runs
+
+# Coverage-guided fuzzing of one target in fuzz/ (decode, sessions) for FUZZ_SECONDS, on the stable
+# toolchain: libFuzzer with SanitizerCoverage instrumentation (the flags cargo-fuzz passes, less the
+# nightly-only AddressSanitizer; the code is safe Rust). With nightly and cargo-fuzz installed,
+# `cd fuzz && cargo +nightly fuzz run decode -- -max_total_time=600` does the same with ASan.
+FUZZ_TARGET ?= decode
+FUZZ_SECONDS ?= 600
+FUZZ_TRIPLE ?= x86_64-unknown-linux-gnu
+FUZZ_FLAGS := -Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
+	-Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
+	-Cllvm-args=-sanitizer-coverage-trace-compares --cfg fuzzing -Cdebug-assertions -Coverflow-checks
+fuzz:
+	cd fuzz && RUSTFLAGS="$(FUZZ_FLAGS)" $(CARGO) build --release --locked --target $(FUZZ_TRIPLE) --target-dir target/sancov
+	mkdir -p fuzz/corpus/$(FUZZ_TARGET) fuzz/artifacts/$(FUZZ_TARGET)
+	cp tests/fixtures/wire/*.bin fuzz/corpus/$(FUZZ_TARGET)/
+	fuzz/target/sancov/$(FUZZ_TRIPLE)/release/$(FUZZ_TARGET) fuzz/corpus/$(FUZZ_TARGET) \
+		-artifact_prefix=fuzz/artifacts/$(FUZZ_TARGET)/ -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1
 
 clean:
 	$(CARGO) clean

@@ -1,7 +1,7 @@
 //! The UDP daemon behind `flexsim serve` (`docs/protocol.md`). [`Sessions`] holds every session
 //! and answers one datagram at a time: it is synchronous, takes the time as an argument and never
-//! touches a socket, so the protocol's rules (exactly-once frames, error codes, no amplification,
-//! idle expiry) are unit-tested without I/O. [`run`] is the thin async edge: it receives, asks
+//! touches a socket, so the protocol's rules (exactly-once frames, Equilibria in order, error
+//! codes, no amplification, idle expiry, a rate-limited log) are unit-tested without I/O. [`run`] is the thin async edge: it receives, asks
 //! [`Sessions`], sends the answer back to the sender, sweeps idle sessions, and stops when its
 //! shutdown future resolves. The caller binds the socket, so tests can use `127.0.0.1:0`.
 
@@ -29,6 +29,9 @@ const MAX_DT_S: f64 = 1.0;
 const WARN_INTERVAL: Duration = Duration::from_secs(1);
 /// Bounds the rate limiter's memory when datagrams come from very many addresses.
 const MAX_WARN_PEERS: usize = 4096;
+/// At most this many warnings per interval from all peers together: spoofed source addresses
+/// each pass the per-peer limit, and must not flood the log either.
+const MAX_WARNINGS_PER_INTERVAL: u32 = 64;
 /// Echoed configuration names are cut to this many characters in messages.
 const MAX_ECHO_CHARS: usize = 40;
 
@@ -127,6 +130,10 @@ struct Session {
     welcome: Vec<u8>,
     next_seq: u64,
     last_reply: Option<(u64, Vec<u8>)>,
+    /// The last Equilibrium's seq and reply. Equilibrium seqs increase, so that a duplicate
+    /// delayed on the network cannot put back the equilibrium of an older state once the client
+    /// has moved on: the same seq gets this reply, an older one an error, and neither changes state.
+    last_equilibrium: Option<(u64, Vec<u8>)>,
     last_active: Instant,
 }
 
@@ -248,7 +255,7 @@ impl Sessions {
         let welcome = Welcome { nonce: hello.nonce, token, n_modes: model.n_modes() as u32, idle_timeout_s: self.config.idle_timeout.as_secs_f64() };
         let welcome = wire::encode(&Datagram::new(Body::Welcome(welcome)));
         info!(token = %format_args!("{token:016x}"), peer = %from, conf = %model.name, level = level.name(), sessions = self.sessions.len() + 1, "session opened");
-        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), welcome: welcome.clone(), next_seq: 0, last_reply: None, last_active: now };
+        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), welcome: welcome.clone(), next_seq: 0, last_reply: None, last_equilibrium: None, last_active: now };
         self.sessions.insert(token, session);
         Ok(welcome)
     }
@@ -282,9 +289,19 @@ impl Sessions {
     fn equilibrium(&mut self, now: Instant, from: SocketAddr, frame: Frame) -> Result<Vec<u8>, Fault> {
         let echo = |f: Fault| f.about(frame.token, frame.seq).in_session();
         let session = self.session(now, from, frame.token, frame.seq)?;
+        if let Some((last, reply)) = &session.last_equilibrium {
+            if frame.seq == *last {
+                return Ok(reply.clone());
+            }
+            if frame.seq < *last {
+                return Err(echo(Fault::new(ErrorCode::SequenceGap, format!("stale Equilibrium: seq {} is older than the last one, {last}; Equilibrium seqs must increase", frame.seq))));
+            }
+        }
         let (flow, inputs) = checked_state(&frame.state, false).map_err(echo)?;
         let out = session.stepper.equilibrium(flow, &inputs).map_err(|e| echo(flex_fault(e)))?;
-        Ok(step_reply(frame.token, frame.seq, out))
+        let reply = step_reply(frame.token, frame.seq, out);
+        session.last_equilibrium = Some((frame.seq, reply.clone()));
+        Ok(reply)
     }
 
     /// Closed whether or not the token was open: a client resending a Close whose Closed was lost
@@ -402,6 +419,7 @@ fn flex_fault(e: FlexError) -> Fault {
         FlexError::BadSpeed(_) | FlexError::BadDensity(_) | FlexError::BadTimeStep(_) | FlexError::BadInput { .. } => Fault::new(ErrorCode::BadValue, e.to_string()),
         FlexError::DampingCount { .. } | FlexError::BadDamping { .. } => Fault::new(ErrorCode::BadDamping, format!("{e}: send one zeta per mode, or none for the paper's stable set")),
         FlexError::SingularMass { .. } | FlexError::NoEquilibrium { .. } => Fault::new(ErrorCode::Internal, e.to_string()),
+        FlexError::Diverged { .. } => Fault::new(ErrorCode::Diverged, format!("{e}: send an Equilibrium to restart from the static equilibrium, or open a session with stable dampings")),
     }
 }
 
@@ -427,12 +445,18 @@ struct Muted {
 #[derive(Default)]
 struct Warnings {
     peers: HashMap<SocketAddr, Muted>,
-    /// Errors from peers the table had no room for.
+    /// Errors not logged for the global budget, or from peers the table had no room for.
     unlisted: u64,
+    /// The start of the current budget interval and the warnings logged in it.
+    window: Option<(Instant, u32)>,
 }
 
 impl Warnings {
     fn warn(&mut self, now: Instant, peer: SocketAddr, f: &Fault) {
+        if !self.within_budget(now) {
+            self.unlisted += 1;
+            return;
+        }
         let full = self.peers.len() >= MAX_WARN_PEERS;
         let suppressed = match self.peers.get_mut(&peer) {
             Some(m) if now.saturating_duration_since(m.since) < WARN_INTERVAL => {
@@ -449,7 +473,22 @@ impl Warnings {
                 0
             }
         };
+        self.spend(now);
         warn!(%peer, code = f.code.as_u16(), token = %format_args!("{:016x}", f.token), seq = f.seq, suppressed, "{}", f.message);
+    }
+
+    fn within_budget(&self, now: Instant) -> bool {
+        match self.window {
+            Some((start, logged)) => now.saturating_duration_since(start) >= WARN_INTERVAL || logged < MAX_WARNINGS_PER_INTERVAL,
+            None => true,
+        }
+    }
+
+    fn spend(&mut self, now: Instant) {
+        self.window = match self.window {
+            Some((start, logged)) if now.saturating_duration_since(start) < WARN_INTERVAL => Some((start, logged + 1)),
+            _ => Some((now, 1)),
+        };
     }
 
     fn prune(&mut self, now: Instant) {
@@ -461,7 +500,7 @@ impl Warnings {
             !quiet
         });
         if self.unlisted > 0 {
-            warn!(suppressed = self.unlisted, "errors from more peers than the log keeps apart were not logged");
+            warn!(suppressed = self.unlisted, "errors beyond the log's rate limit (too many peers, or too many errors) were not logged");
             self.unlisted = 0;
         }
     }
@@ -622,6 +661,56 @@ mod tests {
     }
 
     #[test]
+    fn equilibrium_seqs_increase_and_a_repeat_is_answered_from_the_cache() {
+        let mut s = sessions(4);
+        let now = Instant::now();
+        let (a, b) = (open(&mut s, now, 1), open(&mut s, now, 2));
+        let first = s.handle(now, peer(1), &frame(Body::Equilibrium, a, 10, cruise()));
+        assert!(matches!(body(first.clone()), Body::StepReply(r) if r.seq == 10));
+        s.handle(now, peer(1), &frame(Body::Equilibrium, b, 10, cruise()));
+        let mut moved = cruise();
+        moved.surfaces_rad[0] = 0.05;
+        for seq in 0..3 {
+            s.handle(now, peer(1), &frame(Body::Step, a, seq, moved));
+            s.handle(now, peer(1), &frame(Body::Step, b, seq, moved));
+        }
+        // A late duplicate of Equilibrium 10 and an older one change nothing in session a.
+        assert_eq!(s.handle(now, peer(1), &frame(Body::Equilibrium, a, 10, cruise())), first);
+        match body(s.handle(now, peer(1), &frame(Body::Equilibrium, a, 9, cruise()))) {
+            Body::Error(e) => assert!(e.code == 6 && e.seq == 9 && e.message.contains("stale"), "{e:?}"),
+            other => panic!("{other:?}"),
+        }
+        let strip = |r: Option<Vec<u8>>| r.expect("a reply")[18..].to_vec();
+        assert_eq!(strip(s.handle(now, peer(1), &frame(Body::Step, a, 3, moved))), strip(s.handle(now, peer(1), &frame(Body::Step, b, 3, moved))));
+        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, a, 11, cruise()))), Body::StepReply(r) if r.seq == 11));
+    }
+
+    #[test]
+    fn a_diverging_session_gets_code_12_never_non_finite_loads_and_an_equilibrium_restarts_it() {
+        let mut s = sessions(4);
+        let now = Instant::now();
+        let model = AircraftModel::load_named(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft"), "conf1").unwrap();
+        let h = Hello { nonce: 1, conf: "conf1".into(), level: 2, damping: model.damping_flutter.unwrap(), initial: 0, state: cruise() };
+        let Body::Welcome(w) = body(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(h))))) else { panic!("no Welcome") };
+        let mut slow = cruise();
+        slow.dt_s = 1.0;
+        let mut seq = 0;
+        let e = loop {
+            match body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, slow))) {
+                Body::StepReply(r) => assert!(r.loads.iter().chain(&r.eta).chain(&r.eta_dot).all(|v| v.is_finite()), "frame {seq}"),
+                Body::Error(e) => break e,
+                other => panic!("{other:?}"),
+            }
+            seq += 1;
+            assert!(seq < 5000, "no divergence");
+        };
+        assert!(e.code == 12 && e.seq == seq && e.message.contains("Equilibrium"), "{e:?}");
+        assert_eq!(code(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, slow))), 12);
+        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, w.token, 1, cruise()))), Body::StepReply(_)));
+        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, cruise()))), Body::StepReply(r) if r.seq == seq));
+    }
+
+    #[test]
     fn warnings_are_limited_per_peer() {
         let mut w = Warnings::default();
         let now = Instant::now();
@@ -634,5 +723,19 @@ mod tests {
         assert_eq!(w.peers[&peer(1)].suppressed, 0);
         w.prune(now + 3 * WARN_INTERVAL);
         assert!(w.peers.is_empty());
+    }
+
+    #[test]
+    fn warnings_from_many_peers_share_one_budget() {
+        let mut w = Warnings::default();
+        let now = Instant::now();
+        let f = Fault::new(ErrorCode::Malformed, "x");
+        for port in 0..100 {
+            w.warn(now, peer(port), &f);
+        }
+        assert_eq!(w.peers.len(), MAX_WARNINGS_PER_INTERVAL as usize);
+        assert_eq!(w.unlisted, 100 - u64::from(MAX_WARNINGS_PER_INTERVAL));
+        w.warn(now + WARN_INTERVAL, peer(200), &f);
+        assert!(w.peers.contains_key(&peer(200)));
     }
 }

@@ -33,6 +33,16 @@ pub enum FlexError {
     NoEquilibrium { speed_m_s: f64, density_kg_m3: f64 },
     #[error("input {name} = {value} is not finite")]
     BadInput { name: &'static str, value: f64 },
+    /// Only a diverging damping set (conf1's flutter set) gets here, after many seconds of
+    /// exponential growth; the stepper keeps its last finite state, so an equilibrium restarts it.
+    #[error("the flexible model diverged: {what} would overflow to a non-finite value (a damping set that flutters?); the state stays at the last finite frame")]
+    Diverged { what: &'static str },
+}
+
+/// `Err(Diverged)` unless every value is finite: checked before the state is replaced, so that a
+/// non-finite number never leaves the stepper and never becomes its state.
+fn finite(values: &[f64], what: &'static str) -> Result<(), FlexError> {
+    if values.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(FlexError::Diverged { what }) }
 }
 
 /// Where the air is: true airspeed and density.
@@ -387,8 +397,11 @@ impl FlexStepper {
             return Ok(FrameOutput { loads: Loads::default(), eta: vec![0.0; nm], eta_dot: vec![0.0; nm] });
         }
         let space = FlexStateSpace::new(&self.model, &self.zeta, flow)?;
-        self.x = space.equilibrium_state(&u);
+        let x = space.equilibrium_state(&u);
         let loads = &space.static_loads * &u;
+        finite(x.as_slice(), "the equilibrium modal state")?;
+        finite(loads.as_slice(), "the equilibrium loads")?;
+        self.x = x;
         Ok(FrameOutput { loads: Loads::from_slice(loads.as_slice()), eta: self.x.rows(0, nm).iter().copied().collect(), eta_dot: vec![0.0; nm] })
     }
 
@@ -407,17 +420,24 @@ impl FlexStepper {
         self.refresh(flow, dt_s)?;
         let cached = self.cache.as_ref().expect("refreshed above");
         if self.level == Level::QuasiStatic {
-            self.x = cached.space.equilibrium_state(&u);
+            let x = cached.space.equilibrium_state(&u);
             let loads = &cached.space.static_loads * &u;
+            finite(x.as_slice(), "the equilibrium modal state")?;
+            finite(loads.as_slice(), "the loads")?;
+            self.x = x;
             return Ok(FrameOutput { loads: Loads::from_slice(loads.as_slice()), eta: self.x.rows(0, nm).iter().copied().collect(), eta_dot: vec![0.0; nm] });
         }
         let y = &cached.space.c * &self.x + &cached.space.d * &u;
+        let next = &cached.discrete.ad * &self.x + &cached.discrete.bd * &u;
+        // x_k was finite when it was stored; the loads and x_{k+1} are checked before use.
+        finite(y.as_slice(), "the loads")?;
+        finite(next.as_slice(), "the next modal state")?;
         let out = FrameOutput {
             loads: Loads::from_slice(y.as_slice()),
             eta: self.x.rows(0, nm).iter().copied().collect(),
             eta_dot: self.x.rows(nm, nm).iter().copied().collect(),
         };
-        self.x = &cached.discrete.ad * &self.x + &cached.discrete.bd * &u;
+        self.x = next;
         Ok(out)
     }
 
@@ -555,5 +575,34 @@ mod tests {
         assert_eq!(s.step(still, &inputs(), 0.01), Err(FlexError::BadSpeed(0.0)));
         assert_eq!(s.step(cruise(), &inputs(), -1.0), Err(FlexError::BadTimeStep(-1.0)));
         assert!(FlexStepper::new(m.clone(), vec![0.1; 3], Level::Dynamic).is_err());
+    }
+
+    #[test]
+    fn a_diverging_state_is_an_error_and_never_a_non_finite_output() {
+        let m = conf("conf1");
+        let flutter = m.damping_flutter.clone().unwrap();
+        let mut s = FlexStepper::new(m.clone(), flutter, Level::Dynamic).unwrap();
+        // The flutter modes grow as e^(0.73 t): f64 overflows after about 1000 s, reached in
+        // steps of 1 s. Every frame up to there is finite; then each is refused, unchanged.
+        let mut frames = 0;
+        let error = loop {
+            match s.step(cruise(), &inputs(), 1.0) {
+                Ok(out) => {
+                    assert!(out.loads.to_array().iter().chain(&out.eta).chain(&out.eta_dot).all(|v| v.is_finite()));
+                    frames += 1;
+                    assert!(frames < 5000, "no divergence");
+                }
+                Err(e) => break e,
+            }
+        };
+        assert!(frames > 500, "diverged after {frames} frames");
+        assert!(matches!(error, FlexError::Diverged { .. }), "{error}");
+        let kept = s.state().clone();
+        assert!(kept.iter().all(|v| v.is_finite()));
+        assert_eq!(s.step(cruise(), &inputs(), 1.0), Err(error));
+        assert_eq!(s.state(), &kept);
+        // An equilibrium restarts it from a finite state.
+        s.set_equilibrium(cruise(), &inputs()).unwrap();
+        assert!(s.step(cruise(), &inputs(), 1.0 / 120.0).is_ok());
     }
 }

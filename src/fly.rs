@@ -70,6 +70,8 @@ pub struct FlyOptions {
     pub zeta: Vec<f64>,
     /// Trim before the first frame even if the script does not ask.
     pub trim: bool,
+    /// The bridge's --eta-bound: warn when a |eta_i| first passes it (None: the bridge's default).
+    pub eta_bound: Option<f64>,
 }
 
 impl BridgeSetup {
@@ -88,6 +90,9 @@ impl BridgeSetup {
         args.extend(["run".to_string(), script.display().to_string(), "--out".into(), out.display().to_string()]);
         if opts.trim {
             args.push("--trim".into());
+        }
+        if let Some(bound) = opts.eta_bound {
+            args.extend(["--eta-bound".to_string(), bound.to_string()]);
         }
         self.run(&args)
     }

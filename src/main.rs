@@ -125,6 +125,10 @@ enum Command {
         /// Trim (the coupled trim) before the first frame even if the script does not ask.
         #[arg(long)]
         trim: bool,
+        /// Warn, and record in the result, when a modal amplitude |eta_i| first passes this
+        /// (the bridge's default: 10); the run goes on.
+        #[arg(long, value_parser = positive_f64)]
+        eta_bound: Option<f64>,
         #[arg(long)]
         python: Option<PathBuf>,
     },
@@ -308,7 +312,7 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", report::trim_table(&m, &summary, how));
             }
         }
-        Command::Fly { script, level, damping, out, trim, python } => {
+        Command::Fly { script, level, damping, out, trim, eta_bound, python } => {
             let bridge = fly::BridgeSetup::find(&dir, python)?;
             let level: Level = level.into();
             let zeta = match &damping {
@@ -319,8 +323,11 @@ fn run(cli: Cli) -> Result<()> {
                 }
             };
             let out = out.unwrap_or_else(|| fly::default_csv(Path::new("runs"), &script, level));
-            let result = bridge.fly(&script, &out, &fly::FlyOptions { level, zeta, trim })?;
+            let result = bridge.fly(&script, &out, &fly::FlyOptions { level, zeta, trim, eta_bound })?;
             println!("flexsim fly: {} frames of {} at the {} level: {}", result["frames"], result["conf"].as_str().unwrap_or("?"), level.name(), out.display());
+            if let Some(passed) = result.get("eta_bound_passed").filter(|p| !p.is_null()) {
+                println!("flexsim fly: eta{} passed the bound {} at t = {} s: the flexible state diverges", passed["mode"], result["eta_bound"], passed["time_s"]);
+            }
         }
         Command::Results => {
             let models = AircraftModel::available(&dir).iter().map(|c| load(&dir, c)).collect::<Result<Vec<_>>>()?;
@@ -428,6 +435,13 @@ fn run(cli: Cli) -> Result<()> {
             print_json(&rigid_forces(&m, &s)?)?;        }
     }
     Ok(())
+}
+
+fn positive_f64(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("{text:?}: give a number > 0")),
+    }
 }
 
 /// The daemon on its own tokio runtime: only this subcommand needs one.

@@ -158,6 +158,9 @@ pub enum ErrorCode {
     SessionLimit = 9,
     NotAccepted = 10,
     Internal = 11,
+    /// The session's flexible state would overflow (a damping set that flutters): the frame is
+    /// refused, nothing advances, an Equilibrium restarts the session.
+    Diverged = 12,
 }
 
 impl ErrorCode {

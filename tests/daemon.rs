@@ -1,5 +1,7 @@
 //! The daemon over real UDP sockets: in-process on 127.0.0.1:0 with a client speaking
-//! `flexsim::wire`, and the real binary through `flexsim serve --bind 127.0.0.1:0`.
+//! `flexsim::wire`, and the real binary through `flexsim serve --bind 127.0.0.1:0`. The
+//! bad-input suite sends every kind of bad datagram between the frames of a good session and
+//! checks each answer, each log line (captured in-process) and the good session's replies.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -29,13 +31,17 @@ struct Daemon {
 
 impl Daemon {
     async fn start() -> Daemon {
+        Daemon::start_with(DaemonConfig::new(aircraft_dir())).await
+    }
+
+    async fn start_with(config: DaemonConfig) -> Daemon {
         let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
         let addr = socket.local_addr().unwrap();
         let (stop, stopped) = oneshot::channel::<()>();
         let shutdown = async {
             let _ = stopped.await;
         };
-        let task = tokio::spawn(daemon::run(socket, DaemonConfig::new(aircraft_dir()), shutdown));
+        let task = tokio::spawn(daemon::run(socket, config, shutdown));
         Daemon { addr, stop, task }
     }
 
@@ -353,4 +359,391 @@ fn the_binary_serves_on_a_free_port() {
     child.kill().unwrap();
     child.wait().unwrap();
     panic!("the daemon did not stop on SIGINT");
+}
+
+// ---- the bad-input suite --------------------------------------------------------------------
+
+/// The daemon's log, captured in-process for the whole test binary: a global subscriber, since
+/// a thread-scoped one misses callsites that other tests' threads reached first (tracing caches
+/// each callsite's interest). Tests tell their lines apart by the peers' addresses, unique per
+/// socket.
+#[derive(Clone, Default)]
+struct Log(Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl std::io::Write for Log {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.lock().unwrap().extend_from_slice(b);
+        Ok(b.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl<'a> tracing_subscriber::fmt::MakeWriter<'a> for Log {
+    type Writer = Log;
+
+    fn make_writer(&'a self) -> Log {
+        self.clone()
+    }
+}
+
+impl Log {
+    fn capture() -> Log {
+        static LOG: std::sync::OnceLock<Log> = std::sync::OnceLock::new();
+        LOG.get_or_init(|| {
+            let log = Log::default();
+            let subscriber = tracing_subscriber::fmt().with_writer(log.clone()).with_ansi(false).with_max_level(tracing::Level::INFO).finish();
+            tracing::subscriber::set_global_default(subscriber).expect("the only global subscriber");
+            log
+        })
+        .clone()
+    }
+
+    fn lines(&self) -> Vec<String> {
+        String::from_utf8_lossy(&self.0.lock().unwrap()).lines().map(String::from).collect()
+    }
+
+    /// The WARN lines about `peer` (its address ends the field, hence the space).
+    fn warnings_about(&self, peer: SocketAddr) -> Vec<String> {
+        let tag = format!("peer={peer} ");
+        self.lines().into_iter().filter(|l| l.contains("WARN") && l.contains(&tag)).collect()
+    }
+}
+
+fn encode(body: Body) -> Vec<u8> {
+    wire::encode(&Datagram::new(body))
+}
+
+fn step_bytes(token: u64, seq: u64, state: FlightState) -> Vec<u8> {
+    encode(Body::Step(Frame { token, seq, state }))
+}
+
+fn hello_bytes(conf: &str, level: u8, damping: Vec<f64>, initial: u8, state: FlightState) -> Vec<u8> {
+    encode(Body::Hello(Hello { nonce: 5, conf: conf.into(), level, damping, initial, state }))
+}
+
+fn spoiled(spoil: impl Fn(&mut FlightState)) -> FlightState {
+    let mut s = cruise(0.02);
+    spoil(&mut s);
+    s
+}
+
+/// What a bad datagram must get back.
+enum Expect {
+    /// Nothing: the request is too short to carry an Error (no amplification).
+    Silence,
+    /// An Error with this code, echoing this token and seq, its message saying `says`.
+    Error { code: u16, token: u64, seq: u64, says: &'static str },
+    /// Exactly these bytes: a cached reply, not an error, and not logged.
+    Bytes(Vec<u8>),
+}
+
+struct Case {
+    name: &'static str,
+    request: Vec<u8>,
+    expect: Expect,
+    /// Carries a live session's token: only then may the reply be larger than the request.
+    in_session: bool,
+}
+
+fn case(name: &'static str, request: Vec<u8>, code: u16, says: &'static str) -> Case {
+    Case { name, request, expect: Expect::Error { code, token: 0, seq: 0, says }, in_session: false }
+}
+
+fn frame_case(name: &'static str, token: u64, seq: u64, state: FlightState, code: u16, says: &'static str) -> Case {
+    Case { name, request: step_bytes(token, seq, state), expect: Expect::Error { code, token, seq, says }, in_session: true }
+}
+
+/// Every bad datagram that needs no session, with its answer.
+fn sessionless_cases() -> Vec<Case> {
+    let step = step_bytes(0x1234, 0, cruise(0.02));
+    let with = |at: usize, bytes: &[u8]| {
+        let mut b = step.clone();
+        b[at..at + bytes.len()].copy_from_slice(bytes);
+        b
+    };
+    let mut trailing = step.clone();
+    trailing.push(0);
+    let mut oversized = step.clone();
+    oversized.resize(1070, 0);
+    let welcome = encode(Body::Welcome(Welcome { nonce: 1, token: 2, n_modes: 8, idle_timeout_s: 1.0 }));
+    let reply = encode(Body::StepReply(StepReply { token: 2, seq: 0, loads: [0.0; 5], eta: vec![0.0; 8], eta_dot: vec![0.0; 8] }));
+    let nan_hello = hello_bytes("conf1", 2, vec![], 1, spoiled(|s| s.alpha_rad = f64::NAN));
+    vec![
+        Case { name: "empty datagram", request: vec![], expect: Expect::Silence, in_session: false },
+        Case { name: "a header cut short", request: step[..9].to_vec(), expect: Expect::Silence, in_session: false },
+        case("a truncated Step", step[..100].to_vec(), 1, "malformed"),
+        case("trailing bytes", trailing, 1, "malformed"),
+        case("oversized (1070 bytes)", oversized, 1, "longer than the 1024 bytes"),
+        case("oversized (4000 bytes)", vec![0x46; 4000], 1, "longer than the 1024 bytes"),
+        case("wrong magic", with(0, b"XLXS"), 2, "wrong magic"),
+        case("wrong version", with(4, &2u16.to_le_bytes()), 3, "version 2 is not supported"),
+        case("unknown kind", with(6, &8u32.to_le_bytes()), 1, "malformed"),
+        case("a reply kind sent to the daemon", reply, 10, "StepReply is a reply; send Hello, Step"),
+        // 38 bytes: room for 2 bytes of message, no more.
+        case("a short reply kind sent to the daemon", welcome, 10, "We"),
+        frame_case("unknown token", 0x1234, 0, cruise(0.02), 4, "unknown or expired session token"),
+        case("Hello: unknown configuration", hello_bytes("conf9", 2, vec![], 0, cruise(0.02)), 7, "unknown configuration \"conf9\""),
+        case("Hello: wrong damping count", hello_bytes("conf1", 2, vec![0.02; 3], 0, cruise(0.02)), 8, "3 dampings given for 8 modes"),
+        case("Hello: negative damping", hello_bytes("conf1", 2, vec![-0.1; 8], 0, cruise(0.02)), 8, "damping of mode"),
+        case("Hello: unknown level", hello_bytes("conf1", 7, vec![], 0, cruise(0.02)), 8, "level 7"),
+        case("Hello: unknown initial state", hello_bytes("conf1", 2, vec![], 4, cruise(0.02)), 8, "initial 4"),
+        case("Hello: NaN in its state", nan_hello, 5, "alpha_rad = NaN"),
+    ]
+}
+
+/// Bad frames for a live session `token` whose next frame is `next` and whose last frame's
+/// reply was `last` (None before the first).
+fn in_session_cases(token: u64, next: u64, last: Option<Vec<u8>>) -> Vec<Case> {
+    let mut cases = vec![
+        frame_case("NaN", token, next, spoiled(|s| s.q_rad_s = f64::NAN), 5, "q_rad_s = NaN"),
+        frame_case("Inf", token, next, spoiled(|s| s.surfaces_rad[3] = f64::NEG_INFINITY), 5, "(daso) = -inf"),
+        frame_case("V = 0", token, next, spoiled(|s| s.v_m_s = 0.0), 5, "v_m_s = 0 m/s must be > 0"),
+        frame_case("V < 0", token, next, spoiled(|s| s.v_m_s = -224.6), 5, "v_m_s = -224.6"),
+        frame_case("rho <= 0", token, next, spoiled(|s| s.rho_kg_m3 = 0.0), 5, "rho_kg_m3 = 0"),
+        frame_case("alpha > 90 deg", token, next, spoiled(|s| s.alpha_rad = 1.6), 5, "alpha_rad = 1.6 (91.7 deg)"),
+        frame_case("beta < -90 deg", token, next, spoiled(|s| s.beta_rad = -2.0), 5, "beta_rad = -2"),
+        frame_case("dt = 0", token, next, spoiled(|s| s.dt_s = 0.0), 5, "dt_s = 0 s"),
+        frame_case("dt < 0", token, next, spoiled(|s| s.dt_s = -0.01), 5, "dt_s = -0.01 s"),
+        frame_case("dt absurd (10 s)", token, next, spoiled(|s| s.dt_s = 10.0), 5, "<= 1 s"),
+        frame_case("dt absurd (1e300 s)", token, next, spoiled(|s| s.dt_s = 1e300), 5, "<= 1 s"),
+        frame_case("a seq gap", token, next + 5, cruise(0.02), 6, "expected"),
+    ];
+    if let Some(last) = last {
+        cases.push(Case { name: "a repeated seq", request: step_bytes(token, next - 1, cruise(0.5)), expect: Expect::Bytes(last), in_session: true });
+        cases.push(frame_case("an old seq", token, next.saturating_sub(2), cruise(0.02), 6, "sequence gap"));
+    }
+    cases
+}
+
+async fn good_frame(c: &Client, token: u64, k: u64, states: &[FlightState], undisturbed: &[Vec<u8>], mine: &mut FlexStepper) {
+    let reply = c.raw(&step_bytes(token, k, states[k as usize]), WAIT).await.expect("the good session is answered");
+    // After the 18 bytes of header and token, the undisturbed run's reply, byte for byte.
+    assert_eq!(reply[18..], undisturbed[k as usize][18..], "frame {k} differs from the undisturbed run");
+    assert_same(&wire::decode(&reply).unwrap().body, token, k, &local_step(mine, &states[k as usize]));
+}
+
+/// Sends `case` from a socket of its own (so that its log line is its own) and checks the answer.
+async fn send_bad(d: &Daemon, case: &Case) -> SocketAddr {
+    let c = Client::new(d).await;
+    let wait = if matches!(case.expect, Expect::Silence) { Duration::from_millis(150) } else { WAIT };
+    let reply = c.raw(&case.request, wait).await;
+    let name = case.name;
+    match (&case.expect, reply) {
+        (Expect::Silence, reply) => assert_eq!(reply, None, "{name}: no reply expected"),
+        (Expect::Bytes(expected), reply) => assert_eq!(reply.as_ref(), Some(expected), "{name}"),
+        (Expect::Error { code, token, seq, says }, Some(reply)) => {
+            if !case.in_session {
+                assert!(reply.len() <= case.request.len(), "{name}: {} bytes answered with {}", case.request.len(), reply.len());
+            }
+            let e = error(wire::decode(&reply).unwrap_or_else(|e| panic!("{name}: {e}")).body);
+            assert_eq!((e.code, e.token, e.seq), (*code, *token, *seq), "{name}: {}", e.message);
+            assert!(e.message.contains(says), "{name}: {:?} does not say {says:?}", e.message);
+        }
+        (Expect::Error { .. }, None) => panic!("{name}: no reply"),
+    }
+    c.socket.local_addr().unwrap()
+}
+
+#[tokio::test]
+async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_runs_on() {
+    let log = Log::capture();
+    let idle_timeout = Duration::from_millis(1000);
+    let d = Daemon::start_with(DaemonConfig { idle_timeout, ..DaemonConfig::new(aircraft_dir()) }).await;
+    let states: Vec<FlightState> = (0..400).map(|k| cruise(0.02 + 0.01 * (k as f64 * 0.2).sin())).collect();
+
+    // The reference: the same frames, undisturbed.
+    let good = Client::new(&d).await;
+    let w = good.open("conf1", 2).await;
+    let mut undisturbed = Vec::new();
+    for (k, s) in states.iter().enumerate() {
+        undisturbed.push(good.raw(&step_bytes(w.token, k as u64, *s), WAIT).await.unwrap());
+    }
+    good.ask(Body::Close { token: w.token }).await;
+
+    // Now with a bad datagram between every two frames.
+    let w = good.open("conf1", 2).await;
+    let expiring = Client::new(&d).await.open("conf3", 1).await;
+    let opened = std::time::Instant::now();
+    let victim = Client::new(&d).await;
+    let v = victim.open("conf2", 2).await;
+    let mut v_last = None;
+    for seq in 0..3 {
+        v_last = Some(victim.raw(&step_bytes(v.token, seq, cruise(0.01)), WAIT).await.unwrap());
+    }
+    let eq = |seq: u64, state: FlightState| encode(Body::Equilibrium(Frame { token: v.token, seq, state }));
+    let eq_reply = victim.raw(&eq(100, cruise(0.01)), WAIT).await.unwrap();
+
+    let mut cases = sessionless_cases();
+    cases.extend(in_session_cases(v.token, 3, v_last));
+    cases.push(Case { name: "a repeated Equilibrium", request: eq(100, cruise(0.3)), expect: Expect::Bytes(eq_reply), in_session: true });
+    cases.push(Case { name: "a stale Equilibrium", request: eq(99, cruise(0.01)), expect: Expect::Error { code: 6, token: v.token, seq: 99, says: "stale Equilibrium" }, in_session: true });
+    // Bad frames under the good session's own token change nothing in it either: case i is sent
+    // after good frame i, when frame i + 1 is next.
+    for name in ["NaN", "V = 0", "dt absurd (10 s)", "a seq gap"] {
+        let next = cases.len() as u64 + 1;
+        cases.extend(in_session_cases(w.token, next, None).into_iter().filter(|c| c.name == name));
+    }
+
+    let mut mine = local("conf1", Level::Dynamic);
+    let mut senders = Vec::new();
+    let mut k = 0;
+    for case in &cases {
+        good_frame(&good, w.token, k, &states, &undisturbed, &mut mine).await;
+        k += 1;
+        senders.push(send_bad(&d, case).await);
+    }
+    // The expired token: the good session keeps stepping while the other one idles out.
+    while opened.elapsed() < idle_timeout + Duration::from_millis(300) {
+        good_frame(&good, w.token, k, &states, &undisturbed, &mut mine).await;
+        k += 1;
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let expired = frame_case("expired token", expiring.token, 0, cruise(0.02), 4, "unknown or expired session token");
+    senders.push(send_bad(&d, &expired).await);
+    cases.push(expired);
+    // One peer repeating itself is logged once, and how many it sent is told afterwards.
+    let flood = Client::new(&d).await;
+    let garbage = with_magic(&step_bytes(1, 0, cruise(0.0)), b"JUNK");
+    for _ in 0..200 {
+        assert_eq!(error(wire::decode(&flood.raw(&garbage, WAIT).await.unwrap()).unwrap().body).code, 2);
+    }
+    good_frame(&good, w.token, k, &states, &undisturbed, &mut mine).await;
+    d.stop().await; // closing every session also flushes the rate limiter's counts
+
+    for (case, peer) in cases.iter().zip(&senders) {
+        let lines = log.warnings_about(*peer);
+        match &case.expect {
+            Expect::Bytes(_) => assert!(lines.is_empty(), "{}: {lines:?}", case.name),
+            Expect::Silence => assert!(lines.len() == 1 && lines[0].contains("code=1"), "{}: {lines:?}", case.name),
+            Expect::Error { code, .. } => assert!(lines.len() == 1 && lines[0].contains(&format!("code={code} ")), "{}: {lines:?}", case.name),
+        }
+    }
+    let flood_lines = log.warnings_about(flood.socket.local_addr().unwrap());
+    assert_eq!(flood_lines.len(), 2, "{flood_lines:?}");
+    assert!(flood_lines[0].contains("wrong magic") && flood_lines[1].contains("not logged") && flood_lines[1].contains("suppressed=199"), "{flood_lines:?}");
+    let expiry = format!("token={:016x}", expiring.token);
+    assert!(log.lines().iter().any(|l| l.contains("session closed") && l.contains(&expiry) && l.contains("reason=\"idle timeout\"")), "no expiry logged");
+    eprintln!("{} bad datagrams between {} good frames", cases.len() + 200, k + 1);
+}
+
+fn with_magic(bytes: &[u8], magic: &[u8; 4]) -> Vec<u8> {
+    let mut b = bytes.to_vec();
+    b[..4].copy_from_slice(magic);
+    b
+}
+
+#[tokio::test]
+async fn the_session_cap_refuses_without_amplification_and_idle_expiry_frees_a_place() {
+    let config = DaemonConfig { max_sessions: 3, idle_timeout: Duration::from_millis(300), ..DaemonConfig::new(aircraft_dir()) };
+    let d = Daemon::start_with(config).await;
+    let c = Client::new(&d).await;
+    let mut tokens = Vec::new();
+    for conf in ["conf1", "conf2", "conf3"] {
+        tokens.push(c.open(conf, 2).await.token);
+    }
+    let hello = hello_bytes("conf1", 2, vec![], 0, cruise(0.02));
+    let reply = c.raw(&hello, WAIT).await.expect("an answer");
+    assert!(reply.len() <= hello.len());
+    let e = error(wire::decode(&reply).unwrap().body);
+    assert!(e.code == 9 && e.message.contains("all 3 sessions in use") && e.message.contains("--max-sessions"), "{e:?}");
+    // The first session stays busy, the other two idle out; their places are free again.
+    let start = std::time::Instant::now();
+    let mut seq = 0;
+    while start.elapsed() < Duration::from_millis(450) {
+        assert!(matches!(c.step(tokens[0], seq, cruise(0.02)).await, Body::StepReply(_)));
+        seq += 1;
+        tokio::time::sleep(Duration::from_millis(30)).await;
+    }
+    assert_eq!(error(c.step(tokens[1], 0, cruise(0.02)).await).code, 4);
+    assert!(matches!(wire::decode(&c.raw(&hello, WAIT).await.unwrap()).unwrap().body, Body::Welcome(_)));
+    assert!(matches!(c.step(tokens[0], seq, cruise(0.02)).await, Body::StepReply(_)));
+    d.stop().await;
+}
+
+/// `flexsim serve` with its stderr, on a free loopback port.
+fn serve(args: &[&str]) -> (std::process::Child, Option<SocketAddr>) {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+        .arg("serve")
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("RUST_LOG")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let addr = line.trim().strip_prefix("flexsim serve: listening on ").map(|a| a.parse().unwrap());
+    (child, addr)
+}
+
+/// SIGINT, then everything the daemon wrote on stderr.
+fn interrupt(mut child: std::process::Child) -> String {
+    use std::io::Read;
+    let _ = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status();
+    let deadline = std::time::Instant::now() + WAIT;
+    while child.try_wait().unwrap().is_none() {
+        if std::time::Instant::now() > deadline {
+            child.kill().unwrap();
+            panic!("the daemon did not stop on SIGINT");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut stderr = String::new();
+    child.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
+    stderr
+}
+
+#[test]
+fn the_binary_logs_a_misbehaving_peer_once_on_stderr() {
+    let (child, addr) = serve(&["--bind", "127.0.0.1:0"]);
+    let addr = addr.expect("the daemon listens");
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket.set_read_timeout(Some(WAIT)).unwrap();
+    let junk = with_magic(&step_bytes(1, 0, cruise(0.0)), b"JUNK");
+    for _ in 0..50 {
+        socket.send_to(&junk, addr).unwrap();
+        let mut buf = [0u8; 2048];
+        let (n, _) = socket.recv_from(&mut buf).unwrap();
+        assert!(n <= junk.len());
+    }
+    let stderr = interrupt(child);
+    let me = format!("peer={} ", socket.local_addr().unwrap());
+    let about_me: Vec<&str> = stderr.lines().filter(|l| l.contains("WARN") && l.contains(&me)).collect();
+    assert_eq!(about_me.len(), 2, "{stderr}");
+    assert!(about_me[0].contains("wrong magic") && about_me[1].contains("suppressed=49"), "{stderr}");
+    assert!(!stderr.contains("beyond loopback"), "{stderr}");
+}
+
+#[test]
+fn serving_beyond_loopback_warns() {
+    // 192.0.2.1 (TEST-NET-1) is on no interface here: the warning comes before the bind fails,
+    // so nothing ever listens beyond loopback.
+    let (child, addr) = serve(&["--bind", "192.0.2.1:0"]);
+    if addr.is_some() {
+        let stderr = interrupt(child);
+        assert!(stderr.contains("listening beyond loopback"), "{stderr}");
+        return;
+    }
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("WARN") && stderr.contains("listening beyond loopback: anyone who can reach this address can open sessions"), "{stderr}");
+    assert!(stderr.contains("cannot listen on UDP 192.0.2.1:0"), "{stderr}");
+}
+
+#[test]
+fn serve_refuses_limits_that_would_refuse_everyone() {
+    for (args, says) in [(["--max-sessions", "0"], "session limit of 0"), (["--idle-timeout-s", "0"], "idle timeout of 0 s")] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_flexsim")).arg("serve").args(["--bind", "127.0.0.1:0"]).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+        assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains(says), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    let help = std::process::Command::new(env!("CARGO_BIN_EXE_flexsim")).args(["serve", "--help"]).output().unwrap();
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(help.contains("[default: 127.0.0.1:5490]") && help.contains("[default: 256]") && help.contains("[default: 60]"), "{help}");
 }

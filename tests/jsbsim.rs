@@ -139,6 +139,28 @@ fn flying_a_missing_script_is_a_clear_error() {
     assert!(err.contains("scripts/nonexistent.xml"), "{err}");
 }
 
+/// conf1's flutter dampings diverge by design: the bridge flags the first |eta_i| past
+/// --eta-bound, flies on until JSBSim's state leaves the range the daemon accepts, and stops
+/// there saying so; the CSV holds every frame up to there, every value in it finite.
+#[test]
+fn the_flutter_case_is_flagged_flies_on_and_stops_cleanly() {
+    let csv = temp_csv("flutter.csv");
+    let out = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+        .args(["fly", "scripts/conf1_elevator_doublet.xml", "--damping", "flutter", "--eta-bound", "20", "--out", csv.to_str().unwrap()])
+        .env("FLEXSIM_PYTHON", python())
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert_eq!(err.matches("passed --eta-bound 20 at t = ").count(), 1, "{err}");
+    assert!(err.contains("must be within +-90 deg") && err.contains("every line complete"), "{err}");
+    let c = columns(&csv);
+    assert!(c.values().flatten().all(|v| v.is_finite()));
+    let peak = (1..=8).flat_map(|i| c[&format!("eta{i}")].iter().map(|v| v.abs())).fold(0.0, f64::max);
+    assert!(peak > 100.0, "peak |eta| {peak}: it did not diverge");
+}
+
 /// What a newcomer does from the README: copy a script, make the doublet bigger, compare.
 #[test]
 fn compare_flies_a_modified_script_at_three_levels() {

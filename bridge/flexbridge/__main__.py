@@ -3,11 +3,12 @@
 
 import argparse
 import json
+import math
 import os
 import sys
 
-from .client import DaemonError
-from .run import BridgeError, run, trim_only
+from .client import DEFAULT_RESEND_S, DEFAULT_TIMEOUT_S, DaemonError
+from .run import DEFAULT_ETA_BOUND, BridgeError, run, trim_only
 
 
 def damping(text: str):
@@ -17,6 +18,20 @@ def damping(text: str):
         return [float(z) for z in text.split(",")]
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: give stable or a comma-separated list z1,z2,...")
+
+
+def positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a number > 0")
+    return value
+
+
+def bound(text: str):
+    return None if text == "none" else positive(text)
 
 
 def labels(text: str):
@@ -45,6 +60,10 @@ def main(argv=None) -> int:
     p.add_argument("--port", type=int, help="the flexsim daemon's UDP port (run: none flies JSBSim alone)")
     p.add_argument("--level", choices=["rigid", "quasi-static", "dynamic"], default="dynamic")
     p.add_argument("--damping", type=damping, default=[], help="stable, or z1,z2,... one per mode")
+    p.add_argument("--resend-s", type=positive, default=DEFAULT_RESEND_S, metavar="S",
+                   help=f"resend a request after this long without its reply (default {DEFAULT_RESEND_S})")
+    p.add_argument("--timeout-s", type=positive, default=DEFAULT_TIMEOUT_S, metavar="S",
+                   help=f"give up on the daemon after this long without a reply (default {DEFAULT_TIMEOUT_S})")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="fly a JSBSim script (or an aircraft) in lockstep")
     r.add_argument("script", nargs="?", help="a JSBSim script, e.g. scripts/conf1_doublet.xml")
@@ -52,6 +71,9 @@ def main(argv=None) -> int:
     r.add_argument("--duration", type=float, help="stop after this many seconds")
     r.add_argument("--trim", action="store_true", help="coupled trim before the first frame")
     r.add_argument("--out", help="CSV time history to write")
+    r.add_argument("--eta-bound", type=bound, default=DEFAULT_ETA_BOUND, metavar="ETA",
+                   help=f"warn (once) and record in the result when a |eta_i| first passes this "
+                        f"(default {DEFAULT_ETA_BOUND:g}; none: never); the run goes on")
     t = sub.add_parser("trim", help="coupled trim at the paper's condition, as JSON")
     t.add_argument("--aircraft", required=True)
     f = sub.add_parser("plot", help="overlay CSV time histories (flexsim fly --out) in one figure")
@@ -70,14 +92,18 @@ def main(argv=None) -> int:
                 p.error("give a script or --aircraft")
             result = run(a.root, port=a.port, host=a.host, script=a.script, aircraft=a.aircraft,
                          duration_s=a.duration, level=a.level, damping=a.damping, out_csv=a.out,
-                         trim=a.trim)
+                         trim=a.trim, eta_bound=a.eta_bound, resend_s=a.resend_s,
+                         timeout_s=a.timeout_s)
         else:
             if a.port is None:
                 p.error("trim needs --port")
             result = trim_only(a.root, port=a.port, host=a.host, aircraft=a.aircraft, level=a.level,
-                               damping=a.damping)
+                               damping=a.damping, resend_s=a.resend_s, timeout_s=a.timeout_s)
     except (BridgeError, DaemonError) as e:
         print(f"flexbridge: error: {e}", file=sys.stderr)
+        partial = getattr(e, "result", None)
+        if partial is not None:  # what a stopped run did, for a study's driver to read
+            print(json.dumps(partial))
         return 1
     print(json.dumps(result))
     return 0

@@ -4,6 +4,11 @@ Each frame k: read the rigid state from JSBSim, send it as Step k, wait for the 
 them as the magnitudes of the aircraft's external reactions, then `fdm.run()` advances JSBSim
 to t_{k+1}. The daemon advances the flexible state over the same interval. On a terminal, a
 one-line progress bar on stderr (`_Progress`) shows how far the run is.
+
+A long study must not lose what it has: every CSV line is flushed as it is written, so when the
+run stops (the daemon gone, a non-finite load refused, JSBSim leaving the model's range) the file
+holds every frame up to the last one, and the error says which. A diverging run (conf1's flutter
+dampings) goes on; `EtaWatch` flags the first frame whose |eta_i| passes a bound.
 """
 
 import csv
@@ -20,7 +25,7 @@ os.environ.setdefault("JSBSIM_DEBUG", "0")
 import jsbsim  # noqa: E402
 
 from . import wire
-from .client import Client, DaemonError
+from .client import DEFAULT_RESEND_S, DEFAULT_TIMEOUT_S, Client, DaemonError
 
 FT_M = 0.3048
 LBF_N = 4.4482216152605
@@ -36,6 +41,9 @@ LOAD_PROPERTIES = [
     ("external_reactions/flex-pitch/magnitude-lbsft", 1.0 / LBF_FT_N_M),
     ("external_reactions/flex-yaw/magnitude-lbsft", 1.0 / LBF_FT_N_M),
 ]
+LOAD_NAMES = ["dL", "dY", "dRoll", "dM", "dN"]
+# |eta_i| beyond this flags a diverging run: about twelve times conf1's trim eta1 (-0.84).
+DEFAULT_ETA_BOUND = 10.0
 # The paper's flight condition: 10000 m geopotential (DESIGN.md section 7), 224.6 m/s.
 PAPER_ALTITUDE_FT = 32860.0
 PAPER_SPEED_M_S = 224.6
@@ -43,6 +51,38 @@ PAPER_SPEED_M_S = 224.6
 
 class BridgeError(Exception):
     """A run that cannot go on; the message says why and what to do."""
+
+
+class RunStopped(BridgeError):
+    """A run that stopped mid-way; `result` is what it had done (the JSON of a finished run, with
+    "completed": false and the error), the CSV holds every frame before the stop."""
+
+    def __init__(self, message: str, result: dict):
+        super().__init__(message)
+        self.result = result
+
+
+class EtaWatch:
+    """Flags the first frame whose largest |eta_i| passes `bound` (None: never): a warning on
+    stderr, once, and `passed` for the result JSON. The run goes on."""
+
+    def __init__(self, bound: Optional[float], stream: Optional[TextIO] = None):
+        if bound is not None and not (math.isfinite(bound) and bound > 0):
+            raise BridgeError(f"--eta-bound {bound}: give a modal amplitude > 0")
+        self.bound, self.stream = bound, stream
+        self.passed: Optional[dict] = None
+
+    def check(self, frame: int, time_s: float, eta: Sequence[float]):
+        if self.passed is not None or self.bound is None or not eta:
+            return
+        if max(map(abs, eta)) <= self.bound:
+            return
+        i = max(range(len(eta)), key=lambda j: abs(eta[j]))
+        self.passed = {"frame": frame, "time_s": time_s, "mode": i + 1, "eta": eta[i]}
+        stream = self.stream if self.stream is not None else sys.stderr
+        print(f"flexbridge: warning: |eta{i + 1}| = {abs(eta[i]):.4g} passed --eta-bound "
+              f"{self.bound:g} at t = {time_s:.3f} s (frame {frame}): the flexible state is "
+              f"diverging (flutter dampings?); the run goes on", file=stream, flush=True)
 
 
 class Aircraft:
@@ -85,9 +125,12 @@ class Aircraft:
             surfaces_rad=[g(s) for s in self.surfaces], dt_s=self.fdm.get_delta_t())
 
     def set_loads(self, loads: Sequence[float]):
-        for (n, factor), value in zip(self.loads, loads):
+        """All five or none: a NaN or Inf given to JSBSim would poison every later frame."""
+        for name, value in zip(LOAD_NAMES, loads):
             if not math.isfinite(value):
-                raise BridgeError(f"the daemon sent a non-finite load {value}; not passing it to JSBSim")
+                raise BridgeError(f"the daemon sent a non-finite load {name} = {value}; it is not "
+                                  f"passed to JSBSim")
+        for (n, factor), value in zip(self.loads, loads):
             n.set_double_value(value * factor)
 
     def row(self, state: wire.FlightState, reply: wire.StepReply) -> list:
@@ -136,7 +179,7 @@ def coupled_trim(fdm, plane: Aircraft, client: Client, mode: int = TRIM_FULL,
             fdm.do_trim(mode)
         except Exception as e:  # jsbsim raises its own TrimFailureError
             raise BridgeError(f"JSBSim's trim failed at coupled-trim iteration {i}: {e}") from e
-        reply = client.equilibrium(i, plane.flight_state())
+        reply = client.equilibrium(plane.flight_state())
         plane.set_loads(reply.loads)
         change = math.inf if previous is None else max(abs(a - b) for a, b in zip(reply.loads, previous))
         previous = reply.loads
@@ -233,21 +276,27 @@ class _Progress:
 
 def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Optional[str] = None,
         aircraft: Optional[str] = None, duration_s: Optional[float] = None, level: str = "dynamic",
-        damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False) -> dict:
+        damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False,
+        eta_bound: Optional[float] = DEFAULT_ETA_BOUND, resend_s: float = DEFAULT_RESEND_S,
+        timeout_s: float = DEFAULT_TIMEOUT_S) -> dict:
     """Flies the script frame by frame; `port=None` flies JSBSim alone (no daemon, no loads set),
-    the reference for the rigid level."""
+    the reference for the rigid level. Raises RunStopped when it cannot finish."""
+    watch = EtaWatch(eta_bound)
     fdm = load_fdm(root, script, aircraft)
     plane = Aircraft(fdm)
-    client = Client(host, port) if port is not None else None
-    progress = None
+    client = Client(host, port, resend_s=resend_s, timeout_s=timeout_s) if port is not None else None
+    progress, out = None, None
+    result = {"frames": 0, "conf": fdm.get_model_name(), "level": level if client else "jsbsim alone",
+              "csv": out_csv, "trim_iterations": 0, "eta_bound": eta_bound, "eta_bound_passed": None}
+    seq = 0
     try:
-        conf = fdm.get_model_name()
-        n_modes, trims = 0, 0
+        n_modes = 0
         if client:
-            n_modes = client.open(conf, level, damping, True, plane.flight_state()).n_modes
+            n_modes = client.open(result["conf"], level, damping, True, plane.flight_state()).n_modes
         requested = fdm.get_ic().trim_requested()  # an initialization file's <trim>
         if trim or requested != TRIM_NONE:
-            trims += trim_jsbsim(fdm, plane, client, TRIM_FULL if requested == TRIM_NONE else requested)
+            result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL if requested == TRIM_NONE else requested)
+        # Line-buffered: each row reaches the file whole, as it is written.
         out = open(out_csv, "w", newline="", buffering=1) if out_csv else None
         writer = csv.writer(out) if out else None
         if writer:
@@ -258,7 +307,7 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
             end_s = duration_s if end_s is None else min(end_s, duration_s)
         progress = _Progress.for_stderr(end_s)
         every = _Progress.EVERY
-        seq, running = 0, True
+        running = True
         while running:
             if progress is not None and seq % every == 0:
                 progress.update(seq, plane.time.get_double_value())
@@ -268,26 +317,41 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
             reply = client.step(seq, state) if client else no_reply
             if client:
                 plane.set_loads(reply.loads)
+                watch.check(seq, plane.time.get_double_value(), reply.eta)
             if writer:
                 writer.writerow(plane.row(state, reply))
             plane.trim_completed.set_double_value(0)
             running = fdm.run()
             if client and plane.trim_completed.get_double_value() == 1:
                 # The script trimmed JSBSim with stale loads: redo it with the flexibility.
-                trims += coupled_trim(fdm, plane, client)
+                result["trim_iterations"] += coupled_trim(fdm, plane, client)
             seq += 1
         if progress is not None:
             progress.finish(seq, plane.time.get_double_value())
             progress = None
+        result.update(frames=seq, eta_bound_passed=watch.passed, completed=True)
+        return result
+    except (BridgeError, DaemonError) as e:
+        if progress is not None:  # the message then starts on its own line
+            progress.finish()
+            progress = None
+        result.update(frames=seq, eta_bound_passed=watch.passed, completed=False, error=str(e))
+        raise RunStopped(_stopped_message(e, seq, plane.time.get_double_value(), out_csv if out else None), result) from e
+    finally:
+        if progress is not None:
+            progress.finish()
         if out:
             out.close()
-        return {"frames": seq, "conf": conf, "level": level if client else "jsbsim alone",
-                "csv": out_csv, "trim_iterations": trims}
-    finally:
-        if progress is not None:  # an error mid-run: the message then starts on its own line
-            progress.finish()
         if client:
             client.close()
+
+
+def _stopped_message(e: Exception, frame: int, time_s: float, out_csv: Optional[str]) -> str:
+    where = f"the run stopped at frame {frame} (t = {time_s:.3f} s)"
+    if out_csv is None:
+        return f"{e}; {where}"
+    held = f"frames 0-{frame - 1}, every line complete" if frame else "only its header"
+    return f"{e}; {where}: {out_csv} holds {held}"
 
 
 def trim_jsbsim(fdm, plane: Aircraft, client: Optional[Client], mode: int) -> int:
@@ -299,16 +363,17 @@ def trim_jsbsim(fdm, plane: Aircraft, client: Optional[Client], mode: int) -> in
 
 
 def trim_only(root: str, *, port: int, host: str = "127.0.0.1", aircraft: str, level: str = "dynamic",
-              damping: Sequence[float] = ()) -> dict:
+              damping: Sequence[float] = (), resend_s: float = DEFAULT_RESEND_S,
+              timeout_s: float = DEFAULT_TIMEOUT_S) -> dict:
     """The coupled trim at the paper's condition, in the JSON of `flexsim trim`."""
     fdm = load_fdm(root, None, aircraft)
     plane = Aircraft(fdm)
-    client = Client(host, port)
+    client = Client(host, port, resend_s=resend_s, timeout_s=timeout_s)
     try:
         client.open(aircraft, level, damping, True, plane.flight_state())
         iterations = coupled_trim(fdm, plane, client)
         state = plane.flight_state()
-        reply = client.equilibrium(iterations + 1, state)
+        reply = client.equilibrium(state)
         return {
             "alpha_deg": math.degrees(state.alpha_rad),
             "theta_deg": math.degrees(plane.theta.get_double_value()),

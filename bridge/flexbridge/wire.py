@@ -1,6 +1,8 @@
 """The flexsim UDP protocol, version 1 (docs/protocol.md), with the standard library's struct.
 
 Every message is `magic, version, kind` then the fields of that kind, little-endian, fixed width.
+Every kind can be encoded and decoded (the bridge sends requests and reads replies; tests play
+the daemon's side too); tests/fixtures/wire/ holds the bytes both this and src/wire.rs must make.
 """
 
 import struct
@@ -44,6 +46,40 @@ class FlightState:
         return _STATE.pack(self.v_m_s, self.rho_kg_m3, self.alpha_rad, self.beta_rad, self.p_rad_s,
                            self.q_rad_s, self.r_rad_s, self.alpha_dot_rad_s, self.beta_dot_rad_s,
                            *self.surfaces_rad, self.dt_s)
+
+    @classmethod
+    def unpack(cls, values: Sequence[float]) -> "FlightState":
+        v = list(values)
+        return cls(*v[:9], surfaces_rad=v[9:17], dt_s=v[17])
+
+
+@dataclass
+class Hello:
+    nonce: int
+    conf: str
+    level: int  # 0 rigid, 1 quasi-static, 2 dynamic
+    damping: List[float]
+    initial: int  # 0 zero, 1 static equilibrium
+    state: FlightState
+
+
+@dataclass
+class Step:
+    token: int
+    seq: int
+    state: FlightState
+
+
+@dataclass
+class Equilibrium:
+    token: int
+    seq: int
+    state: FlightState
+
+
+@dataclass
+class Close:
+    token: int
 
 
 @dataclass
@@ -109,6 +145,24 @@ def close(token: int) -> bytes:
     return _header(CLOSE) + _U64.pack(token)
 
 
+def welcome(nonce: int, token: int, n_modes: int, idle_timeout_s: float) -> bytes:
+    return _header(WELCOME) + struct.pack("<QQId", nonce, token, n_modes, idle_timeout_s)
+
+
+def step_reply(token: int, seq: int, loads: Sequence[float], eta: Sequence[float],
+               eta_dot: Sequence[float]) -> bytes:
+    return (_header(STEP_REPLY) + struct.pack("<QQ5d", token, seq, *loads) + _reals(eta)
+            + _reals(eta_dot))
+
+
+def closed(token: int) -> bytes:
+    return _header(CLOSED) + _U64.pack(token)
+
+
+def error(token: int, seq: int, code: int, message: str) -> bytes:
+    return _header(ERROR) + struct.pack("<QQH", token, seq, code) + _string(message)
+
+
 class _Reader:
     def __init__(self, data: bytes, offset: int):
         self.data, self.at = data, offset
@@ -131,7 +185,10 @@ class _Reader:
         (n,) = self.take("Q")
         if self.at + n > len(self.data):
             raise WireError("truncated string")
-        s = self.data[self.at:self.at + n].decode("utf-8", errors="replace")
+        try:
+            s = self.data[self.at:self.at + n].decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise WireError(f"string is not UTF-8: {e}") from None
         self.at += n
         return s
 
@@ -140,8 +197,10 @@ class _Reader:
             raise WireError(f"{len(self.data) - self.at} trailing bytes")
 
 
-def decode_reply(data: bytes):
-    """A daemon reply: Welcome, StepReply, Closed or Error."""
+def decode(data: bytes):
+    """Any message of protocol version 1, as its dataclass; WireError for anything else."""
+    if len(data) > MAX_DATAGRAM:
+        raise WireError(f"datagram of {len(data)} bytes is longer than the {MAX_DATAGRAM} allowed")
     if len(data) < _HEADER.size:
         raise WireError(f"datagram of {len(data)} bytes is shorter than the header")
     magic, version, kind = _HEADER.unpack_from(data)
@@ -150,7 +209,19 @@ def decode_reply(data: bytes):
     if version != VERSION:
         raise WireError(f"protocol version {version}, this bridge speaks {VERSION}")
     r = _Reader(data, _HEADER.size)
-    if kind == WELCOME:
+    if kind == HELLO:
+        (nonce,) = r.take("Q")
+        conf = r.string()
+        (level,) = r.take("B")
+        damping = r.reals()
+        (initial,) = r.take("B")
+        msg = Hello(nonce, conf, level, damping, initial, FlightState.unpack(r.take("18d")))
+    elif kind in (STEP, EQUILIBRIUM):
+        token, seq = r.take("QQ")
+        msg = (Step if kind == STEP else Equilibrium)(token, seq, FlightState.unpack(r.take("18d")))
+    elif kind == CLOSE:
+        msg = Close(*r.take("Q"))
+    elif kind == WELCOME:
         msg = Welcome(*r.take("QQId"))
     elif kind == STEP_REPLY:
         token, seq = r.take("QQ")
@@ -162,6 +233,14 @@ def decode_reply(data: bytes):
         token, seq, code = r.take("QQH")
         msg = Error(token, seq, code, r.string())
     else:
-        raise WireError(f"message kind {kind} is not a reply")
+        raise WireError(f"unknown message kind {kind}")
     r.done()
+    return msg
+
+
+def decode_reply(data: bytes):
+    """A daemon reply: Welcome, StepReply, Closed or Error."""
+    msg = decode(data)
+    if not isinstance(msg, (Welcome, StepReply, Closed, Error)):
+        raise WireError(f"{type(msg).__name__} is a request, not a reply")
     return msg

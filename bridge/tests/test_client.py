@@ -38,7 +38,7 @@ def test_a_session_steps_exactly_once(daemon):
 def test_the_equilibrium_reply_is_the_static_solution(daemon):
     c = Client("127.0.0.1", daemon)
     c.open("conf1", "dynamic", [], False, cruise())
-    eq = c.equilibrium(1, cruise())
+    eq = c.equilibrium(cruise())
     # At equilibrium, stepping does not move the modes (eta_dot = 0).
     step = c.step(0, cruise())
     assert step.eta == pytest.approx(eq.eta, abs=1e-12)
@@ -61,7 +61,7 @@ def test_an_unreachable_daemon_is_a_clear_error():
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()  # nobody listens there now
-    c = Client("127.0.0.1", port, timeout_s=0.05, retries=3)
+    c = Client("127.0.0.1", port, resend_s=0.05, timeout_s=0.15)
     with pytest.raises(DaemonError, match="not reachable.*flexsim serve"):
         c.open("conf1", "dynamic", [], False, cruise())
 
@@ -106,7 +106,7 @@ class LossyProxy:
 
 def test_lost_datagrams_are_resent_and_stepped_exactly_once(daemon):
     def run(port):
-        c = Client("127.0.0.1", port, timeout_s=0.05, retries=20)
+        c = Client("127.0.0.1", port, resend_s=0.05, timeout_s=1.0)
         c.open("conf1", "dynamic", [], True, cruise())
         replies = [c.step(k, cruise(surfaces_rad=[0.0229 + 0.01 * (k > 10)] * 2 + [0] * 6)) for k in range(60)]
         c.close()
