@@ -261,15 +261,6 @@ impl AircraftModel {
         self.modes.len()
     }
 
-    /// A rigid derivative by row and column name, e.g. `rigid_coef(Coef::CL, "alpha")`.
-    pub fn rigid_coef(&self, row: Coef, column: &str) -> f64 {
-        let c = RIGID_COLUMNS
-            .iter()
-            .position(|c| *c == column)
-            .unwrap_or_else(|| panic!("no rigid column {column}"));
-        self.rigid[(row as usize, c)]
-    }
-
     /// Loads `aircraft/<name>/flex-model.toml` under `aircraft_dir`.
     pub fn load_named(aircraft_dir: &Path, name: &str) -> Result<Self, ModelError> {
         if !aircraft_dir.is_dir() {
@@ -553,7 +544,8 @@ mod tests {
         assert_eq!(m.genforce_rigid[(0, 12)], -0.0502);
         // Table 15, lag2 sub-table, row 6 column 8: the glued "1.46940" of the text.
         assert_eq!(m.genforce_flex[FlexVar::Lag2 as usize][(5, 7)], 1.4694);
-        assert_eq!(m.rigid_coef(Coef::Cm, "alpha_dot"), -16.5);
+        let alpha_dot = RIGID_COLUMNS.iter().position(|c| *c == "alpha_dot").unwrap();
+        assert_eq!(m.rigid[(Coef::Cm as usize, alpha_dot)], -16.5);
     }
 
     #[test]

@@ -98,7 +98,7 @@ pub fn poles_table(table: &str, matches: &[PoleMatch], poles: &[Pole]) -> String
             continue;
         };
         shown.push(c);
-        let pole = poles.iter().find(|p| p.value() == c).expect("a match is one of the poles");
+        let Some(pole) = poles.iter().find(|p| p.value() == c) else { continue };
         let _ = writeln!(
             s,
             "{:<18} {:>10.4} {:>10.4} {:>9.4} {:>8.4}   {:>10.4} {:>10.4} {:>8.3}",
