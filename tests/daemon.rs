@@ -405,10 +405,16 @@ impl Log {
         String::from_utf8_lossy(&self.0.lock().unwrap()).lines().map(String::from).collect()
     }
 
-    /// The WARN lines about `peer` (its address ends the field, hence the space).
-    fn warnings_about(&self, peer: SocketAddr) -> Vec<String> {
+    /// How many lines the log holds now: a mark for [`Self::warnings_about_since`].
+    fn mark(&self) -> usize {
+        self.lines().len()
+    }
+
+    /// The WARN lines about `peer` (its address ends the field, hence the space) logged after
+    /// `mark`: lines before it may name an earlier socket, of another test, that had the port.
+    fn warnings_about_since(&self, mark: usize, peer: SocketAddr) -> Vec<String> {
         let tag = format!("peer={peer} ");
-        self.lines().into_iter().filter(|l| l.contains("WARN") && l.contains(&tag)).collect()
+        self.lines().into_iter().skip(mark).filter(|l| l.contains("WARN") && l.contains(&tag)).collect()
     }
 }
 
@@ -526,7 +532,9 @@ async fn good_frame(c: &Client, token: u64, k: u64, states: &[FlightState], undi
 }
 
 /// Sends `case` from a socket of its own (so that its log line is its own) and checks the answer.
-async fn send_bad(d: &Daemon, case: &Case) -> SocketAddr {
+/// Sends one bad datagram from a socket of its own and checks the answer; returns the socket, which
+/// the caller keeps open so that no concurrent test can reuse its port (the log is shared).
+async fn send_bad(d: &Daemon, case: &Case) -> Client {
     let c = Client::new(d).await;
     let wait = if matches!(case.expect, Expect::Silence) { Duration::from_millis(150) } else { WAIT };
     let reply = c.raw(&case.request, wait).await;
@@ -544,12 +552,13 @@ async fn send_bad(d: &Daemon, case: &Case) -> SocketAddr {
         }
         (Expect::Error { .. }, None) => panic!("{name}: no reply"),
     }
-    c.socket.local_addr().unwrap()
+    c
 }
 
 #[tokio::test]
 async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_runs_on() {
     let log = Log::capture();
+    let mark = log.mark();
     let idle_timeout = Duration::from_millis(1000);
     let d = Daemon::start_with(DaemonConfig { idle_timeout, ..DaemonConfig::new(aircraft_dir()) }).await;
     let states: Vec<FlightState> = (0..400).map(|k| cruise(0.02 + 0.01 * (k as f64 * 0.2).sin())).collect();
@@ -613,15 +622,15 @@ async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_r
     good_frame(&good, w.token, k, &states, &undisturbed, &mut mine).await;
     d.stop().await; // closing every session also flushes the rate limiter's counts
 
-    for (case, peer) in cases.iter().zip(&senders) {
-        let lines = log.warnings_about(*peer);
+    for (case, sender) in cases.iter().zip(&senders) {
+        let lines = log.warnings_about_since(mark, sender.socket.local_addr().unwrap());
         match &case.expect {
             Expect::Bytes(_) => assert!(lines.is_empty(), "{}: {lines:?}", case.name),
             Expect::Silence => assert!(lines.len() == 1 && lines[0].contains("code=1"), "{}: {lines:?}", case.name),
             Expect::Error { code, .. } => assert!(lines.len() == 1 && lines[0].contains(&format!("code={code} ")), "{}: {lines:?}", case.name),
         }
     }
-    let flood_lines = log.warnings_about(flood.socket.local_addr().unwrap());
+    let flood_lines = log.warnings_about_since(mark, flood.socket.local_addr().unwrap());
     assert_eq!(flood_lines.len(), 2, "{flood_lines:?}");
     assert!(flood_lines[0].contains("wrong magic") && flood_lines[1].contains("not logged") && flood_lines[1].contains("suppressed=199"), "{flood_lines:?}");
     let expiry = format!("token={:016x}", expiring.token);
