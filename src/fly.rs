@@ -63,6 +63,17 @@ impl BridgeSetup {
     }
 }
 
+/// The bridge's options before its subcommand (level and dampings; empty: the stable set), then `rest`.
+pub fn bridge_args(level: Level, zeta: &[f64], rest: &[String]) -> Vec<String> {
+    let mut args = vec!["--level".to_string(), level.name().to_string()];
+    if !zeta.is_empty() {
+        args.push("--damping".into());
+        args.push(zeta.iter().map(f64::to_string).collect::<Vec<_>>().join(","));
+    }
+    args.extend_from_slice(rest);
+    args
+}
+
 /// How to fly a script.
 pub struct FlyOptions {
     pub level: Level,
@@ -82,12 +93,7 @@ impl BridgeSetup {
         }
         let script = script.canonicalize().with_context(|| format!("no script at {}", script.display()))?;
         let out = std::path::absolute(out)?;
-        let mut args = vec!["--level".to_string(), opts.level.name().to_string()];
-        if !opts.zeta.is_empty() {
-            args.push("--damping".into());
-            args.push(opts.zeta.iter().map(f64::to_string).collect::<Vec<_>>().join(","));
-        }
-        args.extend(["run".to_string(), script.display().to_string(), "--out".into(), out.display().to_string()]);
+        let mut args = bridge_args(opts.level, &opts.zeta, &["run".to_string(), script.display().to_string(), "--out".into(), out.display().to_string()]);
         if opts.trim {
             args.push("--trim".into());
         }

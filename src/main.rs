@@ -254,17 +254,6 @@ fn main() {
     }
 }
 
-/// The bridge's options before its subcommand: level and dampings (empty: the stable set).
-fn bridge_args(level: Level, zeta: &[f64], rest: &[String]) -> Vec<String> {
-    let mut args = vec!["--level".to_string(), level.name().to_string()];
-    if !zeta.is_empty() {
-        args.push("--damping".into());
-        args.push(zeta.iter().map(f64::to_string).collect::<Vec<_>>().join(","));
-    }
-    args.extend_from_slice(rest);
-    args
-}
-
 fn aircraft_dir(cli: &Option<PathBuf>) -> PathBuf {
     if let Some(dir) = cli {
         return dir.clone();
@@ -299,7 +288,7 @@ fn run(cli: Cli) -> Result<()> {
             let level: Level = level.into();
             let (summary, how) = if jsbsim {
                 let bridge = fly::BridgeSetup::find(&dir, python)?;
-                let out = bridge.run(&bridge_args(level, &zeta, &["trim".into(), "--aircraft".into(), m.name.clone()]))?;
+                let out = bridge.run(&fly::bridge_args(level, &zeta, &["trim".into(), "--aircraft".into(), m.name.clone()]))?;
                 (serde_json::from_value(out).context("reading the bridge's trim")?, "coupled trim of JSBSim and the daemon")
             } else {
                 let trim = trim_at_paper_condition(&coupled(&m, &args, level)?)?;
