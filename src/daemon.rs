@@ -9,6 +9,7 @@ use std::collections::HashMap;
 use std::future::Future;
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -16,6 +17,7 @@ use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
 use crate::flex::{check_damping, FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
+use crate::idle::{Idle, Receiver};
 use crate::model::{AircraftModel, ModelError};
 use crate::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello, StepReply, Welcome, MAX_DATAGRAM};
 
@@ -34,6 +36,8 @@ const MAX_WARN_PEERS: usize = 4096;
 const MAX_WARNINGS_PER_INTERVAL: u32 = 64;
 /// Echoed configuration names are cut to this many characters in messages.
 const MAX_ECHO_CHARS: usize = 40;
+/// The longest a stop waits for the receive loop when its wake-up datagram does not arrive.
+const STOP_PATIENCE: Duration = Duration::from_millis(100);
 
 /// What the daemon serves and its limits.
 #[derive(Debug, Clone)]
@@ -42,12 +46,14 @@ pub struct DaemonConfig {
     pub aircraft_dir: PathBuf,
     pub max_sessions: usize,
     pub idle_timeout: Duration,
+    /// How the receive loop waits for datagrams.
+    pub idle: Idle,
 }
 
 impl DaemonConfig {
-    /// The defaults of the spec: 256 sessions, 60 s idle timeout.
+    /// The defaults of the spec: 256 sessions, 60 s idle timeout; spin-then-block.
     pub fn new(aircraft_dir: impl Into<PathBuf>) -> Self {
-        DaemonConfig { aircraft_dir: aircraft_dir.into(), max_sessions: DEFAULT_MAX_SESSIONS, idle_timeout: DEFAULT_IDLE_TIMEOUT }
+        DaemonConfig { aircraft_dir: aircraft_dir.into(), max_sessions: DEFAULT_MAX_SESSIONS, idle_timeout: DEFAULT_IDLE_TIMEOUT, idle: Idle::default() }
     }
 
     pub fn check(&self) -> Result<(), DaemonError> {
@@ -69,42 +75,79 @@ pub enum DaemonError {
     ZeroIdleTimeout,
     #[error("UDP socket failed: {0}")]
     Socket(#[from] std::io::Error),
+    #[error("the daemon's receive loop ended abnormally: {0}")]
+    Worker(String),
 }
 
-/// Serves the protocol on `socket` until `shutdown` resolves, then closes every session.
+/// Serves the protocol on `socket` until `shutdown` resolves, then closes every session. The
+/// socket is served from a thread of the runtime's blocking pool with the configured [`Idle`]
+/// strategy (a polling loop must not hold up the runtime's own thread); on shutdown the loop is
+/// told to stop and woken by an empty datagram.
 pub async fn run(socket: UdpSocket, config: DaemonConfig, shutdown: impl Future<Output = ()>) -> Result<(), DaemonError> {
     config.check()?;
-    let mut ticker = tokio::time::interval(sweep_period(config.idle_timeout));
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let socket = socket.into_std()?;
+    let local = socket.local_addr()?;
+    info!(addr = %local, idle = config.idle.name(), spin_us = ?config.idle.spin_us(), "flexsim daemon serving");
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut worker = tokio::task::spawn_blocking({
+        let stop = stop.clone();
+        move || serve(&socket, config, &stop)
+    });
+    tokio::select! {
+        () = shutdown => {}
+        ended = &mut worker => return ended.map_err(|e| DaemonError::Worker(e.to_string()))?,
+    }
+    stop.store(true, Ordering::Relaxed);
+    wake(local);
+    worker.await.map_err(|e| DaemonError::Worker(e.to_string()))?
+}
+
+/// The receive loop: a datagram in, its reply out, idle sessions swept, until `stop`.
+fn serve(socket: &std::net::UdpSocket, config: DaemonConfig, stop: &AtomicBool) -> Result<(), DaemonError> {
+    let sweep = sweep_period(config.idle_timeout);
+    // Bounds how long a stop waits should the wake-up datagram be lost.
+    let mut receiver = Receiver::new(socket, config.idle, sweep.min(STOP_PATIENCE))?;
     let mut sessions = Sessions::new(config);
+    let mut next_sweep = Instant::now() + sweep;
     // One byte more than allowed, so that an oversized datagram is seen as such, not cut to fit.
     let mut buf = vec![0u8; MAX_DATAGRAM + 1];
-    info!(addr = %socket.local_addr()?, "flexsim daemon serving");
-    tokio::pin!(shutdown);
-    loop {
-        tokio::select! {
-            () = &mut shutdown => break,
-            _ = ticker.tick() => {
-                sessions.expire(Instant::now());
-            }
-            received = socket.recv_from(&mut buf) => match received {
-                // The model work is a few small matrix products per frame (a matrix exponential
-                // when V, rho or dt move): short enough to do inline, which also keeps each
-                // session's frames in order.
-                Ok((n, from)) => {
-                    if let Some(reply) = sessions.handle(Instant::now(), from, &buf[..n])
-                        && let Err(e) = socket.send_to(&reply, from).await
-                    {
-                        debug!(%from, error = %e, "reply not sent");
-                    }
+    while !stop.load(Ordering::Relaxed) {
+        match receiver.recv_from(&mut buf) {
+            // The model work is a few small matrix products per frame (a matrix exponential
+            // when V, rho or dt move): short enough to do inline, which also keeps each
+            // session's frames in order.
+            Ok(Some((n, from))) if !stop.load(Ordering::Relaxed) => {
+                if let Some(reply) = sessions.handle(Instant::now(), from, &buf[..n])
+                    && let Err(e) = socket.send_to(&reply, from)
+                {
+                    debug!(%from, error = %e, "reply not sent");
                 }
-                Err(e) if is_transient(&e) => debug!(error = %e, "receive failed; continuing"),
-                Err(e) => return Err(e.into()),
-            },
+            }
+            Ok(_) => {}
+            Err(e) if is_transient(&e) => debug!(error = %e, "receive failed; continuing"),
+            Err(e) => return Err(e.into()),
+        }
+        let now = Instant::now();
+        if now >= next_sweep {
+            sessions.expire(now);
+            next_sweep = now + sweep;
         }
     }
     sessions.close_all("daemon shutdown");
     Ok(())
+}
+
+/// An empty datagram to the daemon's own address ends a blocking receive at once.
+fn wake(local: SocketAddr) {
+    let target = match local.ip() {
+        ip if ip.is_unspecified() && local.is_ipv4() => SocketAddr::from((std::net::Ipv4Addr::LOCALHOST, local.port())),
+        ip if ip.is_unspecified() => SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, local.port())),
+        _ => local,
+    };
+    let from: SocketAddr = if target.is_ipv4() { (std::net::Ipv4Addr::UNSPECIFIED, 0).into() } else { (std::net::Ipv6Addr::UNSPECIFIED, 0).into() };
+    if let Err(e) = std::net::UdpSocket::bind(from).and_then(|s| s.send_to(&[], target)) {
+        debug!(error = %e, "no wake-up datagram; the daemon stops at its next receive timeout");
+    }
 }
 
 /// Often enough that a session outlives its timeout by at most a quarter of it.

@@ -112,6 +112,13 @@ pub struct RigidInputs {
 impl RigidInputs {
     /// The input vector `u` in the column order of Table 14, physical units.
     pub fn to_vector(&self) -> Result<DVector<f64>, FlexError> {
+        let mut u = DVector::zeros(N_FLEX_INPUTS);
+        self.write_to(&mut u)?;
+        Ok(u)
+    }
+
+    /// As [`Self::to_vector`], into `u` (the stepper's own, so that a frame allocates nothing).
+    fn write_to(&self, u: &mut DVector<f64>) -> Result<(), FlexError> {
         let s = self.surfaces;
         let named = [
             ("constant", 1.0),
@@ -132,7 +139,10 @@ impl RigidInputs {
         if let Some((name, value)) = named.iter().find(|(_, v)| !v.is_finite()) {
             return Err(FlexError::BadInput { name, value: *value });
         }
-        Ok(DVector::from_iterator(N_FLEX_INPUTS, named.iter().map(|(_, v)| *v)))
+        for (slot, (_, v)) in u.iter_mut().zip(named) {
+            *slot = v;
+        }
+        Ok(())
     }
 }
 
@@ -340,19 +350,66 @@ pub struct FrameOutput {
 
 /// The state-space at one flow condition, and its discretization over one time step (kept apart:
 /// a listener that steps by the host's time stamps changes dt without changing the flow).
+#[derive(Clone)]
 struct Cached {
     flow: FlowCondition,
     space: FlexStateSpace,
-    discrete: Option<(f64, Discrete)>,
+    /// [C D]: the loads from z = [x; u].
+    loads: Rows,
+    /// The discretization over one time step, and [Ad Bd]: the next state from z.
+    discrete: Option<(f64, Rows)>,
+}
+
+/// A matrix stored by rows for `out = M z`: each output is one dot product over contiguous
+/// memory, which the compiler vectorizes; a frame is two of these products.
+#[derive(Clone)]
+struct Rows {
+    cols: usize,
+    values: Vec<f64>,
+}
+
+impl Rows {
+    /// [left right], row by row.
+    fn beside(left: &DMatrix<f64>, right: &DMatrix<f64>) -> Rows {
+        let cols = left.ncols() + right.ncols();
+        let values = (0..left.nrows()).flat_map(|i| left.row(i).iter().chain(right.row(i).iter()).copied().collect::<Vec<_>>()).collect();
+        Rows { cols, values }
+    }
+
+    fn apply(&self, z: &[f64], out: &mut [f64]) {
+        for (o, row) in out.iter_mut().zip(self.values.chunks_exact(self.cols)) {
+            *o = dot(row, z);
+        }
+    }
+}
+
+/// Eight partial sums: enough independent additions in flight to hide their latency.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    const LANES: usize = 8;
+    let mut acc = [0.0; LANES];
+    let (a8, b8) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f64 = a8.remainder().iter().zip(b8.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in a8.zip(b8) {
+        for k in 0..LANES {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
 }
 
 /// Advances one aircraft's flexible states frame by frame (one per session or run).
+#[derive(Clone)]
 pub struct FlexStepper {
     model: Arc<AircraftModel>,
     zeta: Vec<f64>,
     level: Level,
     tolerance: CacheTolerance,
     x: DVector<f64>,
+    /// Scratch for one frame: the inputs, then z = [x; u], the loads and the next state.
+    u: DVector<f64>,
+    z: Vec<f64>,
+    y: [f64; 5],
+    next: Vec<f64>,
     cache: Option<Cached>,
     discretizations: u64,
 }
@@ -360,8 +417,10 @@ pub struct FlexStepper {
 impl FlexStepper {
     pub fn new(model: Arc<AircraftModel>, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
         check_damping(&model, &zeta)?;
-        let x = DVector::zeros(4 * model.n_modes());
-        Ok(FlexStepper { model, zeta, level, tolerance: CacheTolerance::default(), x, cache: None, discretizations: 0 })
+        let n = 4 * model.n_modes();
+        let (x, u) = (DVector::zeros(n), DVector::zeros(N_FLEX_INPUTS));
+        let (z, next) = (vec![0.0; n + N_FLEX_INPUTS], vec![0.0; n]);
+        Ok(FlexStepper { model, zeta, level, tolerance: CacheTolerance::default(), x, u, z, y: [0.0; 5], next, cache: None, discretizations: 0 })
     }
 
     pub fn with_tolerance(mut self, tolerance: CacheTolerance) -> Self {
@@ -411,8 +470,10 @@ impl FlexStepper {
     pub fn step(&mut self, flow: FlowCondition, inputs: &RigidInputs, dt_s: f64) -> Result<FrameOutput, FlexError> {
         // Checked before anything changes, so that an error leaves the state as it was.
         check_time_step(dt_s)?;
-        let out = self.output(flow, inputs)?;
-        self.advance(flow, inputs, dt_s)?;
+        flow.check()?;
+        inputs.write_to(&mut self.u)?;
+        let out = self.output_u(flow)?;
+        self.advance_u(flow, dt_s)?;
         Ok(out)
     }
 
@@ -420,28 +481,8 @@ impl FlexStepper {
     /// At the quasi-static level the state is first put at the static equilibrium of `inputs`.
     pub fn output(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<FrameOutput, FlexError> {
         flow.check()?;
-        let u = inputs.to_vector()?;
-        let nm = self.model.n_modes();
-        if self.level == Level::Rigid {
-            return Ok(FrameOutput { loads: Loads::default(), eta: vec![0.0; nm], eta_dot: vec![0.0; nm] });
-        }
-        let space = &refresh(&mut self.cache, &self.model, &self.zeta, self.tolerance.relative_flow, flow)?.space;
-        if self.level == Level::QuasiStatic {
-            let x = space.equilibrium_state(&u);
-            let loads = &space.static_loads * &u;
-            finite(x.as_slice(), "the equilibrium modal state")?;
-            finite(loads.as_slice(), "the loads")?;
-            self.x = x;
-            return Ok(FrameOutput { loads: Loads::from_slice(loads.as_slice()), eta: self.x.rows(0, nm).iter().copied().collect(), eta_dot: vec![0.0; nm] });
-        }
-        let y = &space.c * &self.x + &space.d * &u;
-        // x_k was finite when it was stored; the loads are checked before anyone uses them.
-        finite(y.as_slice(), "the loads")?;
-        Ok(FrameOutput {
-            loads: Loads::from_slice(y.as_slice()),
-            eta: self.x.rows(0, nm).iter().copied().collect(),
-            eta_dot: self.x.rows(nm, nm).iter().copied().collect(),
-        })
+        inputs.write_to(&mut self.u)?;
+        self.output_u(flow)
     }
 
     /// x -> x after `dt_s` with `inputs` held (exact zero-order hold). Only the dynamic level has
@@ -449,7 +490,41 @@ impl FlexStepper {
     pub fn advance(&mut self, flow: FlowCondition, inputs: &RigidInputs, dt_s: f64) -> Result<(), FlexError> {
         flow.check()?;
         check_time_step(dt_s)?;
-        let u = inputs.to_vector()?;
+        inputs.write_to(&mut self.u)?;
+        self.advance_u(flow, dt_s)
+    }
+
+    /// [`Self::output`] for the checked inputs in `self.u`.
+    fn output_u(&mut self, flow: FlowCondition) -> Result<FrameOutput, FlexError> {
+        let nm = self.model.n_modes();
+        if self.level == Level::Rigid {
+            return Ok(FrameOutput { loads: Loads::default(), eta: vec![0.0; nm], eta_dot: vec![0.0; nm] });
+        }
+        let cached = refresh(&mut self.cache, &self.model, &self.zeta, self.tolerance.relative_flow, flow)?;
+        let space = &cached.space;
+        if self.level == Level::QuasiStatic {
+            let x = space.equilibrium_state(&self.u);
+            let loads = &space.static_loads * &self.u;
+            finite(x.as_slice(), "the equilibrium modal state")?;
+            finite(loads.as_slice(), "the loads")?;
+            self.x = x;
+            return Ok(FrameOutput { loads: Loads::from_slice(loads.as_slice()), eta: self.x.rows(0, nm).iter().copied().collect(), eta_dot: vec![0.0; nm] });
+        }
+        let n = self.x.len();
+        self.z[..n].copy_from_slice(self.x.as_slice());
+        self.z[n..].copy_from_slice(self.u.as_slice());
+        cached.loads.apply(&self.z, &mut self.y);
+        // x_k was finite when it was stored; the loads are checked before anyone uses them.
+        finite(&self.y, "the loads")?;
+        Ok(FrameOutput {
+            loads: Loads::from_slice(&self.y),
+            eta: self.x.rows(0, nm).iter().copied().collect(),
+            eta_dot: self.x.rows(nm, nm).iter().copied().collect(),
+        })
+    }
+
+    /// [`Self::advance`] for the checked inputs in `self.u`.
+    fn advance_u(&mut self, flow: FlowCondition, dt_s: f64) -> Result<(), FlexError> {
         if self.level != Level::Dynamic {
             return Ok(());
         }
@@ -459,13 +534,17 @@ impl FlexStepper {
             Some((cached_dt, d)) if near(dt_s, cached_dt, relative_dt) => (cached_dt, d),
             _ => {
                 self.discretizations += 1;
-                (dt_s, zoh(&cached.space.a, &cached.space.b, dt_s))
+                let Discrete { ad, bd } = zoh(&cached.space.a, &cached.space.b, dt_s);
+                (dt_s, Rows::beside(&ad, &bd))
             }
         };
-        let (_, d) = cached.discrete.insert(entry);
-        let next = &d.ad * &self.x + &d.bd * &u;
-        finite(next.as_slice(), "the next modal state")?;
-        self.x = next;
+        let (_, step) = cached.discrete.insert(entry);
+        let n = self.x.len();
+        self.z[..n].copy_from_slice(self.x.as_slice());
+        self.z[n..].copy_from_slice(self.u.as_slice());
+        step.apply(&self.z, &mut self.next);
+        finite(&self.next, "the next modal state")?;
+        self.x.as_mut_slice().copy_from_slice(&self.next);
         Ok(())
     }
 }
@@ -474,12 +553,17 @@ impl FlexStepper {
 /// the tolerance. A free function over the fields, so that the state can be updated while the
 /// cache is borrowed.
 fn refresh<'c>(cache: &'c mut Option<Cached>, model: &AircraftModel, zeta: &[f64], relative_flow: f64, flow: FlowCondition) -> Result<&'c mut Cached, FlexError> {
-    let kept = cache.take().filter(|c| near(flow.speed_m_s, c.flow.speed_m_s, relative_flow) && near(flow.density_kg_m3, c.flow.density_kg_m3, relative_flow));
-    let cached = match kept {
-        Some(c) => c,
-        None => Cached { flow, space: FlexStateSpace::new(model, zeta, flow)?, discrete: None },
-    };
-    Ok(cache.insert(cached))
+    let moved = |c: &Cached| !(near(flow.speed_m_s, c.flow.speed_m_s, relative_flow) && near(flow.density_kg_m3, c.flow.density_kg_m3, relative_flow));
+    if cache.as_ref().is_some_and(moved) {
+        *cache = None;
+    }
+    match *cache {
+        Some(ref mut c) => Ok(c),
+        None => {
+            let space = FlexStateSpace::new(model, zeta, flow)?;
+            Ok(cache.insert(Cached { flow, loads: Rows::beside(&space.c, &space.d), space, discrete: None }))
+        }
+    }
 }
 
 fn near(a: f64, b: f64, relative: f64) -> bool {

@@ -9,16 +9,85 @@ use anyhow::{bail, Context, Result};
 
 use flexsim::daemon::{self, DaemonConfig};
 use flexsim::flex::Level;
+use flexsim::idle::{Idle, DEFAULT_SPIN};
 
-/// Where the bridge runs: the JSBSim root (holding aircraft/ and scripts/) and its Python.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum IdleArg {
+    Block,
+    SpinThenBlock,
+    Spin,
+}
+
+/// The idle strategy of each end of the socket (README, Performance).
+#[derive(Clone, Copy, Default, clap::Args)]
+pub struct IdleArgs {
+    /// How each end (the daemon, the bridge) waits for the next datagram: block (no CPU while
+    /// waiting, a scheduler wake-up per datagram), spin-then-block (poll for --spin-us, then
+    /// block; the default) or spin (a core busy for the whole run).
+    #[arg(long, value_enum)]
+    pub idle: Option<IdleArg>,
+    /// spin-then-block's polling budget in microseconds (default: each end's own; the daemon's is 200).
+    #[arg(long)]
+    pub spin_us: Option<u64>,
+}
+
+impl IdleArgs {
+    pub fn is_default(&self) -> bool {
+        self.idle.is_none() && self.spin_us.is_none()
+    }
+
+    fn name(&self) -> &'static str {
+        self.daemon().name()
+    }
+
+    /// The strategy as a report names it: `spin-then-block`, `spin-then-block 500 us`, `spin`.
+    pub fn describe(&self) -> String {
+        match (self.daemon(), self.spin_us) {
+            (Idle::SpinThenBlock { .. }, Some(us)) => format!("{} {us} us", self.name()),
+            (idle, _) => idle.name().to_string(),
+        }
+    }
+
+    pub fn daemon(&self) -> Idle {
+        match self.idle {
+            Some(IdleArg::Block) => Idle::Block,
+            Some(IdleArg::Spin) => Idle::Spin,
+            Some(IdleArg::SpinThenBlock) | None => Idle::SpinThenBlock { spin: self.spin_us.map_or(DEFAULT_SPIN, Duration::from_micros) },
+        }
+    }
+
+    /// The bridge's own options for the same strategy.
+    pub fn bridge(&self) -> Vec<String> {
+        let mut args = vec!["--idle".to_string(), self.name().to_string()];
+        if let Some(us) = self.spin_us {
+            args.extend(["--spin-us".to_string(), us.to_string()]);
+        }
+        args
+    }
+}
+
+/// The options of every command that runs the bridge.
+#[derive(Clone, clap::Args)]
+pub struct BridgeArgs {
+    /// The Python that has jsbsim (default: $FLEXSIM_PYTHON, else .venv/bin/python).
+    #[arg(long)]
+    pub python: Option<PathBuf>,
+    #[command(flatten)]
+    pub idle: IdleArgs,
+}
+
+/// Where the bridge runs: the JSBSim root (holding aircraft/ and scripts/), its Python, and how
+/// both ends wait.
 pub struct BridgeSetup {
     pub root: PathBuf,
     pub python: PathBuf,
+    pub idle: IdleArgs,
 }
 
 impl BridgeSetup {
     /// `python`: an explicit interpreter, else $FLEXSIM_PYTHON, else the project venv.
-    pub fn find(aircraft_dir: &Path, python: Option<PathBuf>) -> Result<Self> {
+    pub fn find(aircraft_dir: &Path, args: BridgeArgs) -> Result<Self> {
+        let BridgeArgs { python, idle } = args;
         let root = aircraft_dir.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
         let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
         let root = root.canonicalize().with_context(|| format!("the JSBSim root {} does not exist", root.display()))?;
@@ -28,13 +97,13 @@ impl BridgeSetup {
         if !python.exists() {
             bail!("no Python with jsbsim at {}: run `make venv` in {} (it creates .venv from bridge/requirements.txt), or pass --python", python.display(), root.display());
         }
-        Ok(BridgeSetup { root, python })
+        Ok(BridgeSetup { root, python, idle })
     }
 
     /// Runs `python -m flexbridge --port PORT ARGS...` against a daemon started here, and
     /// returns what the bridge printed on stdout (one JSON line).
     pub fn run(&self, args: &[String]) -> Result<serde_json::Value> {
-        with_daemon(&self.root.join("aircraft"), |port| {
+        with_daemon(&self.root.join("aircraft"), self.idle.daemon(), |port| {
             let mut all = vec!["--port".to_string(), port.to_string()];
             all.extend_from_slice(args);
             self.bridge(&all)
@@ -48,6 +117,7 @@ impl BridgeSetup {
             .arg("flexbridge")
             .arg("--root")
             .arg(&self.root)
+            .args(self.idle.bridge())
             .args(args)
             .env("PYTHONPATH", self.root.join("bridge"))
             .stdin(Stdio::null())
@@ -105,8 +175,8 @@ impl BridgeSetup {
 }
 
 /// A daemon on 127.0.0.1 (a free port) for the duration of `f`.
-fn with_daemon<T>(aircraft_dir: &Path, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
-    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
+pub fn with_daemon<T>(aircraft_dir: &Path, idle: Idle, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
+    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), idle, ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
     let socket = runtime.block_on(tokio::net::UdpSocket::bind("127.0.0.1:0")).context("binding a loopback UDP port for the daemon")?;
     let port = socket.local_addr()?.port();

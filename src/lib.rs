@@ -16,6 +16,7 @@ pub mod daemon;
 pub mod discretize;
 pub mod flex;
 pub mod identify;
+pub mod idle;
 pub mod jsbsim_scripts;
 pub mod jsbsim_xml;
 pub mod linear;

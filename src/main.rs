@@ -14,6 +14,7 @@ use flexsim::coupled::CoupledModel;
 use flexsim::rigid::ThrustCoupling;
 use flexsim::daemon::{self, DaemonConfig};
 
+mod bench;
 mod compare;
 mod devtools;
 mod fly;
@@ -106,9 +107,8 @@ enum Command {
         /// The coupled trim of JSBSim and the daemon (through the bridge) instead of the reference model.
         #[arg(long)]
         jsbsim: bool,
-        /// The Python that has jsbsim (default: $FLEXSIM_PYTHON, else .venv/bin/python).
-        #[arg(long)]
-        python: Option<PathBuf>,
+        #[command(flatten)]
+        bridge: fly::BridgeArgs,
     },
     /// Flies a JSBSim script in lockstep with the flexible model and writes its time history.
     Fly {
@@ -129,8 +129,8 @@ enum Command {
         /// (the bridge's default: 10); the run goes on.
         #[arg(long, value_parser = positive_f64)]
         eta_bound: Option<f64>,
-        #[arg(long)]
-        python: Option<PathBuf>,
+        #[command(flatten)]
+        bridge: fly::BridgeArgs,
     },
     /// Poles of the linearized coupled model at trim, beside Table 11 (or 12).
     Modes {
@@ -148,8 +148,8 @@ enum Command {
         out: PathBuf,
         #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
         damping: DampingChoice,
-        #[arg(long)]
-        python: Option<PathBuf>,
+        #[command(flatten)]
+        bridge: fly::BridgeArgs,
     },
     /// Replays a recorded run's surfaces and throttle through the standalone reference model.
     Replay {
@@ -183,7 +183,51 @@ enum Command {
         #[arg(long, default_value_t = daemon::DEFAULT_IDLE_TIMEOUT.as_secs_f64(), conflicts_with = "jsbsim_native")]
         idle_timeout_s: f64,
         #[command(flatten)]
+        idle: fly::IdleArgs,
+        #[command(flatten)]
         native: NativeArgs,
+    },
+    /// Frames per second of one script flown by JSBSim alone, and through the bridge at the rigid
+    /// and the dynamic level (README, Performance).
+    Bench {
+        /// Configuration: conf1, conf2 or conf3.
+        #[arg(long)]
+        conf: String,
+        /// The script to fly (default: scripts/<conf>_elevator_doublet.xml under the JSBSim root).
+        #[arg(long)]
+        script: Option<PathBuf>,
+        /// Frames per run; past the script's end JSBSim flies on hands-off.
+        #[arg(long, default_value_t = 20_000)]
+        frames: u64,
+        /// Runs of each kind; the median is reported.
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        bridge: fly::BridgeArgs,
+    },
+    /// Aggregate frames per second and reply latency of many sessions on one daemon: lockstep
+    /// for each --sessions count, then --paced-sessions at --rate-hz (README, Performance).
+    BenchHosts {
+        /// Session counts for the lockstep loads.
+        #[arg(long, value_delimiter = ',', default_value = "1,16,64")]
+        sessions: Vec<usize>,
+        /// Frames per session of each lockstep load.
+        #[arg(long, default_value_t = 5_000)]
+        frames: u64,
+        /// Sessions of the paced load (0: none).
+        #[arg(long, default_value_t = 100)]
+        paced_sessions: usize,
+        #[arg(long, default_value_t = 120.0)]
+        rate_hz: f64,
+        /// How long the paced load runs.
+        #[arg(long, default_value_t = 10.0)]
+        paced_seconds: f64,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        idle: fly::IdleArgs,
     },
     /// Write the JSBSim files of every configuration: aircraft/<conf>/<conf>.xml, its Engines/,
     /// the initial condition aircraft/<conf>/cruise.xml and the scripts scripts/<conf>_*.xml;
@@ -282,12 +326,12 @@ fn run(cli: Cli) -> Result<()> {
                 println!("{} ({}): {} flexible modes, mass {} kg, Sw {} m^2, bw {} m, cw {} m; use --json for every table", m.name, m.source.display(), m.n_modes(), m.mass.mass_kg, m.geometry.sw_m2, m.geometry.bw_m, m.geometry.cw_m);
             }
         }
-        Command::Trim { args, level, jsbsim, python } => {
+        Command::Trim { args, level, jsbsim, bridge } => {
             let m = load(&dir, &args.conf)?;
             let zeta = args.damping.resolve(&m)?;
             let level: Level = level.into();
             let (summary, how) = if jsbsim {
-                let bridge = fly::BridgeSetup::find(&dir, python)?;
+                let bridge = fly::BridgeSetup::find(&dir, bridge)?;
                 let out = bridge.run(&fly::bridge_args(level, &zeta, &["trim".into(), "--aircraft".into(), m.name.clone()]))?;
                 (serde_json::from_value(out).context("reading the bridge's trim")?, "coupled trim of JSBSim and the daemon")
             } else {
@@ -300,8 +344,8 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", report::trim_table(&m, &summary, how));
             }
         }
-        Command::Fly { script, level, damping, out, trim, eta_bound, python } => {
-            let bridge = fly::BridgeSetup::find(&dir, python)?;
+        Command::Fly { script, level, damping, out, trim, eta_bound, bridge } => {
+            let bridge = fly::BridgeSetup::find(&dir, bridge)?;
             let level: Level = level.into();
             let zeta = match &damping {
                 DampingChoice::Stable => Vec::new(),
@@ -328,8 +372,8 @@ fn run(cli: Cli) -> Result<()> {
             let refs: Vec<_> = analyses.iter().map(|(m, a, f)| (*m, a, f.as_ref())).collect();
             print!("{}", report::results_markdown(&refs));
         }
-        Command::Compare { script, out, damping, python } => {
-            let bridge = fly::BridgeSetup::find(&dir, python)?;
+        Command::Compare { script, out, damping, bridge } => {
+            let bridge = fly::BridgeSetup::find(&dir, bridge)?;
             let w = compare::compare(&dir, &bridge, &script, &out, &damping)?;
             println!("{}", w.markdown);
             println!("figure:  {}\nsummary: {}", w.figure.display(), w.summary.display());
@@ -413,10 +457,38 @@ fn run(cli: Cli) -> Result<()> {
                 println!("add --json for A, B, C, D with units and the operating point, --out DIR for files python-control and MATLAB load");
             }
         }
-        Command::Serve { native, .. } if native.jsbsim_native => serve_native(&dir, native)?,
-        Command::Serve { bind, max_sessions, idle_timeout_s, .. } => {
+        Command::Serve { native, idle, .. } if native.jsbsim_native => {
+            if !idle.is_default() {
+                anyhow::bail!("--idle and --spin-us choose how `flexsim serve` polls its socket; the --jsbsim-native listener serves a real-time host and always blocks: drop them");
+            }
+            serve_native(&dir, native)?
+        }
+        Command::Serve { bind, max_sessions, idle_timeout_s, idle, .. } => {
             let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
-            serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout })?;
+            serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout, idle: idle.daemon() })?;
+        }
+        Command::Bench { conf, script, frames, repeat, json, bridge } => {
+            let m = load(&dir, &conf)?;
+            let bridge = fly::BridgeSetup::find(&dir, bridge)?;
+            let script = script.unwrap_or_else(|| bridge.root.join("scripts").join(format!("{}_elevator_doublet.xml", m.name)));
+            let b = bench::jsbsim(&bridge, &script, frames, repeat)?;
+            if json {
+                print_json(&b)?;
+            } else {
+                print!("{}", bench::jsbsim_table(&b));
+            }
+        }
+        Command::BenchHosts { sessions, frames, paced_sessions, rate_hz, paced_seconds, json, idle } => {
+            let mut loads: Vec<(usize, bench::Pace)> = sessions.iter().map(|&n| (n, bench::Pace::Lockstep { frames })).collect();
+            if paced_sessions > 0 {
+                loads.push((paced_sessions, bench::Pace::Rate { rate_hz, seconds: paced_seconds }));
+            }
+            let rows = bench::hosts(&dir, idle.daemon(), &loads)?;
+            if json {
+                print_json(&serde_json::json!({ "idle": idle.describe(), "loads": rows }))?;
+            } else {
+                print!("{}", bench::hosts_table(&rows, &idle.describe()));
+            }
         }
         Command::GenAircraft { out, native_listener_host, native_state_port, native_loads_port } => {
             let root = out.unwrap_or_else(|| dir.parent().map(Path::to_path_buf).unwrap_or_default());

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use flexsim::daemon::{self, DaemonConfig, DaemonError};
+use flexsim::idle::Idle;
 use flexsim::flex::{FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
 use flexsim::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome};
@@ -154,6 +155,28 @@ async fn a_dynamic_session_matches_a_local_stepper_bit_for_bit() {
         assert_same(&reply, w.token, seq, &local_step(&mut mine, &state));
     }
     d.stop().await;
+}
+
+/// The idle strategy changes how the daemon waits, never what it answers; each one stops on
+/// shutdown, a polling one included.
+#[tokio::test]
+async fn every_idle_strategy_gives_the_same_replies_and_stops() {
+    for idle in [Idle::Block, Idle::SpinThenBlock { spin: Duration::from_micros(50) }, Idle::Spin] {
+        let d = Daemon::start_with(DaemonConfig { idle, ..DaemonConfig::new(aircraft_dir()) }).await;
+        let c = Client::new(&d).await;
+        let w = c.open("conf3", 2).await;
+        let mut mine = local("conf3", Level::Dynamic);
+        for seq in 0..50 {
+            let state = cruise(0.02 + 0.001 * seq as f64);
+            let reply = c.step(w.token, seq, state).await;
+            assert_same(&reply, w.token, seq, &local_step(&mut mine, &state));
+            // A pause longer than the spin budget: the next frame is received after blocking.
+            if seq % 10 == 9 {
+                tokio::time::sleep(Duration::from_millis(2)).await;
+            }
+        }
+        d.stop().await;
+    }
 }
 
 #[tokio::test]

@@ -1,0 +1,143 @@
+//! The daemon's per-frame cost (README, Performance): `cargo bench --bench step`.
+//!
+//! - `step/confN`: one `FlexStepper::step` at the dynamic level, V and rho fixed (the cached
+//!   discrete matrices reused), the inputs moving as in a doublet.
+//! - `datagram/confN`: what the daemon does for one Step datagram: decode, step, encode the reply.
+//! - `rediscretize/confN`: a step whose V moved beyond the cache tolerance, so that the
+//!   state-space is rebuilt and discretized again (a matrix exponential) before the step.
+//!
+//! Frames are flown in runs of 20 s from the static equilibrium (set up untimed): conf3's
+//! flexible subsystem alone, with the rigid body frozen, has a mode growing at 0.03 1/s that
+//! the rigid-body coupling stabilizes in flight; over the hours of frames a benchmark flies in
+//! one go it would overflow.
+
+use std::hint::black_box;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, Criterion};
+
+use flexsim::daemon::{DaemonConfig, Sessions};
+use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
+use flexsim::model::AircraftModel;
+use flexsim::wire::{self, Body, Datagram, FlightState, Frame, Hello};
+
+const DT_S: f64 = 1.0 / 120.0;
+const CONFS: [&str; 2] = ["conf1", "conf3"];
+/// 20 s of frames: the length of the doublet scripts.
+const RUN_FRAMES: u64 = 2400;
+
+fn aircraft_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft")
+}
+
+fn model(conf: &str) -> Arc<AircraftModel> {
+    Arc::new(AircraftModel::load_named(&aircraft_dir(), conf).expect("the committed data files load"))
+}
+
+const CRUISE: FlowCondition = FlowCondition { speed_m_s: 224.6, density_kg_m3: 0.41271 };
+
+/// Frame k of an elevator doublet-like input, small enough to stay in the linear range.
+fn inputs(k: u64) -> RigidInputs {
+    let s = (k as f64 * DT_S * 3.0).sin();
+    RigidInputs { alpha_rad: 0.02 + 0.002 * s, q_rad_s: 0.01 * s, surfaces: Surfaces::elevators(0.01 + 0.01 * s), ..Default::default() }
+}
+
+/// `iters` calls of `frame(run, k)` timed, in runs of [`RUN_FRAMES`] each set up by `start` untimed.
+fn in_runs<R>(iters: u64, mut start: impl FnMut() -> R, mut frame: impl FnMut(&mut R, u64)) -> Duration {
+    let mut total = Duration::ZERO;
+    let mut done = 0;
+    while done < iters {
+        let mut run = start();
+        let n = RUN_FRAMES.min(iters - done);
+        let t = Instant::now();
+        for k in 1..=n {
+            frame(&mut run, k);
+        }
+        total += t.elapsed();
+        done += n;
+    }
+    total
+}
+
+fn stepper(conf: &str) -> FlexStepper {
+    let m = model(conf);
+    let mut stepper = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Dynamic).unwrap();
+    stepper.set_equilibrium(CRUISE, &inputs(0)).unwrap();
+    // The first step discretizes: done here, untimed.
+    stepper.step(CRUISE, &inputs(0), DT_S).unwrap();
+    stepper
+}
+
+fn step(c: &mut Criterion) {
+    for conf in CONFS {
+        let fresh = stepper(conf);
+        c.bench_function(&format!("step/{conf}"), |b| {
+            b.iter_custom(|iters| in_runs(iters, || fresh.clone(), |s, k| {
+                black_box(s.step(CRUISE, &inputs(k), DT_S).unwrap());
+            }))
+        });
+    }
+}
+
+fn state(k: u64) -> FlightState {
+    let u = inputs(k);
+    FlightState { v_m_s: CRUISE.speed_m_s, rho_kg_m3: CRUISE.density_kg_m3, alpha_rad: u.alpha_rad, q_rad_s: u.q_rad_s, surfaces_rad: u.surfaces.to_array(), dt_s: DT_S, ..Default::default() }
+}
+
+/// A new session, its frames encoded beforehand (only the daemon's work is timed); its first
+/// frame, which discretizes, already handled.
+fn open(sessions: &mut Sessions, peer: SocketAddr, conf: &str, nonce: u64) -> (u64, Vec<Vec<u8>>) {
+    let hello = Hello { nonce, conf: conf.into(), level: 2, damping: vec![], initial: 1, state: state(0) };
+    let welcome = sessions.handle(Instant::now(), peer, &wire::encode(&Datagram::new(Body::Hello(hello)))).unwrap();
+    let Body::Welcome(w) = wire::decode(&welcome).unwrap().body else { panic!("no Welcome") };
+    let frames: Vec<Vec<u8>> = (0..=RUN_FRAMES).map(|seq| wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq, state: state(seq) })))).collect();
+    sessions.handle(Instant::now(), peer, &frames[0]).unwrap();
+    (w.token, frames)
+}
+
+fn datagram(c: &mut Criterion) {
+    let peer = SocketAddr::from(([127, 0, 0, 1], 9));
+    for conf in CONFS {
+        let mut sessions = Sessions::new(DaemonConfig::new(aircraft_dir()));
+        let mut nonce = 0;
+        c.bench_function(&format!("datagram/{conf}"), |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut done = 0;
+                while done < iters {
+                    nonce += 1;
+                    let (token, frames) = open(&mut sessions, peer, conf, nonce);
+                    let n = RUN_FRAMES.min(iters - done) as usize;
+                    let now = Instant::now();
+                    let t = Instant::now();
+                    for d in &frames[1..=n] {
+                        black_box(sessions.handle(now, peer, d).unwrap());
+                    }
+                    total += t.elapsed();
+                    done += n as u64;
+                    sessions.handle(now, peer, &wire::encode(&Datagram::new(Body::Close { token })));
+                }
+                total
+            })
+        });
+    }
+}
+
+fn rediscretize(c: &mut Criterion) {
+    for conf in CONFS {
+        let fresh = stepper(conf);
+        c.bench_function(&format!("rediscretize/{conf}"), |b| {
+            b.iter_custom(|iters| in_runs(iters, || fresh.clone(), |s, k| {
+                // 1 % apart: beyond the 0.1 % tolerance every frame.
+                let flow = FlowCondition { speed_m_s: CRUISE.speed_m_s * if k % 2 == 0 { 1.0 } else { 1.01 }, ..CRUISE };
+                black_box(s.step(flow, &inputs(k), DT_S).unwrap());
+            }))
+        });
+    }
+}
+
+criterion_group!(benches, step, datagram, rediscretize);
+criterion_main!(benches);

@@ -1,0 +1,334 @@
+//! `flexsim bench` and `flexsim bench-hosts`: what a frame costs end to end (README, Performance).
+//! Both measure and print; nothing here asserts a speed.
+//!
+//! - [`jsbsim`]: one script flown by JSBSim alone, then through the bridge at the rigid and the
+//!   dynamic level against an in-process daemon; frames per second of each.
+//! - [`hosts`]: many sessions against one daemon from a load generator on a thread of its own:
+//!   lockstep as fast as the daemon answers, and paced as real-time hosts are.
+
+use std::collections::HashMap;
+use std::net::{SocketAddr, UdpSocket};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+
+use flexsim::flex::Level;
+use flexsim::idle::Idle;
+use flexsim::wire::{self, Body, Datagram, FlightState, Frame, Hello};
+
+use crate::fly::{bridge_args, with_daemon, BridgeSetup};
+
+/// The comparison `flexsim bench` prints, with the keys the issue asked for.
+#[derive(Debug, Serialize)]
+pub struct JsbsimBench {
+    pub conf: String,
+    pub script: String,
+    pub frames: u64,
+    pub repeat: usize,
+    pub idle: String,
+    pub jsbsim_fps: f64,
+    pub rigid_bridge_fps: f64,
+    pub flex_fps: f64,
+    pub flex_over_jsbsim: f64,
+    pub rigid_over_jsbsim: f64,
+}
+
+/// Flies `script` `frames` frames (on past its end, hands-off) `repeat` times each way, the three
+/// ways interleaved so that a slow moment of the machine does not fall on one of them; the median
+/// of each. Only the frame loop is timed (the bridge's `bench`): not Python's start, not the load.
+pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize) -> Result<JsbsimBench> {
+    if frames == 0 || repeat == 0 {
+        bail!("--frames and --repeat must be at least 1");
+    }
+    let script = script.canonicalize().with_context(|| format!("no script at {}", script.display()))?;
+    let conf = crate::fly::script_aircraft(&script)?;
+    let bench = |level: Option<Level>, port: u16| -> Result<f64> {
+        let rest = ["bench".to_string(), script.display().to_string(), "--frames".into(), frames.to_string()];
+        let args = match level {
+            None => rest.to_vec(),
+            Some(level) => [vec!["--port".to_string(), port.to_string()], bridge_args(level, &[], &rest)].concat(),
+        };
+        let out = bridge.bridge(&args)?;
+        out["fps"].as_f64().with_context(|| format!("the bridge's bench printed {out}, without fps"))
+    };
+    let (mut alone, mut rigid, mut flex) = (Vec::new(), Vec::new(), Vec::new());
+    with_daemon(&bridge.root.join("aircraft"), bridge.idle.daemon(), |port| {
+        for round in 1..=repeat {
+            eprintln!("flexsim bench: round {round} of {repeat}: JSBSim alone, rigid, dynamic ({frames} frames each)");
+            alone.push(bench(None, port)?);
+            rigid.push(bench(Some(Level::Rigid), port)?);
+            flex.push(bench(Some(Level::Dynamic), port)?);
+        }
+        Ok(())
+    })?;
+    let (jsbsim_fps, rigid_bridge_fps, flex_fps) = (median(&mut alone), median(&mut rigid), median(&mut flex));
+    Ok(JsbsimBench {
+        conf,
+        script: script.display().to_string(),
+        frames,
+        repeat,
+        idle: bridge.idle.describe(),
+        jsbsim_fps,
+        rigid_bridge_fps,
+        flex_fps,
+        flex_over_jsbsim: flex_fps / jsbsim_fps,
+        rigid_over_jsbsim: rigid_bridge_fps / jsbsim_fps,
+    })
+}
+
+pub fn jsbsim_table(b: &JsbsimBench) -> String {
+    let line = |what: &str, fps: f64, ratio: Option<f64>| {
+        let ratio = ratio.map(|r| format!("  {r:.2} of JSBSim alone")).unwrap_or_default();
+        format!("  {what:<24}{fps:>10.0} frames/s  {:>6.1} us/frame{ratio}\n", 1e6 / fps)
+    };
+    format!(
+        "flexsim bench: {} ({}), {} frames, median of {}, idle {}\n{}{}{}",
+        b.conf,
+        b.script,
+        b.frames,
+        b.repeat,
+        b.idle,
+        line("JSBSim alone", b.jsbsim_fps, None),
+        line("bridge, rigid level", b.rigid_bridge_fps, Some(b.rigid_over_jsbsim)),
+        line("bridge, dynamic level", b.flex_fps, Some(b.flex_over_jsbsim)),
+    )
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 { values[n / 2] } else { 0.5 * (values[n / 2 - 1] + values[n / 2]) }
+}
+
+/// How the load generator sends.
+#[derive(Debug, Clone, Copy)]
+pub enum Pace {
+    /// Each session's next Step as soon as its reply is in: the daemon's throughput.
+    Lockstep { frames: u64 },
+    /// Each session at `rate_hz` for `seconds`, the sessions' phases spread over a period, as
+    /// independent real-time hosts would be.
+    Rate { rate_hz: f64, seconds: f64 },
+}
+
+/// One load: how many sessions, how they sent, and what they saw.
+#[derive(Debug, Serialize)]
+pub struct HostsRow {
+    pub sessions: usize,
+    /// None: lockstep, as fast as the replies come.
+    pub rate_hz: Option<f64>,
+    pub frames: u64,
+    pub seconds: f64,
+    pub fps: f64,
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub max_us: f64,
+    pub resends: u64,
+}
+
+/// A lost datagram is resent after this long (loopback rarely drops, a full buffer can).
+const RESEND: Duration = Duration::from_millis(200);
+/// No reply at all for this long: the daemon is not answering.
+const GIVE_UP: Duration = Duration::from_secs(10);
+const DT_S: f64 = 1.0 / 120.0;
+
+/// Runs every load in turn against one in-process daemon with `idle`.
+pub fn hosts(aircraft_dir: &Path, idle: Idle, loads: &[(usize, Pace)]) -> Result<Vec<HostsRow>> {
+    for &(sessions, pace) in loads {
+        match pace {
+            _ if sessions == 0 => bail!("a load of 0 sessions: give counts of at least 1"),
+            Pace::Rate { rate_hz, seconds } if !(rate_hz.is_finite() && rate_hz > 0.0 && seconds.is_finite() && seconds > 0.0) => {
+                bail!("the rate ({rate_hz} Hz) and the duration ({seconds} s) must be finite and > 0")
+            }
+            Pace::Rate { rate_hz, seconds } if (rate_hz * seconds).round() < 1.0 => bail!("{rate_hz} Hz for {seconds} s is not even one frame"),
+            _ => {}
+        }
+    }
+    with_daemon(aircraft_dir, idle, |port| {
+        let daemon = SocketAddr::from(([127, 0, 0, 1], port));
+        loads.iter().map(|&(sessions, pace)| {
+            eprintln!("flexsim bench-hosts: {sessions} sessions, {}", match pace {
+                Pace::Lockstep { frames } => format!("lockstep, {frames} frames each"),
+                Pace::Rate { rate_hz, seconds } => format!("{rate_hz} Hz for {seconds} s"),
+            });
+            drive(daemon, sessions, pace)
+        }).collect()
+    })
+}
+
+/// Session `i`'s flight at frame `k`: configurations in turn, a slow swing of airspeed (so the
+/// daemon re-discretizes now and then, as in flight) and an elevator input of its own.
+fn flight(i: usize, k: u64) -> FlightState {
+    let t = k as f64 * DT_S;
+    let w = 1.0 + 0.37 * i as f64;
+    let de = 0.01 + 0.005 * (w * t).sin();
+    FlightState {
+        v_m_s: 224.6 + (0.5 * t + i as f64).sin(),
+        rho_kg_m3: 0.41271,
+        alpha_rad: 0.02 + 0.002 * (w * t).sin(),
+        q_rad_s: 0.002 * w * (w * t).cos(),
+        surfaces_rad: [de, de, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        dt_s: DT_S,
+        ..Default::default()
+    }
+}
+
+const CONFS: [&str; 3] = ["conf1", "conf2", "conf3"];
+
+/// A session of the load generator: its token, what it has done, the request in flight.
+struct Host {
+    token: u64,
+    done: u64,
+    due: Instant,
+    in_flight: Option<(u64, Instant, Vec<u8>)>,
+}
+
+/// One socket carries every session (the daemon tells sessions apart by token, not by address),
+/// so that one polling thread measures each reply the moment it arrives.
+fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
+    let socket = UdpSocket::bind("127.0.0.1:0").context("binding the load generator's socket")?;
+    socket.connect(daemon)?;
+    let mut hosts = open(&socket, n)?;
+    let by_token: HashMap<u64, usize> = hosts.iter().enumerate().map(|(i, h)| (h.token, i)).collect();
+    let (frames_each, period) = match pace {
+        Pace::Lockstep { frames } => (frames, Duration::ZERO),
+        Pace::Rate { rate_hz, seconds } => ((rate_hz * seconds).round() as u64, Duration::from_secs_f64(1.0 / rate_hz)),
+    };
+    let start = Instant::now();
+    for (i, h) in hosts.iter_mut().enumerate() {
+        h.due = start + period.mul_f64(i as f64 / n as f64);
+    }
+    socket.set_nonblocking(true)?;
+    let mut latencies_ns: Vec<u64> = Vec::with_capacity(n * frames_each as usize);
+    let (mut resends, mut finished) = (0u64, 0usize);
+    let mut last_reply = Instant::now();
+    let mut buf = [0u8; wire::MAX_DATAGRAM + 1];
+    while finished < n {
+        let now = Instant::now();
+        for (i, h) in hosts.iter_mut().enumerate() {
+            match &mut h.in_flight {
+                None if h.done < frames_each && h.due <= now => {
+                    let request = wire::encode(&Datagram::new(Body::Step(Frame { token: h.token, seq: h.done, state: flight(i, h.done) })));
+                    send(&socket, &request)?;
+                    h.in_flight = Some((h.done, Instant::now(), request));
+                    h.due += period;
+                }
+                Some((_, sent, request)) if now.duration_since(*sent) >= RESEND => {
+                    send(&socket, request)?;
+                    resends += 1;
+                }
+                _ => {}
+            }
+        }
+        let n_read = match socket.recv(&mut buf) {
+            Ok(n_read) => n_read,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                if last_reply.elapsed() > GIVE_UP {
+                    bail!("the daemon stopped answering: no reply in {GIVE_UP:?}");
+                }
+                continue;
+            }
+            Err(e) => return Err(e).context("receiving a reply"),
+        };
+        let arrived = Instant::now();
+        last_reply = arrived;
+        let reply = match wire::decode(&buf[..n_read]) {
+            Ok(d) => d.body,
+            Err(e) => bail!("the daemon sent an undecodable datagram: {e}"),
+        };
+        let (token, seq) = match reply {
+            Body::StepReply(r) => (r.token, r.seq),
+            Body::Error(e) => bail!("the daemon refused frame {} of session {:#x}: {} (error {})", e.seq, e.token, e.message, e.code),
+            other => bail!("unexpected reply {other:?}"),
+        };
+        let Some(h) = by_token.get(&token).map(|&i| &mut hosts[i]) else { continue };
+        // A reply to a resent frame may come twice: only the first counts.
+        if let Some((expected, sent, _)) = &h.in_flight
+            && *expected == seq
+        {
+            latencies_ns.push(arrived.duration_since(*sent).as_nanos().try_into().unwrap_or(u64::MAX));
+            h.in_flight = None;
+            h.done += 1;
+            if h.done == frames_each {
+                finished += 1;
+            }
+        }
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    socket.set_nonblocking(false)?;
+    close(&socket, &hosts);
+    latencies_ns.sort_unstable();
+    let pct = |p: f64| latencies_ns.get(((latencies_ns.len() - 1) as f64 * p).round() as usize).map_or(0.0, |&ns| ns as f64 / 1e3);
+    let frames = latencies_ns.len() as u64;
+    Ok(HostsRow {
+        sessions: n,
+        rate_hz: match pace {
+            Pace::Rate { rate_hz, .. } => Some(rate_hz),
+            Pace::Lockstep { .. } => None,
+        },
+        frames,
+        seconds,
+        fps: frames as f64 / seconds,
+        p50_us: pct(0.50),
+        p99_us: pct(0.99),
+        max_us: pct(1.0),
+        resends,
+    })
+}
+
+/// A full receive buffer is a drop, as on the network: the resend covers it.
+fn send(socket: &UdpSocket, request: &[u8]) -> Result<()> {
+    match socket.send(request) {
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(()),
+        Err(e) => Err(e).context("sending a request to the daemon"),
+    }
+}
+
+/// `n` sessions from the static equilibrium, each with its Welcome.
+fn open(socket: &UdpSocket, n: usize) -> Result<Vec<Host>> {
+    socket.set_read_timeout(Some(RESEND))?;
+    let mut buf = [0u8; wire::MAX_DATAGRAM + 1];
+    let mut hosts = Vec::with_capacity(n);
+    for i in 0..n {
+        let nonce = i as u64 + 1;
+        let hello = Hello { nonce, conf: CONFS[i % CONFS.len()].into(), level: 2, damping: vec![], initial: 1, state: flight(i, 0) };
+        let hello = wire::encode(&Datagram::new(Body::Hello(hello)));
+        let asked = Instant::now();
+        let token = 'ask: loop {
+            if asked.elapsed() > GIVE_UP {
+                bail!("no Welcome from the daemon in {GIVE_UP:?}");
+            }
+            socket.send(&hello).context("sending a Hello")?;
+            while let Ok(got) = socket.recv(&mut buf) {
+                match wire::decode(&buf[..got]).map(|d| d.body) {
+                    Ok(Body::Welcome(w)) if w.nonce == nonce => break 'ask w.token,
+                    Ok(Body::Error(e)) if e.token == 0 => bail!("the daemon refused session {i}: {} (error {})", e.message, e.code),
+                    _ => {}
+                }
+            }
+        };
+        hosts.push(Host { token, done: 0, due: Instant::now(), in_flight: None });
+    }
+    Ok(hosts)
+}
+
+/// Best effort: the daemon expires what a lost Close leaves open.
+fn close(socket: &UdpSocket, hosts: &[Host]) {
+    for h in hosts {
+        let _ = socket.send(&wire::encode(&Datagram::new(Body::Close { token: h.token })));
+    }
+    let _ = socket.set_read_timeout(Some(Duration::from_millis(50)));
+    let mut buf = [0u8; wire::MAX_DATAGRAM + 1];
+    while socket.recv(&mut buf).is_ok() {}
+}
+
+pub fn hosts_table(rows: &[HostsRow], idle: &str) -> String {
+    let mut out = format!("flexsim bench-hosts: one daemon (idle {idle}), sessions from one polling thread\n  sessions  pace         frames   seconds   frames/s   p50 us   p99 us   max us  resends\n");
+    for r in rows {
+        let pace = r.rate_hz.map_or("lockstep".to_string(), |hz| format!("{hz} Hz"));
+        out += &format!("  {:>8}  {pace:<10} {:>8} {:>9.2} {:>10.0} {:>8.1} {:>8.1} {:>8.1} {:>8}\n", r.sessions, r.frames, r.seconds, r.fps, r.p50_us, r.p99_us, r.max_us, r.resends);
+    }
+    out
+}
