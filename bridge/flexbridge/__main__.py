@@ -1,5 +1,6 @@
-"""`python -m flexbridge run|trim|plot ...`: run and trim are normally started by `flexsim fly` and
-`flexsim trim --jsbsim`; plot draws the CSVs they write (plot.py)."""
+"""`python -m flexbridge run|trim|bench|plot ...`: run and trim are normally started by `flexsim fly`
+and `flexsim trim --jsbsim`; bench times the frame loop (JSBSim alone, or in lockstep with a
+daemon); plot draws the CSVs run writes (plot.py)."""
 
 import argparse
 import json
@@ -7,8 +8,9 @@ import math
 import os
 import sys
 
-from .client import DEFAULT_RESEND_S, DEFAULT_TIMEOUT_S, DaemonError
-from .run import DEFAULT_ETA_BOUND, BridgeError, run, trim_only
+from .client import (DEFAULT_IDLE, DEFAULT_RESEND_S, DEFAULT_SPIN_US, DEFAULT_TIMEOUT_S, IDLES,
+                     DaemonError, check_idle)
+from .run import DEFAULT_BENCH_FRAMES, DEFAULT_ETA_BOUND, BridgeError, bench, run, trim_only
 
 
 def damping(text: str):
@@ -27,6 +29,26 @@ def positive(text: str) -> float:
         value = math.nan
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"{text!r}: give a number > 0")
+    return value
+
+
+def non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a number >= 0")
+    return value
+
+
+def count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a whole number >= 1")
     return value
 
 
@@ -57,13 +79,20 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="flexbridge", description=__doc__)
     p.add_argument("--root", default=os.getcwd(), help="JSBSim root (holds aircraft/ and scripts/)")
     p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, help="the flexsim daemon's UDP port (run: none flies JSBSim alone)")
+    p.add_argument("--port", type=int, help="the flexsim daemon's UDP port (run, bench: none flies JSBSim alone)")
     p.add_argument("--level", choices=["rigid", "quasi-static", "dynamic"], default="dynamic")
     p.add_argument("--damping", type=damping, default=[], help="stable, or z1,z2,... one per mode")
     p.add_argument("--resend-s", type=positive, default=DEFAULT_RESEND_S, metavar="S",
                    help=f"resend a request after this long without its reply (default {DEFAULT_RESEND_S})")
     p.add_argument("--timeout-s", type=positive, default=DEFAULT_TIMEOUT_S, metavar="S",
                    help=f"give up on the daemon after this long without a reply (default {DEFAULT_TIMEOUT_S})")
+    p.add_argument("--idle", choices=IDLES, default=DEFAULT_IDLE,
+                   help=f"how to wait for each reply (default {DEFAULT_IDLE}): spin keeps one core busy "
+                        f"the whole run; spin-then-block spins --spin-us after each send, then sleeps; "
+                        f"block sleeps, and each reply costs a scheduler wake-up (50-100 us)")
+    p.add_argument("--spin-us", type=non_negative, default=DEFAULT_SPIN_US, metavar="US",
+                   help=f"spin-then-block's spin budget after each send, in microseconds "
+                        f"(default {DEFAULT_SPIN_US:g})")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="fly a JSBSim script (or an aircraft) in lockstep")
     r.add_argument("script", nargs="?", help="a JSBSim script, e.g. scripts/conf1_doublet.xml")
@@ -74,6 +103,11 @@ def main(argv=None) -> int:
     r.add_argument("--eta-bound", type=bound, default=DEFAULT_ETA_BOUND, metavar="ETA",
                    help=f"warn (once) and record in the result when a |eta_i| first passes this "
                         f"(default {DEFAULT_ETA_BOUND:g}; none: never); the run goes on")
+    b = sub.add_parser("bench", help="time the frame loop of a script, as one JSON line: JSBSim alone "
+                                     "without --port, else in lockstep with the daemon there")
+    b.add_argument("script", help="a JSBSim script, e.g. scripts/conf1_elevator_doublet.xml")
+    b.add_argument("--frames", type=count, default=DEFAULT_BENCH_FRAMES,
+                   help=f"frames to time, past the script's end if need be (default {DEFAULT_BENCH_FRAMES})")
     t = sub.add_parser("trim", help="coupled trim at the paper's condition, as JSON")
     t.add_argument("--aircraft", required=True)
     f = sub.add_parser("plot", help="overlay CSV time histories (flexsim fly --out) in one figure")
@@ -86,19 +120,27 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     if a.command == "plot":
         return plot_command(a)
+    spin_s = a.spin_us * 1e-6
+    try:
+        check_idle(a.idle, spin_s)
+    except ValueError as e:
+        p.error(str(e))
+    client = dict(resend_s=a.resend_s, timeout_s=a.timeout_s, idle=a.idle, spin_s=spin_s)
     try:
         if a.command == "run":
             if not a.script and not a.aircraft:
                 p.error("give a script or --aircraft")
             result = run(a.root, port=a.port, host=a.host, script=a.script, aircraft=a.aircraft,
                          duration_s=a.duration, level=a.level, damping=a.damping, out_csv=a.out,
-                         trim=a.trim, eta_bound=a.eta_bound, resend_s=a.resend_s,
-                         timeout_s=a.timeout_s)
+                         trim=a.trim, eta_bound=a.eta_bound, **client)
+        elif a.command == "bench":
+            result = bench(a.root, port=a.port, host=a.host, script=a.script, frames=a.frames,
+                           level=a.level, damping=a.damping, **client)
         else:
             if a.port is None:
                 p.error("trim needs --port")
             result = trim_only(a.root, port=a.port, host=a.host, aircraft=a.aircraft, level=a.level,
-                               damping=a.damping, resend_s=a.resend_s, timeout_s=a.timeout_s)
+                               damping=a.damping, **client)
     except (BridgeError, DaemonError) as e:
         print(f"flexbridge: error: {e}", file=sys.stderr)
         partial = getattr(e, "result", None)

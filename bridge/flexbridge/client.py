@@ -4,12 +4,26 @@ Every request is resent every `resend_s` until its reply arrives or `timeout_s` 
 it was first sent; then the daemon is taken to be gone (DaemonError). Replies to anything but the
 request in flight (duplicates, late answers to an earlier resend) are read and dropped, so loss,
 duplication and reordering on the network change nothing but the time a frame takes.
+
+How the client waits for a reply (`idle`) is chosen per run; it changes the CPU a run takes and
+the latency of each frame, never what is sent, accepted or dropped:
+- "block": sleep in poll() until the reply (or the resend time) comes. No CPU while waiting, but
+  every reply costs a scheduler wake-up, some 50-100 us on the 2-core development machine: more
+  than JSBSim's whole step (about 10 us).
+- "spin": ask the socket again and again until the reply comes, up to the resend time. The reply
+  is seen within a microsecond, but one core is busy for the whole run, waiting included.
+- "spin-then-block" (the default): spin for `spin_s` after each send, then block. A lockstep run
+  waits for its own reply only (the bridge has nothing else to do meanwhile), so spinning costs
+  CPU and no work; the budget bounds that waste when the daemon is slow (a lost datagram, a
+  stopped daemon). Busy only while replies come within the budget.
 """
 
+import math
 import random
+import select
 import socket
 import time
-from typing import Sequence
+from typing import Optional, Sequence
 
 from . import wire
 
@@ -21,6 +35,17 @@ EQUILIBRIUM_SEQ_BASE = 1 << 63
 DEFAULT_RESEND_S = 0.1
 DEFAULT_TIMEOUT_S = 5.0
 
+IDLES = ("block", "spin", "spin-then-block")
+DEFAULT_IDLE = "spin-then-block"
+# A reply normally comes in 10-50 us; one that re-discretizes the flexible model (V or rho moved
+# by 0.1 %: every fifth frame in turbulence) takes 330-420 us (conf1 to conf3). The budget covers
+# both with room for a slower or busier machine. Measured on conf1's turbulence, 20000 frames, us
+# a frame: block 139, a budget of 100 us 126, 300 us 123, 500 us 119, 1000 us 119, spin 120. It
+# bounds the waste at 1 ms a resend when no reply comes.
+DEFAULT_SPIN_US = 1000.0
+
+_monotonic = time.monotonic
+
 
 class DaemonError(Exception):
     """The daemon answered with an error, or could not be reached."""
@@ -30,56 +55,105 @@ class DaemonGone(DaemonError):
     """No reply within the timeout: the daemon stopped, or the network between is down."""
 
 
+def check_idle(idle: str, spin_s: float):
+    """ValueError, naming the fix, for an idle strategy the client does not know."""
+    if idle not in IDLES:
+        raise ValueError(f"idle strategy {idle!r}: expected one of {', '.join(IDLES)}")
+    if not (math.isfinite(spin_s) and spin_s >= 0):
+        raise ValueError(f"spin budget {spin_s * 1e6:g} us: give a finite time >= 0 (0 with "
+                         f"spin-then-block is block; spin spins up to each resend)")
+
+
 class Client:
     def __init__(self, host: str, port: int, *, resend_s: float = DEFAULT_RESEND_S,
-                 timeout_s: float = DEFAULT_TIMEOUT_S):
+                 timeout_s: float = DEFAULT_TIMEOUT_S, idle: str = DEFAULT_IDLE,
+                 spin_s: float = DEFAULT_SPIN_US * 1e-6):
         if not (resend_s > 0 and timeout_s > 0):
             raise ValueError(f"resend_s = {resend_s} and timeout_s = {timeout_s} must be > 0")
+        check_idle(idle, spin_s)
         self.address = (host, port)
         self.resend_s, self.timeout_s = resend_s, max(timeout_s, resend_s)
+        self.idle, self.spin_s = idle, spin_s
+        # How long to spin after each send: the three strategies are one loop.
+        self._spin_for = {"block": 0.0, "spin": math.inf, "spin-then-block": spin_s}[idle]
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # A connected socket reports "port unreachable" instead of waiting out the timeout.
         self.sock.connect(self.address)
+        # Never blocking: poll() does the waiting, so that spinning and blocking share one loop.
+        self.sock.settimeout(0)
+        self._poll = select.poll()
+        self._poll.register(self.sock, select.POLLIN)
+        # Every reply is read into this one buffer: no allocation for a reply the fast path takes.
+        self._buf = bytearray(wire.MAX_DATAGRAM)
+        self._view = memoryview(self._buf)
         self.token = 0
         self.n_modes = 0
+        self._replies: Optional[wire.StepReplyReader] = None
         self.next_equilibrium_seq = EQUILIBRIUM_SEQ_BASE
         self.gone = False
 
-    def _request(self, payload: bytes, accept, what: str) -> object:
-        """Sends `payload` until a reply that `accept` recognizes arrives (others are dropped)."""
-        start = time.monotonic()
+    def _request(self, payload: bytes, accept, what: Optional[str],
+                 step_seq: Optional[int] = None) -> object:
+        """Sends `payload` until a reply that `accept` recognizes arrives (others are dropped);
+        `what` names the request in the error when none comes.
+
+        With `step_seq`, the reply is returned flat (wire.StepReplyReader's tuple): the StepReply
+        of this session's shape for that seq is taken by one unpack; any other datagram goes the
+        general way (decode, accept), so what is accepted or dropped is the same either way. Then
+        `accept` and `what` may be None, made from the seq only if needed (not per frame)."""
+        poll, recv_into, buf = self._poll.poll, self.sock.recv_into, self._buf
+        reader = self._replies if step_seq is not None else None
+        spin_for = self._spin_for
+        start = _monotonic()
         deadline = start + self.timeout_s
         while True:
-            now = time.monotonic()
+            now = _monotonic()
             if now >= deadline:
                 break
             try:
                 self.sock.send(payload)
-            except ConnectionRefusedError:
-                pass  # an ICMP error from an earlier send; the next resend may get through
+            except (ConnectionRefusedError, BlockingIOError):
+                # An ICMP error from an earlier send, or (never seen on loopback) a full send
+                # buffer: either way this send is lost, and the next resend may get through.
+                pass
             resend_at = min(now + self.resend_s, deadline)
+            spin_until = now + spin_for
             while True:
-                wait = resend_at - time.monotonic()
+                now = _monotonic()
+                wait = resend_at - now
                 if wait <= 0:
                     break
-                self.sock.settimeout(wait)
+                # Spinning asks with a zero timeout: poll(0) costs 0.7 us a try here, a failed
+                # non-blocking recv 2.8 us (Python raises an exception each time), so the reply
+                # is seen sooner. poll rounds a timeout up to the next millisecond.
+                if not poll(0 if now < spin_until else wait * 1000.0):
+                    continue
                 try:
-                    reply = wire.decode_reply(self.sock.recv(wire.MAX_DATAGRAM))
-                except socket.timeout:
-                    break
+                    n = recv_into(buf)
+                except BlockingIOError:
+                    continue
                 except ConnectionRefusedError:
                     # Nobody listens (yet, or any more): wait out this interval, then resend.
-                    time.sleep(max(resend_at - time.monotonic(), 0))
+                    time.sleep(max(resend_at - _monotonic(), 0))
                     break
+                if reader is not None:
+                    flat = reader.read(buf, n, self.token, step_seq)
+                    if flat is not None:
+                        return flat
+                try:
+                    reply = wire.decode_reply(bytes(self._view[:n]))
                 except wire.WireError:
                     continue
+                if accept is None:
+                    accept = self._for_me(step_seq)
                 if not accept(reply):
                     continue
                 if isinstance(reply, wire.Error):
                     raise DaemonError(f"flexsim daemon: {reply.message} (error {reply.code})")
-                return reply
+                return reply if step_seq is None else wire.step_reply_tuple(reply)
         self.gone = True
         host, port = self.address
+        what = what or f"Step {step_seq}"
         if not self.token:
             raise DaemonGone(
                 f"flexsim daemon at {host}:{port} is not reachable: no reply to {what} in "
@@ -97,6 +171,7 @@ class Client:
         welcome = self._request(msg, lambda r: getattr(r, "nonce", None) == nonce
                                 or (isinstance(r, wire.Error) and r.token == 0), "the Hello")
         self.token, self.n_modes = welcome.token, welcome.n_modes
+        self._replies = wire.StepReplyReader(welcome.n_modes)
         return welcome
 
     def _for_me(self, seq: int):
@@ -106,6 +181,14 @@ class Client:
         if seq >= EQUILIBRIUM_SEQ_BASE:
             raise ValueError(f"Step seq {seq} is in the Equilibrium range (>= 2^63)")
         return self._request(wire.step(self.token, seq, state), self._for_me(seq), f"Step {seq}")
+
+    def step_datagram(self, seq: int, datagram: bytes) -> tuple:
+        """Step `seq`, already packed by the caller (run.Aircraft.step_datagram: the bytes of
+        wire.step), with the reply flat, as wire.StepReplyReader.read returns it: the per-frame
+        path, one pack and one unpack."""
+        if seq >= EQUILIBRIUM_SEQ_BASE:
+            raise ValueError(f"Step seq {seq} is in the Equilibrium range (>= 2^63)")
+        return self._request(datagram, None, None, seq)
 
     def equilibrium(self, state: wire.FlightState) -> wire.StepReply:
         """The static equilibrium of `state`; each call takes the session's next Equilibrium seq."""
@@ -120,10 +203,18 @@ class Client:
         if self.token and not self.gone:
             try:
                 self.sock.send(wire.close(self.token))
-                deadline = time.monotonic() + self.resend_s
-                while time.monotonic() < deadline:
-                    self.sock.settimeout(max(deadline - time.monotonic(), 1e-4))
-                    reply = wire.decode_reply(self.sock.recv(wire.MAX_DATAGRAM))
+                deadline = _monotonic() + self.resend_s
+                while True:
+                    wait = deadline - _monotonic()
+                    if wait <= 0:
+                        break
+                    if not self._poll.poll(wait * 1000.0):
+                        continue
+                    try:
+                        n = self.sock.recv_into(self._buf)
+                    except BlockingIOError:
+                        continue
+                    reply = wire.decode_reply(bytes(self._view[:n]))
                     if isinstance(reply, wire.Closed) and reply.token == self.token:
                         break
             except (OSError, wire.WireError):

@@ -25,7 +25,8 @@ os.environ.setdefault("JSBSIM_DEBUG", "0")
 import jsbsim  # noqa: E402
 
 from . import wire
-from .client import DEFAULT_RESEND_S, DEFAULT_TIMEOUT_S, Client, DaemonError
+from .client import (DEFAULT_IDLE, DEFAULT_RESEND_S, DEFAULT_SPIN_US, DEFAULT_TIMEOUT_S, Client,
+                     DaemonError)
 
 FT_M = 0.3048
 LBF_N = 4.4482216152605
@@ -86,7 +87,13 @@ class EtaWatch:
 
 
 class Aircraft:
-    """The JSBSim properties the bridge reads and writes, as cached nodes (no lookups per frame)."""
+    """The JSBSim properties the bridge reads and writes, as cached nodes (no lookups per frame).
+
+    The per-frame work is four functions made once over the nodes' bound getters and setters
+    (`_frame_functions`): a frame then costs no property lookup, no attribute lookup and no object
+    but the datagram, the reply's tuple and the CSV line. At JSBSim's 10 us a step, the dataclass
+    and per-field struct calls of the general path (wire.FlightState, wire.step) were half again
+    as much as the step itself."""
 
     def __init__(self, fdm: jsbsim.FGFDMExec):
         self.fdm = fdm
@@ -114,31 +121,69 @@ class Aircraft:
         self.throttle = node("fcs/throttle-cmd-norm")
         self.loads = [(node(name), factor) for name, factor in LOAD_PROPERTIES]
         self.trim_completed = node("simulation/trim-completed")
+        (self.state_values, self.step_datagram, self.set_loads,
+         self.row_text) = _frame_functions(self)
 
     def flight_state(self) -> wire.FlightState:
-        g = lambda n: n.get_double_value()
-        return wire.FlightState(
-            v_m_s=g(self.vt) * FT_M, rho_kg_m3=g(self.rho) * SLUG_FT3_KG_M3,
-            alpha_rad=g(self.alpha), beta_rad=g(self.beta),
-            p_rad_s=g(self.p_aero), q_rad_s=g(self.q_aero), r_rad_s=g(self.r_aero),
-            alpha_dot_rad_s=g(self.alpha_dot), beta_dot_rad_s=g(self.beta_dot),
-            surfaces_rad=[g(s) for s in self.surfaces], dt_s=self.fdm.get_delta_t())
+        return wire.FlightState.unpack(self.state_values())
 
-    def set_loads(self, loads: Sequence[float]):
-        """All five or none: a NaN or Inf given to JSBSim would poison every later frame."""
-        for name, value in zip(LOAD_NAMES, loads):
-            if not math.isfinite(value):
-                raise BridgeError(f"the daemon sent a non-finite load {name} = {value}; it is not "
-                                  f"passed to JSBSim")
-        for (n, factor), value in zip(self.loads, loads):
-            n.set_double_value(value * factor)
 
-    def row(self, state: wire.FlightState, reply: wire.StepReply) -> list:
-        g = lambda n: n.get_double_value()
-        return ([g(self.time), state.v_m_s, state.alpha_rad, state.beta_rad, g(self.p),
-                 g(self.q), g(self.r), g(self.phi), g(self.theta), g(self.psi),
-                 g(self.h) * FT_M, g(self.nz)] + list(state.surfaces_rad) + [g(self.throttle)]
-                + list(reply.eta) + list(reply.eta_dot) + list(reply.loads))
+def _frame_functions(plane: Aircraft):
+    """The Aircraft's per-frame functions, closures over its nodes' bound methods."""
+    get = lambda n: n.get_double_value
+    vt, rho, alpha, beta = get(plane.vt), get(plane.rho), get(plane.alpha), get(plane.beta)
+    p_aero, q_aero, r_aero = get(plane.p_aero), get(plane.q_aero), get(plane.r_aero)
+    alpha_dot, beta_dot = get(plane.alpha_dot), get(plane.beta_dot)
+    dei, deo, dasi, daso, daai, daao, drl, dru = map(get, plane.surfaces)
+    dt = plane.fdm.get_delta_t
+    time_s, p, q, r = get(plane.time), get(plane.p), get(plane.q), get(plane.r)
+    phi, theta, psi = get(plane.phi), get(plane.theta), get(plane.psi)
+    h, nz, throttle = get(plane.h), get(plane.nz), get(plane.throttle)
+    (set_l, f_l), (set_y, f_y), (set_roll, f_roll), (set_m, f_m), (set_n, f_n) = (
+        (n.set_double_value, factor) for n, factor in plane.loads)
+    pack = wire.STEP_DATAGRAM.pack
+    magic, version, kind = wire.MAGIC, wire.VERSION, wire.STEP
+    isfinite = math.isfinite
+
+    def state_values() -> tuple:
+        """The FlightState's 18 values in wire order, SI."""
+        return (vt() * FT_M, rho() * SLUG_FT3_KG_M3, alpha(), beta(), p_aero(), q_aero(), r_aero(),
+                alpha_dot(), beta_dot(), dei(), deo(), dasi(), daso(), daai(), daao(), drl(), dru(),
+                dt())
+
+    def step_datagram(token: int, seq: int) -> bytes:
+        """Step `seq` of the current state: the bytes of wire.step(token, seq, flight_state()),
+        read and packed in one call."""
+        return pack(magic, version, kind, token, seq, vt() * FT_M, rho() * SLUG_FT3_KG_M3, alpha(),
+                    beta(), p_aero(), q_aero(), r_aero(), alpha_dot(), beta_dot(), dei(), deo(),
+                    dasi(), daso(), daai(), daao(), drl(), dru(), dt())
+
+    def set_loads(loads: Sequence[float]):
+        """All five or none: a NaN or Inf given to JSBSim would poison every later frame. (Their
+        sum is finite only if each is; one check, then the slow one only to name the culprit.)"""
+        dl, dy, droll, dm, dn = loads
+        if not isfinite(dl + dy + droll + dm + dn):
+            for name, value in zip(LOAD_NAMES, loads):
+                if not isfinite(value):
+                    raise BridgeError(f"the daemon sent a non-finite load {name} = {value}; it is "
+                                      f"not passed to JSBSim")
+        set_l(dl * f_l)
+        set_y(dy * f_y)
+        set_roll(droll * f_roll)
+        set_m(dm * f_m)
+        set_n(dn * f_n)
+
+    def row_text(state: Sequence[float], reply: tuple) -> str:
+        """The CSV line of the frame (csv_header's columns): `state` as sent (state_values' order),
+        `reply` flat (wire.StepReplyReader's tuple). Exactly the bytes csv.writer would write for
+        these floats (each is its repr, none needs quoting), without its per-field checks."""
+        n = reply[10]
+        return ",".join(map(repr, (
+            time_s(), state[0], state[2], state[3], p(), q(), r(), phi(), theta(), psi(),
+            h() * FT_M, nz(), *state[9:17], throttle(), *reply[11:11 + n], *reply[12 + n:],
+            *reply[5:10]))) + "\r\n"
+
+    return state_values, step_datagram, set_loads, row_text
 
 
 def csv_header(n_modes: int) -> List[str]:
@@ -274,69 +319,125 @@ class _Progress:
         self.drawn = True
 
 
+# The reply of a frame flown without a daemon, flat as wire.StepReplyReader's: zero loads, no modes.
+NO_REPLY = wire.step_reply_tuple(wire.StepReply(0, 0, [0.0] * 5, [], []))
+
+
+class Lockstep:
+    """The frame loop, one for `run` and `bench`, so that the benchmark times what a run does.
+
+    Each frame k: the state as Step k (one pack), its reply (one unpack), the loads into JSBSim,
+    the CSV line, `fdm.run()`; a trim the script asked for mid-run becomes a coupled trim.
+    `frames` counts the frames flown, also when one raises (the run's error names the frame)."""
+
+    def __init__(self, fdm, plane: Aircraft, client: Optional[Client], result: dict):
+        self.fdm, self.plane, self.client, self.result = fdm, plane, client, result
+        self.frames = 0
+
+    def fly(self, *, frames: Optional[int] = None, to_script_end: bool = True,
+            duration_s: Optional[float] = None, out: Optional[TextIO] = None,
+            watch: Optional[EtaWatch] = None, progress: Optional["_Progress"] = None):
+        """Flies until the script's end (with `to_script_end`; else JSBSim flies on hands-off,
+        as it does after a script ends), `duration_s` of simulated time or `frames` frames in all,
+        whichever comes first. Everything a frame uses is a local name: at some 15 us a frame,
+        each attribute lookup saved is measurable."""
+        fdm, plane, client = self.fdm, self.plane, self.client
+        now_s = plane.time.get_double_value
+        clear_trim = plane.trim_completed.set_double_value
+        trimmed = plane.trim_completed.get_double_value
+        run_jsbsim = fdm.run
+        step_datagram, set_loads, row_text = plane.step_datagram, plane.set_loads, plane.row_text
+        state_values, step_state = plane.state_values, wire.step_state
+        step = client.step_datagram if client is not None else None
+        token = client.token if client is not None else 0
+        watch = watch if watch is not None else EtaWatch(None)
+        bound = watch.bound if watch.bound is not None else math.inf
+        stop_at = -1 if frames is None else frames
+        every = _Progress.EVERY
+        reply = NO_REPLY
+        seq = self.frames
+        try:
+            while seq != stop_at:
+                if progress is not None and seq % every == 0:
+                    progress.update(seq, now_s())
+                if duration_s is not None and now_s() > duration_s + 1e-9:
+                    break
+                if step is not None:
+                    sent = step_datagram(token, seq)
+                    reply = step(seq, sent)
+                    set_loads(reply[5:10])
+                    eta = reply[11:11 + reply[10]]
+                    # Not max |eta_i| <= bound (as check has it, NaN included), without a call
+                    # per frame; check then flags the frame, once.
+                    if eta and not (max(eta) <= bound and min(eta) >= -bound):
+                        watch.check(seq, now_s(), eta)
+                if out is not None:
+                    out.write(row_text(step_state(sent) if step is not None else state_values(),
+                                       reply))
+                clear_trim(0)
+                running = run_jsbsim()
+                if step is not None and trimmed() == 1:
+                    # The script trimmed JSBSim with stale loads: redo it with the flexibility.
+                    self.result["trim_iterations"] += coupled_trim(fdm, plane, client)
+                seq += 1
+                if not running and to_script_end:
+                    break
+        finally:
+            self.frames = seq
+
+
+def _set_up(fdm, plane: Aircraft, client: Optional[Client], result: dict, level: str,
+            damping: Sequence[float], trim: bool) -> int:
+    """Opens the session and trims as asked (`trim`, or the initialization file's <trim>), the
+    same for `run` and `bench`; the number of modes (0 without a daemon)."""
+    n_modes = 0
+    if client:
+        n_modes = client.open(result["conf"], level, damping, True, plane.flight_state()).n_modes
+    requested = fdm.get_ic().trim_requested()  # an initialization file's <trim>
+    if trim or requested != TRIM_NONE:
+        result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL if requested == TRIM_NONE else requested)
+    return n_modes
+
+
 def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Optional[str] = None,
         aircraft: Optional[str] = None, duration_s: Optional[float] = None, level: str = "dynamic",
         damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False,
         eta_bound: Optional[float] = DEFAULT_ETA_BOUND, resend_s: float = DEFAULT_RESEND_S,
-        timeout_s: float = DEFAULT_TIMEOUT_S) -> dict:
+        timeout_s: float = DEFAULT_TIMEOUT_S, idle: str = DEFAULT_IDLE,
+        spin_s: float = DEFAULT_SPIN_US * 1e-6) -> dict:
     """Flies the script frame by frame; `port=None` flies JSBSim alone (no daemon, no loads set),
     the reference for the rigid level. Raises RunStopped when it cannot finish."""
     watch = EtaWatch(eta_bound)
     fdm = load_fdm(root, script, aircraft)
     plane = Aircraft(fdm)
-    client = Client(host, port, resend_s=resend_s, timeout_s=timeout_s) if port is not None else None
+    client = (Client(host, port, resend_s=resend_s, timeout_s=timeout_s, idle=idle, spin_s=spin_s)
+              if port is not None else None)
     progress, out = None, None
     result = {"frames": 0, "conf": fdm.get_model_name(), "level": level if client else "jsbsim alone",
               "csv": out_csv, "trim_iterations": 0, "eta_bound": eta_bound, "eta_bound_passed": None}
-    seq = 0
+    loop = Lockstep(fdm, plane, client, result)
     try:
-        n_modes = 0
-        if client:
-            n_modes = client.open(result["conf"], level, damping, True, plane.flight_state()).n_modes
-        requested = fdm.get_ic().trim_requested()  # an initialization file's <trim>
-        if trim or requested != TRIM_NONE:
-            result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL if requested == TRIM_NONE else requested)
+        n_modes = _set_up(fdm, plane, client, result, level, damping, trim)
         # Line-buffered: each row reaches the file whole, as it is written.
         out = open(out_csv, "w", newline="", buffering=1) if out_csv else None
-        writer = csv.writer(out) if out else None
-        if writer:
-            writer.writerow(csv_header(n_modes))
-        no_reply = wire.StepReply(0, 0, [0.0] * 5, [], [])
+        if out:
+            csv.writer(out).writerow(csv_header(n_modes))
         end_s = script_end_s(root, script) if script else None
         if duration_s is not None:
             end_s = duration_s if end_s is None else min(end_s, duration_s)
         progress = _Progress.for_stderr(end_s)
-        every = _Progress.EVERY
-        running = True
-        while running:
-            if progress is not None and seq % every == 0:
-                progress.update(seq, plane.time.get_double_value())
-            if duration_s is not None and plane.time.get_double_value() > duration_s + 1e-9:
-                break
-            state = plane.flight_state()
-            reply = client.step(seq, state) if client else no_reply
-            if client:
-                plane.set_loads(reply.loads)
-                watch.check(seq, plane.time.get_double_value(), reply.eta)
-            if writer:
-                writer.writerow(plane.row(state, reply))
-            plane.trim_completed.set_double_value(0)
-            running = fdm.run()
-            if client and plane.trim_completed.get_double_value() == 1:
-                # The script trimmed JSBSim with stale loads: redo it with the flexibility.
-                result["trim_iterations"] += coupled_trim(fdm, plane, client)
-            seq += 1
+        loop.fly(duration_s=duration_s, out=out, watch=watch, progress=progress)
         if progress is not None:
-            progress.finish(seq, plane.time.get_double_value())
+            progress.finish(loop.frames, plane.time.get_double_value())
             progress = None
-        result.update(frames=seq, eta_bound_passed=watch.passed, completed=True)
+        result.update(frames=loop.frames, eta_bound_passed=watch.passed, completed=True)
         return result
     except (BridgeError, DaemonError) as e:
         if progress is not None:  # the message then starts on its own line
             progress.finish()
             progress = None
-        result.update(frames=seq, eta_bound_passed=watch.passed, completed=False, error=str(e))
-        raise RunStopped(_stopped_message(e, seq, plane.time.get_double_value(), out_csv if out else None), result) from e
+        result.update(frames=loop.frames, eta_bound_passed=watch.passed, completed=False, error=str(e))
+        raise RunStopped(_stopped_message(e, loop.frames, plane.time.get_double_value(), out_csv if out else None), result) from e
     finally:
         if progress is not None:
             progress.finish()
@@ -344,6 +445,52 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
             out.close()
         if client:
             client.close()
+
+
+DEFAULT_BENCH_FRAMES = 20000
+
+
+def bench(root: str, *, port: Optional[int], script: str, host: str = "127.0.0.1",
+          frames: int = DEFAULT_BENCH_FRAMES, level: str = "dynamic", damping: Sequence[float] = (),
+          resend_s: float = DEFAULT_RESEND_S, timeout_s: float = DEFAULT_TIMEOUT_S,
+          idle: str = DEFAULT_IDLE, spin_s: float = DEFAULT_SPIN_US * 1e-6) -> dict:
+    """Times `frames` frames of the script, as `bench` prints them. Without a daemon, `frames`
+    plain fdm.run() calls: the floor, what JSBSim costs with no bridge at all. With one, the frame
+    loop of `run` (Lockstep) after the same set-up (session, trim), no CSV and no progress bar;
+    only the loop is timed. Either way `frames` frames are flown, the script's end or not:
+    JSBSim flies on hands-off after it (fdm.run() then returns False), so a short script still
+    gives a long, steady measurement."""
+    if frames < 1:
+        raise BridgeError(f"--frames {frames}: give at least 1")
+    fdm = load_fdm(root, script, None)
+    plane = Aircraft(fdm)
+    client = (Client(host, port, resend_s=resend_s, timeout_s=timeout_s, idle=idle, spin_s=spin_s)
+              if port is not None else None)
+    result = {"conf": fdm.get_model_name(), "trim_iterations": 0}
+    loop = Lockstep(fdm, plane, client, result)
+    try:
+        _set_up(fdm, plane, client, result, level, damping, False)
+        if client is None:
+            run_jsbsim = fdm.run
+            start = time.perf_counter()
+            for _ in range(frames):
+                run_jsbsim()
+            seconds = time.perf_counter() - start
+        else:
+            watch = EtaWatch(DEFAULT_ETA_BOUND)  # as a run has it by default
+            start = time.perf_counter()
+            try:
+                loop.fly(frames=frames, to_script_end=False, watch=watch)
+            except (BridgeError, DaemonError) as e:
+                raise BridgeError(f"{e}; the bench stopped at frame {loop.frames}") from e
+            seconds = time.perf_counter() - start
+    finally:
+        if client:
+            client.close()
+    return {"what": level if client else "jsbsim alone", "conf": result["conf"], "frames": frames,
+            "seconds": seconds, "fps": frames / seconds if seconds > 0 else None,
+            "idle": client.idle if client else None,
+            "spin_us": client.spin_s * 1e6 if client and client.idle == "spin-then-block" else None}
 
 
 def _stopped_message(e: Exception, frame: int, time_s: float, out_csv: Optional[str]) -> str:
@@ -364,11 +511,12 @@ def trim_jsbsim(fdm, plane: Aircraft, client: Optional[Client], mode: int) -> in
 
 def trim_only(root: str, *, port: int, host: str = "127.0.0.1", aircraft: str, level: str = "dynamic",
               damping: Sequence[float] = (), resend_s: float = DEFAULT_RESEND_S,
-              timeout_s: float = DEFAULT_TIMEOUT_S) -> dict:
+              timeout_s: float = DEFAULT_TIMEOUT_S, idle: str = DEFAULT_IDLE,
+              spin_s: float = DEFAULT_SPIN_US * 1e-6) -> dict:
     """The coupled trim at the paper's condition, in the JSON of `flexsim trim`."""
     fdm = load_fdm(root, None, aircraft)
     plane = Aircraft(fdm)
-    client = Client(host, port, resend_s=resend_s, timeout_s=timeout_s)
+    client = Client(host, port, resend_s=resend_s, timeout_s=timeout_s, idle=idle, spin_s=spin_s)
     try:
         client.open(aircraft, level, damping, True, plane.flight_state())
         iterations = coupled_trim(fdm, plane, client)

@@ -20,6 +20,11 @@ LEVELS = {"rigid": 0, "quasi-static": 1, "dynamic": 2}
 _HEADER = struct.Struct("<IHI")
 _STATE = struct.Struct("<18d")
 _U64 = struct.Struct("<Q")
+# A whole Step datagram: header, token, seq, the FlightState's 18 reals in order. The bridge packs
+# one per frame from JSBSim's properties in one call (run.Aircraft.step_datagram); the bytes are
+# those of `step`.
+STEP_DATAGRAM = struct.Struct("<IHIQQ18d")
+STEP_STATE_OFFSET = STEP_DATAGRAM.size - _STATE.size
 
 
 class WireError(Exception):
@@ -137,6 +142,11 @@ def step(token: int, seq: int, state: FlightState) -> bytes:
     return _header(STEP) + struct.pack("<QQ", token, seq) + state.pack()
 
 
+def step_state(datagram: bytes) -> tuple:
+    """The FlightState values of a Step (or Equilibrium) datagram, in order, as sent."""
+    return _STATE.unpack_from(datagram, STEP_STATE_OFFSET)
+
+
 def equilibrium(token: int, seq: int, state: FlightState) -> bytes:
     return _header(EQUILIBRIUM) + struct.pack("<QQ", token, seq) + state.pack()
 
@@ -153,6 +163,41 @@ def step_reply(token: int, seq: int, loads: Sequence[float], eta: Sequence[float
                eta_dot: Sequence[float]) -> bytes:
     return (_header(STEP_REPLY) + struct.pack("<QQ5d", token, seq, *loads) + _reals(eta)
             + _reals(eta_dot))
+
+
+def step_reply_tuple(msg: StepReply) -> tuple:
+    """A StepReply flat, in wire order, as StepReplyReader.read returns it: magic, version, kind,
+    token, seq, the 5 loads, len(eta), eta..., len(eta_dot), eta_dot..."""
+    return (MAGIC, VERSION, STEP_REPLY, msg.token, msg.seq, *msg.loads, len(msg.eta), *msg.eta,
+            len(msg.eta_dot), *msg.eta_dot)
+
+
+class StepReplyReader:
+    """The StepReply of one session, read by one precompiled unpack: a session's replies all have
+    its n_modes etas and eta_dots, so their layout is fixed, and decoding one the general way (a
+    dataclass, a struct per field) would cost as much as JSBSim's whole step.
+
+    `read` takes only that exact shape for the expected token and seq; anything else (an Error, a
+    reply to another seq, another length, a malformed datagram) is None, for the caller to decode
+    the general way, so that what is accepted, dropped or refused is what `decode_reply` says."""
+
+    def __init__(self, n_modes: int):
+        self.n_modes = n_modes
+        self.struct = struct.Struct(f"<IHIQQ5dQ{n_modes}dQ{n_modes}d")
+        self.size = self.struct.size
+        self._unpack = self.struct.unpack_from
+        self._eta_dot_count = 11 + n_modes  # the index of len(eta_dot)
+
+    def read(self, data, length: int, token: int, seq: int) -> Optional[tuple]:
+        """The first `length` bytes of `data` as step_reply_tuple's flat tuple, or None."""
+        if length != self.size:
+            return None
+        t = self._unpack(data)
+        n = self.n_modes
+        if (t[4] == seq and t[3] == token and t[0] == MAGIC and t[1] == VERSION and t[2] == STEP_REPLY
+                and t[10] == n and t[self._eta_dot_count] == n):
+            return t
+        return None
 
 
 def closed(token: int) -> bytes:

@@ -1,11 +1,23 @@
-"""The bridge's codec and client against the real daemon."""
+"""The bridge's codec and client against the real daemon, under every idle strategy (how the
+client waits changes its CPU and latency, never what it sends, accepts or refuses)."""
 
+import math
 import socket
 
 import pytest
 
 from flexbridge import wire
-from flexbridge.client import Client, DaemonError
+from flexbridge.client import IDLES, Client, DaemonError
+
+# spin-then-block twice: with a budget no reply beats (it then blocks) and one every reply does.
+STRATEGIES = [("block", 0.0), ("spin", 0.0), ("spin-then-block", 0.0), ("spin-then-block", 1e-3)]
+
+
+@pytest.fixture(params=STRATEGIES, ids=lambda s: f"{s[0]}-{s[1] * 1e6:g}us")
+def idle(request):
+    """Client keyword arguments for one idle strategy."""
+    name, spin_s = request.param
+    return dict(idle=name, spin_s=spin_s)
 
 
 def cruise(**changes):
@@ -22,8 +34,8 @@ def test_a_step_has_the_documented_layout():
     assert b[:4] == b"FLXS" and b[4:6] == b"\x01\x00" and b[6:10] == b"\x01\x00\x00\x00"
 
 
-def test_a_session_steps_exactly_once(daemon):
-    c = Client("127.0.0.1", daemon)
+def test_a_session_steps_exactly_once(daemon, idle):
+    c = Client("127.0.0.1", daemon, **idle)
     welcome = c.open("conf1", "dynamic", [], True, cruise())
     assert welcome.n_modes == 8 and welcome.token != 0
     first = c.step(0, cruise())
@@ -35,8 +47,8 @@ def test_a_session_steps_exactly_once(daemon):
     c.close()
 
 
-def test_the_equilibrium_reply_is_the_static_solution(daemon):
-    c = Client("127.0.0.1", daemon)
+def test_the_equilibrium_reply_is_the_static_solution(daemon, idle):
+    c = Client("127.0.0.1", daemon, **idle)
     c.open("conf1", "dynamic", [], False, cruise())
     eq = c.equilibrium(cruise())
     # At equilibrium, stepping does not move the modes (eta_dot = 0).
@@ -46,8 +58,8 @@ def test_the_equilibrium_reply_is_the_static_solution(daemon):
     c.close()
 
 
-def test_errors_name_the_problem(daemon):
-    c = Client("127.0.0.1", daemon)
+def test_errors_name_the_problem(daemon, idle):
+    c = Client("127.0.0.1", daemon, **idle)
     with pytest.raises(DaemonError, match="conf7"):
         c.open("conf7", "dynamic", [], False, cruise())
     c.open("conf2", "dynamic", [], False, cruise())
@@ -56,11 +68,61 @@ def test_errors_name_the_problem(daemon):
     c.close()
 
 
-def test_an_unreachable_daemon_is_a_clear_error():
+def test_an_unreachable_daemon_is_a_clear_error(idle):
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()  # nobody listens there now
-    c = Client("127.0.0.1", port, resend_s=0.05, timeout_s=0.15)
+    c = Client("127.0.0.1", port, resend_s=0.05, timeout_s=0.15, **idle)
     with pytest.raises(DaemonError, match="not reachable.*flexsim serve"):
         c.open("conf1", "dynamic", [], False, cruise())
+
+
+def test_a_silent_daemon_is_given_up_after_the_timeout(idle):
+    """A bound port that never answers (no ICMP error): every strategy resends and gives up."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    try:
+        c = Client("127.0.0.1", s.getsockname()[1], resend_s=0.02, timeout_s=0.1, **idle)
+        with pytest.raises(DaemonError, match=r"not reachable: no reply to the Hello in 0.1 s"):
+            c.open("conf1", "dynamic", [], False, cruise())
+        s.settimeout(0)
+        sent = 0
+        while True:
+            try:
+                s.recv(2048)
+            except BlockingIOError:
+                break
+            sent += 1
+        assert sent >= 3, f"{sent} Hellos: the client did not resend"  # 0.1 s / 0.02 s
+    finally:
+        s.close()
+
+
+def test_the_fast_step_reads_what_the_general_step_reads(daemon, idle):
+    """step_datagram (one pack, one unpack) and step (dataclasses) agree on a live session,
+    a repeated seq (the cached reply) and an Error."""
+    c = Client("127.0.0.1", daemon, **idle)
+    c.open("conf1", "dynamic", [], True, cruise())
+    flat = c.step_datagram(0, wire.step(c.token, 0, cruise()))
+    general = c.step(0, cruise())  # a resend: the daemon's cached reply
+    assert flat == wire.step_reply_tuple(general)
+    assert flat[3:5] == (c.token, 0) and flat[10] == c.n_modes == 8
+    with pytest.raises(DaemonError, match="error 6"):
+        c.step_datagram(5, wire.step(c.token, 5, cruise()))
+    c.close()
+
+
+@pytest.mark.parametrize("bad, message", [
+    (dict(idle="busy"), "idle strategy 'busy': expected one of block, spin, spin-then-block"),
+    (dict(spin_s=-1e-6), "spin budget -1 us: give a finite time >= 0"),
+    (dict(spin_s=math.nan), "spin budget nan us"),
+    (dict(spin_s=math.inf), "spin budget inf us"),
+])
+def test_bad_idle_strategies_are_refused(bad, message):
+    with pytest.raises(ValueError, match=message):
+        Client("127.0.0.1", 9, **bad)
+
+
+def test_every_strategy_is_tested():
+    assert {name for name, _ in STRATEGIES} == set(IDLES)

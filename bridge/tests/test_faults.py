@@ -118,8 +118,12 @@ def read_csv(path):
     return header, body
 
 
-def test_a_lossy_network_changes_nothing_in_the_csv(daemon, tmp_path):
-    fast = ["--resend-s", 0.01, "--timeout-s", 5]
+IDLES = ["block", "spin", "spin-then-block"]
+
+
+@pytest.mark.parametrize("idle", IDLES)
+def test_a_lossy_network_changes_nothing_in_the_csv(daemon, tmp_path, idle):
+    fast = ["--idle", idle, "--resend-s", 0.01, "--timeout-s", 5]
     lossless = bridge(daemon, *fast, "run", DOUBLET, "--out", tmp_path / "lossless.csv")
     assert lossless.returncode == 0, lossless.stderr
     net = Netem(daemon, seed=20240611)
@@ -148,11 +152,12 @@ def killable_daemon(flexsim_bin):
     proc.wait(timeout=10)
 
 
-def test_a_killed_daemon_stops_the_run_in_its_timeout_with_a_complete_csv(killable_daemon, tmp_path):
+@pytest.mark.parametrize("idle", IDLES)
+def test_a_killed_daemon_stops_the_run_in_its_timeout_with_a_complete_csv(killable_daemon, tmp_path, idle):
     proc, port = killable_daemon
     out = tmp_path / "cut.csv"
     timeout_s = 1.0
-    run_ = bridge(port, "--resend-s", 0.05, "--timeout-s", timeout_s, "run", CRUISE, "--out", out,
+    run_ = bridge(port, "--idle", idle, "--resend-s", 0.05, "--timeout-s", timeout_s, "run", CRUISE, "--out", out,
                   stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
@@ -222,14 +227,16 @@ def test_the_eta_watch_warns_once():
 
 
 class FakeDaemon:
-    """Answers like a daemon, with zero loads, until frame `bad_frame`, whose dM is infinite."""
+    """Answers like a daemon, with zero loads, until frame `bad_frame`, whose dM is infinite;
+    `steps` lists the seq of every Step it got."""
 
-    def __init__(self, bad_frame):
+    def __init__(self, bad_frame=math.inf):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.05)
         self.port = self.sock.getsockname()[1]
         self.bad_frame = bad_frame
+        self.steps = []
         self.running = True
         self.thread = threading.Thread(target=self._serve, daemon=True)
         self.thread.start()
@@ -245,6 +252,8 @@ class FakeDaemon:
             if isinstance(msg, wire.Hello):
                 reply = wire.welcome(msg.nonce, 99, 8, 60.0)
             elif isinstance(msg, (wire.Step, wire.Equilibrium)):
+                if isinstance(msg, wire.Step):
+                    self.steps.append(msg.seq)
                 bad = isinstance(msg, wire.Step) and msg.seq >= self.bad_frame
                 loads = [0.0, 0.0, 0.0, math.inf if bad else 0.0, 0.0]
                 reply = wire.step_reply(99, msg.seq, loads, zero, zero)

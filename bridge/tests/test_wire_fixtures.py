@@ -112,3 +112,61 @@ def test_decode_reply_refuses_requests_and_every_cut_fixture_is_an_error():
                 wire.decode(data[:n])
         with pytest.raises(wire.WireError, match="trailing"):
             wire.decode(data + b"\0")
+
+
+def flat_bits(values):
+    """A flat tuple with every float as its bytes (-0.0 is not 0.0)."""
+    import struct
+    return tuple(struct.pack("<d", v) if isinstance(v, float) else v for v in values)
+
+
+def test_the_fast_step_reply_read_equals_the_general_decode():
+    data, _, f = fixture("step_reply")
+    reader = wire.StepReplyReader(len(f["eta"]))
+    flat = reader.read(data, len(data), f["token"], f["seq"])
+    assert flat is not None
+    assert flat_bits(flat) == flat_bits(wire.step_reply_tuple(wire.decode_reply(data)))
+    # As the client reads it: the datagram at the start of a larger buffer, its length given.
+    buffer = bytearray(wire.MAX_DATAGRAM)
+    buffer[:len(data)] = data
+    assert flat_bits(reader.read(buffer, len(data), f["token"], f["seq"])) == flat_bits(flat)
+
+
+def test_the_fast_read_takes_nothing_but_the_expected_step_reply():
+    """Everything else goes the general way (decode_reply, then the client's accept), so the
+    fast path never accepts what the general one would drop or refuse."""
+    data, _, f = fixture("step_reply")
+    n, token, seq = len(f["eta"]), f["token"], f["seq"]
+    reader = wire.StepReplyReader(n)
+    assert reader.read(data, len(data), token, seq + 1) is None  # a reply to another Step
+    assert reader.read(data, len(data), token + 1, seq) is None  # another session's
+    assert wire.StepReplyReader(n - 1).read(data, len(data), token, seq) is None
+    for cut in range(len(data)):
+        assert reader.read(data[:cut], cut, token, seq) is None
+    assert reader.read(data + b"\0", len(data) + 1, token, seq) is None
+    for i, field in [(0, "magic"), (4, "version"), (6, "kind")]:
+        changed = bytearray(data)
+        changed[i] ^= 1
+        assert reader.read(changed, len(changed), token, seq) is None, field
+    # A StepReply of the same length whose eta and eta_dot counts differ (9 + 7 instead of 8 + 8).
+    f9 = dict(f, eta=f["eta"] + [0.5], eta_dot=f["eta_dot"][:-1])
+    odd = wire.step_reply(token, seq, f9["loads"], f9["eta"], f9["eta_dot"])
+    assert len(odd) == len(data) and reader.read(odd, len(odd), token, seq) is None
+    for name in NAMES:
+        other, kind, fields = fixture(name)
+        if kind != "StepReply":
+            assert reader.read(other, len(other), fields.get("token", 0), fields.get("seq", 0)) is None, name
+
+
+def test_the_step_datagram_struct_is_the_step_layout():
+    """What the bridge packs per frame in one call is the fixture's Step, byte for byte."""
+    data, _, f = fixture("step")
+    sent = wire.step_state(data)
+    assert flat_bits(sent) == flat_bits(struct_values(wire.decode(data).state))
+    assert wire.STEP_DATAGRAM.pack(wire.MAGIC, wire.VERSION, wire.STEP, f["token"], f["seq"], *sent) == data
+
+
+def struct_values(s):
+    """A FlightState's values in wire order."""
+    return (s.v_m_s, s.rho_kg_m3, s.alpha_rad, s.beta_rad, s.p_rad_s, s.q_rad_s, s.r_rad_s,
+            s.alpha_dot_rad_s, s.beta_dot_rad_s, *s.surfaces_rad, s.dt_s)
