@@ -23,7 +23,7 @@ import random
 import select
 import socket
 import time
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 from . import wire
 
@@ -93,9 +93,11 @@ class Client:
         self.gone = False
 
     def _request(self, payload: bytes, accept, what: Optional[str],
-                 step_seq: Optional[int] = None) -> object:
+                 step_seq: Optional[int] = None, while_waiting: Optional[Callable[[], None]] = None
+                 ) -> object:
         """Sends `payload` until a reply that `accept` recognizes arrives (others are dropped);
-        `what` names the request in the error when none comes.
+        `what` names the request in the error when none comes. `while_waiting` is called once,
+        after the first send: work that needs no reply, done while the daemon computes it.
 
         With `step_seq`, the reply is returned flat (wire.StepReplyReader's tuple): the StepReply
         of this session's shape for that seq is taken by one unpack; any other datagram goes the
@@ -116,6 +118,9 @@ class Client:
                 # An ICMP error from an earlier send, or (never seen on loopback) a full send
                 # buffer: either way this send is lost, and the next resend may get through.
                 pass
+            if while_waiting is not None:
+                while_waiting, work = None, while_waiting
+                work()
             resend_at = min(now + self.resend_s, deadline)
             spin_until = now + spin_for
             while True:
@@ -182,13 +187,14 @@ class Client:
             raise ValueError(f"Step seq {seq} is in the Equilibrium range (>= 2^63)")
         return self._request(wire.step(self.token, seq, state), self._for_me(seq), f"Step {seq}")
 
-    def step_datagram(self, seq: int, datagram: bytes) -> tuple:
+    def step_datagram(self, seq: int, datagram: bytes,
+                      while_waiting: Optional[Callable[[], None]] = None) -> tuple:
         """Step `seq`, already packed by the caller (run.Aircraft.step_datagram: the bytes of
         wire.step), with the reply flat, as wire.StepReplyReader.read returns it: the per-frame
-        path, one pack and one unpack."""
+        path, one pack and one unpack. `while_waiting` is called once the Step is sent."""
         if seq >= EQUILIBRIUM_SEQ_BASE:
             raise ValueError(f"Step seq {seq} is in the Equilibrium range (>= 2^63)")
-        return self._request(datagram, None, None, seq)
+        return self._request(datagram, None, None, seq, while_waiting)
 
     def equilibrium(self, state: wire.FlightState) -> wire.StepReply:
         """The static equilibrium of `state`; each call takes the session's next Equilibrium seq."""

@@ -89,11 +89,11 @@ class EtaWatch:
 class Aircraft:
     """The JSBSim properties the bridge reads and writes, as cached nodes (no lookups per frame).
 
-    The per-frame work is four functions made once over the nodes' bound getters and setters
+    The per-frame work is five functions made once over the nodes' bound getters and setters
     (`_frame_functions`): a frame then costs no property lookup, no attribute lookup and no object
-    but the datagram, the reply's tuple and the CSV line. At JSBSim's 10 us a step, the dataclass
-    and per-field struct calls of the general path (wire.FlightState, wire.step) were half again
-    as much as the step itself."""
+    but the datagram, the reply's tuple and the CSV line. The general path (a FlightState, then
+    wire.step, decode_reply's dataclass and struct per field, set_loads by zip) cost some 18 us a
+    frame, more than JSBSim's whole step (10 us); this one costs about 3.5 us."""
 
     def __init__(self, fdm: jsbsim.FGFDMExec):
         self.fdm = fdm
@@ -121,7 +121,7 @@ class Aircraft:
         self.throttle = node("fcs/throttle-cmd-norm")
         self.loads = [(node(name), factor) for name, factor in LOAD_PROPERTIES]
         self.trim_completed = node("simulation/trim-completed")
-        (self.state_values, self.step_datagram, self.set_loads,
+        (self.state_values, self.step_datagram, self.set_loads, self.row_reads,
          self.row_text) = _frame_functions(self)
 
     def flight_state(self) -> wire.FlightState:
@@ -173,17 +173,21 @@ def _frame_functions(plane: Aircraft):
         set_m(dm * f_m)
         set_n(dn * f_n)
 
-    def row_text(state: Sequence[float], reply: tuple) -> str:
-        """The CSV line of the frame (csv_header's columns): `state` as sent (state_values' order),
-        `reply` flat (wire.StepReplyReader's tuple). Exactly the bytes csv.writer would write for
-        these floats (each is its repr, none needs quoting), without its per-field checks."""
+    def row_reads() -> tuple:
+        """What the CSV line takes from JSBSim beside the state sent, read once the loads are in."""
+        return (time_s(), p(), q(), r(), phi(), theta(), psi(), h() * FT_M, nz(), throttle())
+
+    def row_text(state: Sequence[float], reads: tuple, reply: tuple) -> str:
+        """The CSV line of a frame (csv_header's columns): `state` as sent (state_values' order),
+        `reads` from row_reads, `reply` flat (wire.StepReplyReader's tuple). Exactly the bytes
+        csv.writer wrote for these floats (each is its repr, none needs quoting), without its
+        per-field checks; the reprs still cost some 45 us a line."""
         n = reply[10]
         return ",".join(map(repr, (
-            time_s(), state[0], state[2], state[3], p(), q(), r(), phi(), theta(), psi(),
-            h() * FT_M, nz(), *state[9:17], throttle(), *reply[11:11 + n], *reply[12 + n:],
-            *reply[5:10]))) + "\r\n"
+            reads[0], state[0], state[2], state[3], *reads[1:9], *state[9:17], reads[9],
+            *reply[11:11 + n], *reply[12 + n:], *reply[5:10]))) + "\r\n"
 
-    return state_values, step_datagram, set_loads, row_text
+    return state_values, step_datagram, set_loads, row_reads, row_text
 
 
 def csv_header(n_modes: int) -> List[str]:
@@ -328,7 +332,12 @@ class Lockstep:
 
     Each frame k: the state as Step k (one pack), its reply (one unpack), the loads into JSBSim,
     the CSV line, `fdm.run()`; a trim the script asked for mid-run becomes a coupled trim.
-    `frames` counts the frames flown, also when one raises (the run's error names the frame)."""
+    `frames` counts the frames flown, also when one raises (the run's error names the frame).
+
+    With a daemon, frame k's CSV line is formatted and written while the daemon computes frame
+    k+1 (the client calls back once Step k+1 is sent): its reprs cost more than the reply takes
+    to come, and would otherwise add to every frame. The line holds the values read in frame k;
+    a stop writes every line of the frames flown, as before (the last one in `finally`)."""
 
     def __init__(self, fdm, plane: Aircraft, client: Optional[Client], result: dict):
         self.fdm, self.plane, self.client, self.result = fdm, plane, client, result
@@ -339,15 +348,23 @@ class Lockstep:
             watch: Optional[EtaWatch] = None, progress: Optional["_Progress"] = None):
         """Flies until the script's end (with `to_script_end`; else JSBSim flies on hands-off,
         as it does after a script ends), `duration_s` of simulated time or `frames` frames in all,
-        whichever comes first. Everything a frame uses is a local name: at some 15 us a frame,
-        each attribute lookup saved is measurable."""
+        whichever comes first. Everything a frame uses is a local name: at JSBSim's 10 us a
+        frame, each attribute lookup saved is measurable."""
         fdm, plane, client = self.fdm, self.plane, self.client
         now_s = plane.time.get_double_value
         clear_trim = plane.trim_completed.set_double_value
         trimmed = plane.trim_completed.get_double_value
         run_jsbsim = fdm.run
-        step_datagram, set_loads, row_text = plane.step_datagram, plane.set_loads, plane.row_text
-        state_values, step_state = plane.state_values, wire.step_state
+        step_datagram, set_loads = plane.step_datagram, plane.set_loads
+        state_values, row_reads, row_text = plane.state_values, plane.row_reads, plane.row_text
+        step_state = wire.step_state
+        pending = None  # (datagram, row reads, reply) of the frame whose line is not written yet
+
+        def write_pending():
+            nonlocal pending
+            (sent, reads, reply), pending = pending, None
+            out.write(row_text(step_state(sent), reads, reply))
+
         step = client.step_datagram if client is not None else None
         token = client.token if client is not None else 0
         watch = watch if watch is not None else EtaWatch(None)
@@ -364,7 +381,7 @@ class Lockstep:
                     break
                 if step is not None:
                     sent = step_datagram(token, seq)
-                    reply = step(seq, sent)
+                    reply = step(seq, sent, write_pending if pending is not None else None)
                     set_loads(reply[5:10])
                     eta = reply[11:11 + reply[10]]
                     # Not max |eta_i| <= bound (as check has it, NaN included), without a call
@@ -372,8 +389,10 @@ class Lockstep:
                     if eta and not (max(eta) <= bound and min(eta) >= -bound):
                         watch.check(seq, now_s(), eta)
                 if out is not None:
-                    out.write(row_text(step_state(sent) if step is not None else state_values(),
-                                       reply))
+                    if step is not None:
+                        pending = (sent, row_reads(), reply)
+                    else:
+                        out.write(row_text(state_values(), row_reads(), reply))
                 clear_trim(0)
                 running = run_jsbsim()
                 if step is not None and trimmed() == 1:
@@ -384,6 +403,8 @@ class Lockstep:
                     break
         finally:
             self.frames = seq
+            if pending is not None:
+                write_pending()
 
 
 def _set_up(fdm, plane: Aircraft, client: Optional[Client], result: dict, level: str,

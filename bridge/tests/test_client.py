@@ -78,23 +78,33 @@ def test_an_unreachable_daemon_is_a_clear_error(idle):
         c.open("conf1", "dynamic", [], False, cruise())
 
 
+def drain(s):
+    """How many datagrams wait on `s` (read and dropped)."""
+    s.settimeout(0)
+    n = 0
+    while True:
+        try:
+            s.recv(2048)
+        except BlockingIOError:
+            return n
+        n += 1
+
+
 def test_a_silent_daemon_is_given_up_after_the_timeout(idle):
-    """A bound port that never answers (no ICMP error): every strategy resends and gives up."""
+    """A bound port that never answers (no ICMP error): every strategy resends and gives up, and
+    the work given to do while waiting is done once, not once a resend."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     try:
         c = Client("127.0.0.1", s.getsockname()[1], resend_s=0.02, timeout_s=0.1, **idle)
         with pytest.raises(DaemonError, match=r"not reachable: no reply to the Hello in 0.1 s"):
             c.open("conf1", "dynamic", [], False, cruise())
-        s.settimeout(0)
-        sent = 0
-        while True:
-            try:
-                s.recv(2048)
-            except BlockingIOError:
-                break
-            sent += 1
-        assert sent >= 3, f"{sent} Hellos: the client did not resend"  # 0.1 s / 0.02 s
+        assert drain(s) >= 3  # 0.1 s / 0.02 s: it resent
+        calls = []
+        with pytest.raises(DaemonError, match=r"no reply to Step 0 in 0.1 s"):
+            c.step_datagram(0, wire.step(0, 0, cruise()), lambda: calls.append(drain(s)))
+        assert calls == [1]  # once, right after the first send
+        assert drain(s) >= 2
     finally:
         s.close()
 

@@ -63,7 +63,8 @@ def test_the_csv_line_is_what_csv_writer_wrote(plane):
         for flat in (reply, NO_REPLY):
             general = wire.StepReply(flat[3], flat[4], list(flat[5:10]), list(flat[11:11 + flat[10]]),
                                      list(flat[12 + flat[10]:]))
-            assert plane.row_text(wire.step_state(sent), flat) == written_by_csv(old_row(plane, state, general))
+            line = plane.row_text(wire.step_state(sent), plane.row_reads(), flat)
+            assert line == written_by_csv(old_row(plane, state, general))
         plane.fdm.run()
 
 
