@@ -9,6 +9,10 @@ import pytest
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 sys.path.insert(0, os.path.join(ROOT, "bridge"))
 FLEXSIM = os.environ.get("FLEXSIM_BIN", os.path.join(ROOT, "target", "release", "flexsim"))
+# `flexsim fly` starts the bridge with the interpreter running these tests (it has jsbsim), as
+# the tests that start `python -m flexbridge` themselves do: a worktree without its own .venv
+# (the default `flexsim fly` looks for) then tests the same way.
+os.environ.setdefault("FLEXSIM_PYTHON", sys.executable)
 
 
 @pytest.fixture(scope="session")
