@@ -79,7 +79,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="flexbridge", description=__doc__)
     p.add_argument("--root", default=os.getcwd(), help="JSBSim root (holds aircraft/ and scripts/)")
     p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, help="the flexsim daemon's UDP port (run, bench: none flies JSBSim alone)")
+    p.add_argument("--port", type=int,
+                   help="the flexsim daemon's UDP port (run, bench: none flies JSBSim alone)")
     p.add_argument("--level", choices=["rigid", "quasi-static", "dynamic"], default="dynamic")
     p.add_argument("--damping", type=damping, default=[], help="stable, or z1,z2,... one per mode")
     p.add_argument("--resend-s", type=positive, default=DEFAULT_RESEND_S, metavar="S",

@@ -416,7 +416,8 @@ def _set_up(fdm, plane: Aircraft, client: Optional[Client], result: dict, level:
         n_modes = client.open(result["conf"], level, damping, True, plane.flight_state()).n_modes
     requested = fdm.get_ic().trim_requested()  # an initialization file's <trim>
     if trim or requested != TRIM_NONE:
-        result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL if requested == TRIM_NONE else requested)
+        mode = TRIM_FULL if requested == TRIM_NONE else requested
+        result["trim_iterations"] += trim_jsbsim(fdm, plane, client, mode)
     return n_modes
 
 

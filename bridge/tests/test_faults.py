@@ -157,8 +157,8 @@ def test_a_killed_daemon_stops_the_run_in_its_timeout_with_a_complete_csv(killab
     proc, port = killable_daemon
     out = tmp_path / "cut.csv"
     timeout_s = 1.0
-    run_ = bridge(port, "--idle", idle, "--resend-s", 0.05, "--timeout-s", timeout_s, "run", CRUISE, "--out", out,
-                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    run_ = bridge(port, "--idle", idle, "--resend-s", 0.05, "--timeout-s", timeout_s, "run", CRUISE,
+                  "--out", out, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
         while not (out.exists() and out.read_bytes().count(b"\n") > 500):
