@@ -131,8 +131,9 @@ fn rediscretize(c: &mut Criterion) {
         let fresh = stepper(conf);
         c.bench_function(&format!("rediscretize/{conf}"), |b| {
             b.iter_custom(|iters| in_runs(iters, || fresh.clone(), |s, k| {
-                // 1 % apart: beyond the 0.1 % tolerance every frame.
-                let flow = FlowCondition { speed_m_s: CRUISE.speed_m_s * if k % 2 == 0 { 1.0 } else { 1.01 }, ..CRUISE };
+                // 90 airspeeds 0.11 % apart in turn, within 5 % of cruise: each beyond the 0.1 %
+                // tolerance of every other, and more than the stepper keeps.
+                let flow = FlowCondition { speed_m_s: CRUISE.speed_m_s * (0.95 + 0.0011 * (k % 90) as f64), ..CRUISE };
                 black_box(s.step(flow, &inputs(k), DT_S).unwrap());
             }))
         });

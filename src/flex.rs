@@ -410,7 +410,7 @@ pub struct FlexStepper {
     z: Vec<f64>,
     y: [f64; 5],
     next: Vec<f64>,
-    cache: Option<Cached>,
+    cache: Vec<Cached>,
     discretizations: u64,
 }
 
@@ -420,7 +420,7 @@ impl FlexStepper {
         let n = 4 * model.n_modes();
         let (x, u) = (DVector::zeros(n), DVector::zeros(N_FLEX_INPUTS));
         let (z, next) = (vec![0.0; n + N_FLEX_INPUTS], vec![0.0; n]);
-        Ok(FlexStepper { model, zeta, level, tolerance: CacheTolerance::default(), x, u, z, y: [0.0; 5], next, cache: None, discretizations: 0 })
+        Ok(FlexStepper { model, zeta, level, tolerance: CacheTolerance::default(), x, u, z, y: [0.0; 5], next, cache: Vec::new(), discretizations: 0 })
     }
 
     pub fn with_tolerance(mut self, tolerance: CacheTolerance) -> Self {
@@ -549,21 +549,34 @@ impl FlexStepper {
     }
 }
 
-/// The cached state-space, rebuilt (and its discretization dropped) when the flow moved beyond
-/// the tolerance. A free function over the fields, so that the state can be updated while the
-/// cache is borrowed.
-fn refresh<'c>(cache: &'c mut Option<Cached>, model: &AircraftModel, zeta: &[f64], relative_flow: f64, flow: FlowCondition) -> Result<&'c mut Cached, FlexError> {
-    let moved = |c: &Cached| !(near(flow.speed_m_s, c.flow.speed_m_s, relative_flow) && near(flow.density_kg_m3, c.flow.density_kg_m3, relative_flow));
-    if cache.as_ref().is_some_and(moved) {
-        *cache = None;
-    }
-    match *cache {
-        Some(ref mut c) => Ok(c),
+/// Flow conditions a stepper keeps matrices for. In turbulence the airspeed wanders over some
+/// 45 tolerance bands (conf1's turbulence script: 220-230 m/s) and keeps coming back: with one
+/// entry it re-discretized every fifth frame, with 16 (least recently used out) 63 times in
+/// 7201 frames. About 33 kB an entry (conf3): at most half a megabyte a session.
+const CACHED_FLOWS: usize = 16;
+
+/// The cached state-space within the tolerance of `flow` (the most recently used last), built
+/// when there is none. A free function over the fields, so that the state can be updated while
+/// the cache is borrowed.
+fn refresh<'c>(cache: &'c mut Vec<Cached>, model: &AircraftModel, zeta: &[f64], relative_flow: f64, flow: FlowCondition) -> Result<&'c mut Cached, FlexError> {
+    let fits = |c: &Cached| near(flow.speed_m_s, c.flow.speed_m_s, relative_flow) && near(flow.density_kg_m3, c.flow.density_kg_m3, relative_flow);
+    // Most frames hit the entry of the frame before: looked at first, and left in place.
+    match cache.iter().rposition(fits) {
+        Some(i) if i + 1 < cache.len() => {
+            let hit = cache.remove(i);
+            cache.push(hit);
+        }
+        Some(_) => {}
         None => {
             let space = FlexStateSpace::new(model, zeta, flow)?;
-            Ok(cache.insert(Cached { flow, loads: Rows::beside(&space.c, &space.d), space, discrete: None }))
+            if cache.len() == CACHED_FLOWS {
+                cache.remove(0);
+            }
+            cache.push(Cached { flow, loads: Rows::beside(&space.c, &space.d), space, discrete: None });
         }
     }
+    let last = cache.len() - 1;
+    Ok(&mut cache[last])
 }
 
 fn near(a: f64, b: f64, relative: f64) -> bool {
@@ -677,6 +690,16 @@ mod tests {
         s.step(flow, &inputs(), 0.01).unwrap();
         s.step(flow, &inputs(), 0.02).unwrap();
         assert_eq!(s.discretizations(), 3);
+        // Back at cruise: its matrices are still there (for the dt they were made for).
+        s.step(cruise(), &inputs(), 0.01).unwrap();
+        assert_eq!(s.discretizations(), 3);
+        // Beyond the capacity, the least recently used go first.
+        for k in 1..=CACHED_FLOWS {
+            s.step(FlowCondition { speed_m_s: 100.0 + k as f64, ..cruise() }, &inputs(), 0.01).unwrap();
+        }
+        assert_eq!(s.discretizations(), 3 + CACHED_FLOWS as u64);
+        s.step(cruise(), &inputs(), 0.01).unwrap();
+        assert_eq!(s.discretizations(), 4 + CACHED_FLOWS as u64);
     }
 
     #[test]
