@@ -176,10 +176,11 @@ fn flight(i: usize, k: u64) -> FlightState {
 
 const CONFS: [&str; 3] = ["conf1", "conf2", "conf3"];
 
-/// A session of the load generator: its token, what it has done, the request in flight.
+/// A session of the load generator: its token, its next frame, the request in flight.
 struct Host {
     token: u64,
-    done: u64,
+    /// Frame 0 is the warm-up `open` sends: the frames timed are 1..=frames.
+    next: u64,
     due: Instant,
     in_flight: Option<(u64, Instant, Vec<u8>)>,
 }
@@ -208,10 +209,10 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
         let now = Instant::now();
         for (i, h) in hosts.iter_mut().enumerate() {
             match &mut h.in_flight {
-                None if h.done < frames_each && h.due <= now => {
-                    let request = wire::encode(&Datagram::new(Body::Step(Frame { token: h.token, seq: h.done, state: flight(i, h.done) })));
+                None if h.next <= frames_each && h.due <= now => {
+                    let request = wire::encode(&Datagram::new(Body::Step(Frame { token: h.token, seq: h.next, state: flight(i, h.next) })));
                     send(&socket, &request)?;
-                    h.in_flight = Some((h.done, Instant::now(), request));
+                    h.in_flight = Some((h.next, Instant::now(), request));
                     h.due += period;
                 }
                 Some((_, sent, request)) if now.duration_since(*sent) >= RESEND => {
@@ -249,8 +250,8 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
         {
             latencies_ns.push(arrived.duration_since(*sent).as_nanos().try_into().unwrap_or(u64::MAX));
             h.in_flight = None;
-            h.done += 1;
-            if h.done == frames_each {
+            h.next += 1;
+            if h.next > frames_each {
                 finished += 1;
             }
         }
@@ -286,32 +287,46 @@ fn send(socket: &UdpSocket, request: &[u8]) -> Result<()> {
     }
 }
 
-/// `n` sessions from the static equilibrium, each with its Welcome.
+/// `n` sessions from the static equilibrium, each with its Welcome and its first frame.
 fn open(socket: &UdpSocket, n: usize) -> Result<Vec<Host>> {
     socket.set_read_timeout(Some(RESEND))?;
+    (0..n)
+        .map(|i| {
+            let nonce = i as u64 + 1;
+            let hello = Hello { nonce, conf: CONFS[i % CONFS.len()].into(), level: 2, damping: vec![], initial: 1, state: flight(i, 0) };
+            let token = ask(socket, &Datagram::new(Body::Hello(hello)), &format!("session {i}'s Hello"), |b| match b {
+                Body::Welcome(w) if w.nonce == nonce => Some(Ok(w.token)),
+                Body::Error(e) if e.token == 0 => Some(Err(anyhow::anyhow!("the daemon refused session {i}: {} (error {})", e.message, e.code))),
+                _ => None,
+            })?;
+            // Frame 0 discretizes (a few hundred microseconds): done before the clock starts, as
+            // a host that has flown a while would have it done.
+            let step0 = Datagram::new(Body::Step(Frame { token, seq: 0, state: flight(i, 0) }));
+            ask(socket, &step0, &format!("session {i}'s first frame"), |b| match b {
+                Body::StepReply(r) if r.token == token && r.seq == 0 => Some(Ok(())),
+                Body::Error(e) if e.token == token => Some(Err(anyhow::anyhow!("the daemon refused session {i}'s first frame: {} (error {})", e.message, e.code))),
+                _ => None,
+            })?;
+            Ok(Host { token, next: 1, due: Instant::now(), in_flight: None })
+        })
+        .collect()
+}
+
+/// Sends `request` every [`RESEND`] until `answer` makes something of a reply; gives up after
+/// [`GIVE_UP`]. For the set-up, on the blocking socket.
+fn ask<T>(socket: &UdpSocket, request: &Datagram, what: &str, answer: impl Fn(Body) -> Option<Result<T>>) -> Result<T> {
+    let request = wire::encode(request);
     let mut buf = [0u8; wire::MAX_DATAGRAM + 1];
-    let mut hosts = Vec::with_capacity(n);
-    for i in 0..n {
-        let nonce = i as u64 + 1;
-        let hello = Hello { nonce, conf: CONFS[i % CONFS.len()].into(), level: 2, damping: vec![], initial: 1, state: flight(i, 0) };
-        let hello = wire::encode(&Datagram::new(Body::Hello(hello)));
-        let asked = Instant::now();
-        let token = 'ask: loop {
-            if asked.elapsed() > GIVE_UP {
-                bail!("no Welcome from the daemon in {GIVE_UP:?}");
+    let asked = Instant::now();
+    while asked.elapsed() < GIVE_UP {
+        socket.send(&request).with_context(|| format!("sending {what}"))?;
+        while let Ok(got) = socket.recv(&mut buf) {
+            if let Some(result) = wire::decode(&buf[..got]).ok().and_then(|d| answer(d.body)) {
+                return result;
             }
-            socket.send(&hello).context("sending a Hello")?;
-            while let Ok(got) = socket.recv(&mut buf) {
-                match wire::decode(&buf[..got]).map(|d| d.body) {
-                    Ok(Body::Welcome(w)) if w.nonce == nonce => break 'ask w.token,
-                    Ok(Body::Error(e)) if e.token == 0 => bail!("the daemon refused session {i}: {} (error {})", e.message, e.code),
-                    _ => {}
-                }
-            }
-        };
-        hosts.push(Host { token, done: 0, due: Instant::now(), in_flight: None });
+        }
     }
-    Ok(hosts)
+    bail!("no reply from the daemon to {what} in {GIVE_UP:?}")
 }
 
 /// Best effort: the daemon expires what a lost Close leaves open.
