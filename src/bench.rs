@@ -51,6 +51,9 @@ pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize) -
             Some(level) => [vec!["--port".to_string(), port.to_string()], bridge_args(level, &[], &rest)].concat(),
         };
         let out = bridge.bridge(&args)?;
+        if out["frames"].as_u64() != Some(frames) {
+            bail!("the bridge's bench flew {} frames, not the {frames} asked: {out}", out["frames"]);
+        }
         out["fps"].as_f64().with_context(|| format!("the bridge's bench printed {out}, without fps"))
     };
     let (mut alone, mut rigid, mut flex) = (Vec::new(), Vec::new(), Vec::new());

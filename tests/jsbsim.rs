@@ -191,3 +191,21 @@ fn compare_flies_a_modified_script_at_three_levels() {
         assert!((wi - wl).abs() < 0.01 * wl && (zi - zl).abs() < 0.01, "{m}");
     }
 }
+
+/// `flexsim bench` end to end on a short run: the three ways flown (a script 2400 frames long,
+/// flown on to 3000: the count is the bench's, not the script's; the bench checks the bridge's), and the documented keys with
+/// ratios that are what they say. No speed is asserted.
+#[test]
+fn bench_flies_the_script_three_ways_and_reports_the_ratios() {
+    for idle in ["block", "spin-then-block"] {
+        let out = flexsim(&["bench", "--conf", "conf3", "--script", "scripts/conf3_aileron_pulse.xml", "--frames", "3000", "--repeat", "1", "--idle", idle, "--json"]);
+        let b: Value = serde_json::from_str(&out).unwrap();
+        assert_eq!((b["conf"].as_str(), b["frames"].as_u64(), b["idle"].as_str()), (Some("conf3"), Some(3000), Some(idle)));
+        let f = |k: &str| b[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {b}"));
+        for k in ["jsbsim_fps", "rigid_bridge_fps", "flex_fps"] {
+            assert!(f(k) > 0.0, "{k}: {b}");
+        }
+        assert!((f("flex_over_jsbsim") - f("flex_fps") / f("jsbsim_fps")).abs() < 1e-12, "{b}");
+        assert!((f("rigid_over_jsbsim") - f("rigid_bridge_fps") / f("jsbsim_fps")).abs() < 1e-12, "{b}");
+    }
+}

@@ -22,24 +22,22 @@ def damping(text: str):
         raise argparse.ArgumentTypeError(f"{text!r}: give stable or a comma-separated list z1,z2,...")
 
 
-def positive(text: str) -> float:
+def _number(text: str, ok, what: str) -> float:
     try:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: give a number > 0")
+    if not (math.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a number {what}")
     return value
+
+
+def positive(text: str) -> float:
+    return _number(text, lambda v: v > 0, "> 0")
 
 
 def non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: give a number >= 0")
-    return value
+    return _number(text, lambda v: v >= 0, ">= 0")
 
 
 def count(text: str) -> int:

@@ -510,8 +510,9 @@ def bench(root: str, *, port: Optional[int], script: str, host: str = "127.0.0.1
         if client:
             client.close()
     # spin_us is spin-then-block's budget; null for block (none) and spin (up to each resend).
-    return {"what": level if client else "jsbsim alone", "conf": result["conf"], "frames": frames,
-            "seconds": seconds, "fps": frames / seconds if seconds > 0 else None,
+    flown = loop.frames if client else frames
+    return {"what": level if client else "jsbsim alone", "conf": result["conf"], "frames": flown,
+            "seconds": seconds, "fps": flown / seconds if seconds > 0 else None,
             "idle": client.idle if client else None,
             "spin_us": client.spin_s * 1e6 if client and client.idle == "spin-then-block" else None}
 
