@@ -33,36 +33,46 @@ pub struct JsbsimBench {
     pub flex_fps: f64,
     pub flex_over_jsbsim: f64,
     pub rigid_over_jsbsim: f64,
+    /// With `--profile`: where a dynamic-level frame's time goes, microseconds per part (the
+    /// bridge's `bench --profile`, last round).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub flex_profile_us: Option<serde_json::Value>,
 }
 
 /// Flies `script` `frames` frames (on past its end, hands-off) `repeat` times each way, the three
 /// ways interleaved so that a slow moment of the machine does not fall on one of them; the median
 /// of each. Only the frame loop is timed (the bridge's `bench`): not Python's start, not the load.
-pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize) -> Result<JsbsimBench> {
+pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize, profile: bool) -> Result<JsbsimBench> {
     if frames == 0 || repeat == 0 {
         bail!("--frames and --repeat must be at least 1");
     }
     let script = script.canonicalize().with_context(|| format!("no script at {}", script.display()))?;
     let conf = crate::fly::script_aircraft(&script)?;
-    let bench = |level: Option<Level>, port: u16| -> Result<f64> {
-        let rest = ["bench".to_string(), script.display().to_string(), "--frames".into(), frames.to_string()];
+    let bench = |level: Option<Level>, port: u16| -> Result<serde_json::Value> {
+        let mut rest = vec!["bench".to_string(), script.display().to_string(), "--frames".into(), frames.to_string()];
+        if profile && level == Some(Level::Dynamic) {
+            rest.push("--profile".into());
+        }
         let args = match level {
-            None => rest.to_vec(),
+            None => rest,
             Some(level) => [vec!["--port".to_string(), port.to_string()], bridge_args(level, &[], &rest)].concat(),
         };
         let out = bridge.bridge(&args)?;
-        if out["frames"].as_u64() != Some(frames) {
-            bail!("the bridge's bench flew {} frames, not the {frames} asked: {out}", out["frames"]);
+        if out["frames"].as_u64() != Some(frames) || !out["fps"].is_f64() {
+            bail!("the bridge's bench was asked for {frames} frames and printed {out}");
         }
-        out["fps"].as_f64().with_context(|| format!("the bridge's bench printed {out}, without fps"))
+        Ok(out)
     };
-    let (mut alone, mut rigid, mut flex) = (Vec::new(), Vec::new(), Vec::new());
+    let fps = |out: &serde_json::Value| out["fps"].as_f64().unwrap_or(f64::NAN);
+    let (mut alone, mut rigid, mut flex, mut flex_profile_us) = (Vec::new(), Vec::new(), Vec::new(), None);
     with_daemon(&bridge.root.join("aircraft"), bridge.idle.daemon(), |port| {
         for round in 1..=repeat {
             eprintln!("flexsim bench: round {round} of {repeat}: JSBSim alone, rigid, dynamic ({frames} frames each)");
-            alone.push(bench(None, port)?);
-            rigid.push(bench(Some(Level::Rigid), port)?);
-            flex.push(bench(Some(Level::Dynamic), port)?);
+            alone.push(fps(&bench(None, port)?));
+            rigid.push(fps(&bench(Some(Level::Rigid), port)?));
+            let dynamic = bench(Some(Level::Dynamic), port)?;
+            flex.push(fps(&dynamic));
+            flex_profile_us = dynamic.get("profile_us").cloned();
         }
         Ok(())
     })?;
@@ -78,6 +88,7 @@ pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize) -
         flex_fps,
         flex_over_jsbsim: flex_fps / jsbsim_fps,
         rigid_over_jsbsim: rigid_bridge_fps / jsbsim_fps,
+        flex_profile_us,
     })
 }
 
@@ -86,8 +97,21 @@ pub fn jsbsim_table(b: &JsbsimBench) -> String {
         let ratio = ratio.map(|r| format!("  {r:.2} of JSBSim alone")).unwrap_or_default();
         format!("  {what:<24}{fps:>10.0} frames/s  {:>6.1} us/frame{ratio}\n", 1e6 / fps)
     };
+    let profile = match &b.flex_profile_us {
+        Some(p) => {
+            let us = |k: &str| p[k].as_f64().unwrap_or(f64::NAN);
+            format!(
+                "  a dynamic frame, by part: read and pack {:.1} us, round trip {:.1} us, set loads {:.1} us, fdm.run {:.1} us\n",
+                us("read_and_pack"),
+                us("round_trip"),
+                us("set_loads"),
+                us("jsbsim_run")
+            )
+        }
+        None => String::new(),
+    };
     format!(
-        "flexsim bench: {} ({}), {} frames, median of {}, idle {}\n{}{}{}",
+        "flexsim bench: {} ({}), {} frames, median of {}, idle {}\n{}{}{}{profile}",
         b.conf,
         b.script,
         b.frames,

@@ -1,9 +1,10 @@
 //! The UDP daemon behind `flexsim serve` (`docs/protocol.md`). [`Sessions`] holds every session
 //! and answers one datagram at a time: it is synchronous, takes the time as an argument and never
 //! touches a socket, so the protocol's rules (exactly-once frames, Equilibria in order, error
-//! codes, no amplification, idle expiry, a rate-limited log) are unit-tested without I/O. [`run`] is the thin async edge: it receives, asks
-//! [`Sessions`], sends the answer back to the sender, sweeps idle sessions, and stops when its
-//! shutdown future resolves. The caller binds the socket, so tests can use `127.0.0.1:0`.
+//! codes, no amplification, idle expiry, a rate-limited log) are unit-tested without I/O. [`run`]
+//! is the thin edge: a receive loop (waiting as its [`Idle`] strategy says) asks [`Sessions`],
+//! sends the answer back to the sender and sweeps idle sessions, until the shutdown future
+//! resolves. The caller binds the socket, so tests can use `127.0.0.1:0`.
 
 use std::collections::HashMap;
 use std::future::Future;

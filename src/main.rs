@@ -202,6 +202,10 @@ enum Command {
         /// Runs of each kind; the median is reported.
         #[arg(long, default_value_t = 3)]
         repeat: usize,
+        /// Also time each part of a dynamic-level frame (read and pack, round trip, set loads,
+        /// fdm.run) over as many frames again.
+        #[arg(long)]
+        profile: bool,
         #[arg(long)]
         json: bool,
         #[command(flatten)]
@@ -467,11 +471,11 @@ fn run(cli: Cli) -> Result<()> {
             let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
             serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout, idle: idle.daemon() })?;
         }
-        Command::Bench { conf, script, frames, repeat, json, bridge } => {
+        Command::Bench { conf, script, frames, repeat, profile, json, bridge } => {
             let m = load(&dir, &conf)?;
             let bridge = fly::BridgeSetup::find(&dir, bridge)?;
             let script = script.unwrap_or_else(|| bridge.root.join("scripts").join(format!("{}_elevator_doublet.xml", m.name)));
-            let b = bench::jsbsim(&bridge, &script, frames, repeat)?;
+            let b = bench::jsbsim(&bridge, &script, frames, repeat, profile)?;
             if json {
                 print_json(&b)?;
             } else {

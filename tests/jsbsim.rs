@@ -197,8 +197,10 @@ fn compare_flies_a_modified_script_at_three_levels() {
 /// ratios that are what they say. No speed is asserted.
 #[test]
 fn bench_flies_the_script_three_ways_and_reports_the_ratios() {
-    for idle in ["block", "spin-then-block"] {
-        let out = flexsim(&["bench", "--conf", "conf3", "--script", "scripts/conf3_aileron_pulse.xml", "--frames", "3000", "--repeat", "1", "--idle", idle, "--json"]);
+    for (idle, profile) in [("block", None), ("spin-then-block", Some("--profile"))] {
+        let mut args = vec!["bench", "--conf", "conf3", "--script", "scripts/conf3_aileron_pulse.xml", "--frames", "3000", "--repeat", "1", "--idle", idle, "--json"];
+        args.extend(profile);
+        let out = flexsim(&args);
         let b: Value = serde_json::from_str(&out).unwrap();
         assert_eq!((b["conf"].as_str(), b["frames"].as_u64(), b["idle"].as_str()), (Some("conf3"), Some(3000), Some(idle)));
         let f = |k: &str| b[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {b}"));
@@ -207,5 +209,8 @@ fn bench_flies_the_script_three_ways_and_reports_the_ratios() {
         }
         assert!((f("flex_over_jsbsim") - f("flex_fps") / f("jsbsim_fps")).abs() < 1e-12, "{b}");
         assert!((f("rigid_over_jsbsim") - f("rigid_bridge_fps") / f("jsbsim_fps")).abs() < 1e-12, "{b}");
+        let parts = b.get("flex_profile_us").and_then(Value::as_object).map(|p| p.keys().cloned().collect::<Vec<_>>());
+        let expected = profile.map(|_| ["read_and_pack", "round_trip", "set_loads", "jsbsim_run"].map(String::from).to_vec());
+        assert_eq!(parts, expected, "{b}");
     }
 }

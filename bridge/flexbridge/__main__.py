@@ -107,6 +107,9 @@ def main(argv=None) -> int:
     b.add_argument("script", help="a JSBSim script, e.g. scripts/conf1_elevator_doublet.xml")
     b.add_argument("--frames", type=count, default=DEFAULT_BENCH_FRAMES,
                    help=f"frames to time, past the script's end if need be (default {DEFAULT_BENCH_FRAMES})")
+    b.add_argument("--profile", action="store_true",
+                   help="with --port: fly as many frames again, timing each part of the frame "
+                        "(read and pack, round trip, set loads, fdm.run) into profile_us")
     t = sub.add_parser("trim", help="coupled trim at the paper's condition, as JSON")
     t.add_argument("--aircraft", required=True)
     f = sub.add_parser("plot", help="overlay CSV time histories (flexsim fly --out) in one figure")
@@ -133,8 +136,10 @@ def main(argv=None) -> int:
                          duration_s=a.duration, level=a.level, damping=a.damping, out_csv=a.out,
                          trim=a.trim, eta_bound=a.eta_bound, **client)
         elif a.command == "bench":
+            if a.profile and a.port is None:
+                p.error("bench --profile times the parts of a lockstep frame: give --port")
             result = bench(a.root, port=a.port, host=a.host, script=a.script, frames=a.frames,
-                           level=a.level, damping=a.damping, **client)
+                           level=a.level, damping=a.damping, profile=a.profile, **client)
         else:
             if a.port is None:
                 p.error("trim needs --port")

@@ -472,16 +472,47 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
 DEFAULT_BENCH_FRAMES = 20000
 
 
+PROFILE_PARTS = ("read_and_pack", "round_trip", "set_loads", "jsbsim_run")
+
+
+def profile_frames(fdm, plane: Aircraft, client: Client, first_seq: int, frames: int) -> dict:
+    """Where a lockstep frame's time goes, in microseconds (means over `frames` frames, flown on
+    from `first_seq`): the frame loop's four parts, each between two clock readings (the readings
+    add some 0.1 us to each). Apart from Lockstep.fly, so that the loop a run flies has no clock."""
+    clock = time.perf_counter_ns
+    step_datagram, step, set_loads, run_jsbsim = (plane.step_datagram, client.step_datagram,
+                                                  plane.set_loads, fdm.run)
+    token = client.token
+    spent = [0, 0, 0, 0]
+    for seq in range(first_seq, first_seq + frames):
+        t0 = clock()
+        sent = step_datagram(token, seq)
+        t1 = clock()
+        reply = step(seq, sent)
+        t2 = clock()
+        set_loads(reply[5:10])
+        t3 = clock()
+        run_jsbsim()
+        t4 = clock()
+        spent[0] += t1 - t0
+        spent[1] += t2 - t1
+        spent[2] += t3 - t2
+        spent[3] += t4 - t3
+    return {part: ns / frames / 1e3 for part, ns in zip(PROFILE_PARTS, spent)}
+
+
 def bench(root: str, *, port: Optional[int], script: str, host: str = "127.0.0.1",
           frames: int = DEFAULT_BENCH_FRAMES, level: str = "dynamic", damping: Sequence[float] = (),
           resend_s: float = DEFAULT_RESEND_S, timeout_s: float = DEFAULT_TIMEOUT_S,
-          idle: str = DEFAULT_IDLE, spin_s: float = DEFAULT_SPIN_US * 1e-6) -> dict:
+          idle: str = DEFAULT_IDLE, spin_s: float = DEFAULT_SPIN_US * 1e-6,
+          profile: bool = False) -> dict:
     """Times `frames` frames of the script, as `bench` prints them. Without a daemon, `frames`
     plain fdm.run() calls: the floor, what JSBSim costs with no bridge at all. With one, the frame
     loop of `run` (Lockstep) after the same set-up (session, trim), no CSV and no progress bar;
     only the loop is timed. Either way `frames` frames are flown, the script's end or not:
     JSBSim flies on hands-off after it (fdm.run() then returns False), so a short script still
-    gives a long, steady measurement."""
+    gives a long, steady measurement. With `profile` (and a daemon), as many frames again are
+    flown by profile_frames, its breakdown under "profile_us"."""
     if frames < 1:
         raise BridgeError(f"--frames {frames}: give at least 1")
     fdm = load_fdm(root, script, None)
@@ -506,6 +537,8 @@ def bench(root: str, *, port: Optional[int], script: str, host: str = "127.0.0.1
             except (BridgeError, DaemonError) as e:
                 raise BridgeError(f"{e}; the bench stopped at frame {loop.frames}") from e
             seconds = time.perf_counter() - start
+            if profile:
+                result["profile_us"] = profile_frames(fdm, plane, client, loop.frames, frames)
     finally:
         if client:
             client.close()
@@ -514,7 +547,8 @@ def bench(root: str, *, port: Optional[int], script: str, host: str = "127.0.0.1
     return {"what": level if client else "jsbsim alone", "conf": result["conf"], "frames": flown,
             "seconds": seconds, "fps": flown / seconds if seconds > 0 else None,
             "idle": client.idle if client else None,
-            "spin_us": client.spin_s * 1e6 if client and client.idle == "spin-then-block" else None}
+            "spin_us": client.spin_s * 1e6 if client and client.idle == "spin-then-block" else None,
+            **({"profile_us": result["profile_us"]} if "profile_us" in result else {})}
 
 
 def _stopped_message(e: Exception, frame: int, time_s: float, out_csv: Optional[str]) -> str:

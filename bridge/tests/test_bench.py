@@ -87,3 +87,17 @@ def test_bad_options_are_clear_errors(args, message, capsys):
         main(argv)
     assert e.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_the_profile_names_each_part_of_a_frame(daemon):
+    result = bench_cli("--port", daemon, "bench", DOUBLET, "--frames", 200, "--profile")
+    profile = result.pop("profile_us")
+    check_shape(result, "dynamic", 200)
+    assert set(profile) == {"read_and_pack", "round_trip", "set_loads", "jsbsim_run"}
+    assert all(us > 0 for us in profile.values()), profile
+
+
+def test_a_profile_needs_a_daemon():
+    p = subprocess.run([sys.executable, "-m", "flexbridge", "bench", DOUBLET, "--profile"], cwd=ROOT,
+                       env=ENV, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "give --port" in p.stderr
