@@ -304,9 +304,11 @@ impl Sessions {
         Ok(welcome)
     }
 
-    /// The Welcome already sent for this very Hello from this peer, while no frame has run.
+    /// The Welcome already sent for this very Hello from this peer: a resend (a lost Welcome), or
+    /// a duplicate the network delivered late, after frames have run; neither opens a session. A
+    /// client opening another session sends another nonce, hence another Hello.
     fn resent_hello(&mut self, now: Instant, from: SocketAddr, raw: &[u8]) -> Option<Vec<u8>> {
-        let s = self.sessions.values_mut().find(|s| s.peer == from && s.next_seq == 0 && s.hello == raw)?;
+        let s = self.sessions.values_mut().find(|s| s.peer == from && s.hello == raw)?;
         s.last_active = now;
         Some(s.welcome.clone())
     }
@@ -626,12 +628,20 @@ mod tests {
     }
 
     #[test]
-    fn a_resent_hello_gets_the_same_welcome_until_the_first_frame() {
+    fn a_resent_or_late_hello_gets_the_same_welcome_and_opens_nothing() {
         let mut s = sessions(4);
         let now = Instant::now();
         let first = s.handle(now, peer(1), &hello(5, 2));
         assert_eq!(s.handle(now, peer(1), &hello(5, 2)), first);
         assert_eq!(s.len(), 1);
+        let Body::Welcome(w) = body(first.clone()) else { panic!("no Welcome") };
+        for seq in 0..3 {
+            assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, cruise()))), Body::StepReply(_)));
+        }
+        assert_eq!(s.handle(now, peer(1), &hello(5, 2)), first);
+        assert_eq!(s.len(), 1);
+        // The session is where it was: frame 3 is next.
+        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, 3, cruise()))), Body::StepReply(r) if r.seq == 3));
         assert_ne!(s.handle(now, peer(2), &hello(5, 2)), first);
         assert_eq!(s.len(), 2);
     }
