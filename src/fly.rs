@@ -19,7 +19,7 @@ pub enum IdleArg {
 }
 
 /// The idle strategy of each end of the socket (README, Performance).
-#[derive(Clone, Copy, Default, clap::Args)]
+#[derive(Clone, Copy, clap::Args)]
 pub struct IdleArgs {
     /// How each end (the daemon, the bridge) waits for the next datagram: block (no CPU while
     /// waiting, a scheduler wake-up per datagram), spin-then-block (poll for --spin-us, then
