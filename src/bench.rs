@@ -209,7 +209,15 @@ struct Host {
     /// Frame 0 is the warm-up `open` sends: the frames timed are 1..=frames.
     next: u64,
     due: Instant,
-    in_flight: Option<(u64, Instant, Vec<u8>)>,
+    in_flight: Option<InFlight>,
+}
+
+/// A Step sent and not yet answered: latency counts from `first`, resends from `last`.
+struct InFlight {
+    seq: u64,
+    first: Instant,
+    last: Instant,
+    request: Vec<u8>,
 }
 
 /// One socket carries every session (the daemon tells sessions apart by token, not by address),
@@ -239,11 +247,13 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
                 None if h.next <= frames_each && h.due <= now => {
                     let request = wire::encode(&Datagram::new(Body::Step(Frame { token: h.token, seq: h.next, state: flight(i, h.next) })));
                     send(&socket, &request)?;
-                    h.in_flight = Some((h.next, Instant::now(), request));
+                    let sent = Instant::now();
+                    h.in_flight = Some(InFlight { seq: h.next, first: sent, last: sent, request });
                     h.due += period;
                 }
-                Some((_, sent, request)) if now.duration_since(*sent) >= RESEND => {
-                    send(&socket, request)?;
+                Some(f) if now.duration_since(f.last) >= RESEND => {
+                    send(&socket, &f.request)?;
+                    f.last = Instant::now();
                     resends += 1;
                 }
                 _ => {}
@@ -272,10 +282,10 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
         };
         let Some(h) = by_token.get(&token).map(|&i| &mut hosts[i]) else { continue };
         // A reply to a resent frame may come twice: only the first counts.
-        if let Some((expected, sent, _)) = &h.in_flight
-            && *expected == seq
+        if let Some(f) = &h.in_flight
+            && f.seq == seq
         {
-            latencies_ns.push(arrived.duration_since(*sent).as_nanos().try_into().unwrap_or(u64::MAX));
+            latencies_ns.push(arrived.duration_since(f.first).as_nanos().try_into().unwrap_or(u64::MAX));
             h.in_flight = None;
             h.next += 1;
             if h.next > frames_each {
