@@ -12,8 +12,23 @@ pub struct Discrete {
     pub bd: DMatrix<f64>,
 }
 
-/// exp([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]] (Van Loan).
+/// Ad = exp(A dt), and Bd = integral of exp(A s) B over the step = A^-1 (Ad - I) B when A is
+/// invertible: an exponential of the n x n matrix only, against the (n + m) square one of Van
+/// Loan's form (for the flexible model 36 against 50: under half the work). The flexible model's
+/// A is invertible away from static divergence, where its state-space cannot be built anyway; its
+/// eigenvalues (at least 5 rad/s) keep (e^(lambda dt) - 1) / lambda accurate (tested against Van
+/// Loan below). A singular A takes Van Loan's form.
 pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt_s: f64) -> Discrete {
+    let ad = (a * dt_s).exp();
+    let n = a.nrows();
+    match a.clone().lu().solve(&((&ad - DMatrix::<f64>::identity(n, n)) * b)) {
+        Some(bd) if bd.iter().all(|v| v.is_finite()) => Discrete { ad, bd },
+        _ => van_loan(a, b, dt_s),
+    }
+}
+
+/// exp([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]] (Van Loan), for any A.
+pub fn van_loan(a: &DMatrix<f64>, b: &DMatrix<f64>, dt_s: f64) -> Discrete {
     let (n, m) = (a.nrows(), b.ncols());
     let mut aug = DMatrix::zeros(n + m, n + m);
     aug.view_mut((0, 0), (n, n)).copy_from(&(a * dt_s));
@@ -68,6 +83,32 @@ mod tests {
             let eta = simulate(&a, &b, 1.0 / hz, 1.0, [0.0, 0.0], |_| w * w);
             assert!((eta - (1.0 - free_response(w, zeta, 1.0))).abs() < 1e-9, "{hz} Hz");
         }
+    }
+
+    #[test]
+    fn the_flexible_models_discretize_as_van_loan_has_it() {
+        use crate::flex::{FlexStateSpace, FlowCondition};
+        let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft");
+        for conf in ["conf1", "conf2", "conf3"] {
+            let m = crate::model::AircraftModel::load_named(&dir, conf).unwrap();
+            for speed_m_s in [150.0, 224.6, 300.0] {
+                let s = FlexStateSpace::new(&m, &m.damping_stable, FlowCondition { speed_m_s, density_kg_m3: 0.41271 }).unwrap();
+                for hz in [30.0, 120.0, 1000.0] {
+                    let (fast, reference) = (zoh(&s.a, &s.b, 1.0 / hz), van_loan(&s.a, &s.b, 1.0 / hz));
+                    let close = |x: &DMatrix<f64>, r: &DMatrix<f64>| (x - r).amax() <= 1e-12 * r.amax();
+                    assert!(close(&fast.ad, &reference.ad) && close(&fast.bd, &reference.bd), "{conf} at {speed_m_s} m/s, {hz} Hz");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_singular_system_takes_van_loans_form() {
+        // A double integrator: A is singular, Bd = [dt^2 / 2, dt].
+        let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+        let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+        let d = zoh(&a, &b, 0.1);
+        assert!((d.bd[(0, 0)] - 0.005).abs() < 1e-15 && (d.bd[(1, 0)] - 0.1).abs() < 1e-15, "{}", d.bd);
     }
 
     #[test]
