@@ -37,11 +37,12 @@ DEFAULT_TIMEOUT_S = 5.0
 
 IDLES = ("block", "spin", "spin-then-block")
 DEFAULT_IDLE = "spin-then-block"
-# A reply normally comes in 10-50 us; one that re-discretizes the flexible model (V or rho moved
-# by 0.1 %: every fifth frame in turbulence) takes 330-420 us (conf1 to conf3). The budget covers
-# both with room for a slower or busier machine. Measured on conf1's turbulence, 20000 frames, us
-# a frame: block 139, a budget of 100 us 126, 300 us 123, 500 us 119, 1000 us 119, spin 120. It
-# bounds the waste at 1 ms a resend when no reply comes.
+# A reply normally comes in 10-50 us; one that re-discretizes the flexible model (V or rho beyond
+# 0.1 % of every flow condition the session keeps) takes 170-230 us (conf1 to conf3). The budget
+# covers both with room for a slower or busier machine. Measured on conf1's turbulence when the
+# daemon still re-discretized every fifth frame, at 330-420 us, 20000 frames, us a frame: block
+# 139, a budget of 100 us 126, 300 us 123, 500 us 119, 1000 us 119, spin 120. It bounds the waste
+# at 1 ms a resend when no reply comes.
 DEFAULT_SPIN_US = 1000.0
 
 _monotonic = time.monotonic
