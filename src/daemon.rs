@@ -157,10 +157,10 @@ fn sweep_period(idle_timeout: Duration) -> Duration {
 }
 
 /// ICMP errors from an earlier send surface on the next receive on some systems; they concern
-/// one peer, not the socket.
+/// one peer, not the socket. (An empty receive is the Receiver's `Ok(None)`, never an error.)
 fn is_transient(e: &std::io::Error) -> bool {
     use std::io::ErrorKind::*;
-    matches!(e.kind(), ConnectionReset | ConnectionRefused | Interrupted | WouldBlock)
+    matches!(e.kind(), ConnectionReset | ConnectionRefused | Interrupted)
 }
 
 /// One client's flexible aircraft and where its frames are.

@@ -372,7 +372,11 @@ impl Rows {
     /// [left right], row by row.
     fn beside(left: &DMatrix<f64>, right: &DMatrix<f64>) -> Rows {
         let cols = left.ncols() + right.ncols();
-        let values = (0..left.nrows()).flat_map(|i| left.row(i).iter().chain(right.row(i).iter()).copied().collect::<Vec<_>>()).collect();
+        let mut values = Vec::with_capacity(left.nrows() * cols);
+        for i in 0..left.nrows() {
+            values.extend(left.row(i).iter());
+            values.extend(right.row(i).iter());
+        }
         Rows { cols, values }
     }
 
@@ -510,9 +514,7 @@ impl FlexStepper {
             self.x = x;
             return Ok(FrameOutput { loads: Loads::from_slice(loads.as_slice()), eta: self.x.rows(0, nm).iter().copied().collect(), eta_dot: vec![0.0; nm] });
         }
-        let n = self.x.len();
-        self.z[..n].copy_from_slice(self.x.as_slice());
-        self.z[n..].copy_from_slice(self.u.as_slice());
+        fill_z(&mut self.z, &self.x, &self.u);
         cached.loads.apply(&self.z, &mut self.y);
         // x_k was finite when it was stored; the loads are checked before anyone uses them.
         finite(&self.y, "the loads")?;
@@ -539,14 +541,20 @@ impl FlexStepper {
             }
         };
         let (_, step) = cached.discrete.insert(entry);
-        let n = self.x.len();
-        self.z[..n].copy_from_slice(self.x.as_slice());
-        self.z[n..].copy_from_slice(self.u.as_slice());
+        fill_z(&mut self.z, &self.x, &self.u);
         step.apply(&self.z, &mut self.next);
         finite(&self.next, "the next modal state")?;
         self.x.as_mut_slice().copy_from_slice(&self.next);
         Ok(())
     }
+}
+
+/// z = [x; u], the vector both of a frame's products take. A free function over the fields, as
+/// the cache is borrowed when it is called.
+fn fill_z(z: &mut [f64], x: &DVector<f64>, u: &DVector<f64>) {
+    let (zx, zu) = z.split_at_mut(x.len());
+    zx.copy_from_slice(x.as_slice());
+    zu.copy_from_slice(u.as_slice());
 }
 
 /// Flow conditions a stepper keeps matrices for. In turbulence the airspeed wanders over some

@@ -9,9 +9,9 @@ use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 /// How long `spin-then-block` polls before it blocks. In a lockstep run the next frame arrives
-/// about 15-30 us after a reply (JSBSim's step and the bridge's work), so a few hundred
-/// microseconds keep a fast run polling while an idle daemon blocks almost at once (chosen with
-/// `flexsim bench`; README, Performance).
+/// some 30 us after a reply (JSBSim's step and the bridge's work; budgets of 30 us and less were
+/// measured too short), so a few hundred microseconds keep a fast run polling while an idle
+/// daemon blocks almost at once (chosen with `flexsim bench`; README, Performance).
 pub const DEFAULT_SPIN: Duration = Duration::from_micros(200);
 
 /// A receiving end's idle strategy.
