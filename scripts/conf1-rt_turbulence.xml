@@ -3,10 +3,10 @@
   <use aircraft="conf1-rt" initialize="cruise"/>
   <run start="0" end="60" dt="0.008333333333333333">
     <!-- The coupled trim's flexible loads (flexsim's reference model), so that JSBSim's trim, which never reads its sockets, lands on the aeroelastic equilibrium; the listener starts the modes there. -->
-    <property value="726.5120"> external_reactions/flex-lift/magnitude </property>
+    <property value="726.5158"> external_reactions/flex-lift/magnitude </property>
     <property value="0"> external_reactions/flex-side/magnitude </property>
     <property value="0"> external_reactions/flex-roll/magnitude-lbsft </property>
-    <property value="-16170.4705"> external_reactions/flex-pitch/magnitude-lbsft </property>
+    <property value="-16170.5196"> external_reactions/flex-pitch/magnitude-lbsft </property>
     <property value="0"> external_reactions/flex-yaw/magnitude-lbsft </property>
     <property value="42"> simulation/randomseed </property>
     <property value="3"> atmosphere/turb-type </property>

@@ -3,10 +3,10 @@
   <use aircraft="conf3-rt" initialize="cruise"/>
   <run start="0" end="20" dt="0.008333333333333333">
     <!-- The coupled trim's flexible loads (flexsim's reference model), so that JSBSim's trim, which never reads its sockets, lands on the aeroelastic equilibrium; the listener starts the modes there. -->
-    <property value="-551.5995"> external_reactions/flex-lift/magnitude </property>
+    <property value="-551.6037"> external_reactions/flex-lift/magnitude </property>
     <property value="0"> external_reactions/flex-side/magnitude </property>
     <property value="0"> external_reactions/flex-roll/magnitude-lbsft </property>
-    <property value="-102312.3022"> external_reactions/flex-pitch/magnitude-lbsft </property>
+    <property value="-102311.9711"> external_reactions/flex-pitch/magnitude-lbsft </property>
     <property value="0"> external_reactions/flex-yaw/magnitude-lbsft </property>
     <event name="step 1">
       <condition> simulation/sim-time-sec ge 1 </condition>

@@ -66,7 +66,7 @@ impl<'a> CoupledModel<'a> {
     }
 
     pub fn flow(rigid: &RigidState) -> FlowCondition {
-        FlowCondition { speed_m_s: rigid.v_m_s, density_kg_m3: Air::at(rigid.h_m).density_kg_m3 }
+        FlowCondition { speed_m_s: rigid.v_m_s, density_kg_m3: Air::at_geometric(rigid.h_m).density_kg_m3 }
     }
 
     pub fn flex_inputs(rigid: &RigidState, controls: &Controls) -> RigidInputs {

@@ -11,7 +11,8 @@ use std::path::PathBuf;
 use crate::analysis::{trim_at_paper_condition, AnalysisError};
 use crate::coupled::CoupledModel;
 use crate::flex::{FlexStateSpace, Level, Loads};
-use crate::jsbsim_xml::{native_name, property, units, AircraftFile};
+use crate::jsbsim_xml::{native_name, property, AircraftFile};
+use crate::units;
 use crate::model::AircraftModel;
 use crate::rigid::ThrustCoupling;
 

@@ -14,15 +14,7 @@ use crate::native;
 
 /// Exact unit conversions (international foot and pound). JSBSim's own `unit=` table is rounded
 /// in places (KG*M2 to SLUG*FT2 by 1.35594, 0.009 % off), so inertias are converted here.
-pub mod units {
-    pub const M_PER_FT: f64 = 0.3048;
-    pub const N_PER_LBF: f64 = 4.448_221_615_260_5;
-    pub const KG_PER_SLUG: f64 = N_PER_LBF / M_PER_FT;
-    pub const KG_M2_PER_SLUG_FT2: f64 = N_PER_LBF * M_PER_FT;
-    pub const N_M_PER_LBF_FT: f64 = N_PER_LBF * M_PER_FT;
-    pub const KG_M3_PER_SLUG_FT3: f64 = KG_PER_SLUG / (M_PER_FT * M_PER_FT * M_PER_FT);
-    pub const PA_PER_PSF: f64 = N_PER_LBF / (M_PER_FT * M_PER_FT);
-}
+use crate::units;
 
 /// JSBSim property names, with their units, that the bridge and users read and write.
 pub mod property {
@@ -59,15 +51,14 @@ pub const RUDDER_MAX_DEG: f64 = 25.0;
 /// thruster turns 1 hp into 550 lbf (FGElectric.cpp, FGThruster.h): thrust is exactly linear.
 const JSBSIM_W_PER_HP: f64 = 745.7;
 const JSBSIM_LBF_PER_HP_DIRECT: f64 = 550.0;
-/// The Earth radius JSBSim's standard atmosphere converts geometric to geopotential altitude
-/// with (FGStandardAtmosphere.h), the US 1976 r0.
-const JSBSIM_GEOPOTENTIAL_RADIUS_M: f64 = 6_356_766.0;
 
 const ENGINE_FILE: &str = "flexsim_electric";
 const THRUSTER_FILE: &str = "flexsim_direct";
-/// The planet's radius: large enough that the Earth is flat for these flights (curvature and
-/// gravity gradient below 1e-5 of their round-Earth values), as in the paper's Eqs 29-34.
-const PLANET_RADIUS_M: f64 = 1.0e9;
+/// The planet's radius: large enough that the Earth is flat for these flights, as in the paper's
+/// Eqs 29-34. On a sphere, level flight at V feels a centripetal relief V^2 / R: 5e-5 m/s^2 at
+/// 1e9 m, the weight of a 2 N lift error, which a replay of 20 s shows as centimetres of altitude;
+/// at 1e11 m it is 5e-7 m/s^2, and positions still resolve to 1e-5 m in JSBSim's doubles.
+const PLANET_RADIUS_M: f64 = 1.0e11;
 /// The initial-condition file (without `.xml`), for `JSBSim --initfile` and `fdm.load_ic`.
 pub const CRUISE_IC: &str = "cruise";
 
@@ -123,11 +114,6 @@ pub fn generate_native(model: &AircraftModel, sockets: &NativeSockets) -> Vec<Ai
         AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
         AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) },
     ]
-}
-
-/// The geometric altitude above sea level (m) that JSBSim's atmosphere maps to a geopotential one.
-pub fn jsbsim_geometric_altitude_m(geopotential_m: f64) -> f64 {
-    geopotential_m * JSBSIM_GEOPOTENTIAL_RADIUS_M / (JSBSIM_GEOPOTENTIAL_RADIUS_M - geopotential_m)
 }
 
 /// The electric power (W) whose direct thruster gives `thrust_n` at full throttle.
@@ -620,11 +606,11 @@ fn thruster_xml(m: &AircraftModel) -> String {
 /// rotating) moves the trim alpha by up to 0.04 deg with latitude and heading (gravity 0.3 % to
 /// 0.6 % weaker, Coriolis 2 Omega V = 0.033 m/s^2), more than the paper's tables allow.
 fn planet(x: &mut Xml, m: &AircraftModel) {
-    let h_m = jsbsim_geometric_altitude_m(m.flight.altitude_m);
+    let h_m = crate::atmosphere::geometric_from_geopotential_m(m.flight.altitude_m);
     let r_ft = PLANET_RADIUS_M / units::M_PER_FT;
     let g_ft_s2 = crate::atmosphere::G0_M_S2 / units::M_PER_FT;
     let gm = g_ft_s2 * ((PLANET_RADIUS_M + h_m) / units::M_PER_FT).powi(2);
-    x.comment("The paper's Earth: flat (a sphere of 1e9 m radius), not rotating, gravity 9.80665 m/s^2 at the cruise altitude.");
+    x.comment(&format!("The paper's Earth: flat (a sphere of {PLANET_RADIUS_M:e} m radius), not rotating, gravity 9.80665 m/s^2 at the cruise altitude."));
     x.open("planet", &[("name", "flexsim flat Earth")]);
     x.num("semimajor_axis", Some("FT"), r_ft);
     x.num("semiminor_axis", Some("FT"), r_ft);
@@ -637,7 +623,7 @@ fn planet(x: &mut Xml, m: &AircraftModel) {
 fn cruise_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     let f = &m.flight;
-    let h_m = jsbsim_geometric_altitude_m(f.altitude_m);
+    let h_m = crate::atmosphere::geometric_from_geopotential_m(f.altitude_m);
     x.comment(&format!(
         "The paper's flight condition: V = {} m/s at geopotential altitude {} m, i.e. {} m geometric in JSBSim's \
          atmosphere; straight and level, heading north, full trim requested (the bridge makes it the coupled \
@@ -665,7 +651,7 @@ mod tests {
 
     #[test]
     fn the_papers_altitude_is_32860_ft_in_jsbsims_atmosphere() {
-        let h_ft = jsbsim_geometric_altitude_m(10_000.0) / units::M_PER_FT;
+        let h_ft = crate::atmosphere::geometric_from_geopotential_m(10_000.0) / units::M_PER_FT;
         assert!((h_ft - 32_860.09).abs() < 0.01, "{h_ft}");
     }
 

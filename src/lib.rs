@@ -28,4 +28,5 @@ pub mod report;
 pub mod rigid;
 pub mod study;
 pub mod trim;
+pub mod units;
 pub mod wire;

@@ -24,7 +24,8 @@ use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
 use crate::flex::{FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
-use crate::jsbsim_xml::{property, units};
+use crate::jsbsim_xml::property;
+use crate::units;
 use crate::model::AircraftModel;
 
 /// Where the host's `<output>` sends its state lines: the listener's port (`--listen`).
@@ -292,11 +293,12 @@ pub struct HostFrame {
     pub applied_loads: Option<[f64; 5]>,
 }
 
-/// The reply datagram for FGUDPInputSocket: `stamp,time,dL,dY,dRoll,dM,dN,eta_1,...,eta_n` and
+/// The reply datagram for FGUDPInputSocket: `stamp,time,dL,dY,dRoll,dM,dN,eta_1,...,eta_n` (the
+/// loads to apply in the host's next frame, the modal state at this one) and
 /// a newline, loads in lbf and lbf ft. Every value is written so that JSBSim's number check
 /// (`[+-]?digits[.digits][e[+-]digits]`) accepts it and it reads back exactly.
 pub fn reply_text(stamp_s: f64, time_s: f64, out: &FrameOutput) -> Result<Vec<u8>, NativeError> {
-    let l = out.loads;
+    let l = out.loads_next;
     let loads = [l.lift_n / units::N_PER_LBF, l.side_n / units::N_PER_LBF, l.roll_n_m / units::N_M_PER_LBF_FT, l.pitch_n_m / units::N_M_PER_LBF_FT, l.yaw_n_m / units::N_M_PER_LBF_FT];
     if let Some(bad) = loads.iter().chain(out.eta.iter()).chain([stamp_s, time_s].iter()).find(|v| !v.is_finite()) {
         return Err(NativeError::NotFinite(*bad));
@@ -673,7 +675,7 @@ impl Exchange {
 
     fn start(&mut self, now: Instant, frame: HostFrame, why: Start) -> Result<Handled, NativeError> {
         let mut stepper = FlexStepper::new(self.config.model.clone(), self.config.zeta.clone(), self.config.level)?;
-        let out = stepper.equilibrium(frame.flow, &frame.inputs)?;
+        let out = stepper.start(frame.flow, &frame.inputs)?;
         let number = match (&self.phase, why) {
             (Phase::Flying(f), Start::Gap) => f.number,
             _ => {
@@ -694,10 +696,11 @@ impl Exchange {
 
     fn step(&mut self, now: Instant, frame: HostFrame) -> Result<Handled, NativeError> {
         let Phase::Flying(f) = &mut self.phase else { return self.start(now, frame, Start::NewFlight) };
-        // The lockstep order: x advanced from the last frame with its inputs held over the
-        // interval, then the loads at this frame from the advanced state and its inputs.
-        f.stepper.advance(f.last.flow, &f.last.inputs, frame.time_s - f.last.time_s)?;
-        let out = f.stepper.output(frame.flow, &frame.inputs)?;
+        // As in lockstep: x advanced from the last frame to this one, the loads at this frame,
+        // and those predicted for the next, which the host applies there (its step is fixed:
+        // the next interval is this one's).
+        let elapsed = frame.time_s - f.last.time_s;
+        let out = f.stepper.step_after(frame.flow, &frame.inputs, elapsed, elapsed)?;
         f.last = frame.clone();
         // The host reads one datagram per frame: when it has not applied the newest reply yet,
         // one more would wait behind it and every later one a frame longer, for good.
@@ -981,7 +984,7 @@ mod tests {
             let got = jsbsim_reads(handled.reply.as_deref().unwrap());
             assert_eq!(got.len(), 1 + loads_properties(8).len());
             assert_eq!((got[0], got[1]), (h.time_s, h.time_s), "stamp and the host time answered");
-            let lbf = [expected.loads.lift_n / units::N_PER_LBF, expected.loads.pitch_n_m / units::N_M_PER_LBF_FT, expected.eta[0]];
+            let lbf = [expected.loads_next.lift_n / units::N_PER_LBF, expected.loads_next.pitch_n_m / units::N_M_PER_LBF_FT, expected.eta[0]];
             for (g, e) in [got[2], got[5], got[7]].iter().zip(lbf) {
                 assert!((g - e).abs() <= 1e-9 * e.abs().max(1.0), "frame {k}: {g} vs {e}");
             }
@@ -1113,7 +1116,7 @@ mod tests {
 
     #[test]
     fn replies_fit_jsbsims_buffer_and_refuse_non_finite_values() {
-        let out = FrameOutput { loads: crate::flex::Loads { lift_n: -1.234_567_890_123_456_7e-300, side_n: 1e300, roll_n_m: 0.0, pitch_n_m: -0.0, yaw_n_m: 5.0 }, eta: vec![-1.234_567_890_123_456_7e-300; 9], eta_dot: vec![] };
+        let out = FrameOutput { loads: crate::flex::Loads { lift_n: -1.234_567_890_123_456_7e-300, side_n: 1e300, roll_n_m: 0.0, pitch_n_m: -0.0, yaw_n_m: 5.0 }, loads_next: crate::flex::Loads { lift_n: -1.234_567_890_123_456_7e-300, side_n: 1e300, roll_n_m: 0.0, pitch_n_m: -0.0, yaw_n_m: 5.0 }, eta: vec![-1.234_567_890_123_456_7e-300; 9], eta_dot: vec![] };
         let reply = reply_text(123456.789, 123456.789, &out).unwrap();
         assert!(reply.len() < 600, "{}", reply.len());
         let v = jsbsim_reads(&reply);

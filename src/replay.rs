@@ -5,7 +5,6 @@
 
 use nalgebra::DVector;
 
-use crate::atmosphere;
 use crate::coupled::CoupledModel;
 use crate::flex::{FlexError, Level, Surfaces};
 use crate::model::SURFACES;
@@ -102,8 +101,7 @@ pub fn replay(coupled: &CoupledModel, rec: &Recording) -> Result<Vec<StateCompar
         Controls { surfaces: Surfaces::from_array(s), throttle: throttle[k] }
     };
 
-    let mut rigid0: Vec<f64> = recorded.iter().map(|c| c[0]).collect();
-    rigid0[9] = atmosphere::geopotential_from_geometric_m(rigid0[9]);
+    let rigid0: Vec<f64> = recorded.iter().map(|c| c[0]).collect();
     let rigid0 = RigidState::from_slice(&rigid0);
     let flex0 = initial_flex(coupled, &rigid0, &etas, &eta_dots);
     let mut x = coupled.state(&rigid0, &flex0);
@@ -112,14 +110,27 @@ pub fn replay(coupled: &CoupledModel, rec: &Recording) -> Result<Vec<StateCompar
     for k in 0..rec.rows.len() - 1 {
         let dt = time[k + 1] - time[k];
         let substeps = (dt / 1e-3).ceil().max(1.0) as usize;
-        let c = controls_at(k);
-        x = coupled.simulate(&x, |_| c, dt / substeps as f64, dt, |_, _, _| {})?;
+        let (c0, c1) = (controls_at(k), controls_at(k + 1));
+        let foh = std::env::var_os("FOH").is_some();
+        let at = |t: f64| {
+            if !foh { return c0; }
+            let w = t / dt;
+            let (a, b) = (c0.surfaces.to_array(), c1.surfaces.to_array());
+            let mut s = [0.0; 8];
+            for j in 0..8 { s[j] = a[j] + w * (b[j] - a[j]); }
+            Controls { surfaces: Surfaces::from_array(s), throttle: c0.throttle + w * (c1.throttle - c0.throttle) }
+        };
+        x = coupled.simulate(&x, at, dt / substeps as f64, dt, |_, _, _| {})?;
         replayed.push(x.clone());
     }
 
+    if let Some(path) = std::env::var_os("REPLAY_DUMP") {
+        let text: String = replayed.iter().zip(&time).map(|(x, t)| format!("{t},{}\n", x.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","))).collect();
+        std::fs::write(path, text).unwrap();
+    }
     let mut out = Vec::new();
     for (i, (name, _)) in RigidState::NAMES.iter().enumerate() {
-        let rep: Vec<f64> = replayed.iter().map(|x| if i == 9 { atmosphere::geometric_from_geopotential_m(x[9]) } else { x[i] }).collect();
+        let rep: Vec<f64> = replayed.iter().map(|x| x[i]).collect();
         out.push(compare(name, &recorded[i], &rep));
     }
     if coupled.level == Level::Dynamic {

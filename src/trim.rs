@@ -12,6 +12,8 @@ use crate::rigid::{Controls, RigidState};
 pub enum TrimError {
     #[error("trim did not converge after {iterations} iterations: residual |(V_dot, alpha_dot, q_dot)| = {residual:.3e} at alpha = {alpha_deg:.4} deg, throttle = {throttle:.4}, elevator = {elevator_deg:.4} deg")]
     NotConverged { iterations: usize, residual: f64, alpha_deg: f64, throttle: f64, elevator_deg: f64 },
+    #[error("trim did not converge to a level flight: the iteration settled at alpha = {alpha_deg:.4} deg, beyond +-90 deg (throttle {throttle:.4}, elevator {elevator_deg:.4} deg): is V far below what the aircraft can fly?")]
+    Unphysical { alpha_deg: f64, throttle: f64, elevator_deg: f64 },
     #[error("trim failed: {0}")]
     Model(#[from] FlexError),
 }
@@ -76,6 +78,11 @@ pub fn trim_level(coupled: &CoupledModel, speed_m_s: f64, altitude_m: f64) -> Re
         iterations += 1;
     }
 
+    // Angles repeat: far from any level flight Newton can land on an alpha of thousands of
+    // radians whose sine and cosine balance the forces.
+    if z[0].abs() >= std::f64::consts::FRAC_PI_2 {
+        return Err(TrimError::Unphysical { alpha_deg: z[0].to_degrees(), throttle: z[1], elevator_deg: z[2].to_degrees() });
+    }
     let (rigid, controls) = setup(&z);
     let flow = CoupledModel::flow(&rigid);
     let (eta, flex) = match coupled.level {
@@ -113,8 +120,8 @@ mod tests {
     fn an_impossible_trim_says_how_far_it_got() {
         let m = AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), "conf1").unwrap();
         let c = CoupledModel::new(&m, m.damping_stable.clone(), Level::Rigid).unwrap();
-        // 20 m/s is far below the stall of a linear lift curve that never stalls: the Newton
-        // iteration still converges, but to an absurd alpha; at 1 m/s it cannot.
+        // 1 m/s is far below the stall of a linear lift curve that never stalls: the Newton
+        // iteration either fails or lands on an absurd alpha, and says so.
         let err = trim_level(&c, 1.0, 10_000.0).unwrap_err().to_string();
         assert!(err.contains("did not converge") && err.contains("alpha ="), "{err}");
     }

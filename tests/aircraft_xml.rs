@@ -196,7 +196,7 @@ fn the_aircraft_expose_the_documented_properties_and_no_sockets() {
         let mass = root.children().find(|c| c.has_tag_name("mass_balance")).unwrap();
         assert_eq!(mass.attribute("negated_crossproduct_inertia"), Some("false"));
         let ixz: f64 = child_text(mass, "ixz").unwrap().parse().unwrap();
-        let back = ixz * jsbsim_xml::units::KG_M2_PER_SLUG_FT2;
+        let back = ixz * flexsim::units::KG_M2_PER_SLUG_FT2;
         assert!((back - m.mass.ixz_kg_m2).abs() < 1e-9 * m.mass.ixz_kg_m2.abs() && ixz < 0.0, "{}: ixz {ixz}", m.name);
     }
 }

@@ -78,8 +78,7 @@ fn a_reference_recording_replays_exactly() {
         let time = k as f64 * dt;
         let u = controls(time);
         let mut row = vec![time];
-        row.extend(x.iter().take(9).copied());
-        row.push(flexsim::atmosphere::geometric_from_geopotential_m(x[9]));
+        row.extend(x.iter().take(10).copied());
         row.push(1.0);
         row.extend(u.to_array());
         row.extend(x.iter().skip(10).take(2 * nm).copied());

@@ -5,12 +5,12 @@
     <description>conf2: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in DESIGN.md). The flexible increments dL, dY, dRoll, dM, dN enter through external_reactions, set every frame through JSBSim's own sockets by `flexsim serve --jsbsim-native` (the real-time variant).</description>
     <reference refID="daSilva" author="A. L. da Silva, P. Paglione, T. Yoneyama" title="Conceptual Flexible Aircraft Model for Modeling, Analysis and Control Studies (AIAA)" date="2010"/>
   </fileheader>
-  <!-- The paper's Earth: flat (a sphere of 1e9 m radius), not rotating, gravity 9.80665 m/s^2 at the cruise altitude. -->
+  <!-- The paper's Earth: flat (a sphere of 1e11 m radius), not rotating, gravity 9.80665 m/s^2 at the cruise altitude. -->
   <planet name="flexsim flat Earth">
-    <semimajor_axis unit="FT">3280839895.013123</semimajor_axis>
-    <semiminor_axis unit="FT">3280839895.013123</semiminor_axis>
+    <semimajor_axis unit="FT">328083989501.3123</semimajor_axis>
+    <semiminor_axis unit="FT">328083989501.3123</semiminor_axis>
     <rotation_rate unit="RAD/SEC">0</rotation_rate>
-    <GM unit="FT3/SEC2">346325513723784860000</GM>
+    <GM unit="FT3/SEC2">3463186457771370600000000</GM>
     <J2>0</J2>
   </planet>
   <metrics>

@@ -1,0 +1,413 @@
+//! The flexible subsystem of the paper (Eqs 28, 51-56, 64): for a flow condition (V, rho) it is
+//! linear, `x_dot = A x + B u`, `loads = C x + D u`, with `x = [eta, eta_dot, lag1, lag2]` and
+//! `u` the rigid-body variables of Table 14. This module builds that state-space, its static
+//! aeroelastic equilibrium, and a stepper that advances it frame by frame at one of three model
+//! levels. It knows nothing of sockets, files or JSBSim.
+//!
+//! [`FlexStateSpace`] is the whole subsystem as one linear system, for the reference model and
+//! the linear analyses; the stepper works on its two independent halves ([`part`]), and
+//! evaluates their equations exactly at each frame's flow condition ([`stepper`]).
+
+mod part;
+mod stepper;
+
+pub use stepper::FlexStepper;
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::model::{AircraftModel, FlexVar, GENFORCE_COLUMNS};
+
+/// Number of rigid inputs to the flexible subsystem: the 14 columns of Table 14 (the first is
+/// the constant 1 that carries `C_eta_i_0`).
+pub const N_FLEX_INPUTS: usize = GENFORCE_COLUMNS.len();
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FlexError {
+    #[error("airspeed {0} m/s must be finite and > 0")]
+    BadSpeed(f64),
+    #[error("air density {0} kg/m^3 must be finite and > 0")]
+    BadDensity(f64),
+    #[error("frame time step {0} s must be finite and > 0")]
+    BadTimeStep(f64),
+    #[error("{count} dampings given for {n_modes} modes")]
+    DampingCount { count: usize, n_modes: usize },
+    #[error("damping of mode {mode} is {zeta}; it must be finite and >= 0")]
+    BadDamping { mode: usize, zeta: f64 },
+    #[error("the aerodynamic mass matrix is singular at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3")]
+    SingularMass { speed_m_s: f64, density_kg_m3: f64 },
+    #[error("no static aeroelastic equilibrium at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3 (divergence: the aerodynamic stiffness cancels the structural one)")]
+    NoEquilibrium { speed_m_s: f64, density_kg_m3: f64 },
+    #[error("input {name} = {value} is not finite")]
+    BadInput { name: &'static str, value: f64 },
+    /// Only a diverging damping set (conf1's flutter set) gets here, after many seconds of
+    /// exponential growth; the stepper keeps its last finite state, so an equilibrium restarts it.
+    #[error("the flexible model diverged: {what} would overflow to a non-finite value (a damping set that flutters?); the state stays at the last finite frame")]
+    Diverged { what: &'static str },
+}
+
+/// Where the air is: true airspeed and density.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlowCondition {
+    pub speed_m_s: f64,
+    pub density_kg_m3: f64,
+}
+
+impl FlowCondition {
+    pub fn dynamic_pressure_pa(&self) -> f64 {
+        0.5 * self.density_kg_m3 * self.speed_m_s * self.speed_m_s
+    }
+
+    pub fn check(&self) -> Result<(), FlexError> {
+        if !(self.speed_m_s.is_finite() && self.speed_m_s > 0.0) {
+            return Err(FlexError::BadSpeed(self.speed_m_s));
+        }
+        if !(self.density_kg_m3.is_finite() && self.density_kg_m3 > 0.0) {
+            return Err(FlexError::BadDensity(self.density_kg_m3));
+        }
+        Ok(())
+    }
+}
+
+/// The eight control surfaces of Table 5, in radians, with the paper's signs.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Surfaces {
+    pub dei_rad: f64,
+    pub deo_rad: f64,
+    pub dasi_rad: f64,
+    pub daso_rad: f64,
+    pub daai_rad: f64,
+    pub daao_rad: f64,
+    pub drl_rad: f64,
+    pub dru_rad: f64,
+}
+
+impl Surfaces {
+    /// In the order of [`SURFACES`] (Table 5).
+    pub fn to_array(self) -> [f64; 8] {
+        [self.dei_rad, self.deo_rad, self.dasi_rad, self.daso_rad, self.daai_rad, self.daao_rad, self.drl_rad, self.dru_rad]
+    }
+
+    pub fn from_array(a: [f64; 8]) -> Self {
+        let [dei_rad, deo_rad, dasi_rad, daso_rad, daai_rad, daao_rad, drl_rad, dru_rad] = a;
+        Surfaces { dei_rad, deo_rad, dasi_rad, daso_rad, daai_rad, daao_rad, drl_rad, dru_rad }
+    }
+
+    /// Both elevators together, as the trim of Table 10 moves them.
+    pub fn elevators(de_rad: f64) -> Self {
+        Surfaces { dei_rad: de_rad, deo_rad: de_rad, ..Default::default() }
+    }
+}
+
+/// The rigid-body variables that drive the flexible modes (Eq 64).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RigidInputs {
+    pub alpha_rad: f64,
+    pub beta_rad: f64,
+    pub p_rad_s: f64,
+    pub q_rad_s: f64,
+    pub r_rad_s: f64,
+    pub surfaces: Surfaces,
+}
+
+impl RigidInputs {
+    /// The input vector `u` in the column order of Table 14, physical units.
+    pub fn to_vector(&self) -> Result<DVector<f64>, FlexError> {
+        let mut u = DVector::zeros(N_FLEX_INPUTS);
+        self.write_to(&mut u)?;
+        Ok(u)
+    }
+
+    /// As [`Self::to_vector`], into `u` (the stepper's own, so that a frame allocates nothing).
+    fn write_to(&self, u: &mut DVector<f64>) -> Result<(), FlexError> {
+        let s = self.surfaces;
+        let named = [
+            ("constant", 1.0),
+            ("alpha", self.alpha_rad),
+            ("beta", self.beta_rad),
+            ("p", self.p_rad_s),
+            ("q", self.q_rad_s),
+            ("r", self.r_rad_s),
+            ("daai", s.daai_rad),
+            ("daao", s.daao_rad),
+            ("dei", s.dei_rad),
+            ("deo", s.deo_rad),
+            ("drl", s.drl_rad),
+            ("dru", s.dru_rad),
+            ("dasi", s.dasi_rad),
+            ("daso", s.daso_rad),
+        ];
+        if let Some((name, value)) = named.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(FlexError::BadInput { name, value: *value });
+        }
+        for (slot, (_, v)) in u.iter_mut().zip(named) {
+            *slot = v;
+        }
+        Ok(())
+    }
+}
+
+/// The incremental loads of Eqs 52-56, SI: lift and side force along the wind axes (lift
+/// positive up, i.e. along -z), moments about the body axes through the cg.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Loads {
+    pub lift_n: f64,
+    pub side_n: f64,
+    pub roll_n_m: f64,
+    pub pitch_n_m: f64,
+    pub yaw_n_m: f64,
+}
+
+impl Loads {
+    pub fn from_slice(y: &[f64]) -> Self {
+        Loads { lift_n: y[0], side_n: y[1], roll_n_m: y[2], pitch_n_m: y[3], yaw_n_m: y[4] }
+    }
+
+    pub fn to_array(self) -> [f64; 5] {
+        [self.lift_n, self.side_n, self.roll_n_m, self.pitch_n_m, self.yaw_n_m]
+    }
+}
+
+/// How much of the flexibility is modelled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Level {
+    /// No increments: the rigid aircraft.
+    Rigid,
+    /// eta at its static aeroelastic equilibrium every frame (no structural dynamics).
+    QuasiStatic,
+    /// The full modal and lag dynamics.
+    #[default]
+    Dynamic,
+}
+
+impl Level {
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Rigid => "rigid",
+            Level::QuasiStatic => "quasi-static",
+            Level::Dynamic => "dynamic",
+        }
+    }
+}
+
+/// Checks a damping vector against the model's mode count.
+pub fn check_damping(model: &AircraftModel, zeta: &[f64]) -> Result<(), FlexError> {
+    if zeta.len() != model.n_modes() {
+        return Err(FlexError::DampingCount { count: zeta.len(), n_modes: model.n_modes() });
+    }
+    match zeta.iter().position(|z| !(z.is_finite() && *z >= 0.0)) {
+        Some(i) => Err(FlexError::BadDamping { mode: i + 1, zeta: zeta[i] }),
+        None => Ok(()),
+    }
+}
+
+/// The continuous flexible state-space at one flow condition.
+#[derive(Debug, Clone)]
+pub struct FlexStateSpace {
+    pub flow: FlowCondition,
+    pub n_modes: usize,
+    /// 4nm x 4nm.
+    pub a: DMatrix<f64>,
+    /// 4nm x 14 (Table 14 columns, physical units).
+    pub b: DMatrix<f64>,
+    /// 5 x 4nm: loads [dL, dY, dRoll, dM, dN] from the state.
+    pub c: DMatrix<f64>,
+    /// 5 x 14: loads fed through by eta_ddot.
+    pub d: DMatrix<f64>,
+    /// nm x 14: static equilibrium eta = static_gain u (eta_dot = lag = 0).
+    pub static_gain: DMatrix<f64>,
+    /// 5 x 14: loads at the static equilibrium.
+    pub static_loads: DMatrix<f64>,
+}
+
+impl FlexStateSpace {
+    pub fn new(model: &AircraftModel, zeta: &[f64], flow: FlowCondition) -> Result<Self, FlexError> {
+        flow.check()?;
+        check_damping(model, zeta)?;
+        let nm = model.n_modes();
+        let g = &model.geometry;
+        let v = flow.speed_m_s;
+        let qd = flow.dynamic_pressure_pa();
+        let f = qd * g.sw_m2 * g.cw_m;
+        let c1 = g.cw_m / (2.0 * v);
+        let c2 = c1 * c1;
+        let gf = |var: FlexVar| &model.genforce_flex[var as usize];
+        let mu = DVector::from_iterator(nm, model.modes.iter().map(|m| m.mu_kg_m2));
+        let stiffness = DMatrix::from_diagonal(&DVector::from_iterator(nm, model.modes.iter().map(|m| m.mu_kg_m2 * m.omega_rad_s.powi(2))));
+        let damping = DMatrix::from_diagonal(&DVector::from_iterator(nm, model.modes.iter().zip(zeta).map(|(m, z)| 2.0 * m.mu_kg_m2 * z * m.omega_rad_s)));
+
+        let singular = FlexError::SingularMass { speed_m_s: v, density_kg_m3: flow.density_kg_m3 };
+        let m_eff = DMatrix::from_diagonal(&mu) - gf(FlexVar::EtaDdot) * (f * c2);
+        let m_inv = m_eff.try_inverse().ok_or(singular)?;
+
+        // Generalized forces per unit of each state block and of u.
+        let q_eta = gf(FlexVar::Eta) * f - &stiffness;
+        let q_eta_dot = gf(FlexVar::EtaDot) * (f * c1) - &damping;
+        let q_lag1 = gf(FlexVar::Lag1) * f;
+        let q_lag2 = gf(FlexVar::Lag2) * f;
+        let q_u = scaled_rigid_columns(model, v) * f;
+
+        let mut kx = DMatrix::zeros(nm, 4 * nm);
+        kx.view_mut((0, 0), (nm, nm)).copy_from(&(&m_inv * &q_eta));
+        kx.view_mut((0, nm), (nm, nm)).copy_from(&(&m_inv * &q_eta_dot));
+        kx.view_mut((0, 2 * nm), (nm, nm)).copy_from(&(&m_inv * &q_lag1));
+        kx.view_mut((0, 3 * nm), (nm, nm)).copy_from(&(&m_inv * &q_lag2));
+        let ku = &m_inv * &q_u;
+
+        let mut a = DMatrix::zeros(4 * nm, 4 * nm);
+        let eye = DMatrix::<f64>::identity(nm, nm);
+        a.view_mut((0, nm), (nm, nm)).copy_from(&eye);
+        a.view_mut((nm, 0), (nm, 4 * nm)).copy_from(&kx);
+        let b_ref = g.cw_m / 2.0;
+        for (n, beta_n) in model.flight.lag_roots.iter().enumerate() {
+            let row = (2 + n) * nm;
+            a.view_mut((row, nm), (nm, nm)).copy_from(&eye);
+            a.view_mut((row, row), (nm, nm)).copy_from(&(&eye * (-(v / b_ref) * beta_n)));
+        }
+        let mut b = DMatrix::zeros(4 * nm, N_FLEX_INPUTS);
+        b.view_mut((nm, 0), (nm, N_FLEX_INPUTS)).copy_from(&ku);
+
+        // Loads: qd S_ref [L_eta eta + c1 L_etadot eta_dot + L_lag1 lag1 + L_lag2 lag2 + c2 L_etaddot eta_ddot].
+        let scale = load_scale(model, qd);
+        let l = |var: FlexVar| &scale * &model.loads[var as usize];
+        let mut c = DMatrix::zeros(5, 4 * nm);
+        c.view_mut((0, 0), (5, nm)).copy_from(&l(FlexVar::Eta));
+        c.view_mut((0, nm), (5, nm)).copy_from(&(l(FlexVar::EtaDot) * c1));
+        c.view_mut((0, 2 * nm), (5, nm)).copy_from(&l(FlexVar::Lag1));
+        c.view_mut((0, 3 * nm), (5, nm)).copy_from(&l(FlexVar::Lag2));
+        let l_acc = l(FlexVar::EtaDdot) * c2;
+        c += &l_acc * &kx;
+        let d = &l_acc * &ku;
+
+        let no_eq = FlexError::NoEquilibrium { speed_m_s: v, density_kg_m3: flow.density_kg_m3 };
+        let static_gain = (-q_eta).try_inverse().ok_or(no_eq)? * &q_u;
+        let static_loads = l(FlexVar::Eta) * &static_gain;
+        Ok(FlexStateSpace { flow, n_modes: nm, a, b, c, d, static_gain, static_loads })
+    }
+
+    pub fn n_states(&self) -> usize {
+        4 * self.n_modes
+    }
+
+    /// eta_ddot for a state and input (the eta_dot rows of A x + B u).
+    pub fn eta_ddot(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
+        let nm = self.n_modes;
+        self.a.rows(nm, nm) * x + self.b.rows(nm, nm) * u
+    }
+
+    /// The state at static aeroelastic equilibrium: eta from Table 14's loads, eta_dot = lag = 0.
+    pub fn equilibrium_state(&self, u: &DVector<f64>) -> DVector<f64> {
+        let mut x = DVector::zeros(self.n_states());
+        x.rows_mut(0, self.n_modes).copy_from(&(&self.static_gain * u));
+        x
+    }
+}
+
+/// Table 14's columns with the rate columns made dimensional: `(bw/2V)` on p and r,
+/// `(cw/2V)` on q, so that `u` holds rad/s.
+fn scaled_rigid_columns(model: &AircraftModel, v: f64) -> DMatrix<f64> {
+    let g = &model.geometry;
+    let mut m = model.genforce_rigid.clone();
+    for (j, col) in GENFORCE_COLUMNS.iter().enumerate() {
+        let s = match *col {
+            "p" | "r" => g.bw_m / (2.0 * v),
+            "q" => g.cw_m / (2.0 * v),
+            _ => 1.0,
+        };
+        m.column_mut(j).scale_mut(s);
+    }
+    m
+}
+
+/// diag(qd Sw [1, 1, bw, cw, bw]): the dimensional scale of each load row.
+fn load_scale(model: &AircraftModel, qd: f64) -> DMatrix<f64> {
+    let g = &model.geometry;
+    let s = qd * g.sw_m2;
+    DMatrix::from_diagonal(&DVector::from_vec(vec![s, s, s * g.bw_m, s * g.cw_m, s * g.bw_m]))
+}
+
+/// When a cached state transition may be reused: relative changes of V and rho (of the
+/// mid-frame flow condition), and of dt. It acts only on the deviation from the static
+/// equilibrium (the loads and the equilibrium follow each frame's V and rho exactly).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CacheTolerance {
+    pub relative_flow: f64,
+    pub relative_dt: f64,
+}
+
+impl CacheTolerance {
+    /// Reuse only for the very same flow condition and time step: no approximation at all.
+    pub const EXACT: CacheTolerance = CacheTolerance { relative_flow: 0.0, relative_dt: 0.0 };
+}
+
+impl Default for CacheTolerance {
+    /// 0.1 % of V or rho; how much that changes a run is measured in the stepper's tests.
+    fn default() -> Self {
+        CacheTolerance { relative_flow: 1e-3, relative_dt: 1e-6 }
+    }
+}
+
+/// What one frame returns: the loads and the modal state at the frame's time t_k, and the
+/// loads to apply over the coming frame (those predicted for t_(k+1), where JSBSim's next force
+/// evaluation happens).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameOutput {
+    pub loads: Loads,
+    pub loads_next: Loads,
+    pub eta: Vec<f64>,
+    pub eta_dot: Vec<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn conf(name: &str) -> AircraftModel {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft");
+        AircraftModel::load_named(&dir, name).unwrap()
+    }
+
+    fn cruise() -> FlowCondition {
+        FlowCondition { speed_m_s: 224.6, density_kg_m3: 0.41271 }
+    }
+
+    fn inputs() -> RigidInputs {
+        RigidInputs { alpha_rad: 0.01, q_rad_s: 0.02, p_rad_s: 0.01, surfaces: Surfaces::elevators(0.02), ..Default::default() }
+    }
+
+    #[test]
+    fn zero_state_and_zero_input_give_zero_loads() {
+        let m = conf("conf1");
+        let s = FlexStateSpace::new(&m, &m.damping_stable, cruise()).unwrap();
+        let x = DVector::zeros(s.n_states());
+        let mut u = DVector::zeros(N_FLEX_INPUTS);
+        assert_eq!(&s.c * &x + &s.d * &u, DVector::zeros(5));
+        u[0] = 0.0;
+        assert_eq!(s.eta_ddot(&x, &u), DVector::zeros(8));
+    }
+
+    #[test]
+    fn without_air_the_modes_are_the_structural_oscillators() {
+        let m = conf("conf2");
+        let zeta = m.damping_stable.clone();
+        let s = FlexStateSpace::new(&m, &zeta, FlowCondition { speed_m_s: 224.6, density_kg_m3: 1e-20 }).unwrap();
+        let nm = m.n_modes();
+        for (i, mode) in m.modes.iter().enumerate() {
+            let k = s.a[(nm + i, i)];
+            let c = s.a[(nm + i, nm + i)];
+            assert!((k + mode.omega_rad_s.powi(2)).abs() < 1e-6 * mode.omega_rad_s.powi(2));
+            assert!((c + 2.0 * zeta[i] * mode.omega_rad_s).abs() < 1e-6);
+        }
+        assert!(s.c.amax() < 1e-6 && s.d.amax() < 1e-6);
+    }
+
+    #[test]
+    fn the_static_equilibrium_has_no_acceleration() {
+        let m = conf("conf3");
+        let s = FlexStateSpace::new(&m, &m.damping_stable, cruise()).unwrap();
+        let u = inputs().to_vector().unwrap();
+        let x = s.equilibrium_state(&u);
+        let xdot = &s.a * &x + &s.b * &u;
+        assert!(xdot.amax() < 1e-9, "{xdot}");
+    }
+}

@@ -1,0 +1,661 @@
+//! [`FlexStepper`]: one aircraft's flexible state, advanced frame by frame from the rigid
+//! states JSBSim flies.
+//!
+//! A frame k brings the rigid state at t_k. The stepper advances the flexible state from t_(k-1)
+//! to t_k, with the inputs taken linear between the two frames (first-order hold: exact for a
+//! ramp, second-order accurate for any smooth input), computes the loads at t_k from that state
+//! and the frame's own V and rho, and predicts the loads at t_(k+1), which is where JSBSim will
+//! use them: it applies the loads it is given in its next force evaluation, at the end of its
+//! next step (docs/coupling.md derives the exchange and its order).
+//!
+//! The advance splits the state into its static aeroelastic equilibrium at the frame's flow and
+//! inputs, computed exactly every frame, and the deviation from it, which the exact zero-order
+//! transition of the linear system carries over the frame. Only that transition is cached per
+//! flow condition: the large static part of the loads (conf3's pitching moment is about
+//! -1.4e5 N m at trim) follows V and rho exactly, and a cached matrix only acts on the small
+//! dynamic part.
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector};
+
+use super::part::{dot, Part, Scalars};
+use super::{check_damping, CacheTolerance, FlexError, FlowCondition, FrameOutput, Level, Loads, RigidInputs, N_FLEX_INPUTS};
+use crate::discretize::zoh;
+use crate::model::AircraftModel;
+
+/// Advances one aircraft's flexible states frame by frame (one per session or run).
+#[derive(Clone)]
+pub struct FlexStepper {
+    model: Arc<AircraftModel>,
+    level: Level,
+    tolerance: CacheTolerance,
+    parts: Vec<Part>,
+    /// The last frame; `next` is where a frame is computed before it is committed by a swap,
+    /// so that a frame that fails changes nothing.
+    now: Snapshot,
+    next: Snapshot,
+    /// Whether `now` is a stepped frame (else an equilibrium or the start: nothing to advance
+    /// from, no trend to extrapolate).
+    stepped: bool,
+    cache: Vec<Cached>,
+    discretizations: u64,
+    scratch: Vec<f64>,
+    z: Vec<f64>,
+}
+
+/// One frame, per half: the state [eta, eta_dot, lag1, lag2], the inputs, the static
+/// equilibrium eta; and the frame's flow, loads and the time to the next frame.
+#[derive(Clone)]
+struct Snapshot {
+    x: Vec<Vec<f64>>,
+    u: Vec<Vec<f64>>,
+    eta_static: Vec<Vec<f64>>,
+    flow: FlowCondition,
+    loads: [f64; 5],
+    dt_next_s: f64,
+}
+
+/// The state transition of each half over `dt_s` at one flow condition, as the rows of
+/// [Ad | -Phi_eta] over z = [deviation; rate of the static eta] (see [`FlexStepper::frame`]).
+#[derive(Clone)]
+struct Cached {
+    flow: FlowCondition,
+    dt_s: f64,
+    halves: Vec<Rows>,
+}
+
+/// A matrix stored by rows for `out = M z`: each output is one dot product over contiguous
+/// memory, which the compiler vectorizes.
+#[derive(Clone)]
+struct Rows {
+    cols: usize,
+    values: Vec<f64>,
+}
+
+impl Rows {
+    /// [left right], row by row.
+    fn beside(left: &DMatrix<f64>, right: &DMatrix<f64>) -> Rows {
+        let cols = left.ncols() + right.ncols();
+        let mut values = Vec::with_capacity(left.nrows() * cols);
+        for i in 0..left.nrows() {
+            values.extend(left.row(i).iter());
+            values.extend(right.row(i).iter());
+        }
+        Rows { cols, values }
+    }
+}
+
+/// Flow conditions a stepper keeps transitions for. In turbulence the airspeed wanders over
+/// some 45 tolerance bands (conf1's turbulence script: 220-230 m/s) and keeps coming back: with
+/// one entry it re-discretized every fifth frame, with 16 (least recently used out) 63 times in
+/// 7201 frames. About 7 kB an entry (conf3): at most 110 kB a session.
+const CACHED_FLOWS: usize = 16;
+
+impl FlexStepper {
+    pub fn new(model: Arc<AircraftModel>, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
+        check_damping(&model, &zeta)?;
+        let parts = Part::split(&model, &zeta);
+        let per_half = |len: &dyn Fn(&Part) -> usize| parts.iter().map(|p| vec![0.0; len(p)]).collect::<Vec<_>>();
+        let snapshot = Snapshot {
+            x: per_half(&|p| p.n_states()),
+            u: per_half(&|p| p.inputs.len()),
+            eta_static: per_half(&|p| p.n_modes()),
+            flow: FlowCondition { speed_m_s: 0.0, density_kg_m3: 0.0 },
+            loads: [0.0; 5],
+            dt_next_s: 0.0,
+        };
+        let scratch = vec![0.0; parts.iter().map(Part::scratch_len).max().unwrap_or(0)];
+        let z = vec![0.0; parts.iter().map(|p| p.n_states() + p.n_modes()).max().unwrap_or(0)];
+        Ok(FlexStepper { model, level, tolerance: CacheTolerance::default(), parts, next: snapshot.clone(), now: snapshot, stepped: false, cache: Vec::new(), discretizations: 0, scratch, z })
+    }
+
+    /// The same stepper with another cache tolerance (`CacheTolerance::EXACT`: a transition is
+    /// reused only for the very same flow condition and time step, as if there were no cache).
+    pub fn with_cache_tolerance(mut self, tolerance: CacheTolerance) -> Self {
+        self.tolerance = tolerance;
+        self
+    }
+
+    /// The state `[eta, eta_dot, lag1, lag2]`, modes in the model's order.
+    pub fn state(&self) -> DVector<f64> {
+        let nm = self.model.n_modes();
+        let mut x = DVector::zeros(4 * nm);
+        for (p, xp) in self.parts.iter().zip(&self.now.x) {
+            let pm = p.n_modes();
+            for (k, v) in xp.iter().enumerate() {
+                x[(k / pm) * nm + p.modes[k % pm]] = *v;
+            }
+        }
+        x
+    }
+
+    /// How many times a state transition was computed (for tests and benchmarks).
+    pub fn discretizations(&self) -> u64 {
+        self.discretizations
+    }
+
+    /// Starts from the static aeroelastic equilibrium of a rigid state (zero at the rigid level).
+    pub fn set_equilibrium(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<(), FlexError> {
+        self.equilibrium(flow, inputs).map(|_| ())
+    }
+
+    /// As [`Self::set_equilibrium`], returning the loads and modal state there (the coupled trim
+    /// feeds these loads back to the rigid side until they settle). The next frame starts from
+    /// here without advancing.
+    pub fn equilibrium(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<FrameOutput, FlexError> {
+        flow.check()?;
+        let u = checked_inputs(inputs)?;
+        if self.level != Level::Rigid {
+            let s = Scalars::new(&self.model, flow.speed_m_s, flow.density_kg_m3);
+            self.statics(&s, flow, &u)?;
+            for h in 0..self.parts.len() {
+                set_static(&mut self.next.x[h], &self.next.eta_static[h]);
+            }
+            self.next.loads = self.static_loads(&s);
+        } else {
+            self.next.x.iter_mut().for_each(|x| x.fill(0.0));
+            self.next.loads = [0.0; 5];
+        }
+        finite(self.next.x.iter().flatten(), "the equilibrium modal state")?;
+        finite(self.next.loads.iter(), "the equilibrium loads")?;
+        self.next.flow = flow;
+        std::mem::swap(&mut self.now, &mut self.next);
+        self.stepped = false;
+        Ok(self.output(self.now.loads))
+    }
+
+    /// Frame k of a lockstep run: `dt_s` is the time from this frame to the next; the state is
+    /// advanced from the last frame over the time that frame gave.
+    pub fn step(&mut self, flow: FlowCondition, inputs: &RigidInputs, dt_s: f64) -> Result<FrameOutput, FlexError> {
+        self.frame(flow, inputs, None, dt_s)
+    }
+
+    /// Starts a run at the static equilibrium of this frame, as its first frame: the next one
+    /// ([`Self::step_after`]) advances from here. (A real-time host's first frame; a lockstep
+    /// client sends an Equilibrium, then Step 0 at the same time.)
+    pub fn start(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<FrameOutput, FlexError> {
+        self.equilibrium(flow, inputs)?;
+        // Nothing to advance from and no trend yet: neither time is used.
+        self.frame(flow, inputs, Some(1.0), 1.0)
+    }
+
+    /// A frame `elapsed_s` after the last one, the next expected `dt_next_s` later (a real-time
+    /// host's time stamps).
+    pub fn step_after(&mut self, flow: FlowCondition, inputs: &RigidInputs, elapsed_s: f64, dt_next_s: f64) -> Result<FrameOutput, FlexError> {
+        check_time_step(elapsed_s)?;
+        self.frame(flow, inputs, Some(elapsed_s), dt_next_s)
+    }
+
+    /// The static equilibrium eta of each half at this frame, into `next`.
+    fn statics(&mut self, s: &Scalars, flow: FlowCondition, u: &[f64; N_FLEX_INPUTS]) -> Result<(), FlexError> {
+        for (h, p) in self.parts.iter().enumerate() {
+            for (slot, &j) in self.next.u[h].iter_mut().zip(&p.inputs) {
+                *slot = u[j];
+            }
+            if !p.static_eta(s, &self.next.u[h], &mut self.next.eta_static[h], &mut self.scratch) {
+                return Err(FlexError::NoEquilibrium { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 });
+            }
+        }
+        Ok(())
+    }
+
+    fn static_loads(&self, s: &Scalars) -> [f64; 5] {
+        let mut loads = [0.0; 5];
+        let mut y = [0.0; 5];
+        for (h, p) in self.parts.iter().enumerate() {
+            p.static_loads(s, &self.next.eta_static[h], &mut y[..p.loads.len()]);
+            for (k, &r) in p.loads.iter().enumerate() {
+                loads[r] = y[k];
+            }
+        }
+        loads
+    }
+
+    /// One frame. With x_s the static equilibrium of the frame's inputs at its flow (exact), the
+    /// deviation e = x - x_s obeys e_dot = A e - x_s_dot; over the frame x_s moves linearly from
+    /// the last frame's to this one's (the inputs' first-order hold), so that
+    /// `e_k = Ad e_(k-1) - Phi (x_s,k - x_s,(k-1)) / dt` with Ad = exp(A dt) and
+    /// Phi = A^-1 (Ad - I): exact for a ramp input at a constant flow condition. A is taken at
+    /// the mid-frame flow condition, from the cache within its tolerance.
+    fn frame(&mut self, flow: FlowCondition, inputs: &RigidInputs, elapsed_s: Option<f64>, dt_next_s: f64) -> Result<FrameOutput, FlexError> {
+        // Checked before anything changes, so that an error leaves the stepper as it was.
+        flow.check()?;
+        check_time_step(dt_next_s)?;
+        let u = checked_inputs(inputs)?;
+        let elapsed = elapsed_s.unwrap_or(self.now.dt_next_s);
+        if self.level == Level::Rigid {
+            return Ok(FrameOutput { loads: Loads::default(), loads_next: Loads::default(), eta: vec![0.0; self.model.n_modes()], eta_dot: vec![0.0; self.model.n_modes()] });
+        }
+        let s = Scalars::new(&self.model, flow.speed_m_s, flow.density_kg_m3);
+        self.statics(&s, flow, &u)?;
+
+        let (mut fresh, mut found) = (None, None);
+        if self.level == Level::QuasiStatic {
+            for h in 0..self.parts.len() {
+                set_static(&mut self.next.x[h], &self.next.eta_static[h]);
+            }
+        } else if self.stepped {
+            let mid = FlowCondition { speed_m_s: 0.5 * (self.now.flow.speed_m_s + flow.speed_m_s), density_kg_m3: 0.5 * (self.now.flow.density_kg_m3 + flow.density_kg_m3) };
+            let tolerance = self.tolerance;
+            found = self.cache.iter().rposition(|c| near(mid.speed_m_s, c.flow.speed_m_s, tolerance.relative_flow) && near(mid.density_kg_m3, c.flow.density_kg_m3, tolerance.relative_flow) && near(elapsed, c.dt_s, tolerance.relative_dt));
+            let transition = match found {
+                Some(i) => &self.cache[i],
+                None => &*fresh.insert(discretize(&self.model, &self.parts, mid, elapsed)?),
+            };
+            for (h, p) in self.parts.iter().enumerate() {
+                let nm = p.n_modes();
+                let (now, next) = (&self.now, &mut self.next);
+                let z = &mut self.z[..p.n_states() + nm];
+                z[..p.n_states()].copy_from_slice(&now.x[h]);
+                for i in 0..nm {
+                    z[i] -= now.eta_static[h][i];
+                    z[p.n_states() + i] = (next.eta_static[h][i] - now.eta_static[h][i]) / elapsed;
+                }
+                let rows = &transition.halves[h];
+                for (o, row) in next.x[h].iter_mut().zip(rows.values.chunks_exact(rows.cols)) {
+                    *o = dot(row, z);
+                }
+                for i in 0..nm {
+                    next.x[h][i] += next.eta_static[h][i];
+                }
+            }
+        } else {
+            for h in 0..self.parts.len() {
+                let (now, next) = (&self.now, &mut self.next);
+                next.x[h].copy_from_slice(&now.x[h]);
+            }
+        }
+
+        let mut loads = [0.0; 5];
+        let mut y = [0.0; 5];
+        for (h, p) in self.parts.iter().enumerate() {
+            let yp = &mut y[..p.loads.len()];
+            if self.level == Level::QuasiStatic {
+                p.static_loads(&s, &self.next.eta_static[h], yp);
+            } else if !p.loads(&s, &self.next.x[h], &self.next.u[h], yp, &mut self.scratch) {
+                return Err(FlexError::SingularMass { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 });
+            }
+            for (k, &r) in p.loads.iter().enumerate() {
+                loads[r] = yp[k];
+            }
+        }
+        // JSBSim applies what it is given at its next force evaluation, t_(k+1): the loads
+        // extrapolated along their last frame's trend (second-order accurate for smooth loads).
+        let mut ahead = loads;
+        if self.stepped {
+            let ratio = dt_next_s / elapsed;
+            for (a, (l, last)) in ahead.iter_mut().zip(loads.iter().zip(&self.now.loads)) {
+                *a = l + ratio * (l - last);
+            }
+        }
+        finite(self.next.x.iter().flatten(), "the next modal state")?;
+        finite(loads.iter().chain(&ahead), "the loads")?;
+
+        self.next.flow = flow;
+        self.next.loads = loads;
+        self.next.dt_next_s = dt_next_s;
+        std::mem::swap(&mut self.now, &mut self.next);
+        self.stepped = true;
+        // Only a committed frame touches the cache: a refused one leaves its order as it was.
+        match (fresh, found) {
+            (Some(entry), _) => {
+                self.discretizations += 1;
+                if self.cache.len() == CACHED_FLOWS {
+                    self.cache.remove(0);
+                }
+                self.cache.push(entry);
+            }
+            (None, Some(i)) if i + 1 < self.cache.len() => {
+                let hit = self.cache.remove(i);
+                self.cache.push(hit);
+            }
+            _ => {}
+        }
+        Ok(self.output(ahead))
+    }
+
+    /// The committed frame's loads and modal state, with `ahead` the loads to apply next.
+    fn output(&self, ahead: [f64; 5]) -> FrameOutput {
+        let nm = self.model.n_modes();
+        let (mut eta, mut eta_dot) = (vec![0.0; nm], vec![0.0; nm]);
+        for (p, x) in self.parts.iter().zip(&self.now.x) {
+            for (k, &i) in p.modes.iter().enumerate() {
+                eta[i] = x[k];
+                eta_dot[i] = x[p.n_modes() + k];
+            }
+        }
+        FrameOutput { loads: Loads::from_slice(&self.now.loads), loads_next: Loads::from_slice(&ahead), eta, eta_dot }
+    }
+}
+
+/// x = [eta; 0; 0; 0].
+fn set_static(x: &mut [f64], eta: &[f64]) {
+    x.fill(0.0);
+    x[..eta.len()].copy_from_slice(eta);
+}
+
+/// Each half's [Ad | -Phi_eta] at a flow condition over `dt_s`.
+fn discretize(model: &AircraftModel, parts: &[Part], flow: FlowCondition, dt_s: f64) -> Result<Cached, FlexError> {
+    let s = Scalars::new(model, flow.speed_m_s, flow.density_kg_m3);
+    let halves = parts
+        .iter()
+        .map(|p| {
+            let a = p.state_matrix(&s).ok_or(FlexError::SingularMass { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 })?;
+            let eta_columns = DMatrix::<f64>::identity(p.n_states(), p.n_modes());
+            let d = zoh(&a, &eta_columns, dt_s);
+            Ok(Rows::beside(&d.ad, &(-d.bd)))
+        })
+        .collect::<Result<Vec<_>, FlexError>>()?;
+    Ok(Cached { flow, dt_s, halves })
+}
+
+/// The input vector in Table 14's column order, every value finite.
+fn checked_inputs(inputs: &RigidInputs) -> Result<[f64; N_FLEX_INPUTS], FlexError> {
+    let u = inputs.to_vector()?;
+    let mut a = [0.0; N_FLEX_INPUTS];
+    a.copy_from_slice(u.as_slice());
+    Ok(a)
+}
+
+/// `Err(Diverged)` unless every value is finite: checked before the state is replaced, so that a
+/// non-finite number never leaves the stepper and never becomes its state.
+fn finite<'a>(mut values: impl Iterator<Item = &'a f64>, what: &'static str) -> Result<(), FlexError> {
+    if values.all(|v| v.is_finite()) { Ok(()) } else { Err(FlexError::Diverged { what }) }
+}
+
+fn near(a: f64, b: f64, relative: f64) -> bool {
+    (a - b).abs() <= relative * b.abs()
+}
+
+fn check_time_step(dt_s: f64) -> Result<(), FlexError> {
+    if dt_s.is_finite() && dt_s > 0.0 { Ok(()) } else { Err(FlexError::BadTimeStep(dt_s)) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::flex::{FlexStateSpace, Surfaces};
+    use std::path::Path;
+
+    fn conf(name: &str) -> Arc<AircraftModel> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft");
+        Arc::new(AircraftModel::load_named(&dir, name).unwrap())
+    }
+
+    fn cruise() -> FlowCondition {
+        FlowCondition { speed_m_s: 224.6, density_kg_m3: 0.41271 }
+    }
+
+    fn inputs() -> RigidInputs {
+        RigidInputs { alpha_rad: 0.01, q_rad_s: 0.02, p_rad_s: 0.01, surfaces: Surfaces::elevators(0.02), ..Default::default() }
+    }
+
+    /// A smooth manoeuvre of every input, symmetric and anti-symmetric, at time t.
+    fn smooth(t: f64) -> RigidInputs {
+        let (s, c) = ((3.0 * t).sin(), (2.0 * t).cos());
+        RigidInputs {
+            alpha_rad: 0.01 + 0.01 * s,
+            beta_rad: 0.005 * c,
+            p_rad_s: 0.02 * c,
+            q_rad_s: 0.03 * (3.0 * t).cos(),
+            r_rad_s: -0.01 * s,
+            surfaces: Surfaces::from_array([0.01 * s, 0.012 * s, 0.004 * c, -0.003 * s, 0.01 * c, 0.008 * c, -0.006 * s, 0.005 * s]),
+        }
+    }
+
+    fn stepper(name: &str, level: Level) -> FlexStepper {
+        let m = conf(name);
+        FlexStepper::new(m.clone(), m.damping_stable.clone(), level).unwrap()
+    }
+
+    fn exact(name: &str, level: Level) -> FlexStepper {
+        stepper(name, level).with_cache_tolerance(CacheTolerance::EXACT)
+    }
+
+    /// `t_end` s of `smooth` at `hz` from the static equilibrium, the flow moving with it
+    /// (V by +-2 m/s, rho by +-0.3 %); the state and every frame's output.
+    fn fly(s: &mut FlexStepper, hz: f64, t_end: f64, flow: impl Fn(f64) -> FlowCondition) -> Vec<(f64, FrameOutput)> {
+        let dt = 1.0 / hz;
+        s.set_equilibrium(flow(0.0), &smooth(0.0)).unwrap();
+        (0..=(t_end * hz).round() as usize).map(|k| (k as f64 * dt, s.step(flow(k as f64 * dt), &smooth(k as f64 * dt), dt).unwrap())).collect()
+    }
+
+    fn moving(t: f64) -> FlowCondition {
+        FlowCondition { speed_m_s: 224.6 + 2.0 * (0.7 * t).sin(), density_kg_m3: 0.41271 * (1.0 + 0.003 * (0.5 * t).cos()) }
+    }
+
+    #[test]
+    fn levels_differ_as_documented() {
+        let mut rigid = stepper("conf1", Level::Rigid);
+        let mut quasi = stepper("conf1", Level::QuasiStatic);
+        let mut dynamic = stepper("conf1", Level::Dynamic);
+        let r = rigid.step(cruise(), &inputs(), 1.0 / 120.0).unwrap();
+        assert_eq!((r.loads, r.loads_next), (Loads::default(), Loads::default()));
+        let q = quasi.step(cruise(), &inputs(), 1.0 / 120.0).unwrap();
+        assert!(q.loads.lift_n.abs() > 0.0 && q.eta_dot.iter().all(|v| *v == 0.0));
+        // Held constant long enough, the dynamic level settles on the quasi-static answer.
+        let mut last = None;
+        for _ in 0..120 * 200 {
+            last = Some(dynamic.step(cruise(), &inputs(), 1.0 / 120.0).unwrap());
+        }
+        let d = last.unwrap();
+        for (a, b) in d.eta.iter().zip(&q.eta) {
+            assert!((a - b).abs() < 1e-6 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+        assert!((d.loads.pitch_n_m - q.loads.pitch_n_m).abs() < 1e-3 * q.loads.pitch_n_m.abs());
+        assert!((d.loads_next.pitch_n_m - d.loads.pitch_n_m).abs() < 1e-9 * q.loads.pitch_n_m.abs(), "steady: nothing to extrapolate");
+    }
+
+    #[test]
+    fn the_equilibrium_is_steady_and_its_loads_are_the_quasi_static_ones() {
+        let mut quasi = stepper("conf2", Level::QuasiStatic);
+        let mut dynamic = stepper("conf2", Level::Dynamic);
+        let q = quasi.step(cruise(), &inputs(), 0.01).unwrap();
+        let e = dynamic.equilibrium(cruise(), &inputs()).unwrap();
+        assert_eq!((&e.loads, &e.eta), (&q.loads, &q.eta));
+        // The first frame starts there; at the same inputs nothing moves.
+        for _ in 0..100 {
+            let f = dynamic.step(cruise(), &inputs(), 0.01).unwrap();
+            for (a, b) in f.loads.to_array().iter().zip(e.loads.to_array()).chain(f.loads_next.to_array().iter().zip(e.loads.to_array())) {
+                assert!((a - b).abs() <= 1e-9 * e.loads.pitch_n_m.abs(), "{a} vs {b}");
+            }
+        }
+        let mut rigid = stepper("conf2", Level::Rigid);
+        assert_eq!(rigid.equilibrium(cruise(), &inputs()).unwrap().loads, Loads::default());
+    }
+
+    /// Every frame's loads are those of its own V and rho, exactly: the state-space built at
+    /// that flow condition gives the same C x + D u, however the transition was cached.
+    #[test]
+    fn the_loads_are_those_of_each_frames_flow_condition() {
+        for (name, level) in [("conf1", Level::Dynamic), ("conf3", Level::Dynamic), ("conf3", Level::QuasiStatic)] {
+            let mut s = stepper(name, level);
+            let m = conf(name);
+            let frames = fly(&mut s, 120.0, 3.0, moving);
+            assert!(s.discretizations() < frames.len() as u64 / 4, "the cache was not used: {}", s.discretizations());
+            // Re-fly to frame k and compare its state's loads with the full state-space's.
+            for k in [1, 57, 200, 360] {
+                let mut t = stepper(name, level);
+                let (time, out) = &fly(&mut t, 120.0, k as f64 / 120.0, moving)[k];
+                let space = FlexStateSpace::new(&m, &m.damping_stable, moving(*time)).unwrap();
+                let u = smooth(*time).to_vector().unwrap();
+                let y = match level {
+                    Level::QuasiStatic => &space.static_loads * &u,
+                    _ => &space.c * t.state() + &space.d * &u,
+                };
+                for (a, b) in out.loads.to_array().iter().zip(y.iter()) {
+                    assert!((a - b).abs() <= 1e-9 * y.amax(), "{name} {level:?} frame {k}: {a} vs {b}");
+                }
+                assert_eq!(out.loads, frames[k].1.loads);
+            }
+        }
+    }
+
+    /// Frame rate by frame rate, the largest error of eta1 and of dM against the exact solution
+    /// (the stepper at 7680 Hz, its error 256 times below the 480 Hz one), and of the predicted
+    /// dM against the next frame's; after 0.5 s, once the start at the equilibrium of moving
+    /// inputs has set off, and the lag states have shed, a transient of a few milliseconds that
+    /// no frame rate here resolves.
+    fn errors(name: &str, flow: fn(f64) -> FlowCondition) -> Vec<[f64; 3]> {
+        let exact = fly(&mut self::exact(name, Level::Dynamic), 7680.0, 2.0, flow);
+        let at = |t: f64| &exact[(t * 7680.0).round() as usize].1;
+        [60.0, 120.0, 240.0, 480.0]
+            .iter()
+            .map(|&hz| {
+                let frames = fly(&mut self::exact(name, Level::Dynamic), hz, 2.0, flow);
+                let mut e = [0.0f64; 3];
+                for w in frames.windows(2).filter(|w| w[0].0 >= 0.5) {
+                    let ((t, f), (_, g)) = (&w[0], &w[1]);
+                    e[0] = e[0].max((f.eta[0] - at(*t).eta[0]).abs());
+                    e[1] = e[1].max((f.loads.pitch_n_m - at(*t).loads.pitch_n_m).abs());
+                    e[2] = e[2].max((f.loads_next.pitch_n_m - g.loads.pitch_n_m).abs());
+                }
+                e
+            })
+            .collect()
+    }
+
+    /// At a constant flow condition, the state, the loads and the prediction of the next
+    /// frame's loads all converge at second order with the frame rate.
+    #[test]
+    fn a_smooth_run_converges_at_second_order() {
+        for name in ["conf1", "conf3"] {
+            let e = errors(name, |_| cruise());
+            for w in e.windows(2) {
+                for (q, what) in ["eta1", "dM", "predicted dM"].iter().enumerate() {
+                    assert!(w[0][q] / w[1][q] > 3.6, "{name}: {what}: {e:?}");
+                }
+            }
+        }
+    }
+
+    /// With V and rho moving (+-2 m/s at 0.7 rad/s: 1.4 m/s^2, more than moderate turbulence
+    /// asks), the state still converges at second order. The loads lose some order: over the
+    /// frame the lag states (roots up to 800 rad/s) settle to the end of the frame's flow while
+    /// the transition holds the mid-frame one; what is left at 120 Hz is 6e-5 (conf1: 2 N m)
+    /// to 1.2e-4 (conf3: 23 N m) of the largest pitching moment, and it falls with the frame
+    /// rate. The prediction of the next frame's, a straight line through this frame's and the
+    /// last, is off by 1e-3 (conf1: 30 N m) to 1.7e-3 (conf3: 330 N m) of it at 120 Hz, where
+    /// the modes this start sets off ring at up to 12 rad/s; 4 times less at twice the rate.
+    #[test]
+    fn a_run_through_a_moving_flow_converges() {
+        for name in ["conf1", "conf3"] {
+            let e = errors(name, moving);
+            let scale = fly(&mut exact(name, Level::Dynamic), 120.0, 2.0, moving).iter().map(|(_, f)| f.loads.pitch_n_m.abs()).fold(0.0, f64::max);
+            for w in e.windows(2) {
+                assert!(w[0][0] / w[1][0] > 3.6, "{name}: eta1: {e:?}");
+                assert!(w[0][1] / w[1][1] > 2.5 && w[0][2] / w[1][2] > 2.5, "{name}: dM: {e:?}");
+            }
+            assert!(e[1][1] < 2e-4 * scale && e[1][2] < 2.5e-3 * scale, "{name} at 120 Hz, dM {scale:.3e}: {e:?}");
+        }
+    }
+
+    /// A ramp at a constant flow condition is what the first-order hold holds exactly.
+    #[test]
+    fn a_ramp_is_exact_at_every_frame_rate() {
+        let ramp = |t: f64| RigidInputs { alpha_rad: 0.01 + 0.02 * t, surfaces: Surfaces::elevators(-0.01 * t), p_rad_s: 0.01 * t, ..Default::default() };
+        let run = |hz: f64| {
+            let mut s = stepper("conf3", Level::Dynamic);
+            s.set_equilibrium(cruise(), &ramp(0.0)).unwrap();
+            let n = (hz * 0.5).round() as usize;
+            let mut out = None;
+            for k in 0..=n {
+                out = Some(s.step(cruise(), &ramp(k as f64 / hz), 1.0 / hz).unwrap());
+            }
+            (s.state(), out.unwrap())
+        };
+        let (x30, _) = run(30.0);
+        let (x960, _) = run(960.0);
+        assert!((&x30 - &x960).amax() <= 1e-9 * x960.amax(), "{:e}", (&x30 - &x960).amax());
+    }
+
+    #[test]
+    fn the_cache_is_reused_within_tolerance_and_refreshed_outside() {
+        let mut s = stepper("conf1", Level::Dynamic);
+        let mut flow = cruise();
+        s.step(flow, &inputs(), 0.01).unwrap();
+        assert_eq!(s.discretizations(), 0, "the first frame has nothing to advance");
+        s.step(flow, &inputs(), 0.01).unwrap();
+        flow.speed_m_s *= 1.0 + 1e-4;
+        s.step(flow, &inputs(), 0.01).unwrap();
+        assert_eq!(s.discretizations(), 1);
+        flow.speed_m_s *= 1.01;
+        s.step(flow, &inputs(), 0.01).unwrap(); // mid-frame: 0.5 % away
+        s.step(flow, &inputs(), 0.02).unwrap();
+        s.step(flow, &inputs(), 0.02).unwrap(); // dt 0.02 at the new flow
+        assert_eq!(s.discretizations(), 4);
+        // Back at cruise: one transition to come back (mid-frame 0.5 % away, over 0.02 s),
+        // then cruise's own is still there (for the dt it was made for).
+        s.step(cruise(), &inputs(), 0.01).unwrap();
+        s.step(cruise(), &inputs(), 0.01).unwrap();
+        assert_eq!(s.discretizations(), 5);
+        // Beyond the capacity, the least recently used go first.
+        let mut s = stepper("conf1", Level::Dynamic);
+        s.step(cruise(), &inputs(), 0.01).unwrap();
+        s.step(cruise(), &inputs(), 0.01).unwrap();
+        for k in 1..=CACHED_FLOWS {
+            let f = FlowCondition { speed_m_s: 100.0 + k as f64, ..cruise() };
+            s.step(f, &inputs(), 0.01).unwrap();
+            s.step(f, &inputs(), 0.01).unwrap();
+        }
+        assert_eq!(s.discretizations(), 1 + 2 * CACHED_FLOWS as u64);
+        s.step(cruise(), &inputs(), 0.01).unwrap();
+        s.step(cruise(), &inputs(), 0.01).unwrap();
+        assert_eq!(s.discretizations(), 3 + 2 * CACHED_FLOWS as u64);
+    }
+
+    /// A refused frame changes nothing: the frames after it are bit for bit those of a stepper
+    /// that never saw it, the cache's content and order included.
+    #[test]
+    fn bad_inputs_are_errors_and_change_nothing() {
+        let m = conf("conf1");
+        let mut s = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Dynamic).unwrap();
+        let mut clean = s.clone();
+        let nan = RigidInputs { alpha_rad: f64::NAN, ..Default::default() };
+        let far = FlowCondition { speed_m_s: 150.0, ..cruise() };
+        let dt = 1.0 / 120.0;
+        for k in 0..40 {
+            let t = k as f64 * dt;
+            let flow = FlowCondition { speed_m_s: 224.6 + 0.5 * k as f64, ..cruise() };
+            if k % 7 == 3 {
+                assert!(matches!(s.step(cruise(), &nan, dt), Err(FlexError::BadInput { name: "alpha", .. })));
+                assert_eq!(s.step(FlowCondition { speed_m_s: 0.0, ..cruise() }, &smooth(t), dt), Err(FlexError::BadSpeed(0.0)));
+                assert_eq!(s.step(cruise(), &smooth(t), -1.0), Err(FlexError::BadTimeStep(-1.0)));
+                assert!(s.step_after(far, &smooth(t), f64::INFINITY, dt).is_err());
+            }
+            assert_eq!(s.step(flow, &smooth(t), dt), clean.step(flow, &smooth(t), dt));
+        }
+        assert_eq!(s.discretizations(), clean.discretizations());
+        assert!(FlexStepper::new(m.clone(), vec![0.1; 3], Level::Dynamic).is_err());
+    }
+
+    #[test]
+    fn a_diverging_state_is_an_error_and_never_a_non_finite_output() {
+        let m = conf("conf1");
+        let flutter = m.damping_flutter.clone().unwrap();
+        let mut s = FlexStepper::new(m.clone(), flutter, Level::Dynamic).unwrap();
+        // The flutter modes grow as e^(0.73 t): f64 overflows after about 1000 s, reached in
+        // steps of 1 s. Every frame up to there is finite; then each is refused, unchanged.
+        let mut frames = 0;
+        let error = loop {
+            match s.step(cruise(), &inputs(), 1.0) {
+                Ok(out) => {
+                    assert!(out.loads.to_array().iter().chain(&out.loads_next.to_array()).chain(&out.eta).chain(&out.eta_dot).all(|v| v.is_finite()));
+                    frames += 1;
+                    assert!(frames < 5000, "no divergence");
+                }
+                Err(e) => break e,
+            }
+        };
+        assert!(frames > 500, "diverged after {frames} frames");
+        assert!(matches!(error, FlexError::Diverged { .. }), "{error}");
+        let kept = s.state();
+        assert!(kept.iter().all(|v| v.is_finite()));
+        assert_eq!(s.step(cruise(), &inputs(), 1.0), Err(error));
+        assert_eq!(s.state(), kept);
+        // An equilibrium restarts it from a finite state.
+        s.set_equilibrium(cruise(), &inputs()).unwrap();
+        assert!(s.step(cruise(), &inputs(), 1.0 / 120.0).is_ok());
+    }
+}
