@@ -65,7 +65,7 @@ pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize, p
     };
     let fps = |out: &serde_json::Value| out["fps"].as_f64().unwrap_or(f64::NAN);
     let (mut alone, mut rigid, mut flex, mut flex_profile_us) = (Vec::new(), Vec::new(), Vec::new(), None);
-    with_daemon(&bridge.root.join("aircraft"), bridge.idle.daemon(), |port| {
+    with_daemon(&bridge.root.join("aircraft"), bridge.idle.daemon(), bridge.cache, |port| {
         for round in 1..=repeat {
             eprintln!("flexsim bench: round {round} of {repeat}: JSBSim alone, rigid, dynamic ({frames} frames each)");
             alone.push(fps(&bench(None, port)?));
@@ -172,7 +172,7 @@ pub fn hosts(aircraft_dir: &Path, idle: Idle, loads: &[(usize, Pace)]) -> Result
             _ => {}
         }
     }
-    with_daemon(aircraft_dir, idle, |port| {
+    with_daemon(aircraft_dir, idle, flexsim::flex::CacheTolerance::default(), |port| {
         let daemon = SocketAddr::from(([127, 0, 0, 1], port));
         loads.iter().map(|&(sessions, pace)| {
             eprintln!("flexsim bench-hosts: {sessions} sessions, {}", match pace {

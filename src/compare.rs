@@ -33,7 +33,7 @@ pub fn compare(aircraft_dir: &Path, bridge: &BridgeSetup, script: &Path, out_dir
     for level in levels {
         let out = default_csv(out_dir, script, level);
         eprintln!("flexsim compare: flying {} at the {} level", script.display(), level.name());
-        bridge.fly(script, &out, &FlyOptions { level, zeta: zeta.clone(), trim: false, eta_bound: None })?;
+        bridge.fly(script, &out, &FlyOptions { level, zeta: zeta.clone(), trim: false, eta_bound: None, rate_hz: None })?;
         csvs.push(out);
     }
     let recordings = csvs

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
-use crate::flex::{check_damping, FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
+use crate::flex::{check_damping, CacheTolerance, FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
 use crate::idle::{Idle, Receiver};
 use crate::model::{AircraftModel, ModelError};
 use crate::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello, StepReply, Welcome, MAX_DATAGRAM};
@@ -49,12 +49,14 @@ pub struct DaemonConfig {
     pub idle_timeout: Duration,
     /// How the receive loop waits for datagrams.
     pub idle: Idle,
+    /// When a session's stepper may reuse a state transition (`--cache-tolerance`).
+    pub cache: CacheTolerance,
 }
 
 impl DaemonConfig {
     /// The defaults of the spec: 256 sessions, 60 s idle timeout; spin-then-block.
     pub fn new(aircraft_dir: impl Into<PathBuf>) -> Self {
-        DaemonConfig { aircraft_dir: aircraft_dir.into(), max_sessions: DEFAULT_MAX_SESSIONS, idle_timeout: DEFAULT_IDLE_TIMEOUT, idle: Idle::default() }
+        DaemonConfig { aircraft_dir: aircraft_dir.into(), max_sessions: DEFAULT_MAX_SESSIONS, idle_timeout: DEFAULT_IDLE_TIMEOUT, idle: Idle::default(), cache: CacheTolerance::default() }
     }
 
     pub fn check(&self) -> Result<(), DaemonError> {
@@ -289,7 +291,7 @@ impl Sessions {
         let model = self.model(&hello.conf)?;
         let zeta = if hello.damping.is_empty() { model.damping_stable.clone() } else { hello.damping };
         check_damping(&model, &zeta).map_err(flex_fault)?;
-        let mut stepper = FlexStepper::new(model.clone(), zeta, level).map_err(flex_fault)?;
+        let mut stepper = FlexStepper::new(model.clone(), zeta, level).map_err(flex_fault)?.with_cache_tolerance(self.config.cache);
         match hello.initial {
             0 => {}
             1 => stepper.set_equilibrium(flow, &inputs).map_err(flex_fault)?,
@@ -456,7 +458,7 @@ fn checked_state(s: &FlightState, uses_dt: bool) -> Result<(FlowCondition, Rigid
 }
 
 fn step_reply(token: u64, seq: u64, out: FrameOutput) -> Vec<u8> {
-    let reply = StepReply { token, seq, loads: out.loads.to_array(), eta: out.eta, eta_dot: out.eta_dot };
+    let reply = StepReply { token, seq, loads: out.loads.to_array(), loads_next: out.loads_next.to_array(), eta: out.eta, eta_dot: out.eta_dot };
     wire::encode(&Datagram::new(Body::StepReply(reply)))
 }
 
@@ -464,7 +466,7 @@ fn flex_fault(e: FlexError) -> Fault {
     match e {
         FlexError::BadSpeed(_) | FlexError::BadDensity(_) | FlexError::BadTimeStep(_) | FlexError::BadInput { .. } => Fault::new(ErrorCode::BadValue, e.to_string()),
         FlexError::DampingCount { .. } | FlexError::BadDamping { .. } => Fault::new(ErrorCode::BadDamping, format!("{e}: send one zeta per mode, or none for the paper's stable set")),
-        FlexError::SingularMass { .. } | FlexError::NoEquilibrium { .. } => Fault::new(ErrorCode::Internal, e.to_string()),
+        FlexError::SingularMass { .. } | FlexError::NoEquilibrium { .. } | FlexError::TooManyModes { .. } => Fault::new(ErrorCode::Internal, e.to_string()),
         FlexError::Diverged { .. } => Fault::new(ErrorCode::Diverged, format!("{e}: send an Equilibrium to restart from the static equilibrium, or open a session with stable dampings")),
     }
 }
@@ -700,7 +702,8 @@ mod tests {
                 (x >> 56) as u8
             }).collect();
             if n % 2 == 0 && bytes.len() >= 6 {
-                bytes[..6].copy_from_slice(b"FLXS\x01\x00");
+                bytes[..4].copy_from_slice(b"FLXS");
+                bytes[4..6].copy_from_slice(&crate::wire::VERSION.to_le_bytes());
             }
             if let Some(reply) = s.handle(now, peer(3), &bytes) {
                 assert!(reply.len() <= bytes.len(), "{} bytes answered with {}", bytes.len(), reply.len());

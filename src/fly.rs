@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 
 use flexsim::daemon::{self, DaemonConfig};
-use flexsim::flex::Level;
+use flexsim::flex::{CacheTolerance, Level};
 use flexsim::idle::{Idle, DEFAULT_SPIN};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -74,6 +74,28 @@ pub struct BridgeArgs {
     pub python: Option<PathBuf>,
     #[command(flatten)]
     pub idle: IdleArgs,
+    #[command(flatten)]
+    pub cache: CacheArgs,
+}
+
+/// How far a session's stepper may reuse a state transition.
+#[derive(Clone, Copy, Default, clap::Args)]
+pub struct CacheArgs {
+    /// Relative change of V and rho within which the daemon reuses a discretized state transition
+    /// (default 0.001; 0: only for the very same flow condition). The loads and the static
+    /// equilibrium follow every frame's V and rho exactly whatever this is (README, Fidelity).
+    #[arg(long, value_name = "REL")]
+    pub cache_tolerance: Option<f64>,
+}
+
+impl CacheArgs {
+    pub fn tolerance(&self) -> Result<CacheTolerance> {
+        match self.cache_tolerance {
+            None => Ok(CacheTolerance::default()),
+            Some(t) if t.is_finite() && (0.0..0.1).contains(&t) => Ok(CacheTolerance { relative_flow: t, ..CacheTolerance::default() }),
+            Some(t) => bail!("--cache-tolerance {t}: give a relative change of V and rho from 0 (no reuse) to below 0.1"),
+        }
+    }
 }
 
 /// Where the bridge runs: the JSBSim root (holding aircraft/ and scripts/), its Python, and how
@@ -82,12 +104,14 @@ pub struct BridgeSetup {
     pub root: PathBuf,
     pub python: PathBuf,
     pub idle: IdleArgs,
+    pub cache: CacheTolerance,
 }
 
 impl BridgeSetup {
     /// `python`: an explicit interpreter, else $FLEXSIM_PYTHON, else the project venv.
     pub fn find(aircraft_dir: &Path, args: BridgeArgs) -> Result<Self> {
-        let BridgeArgs { python, idle } = args;
+        let BridgeArgs { python, idle, cache } = args;
+        let cache = cache.tolerance()?;
         let root = aircraft_dir.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
         let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
         let root = root.canonicalize().with_context(|| format!("the JSBSim root {} does not exist", root.display()))?;
@@ -97,13 +121,13 @@ impl BridgeSetup {
         if !python.exists() {
             bail!("no Python with jsbsim at {}: run `make venv` in {} (it creates .venv from bridge/requirements.txt), or pass --python", python.display(), root.display());
         }
-        Ok(BridgeSetup { root, python, idle })
+        Ok(BridgeSetup { root, python, idle, cache })
     }
 
     /// Runs `python -m flexbridge --port PORT ARGS...` against a daemon started here, and
     /// returns what the bridge printed on stdout (one JSON line).
     pub fn run(&self, args: &[String]) -> Result<serde_json::Value> {
-        with_daemon(&self.root.join("aircraft"), self.idle.daemon(), |port| {
+        with_daemon(&self.root.join("aircraft"), self.idle.daemon(), self.cache, |port| {
             let mut all = vec!["--port".to_string(), port.to_string()];
             all.extend_from_slice(args);
             self.bridge(&all)
@@ -153,6 +177,8 @@ pub struct FlyOptions {
     pub trim: bool,
     /// The bridge's --eta-bound: warn when a |eta_i| first passes it (None: the bridge's default).
     pub eta_bound: Option<f64>,
+    /// Frames per second instead of the script's (its events keep their times).
+    pub rate_hz: Option<f64>,
 }
 
 impl BridgeSetup {
@@ -170,13 +196,19 @@ impl BridgeSetup {
         if let Some(bound) = opts.eta_bound {
             args.extend(["--eta-bound".to_string(), bound.to_string()]);
         }
+        if let Some(hz) = opts.rate_hz {
+            if !(hz.is_finite() && (10.0..=100_000.0).contains(&hz)) {
+                bail!("--rate-hz {hz}: give the frames per second, 10 to 100000 (JSBSim's default is 120)");
+            }
+            args.extend(["--dt".to_string(), (1.0 / hz).to_string()]);
+        }
         self.run(&args)
     }
 }
 
 /// A daemon on 127.0.0.1 (a free port) for the duration of `f`.
-pub fn with_daemon<T>(aircraft_dir: &Path, idle: Idle, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
-    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), idle, ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
+pub fn with_daemon<T>(aircraft_dir: &Path, idle: Idle, cache: CacheTolerance, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
+    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), idle, cache, ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
     let socket = runtime.block_on(tokio::net::UdpSocket::bind("127.0.0.1:0")).context("binding a loopback UDP port for the daemon")?;
     let port = socket.local_addr()?.port();

@@ -129,6 +129,10 @@ enum Command {
         /// (the bridge's default: 10); the run goes on.
         #[arg(long, value_parser = positive_f64)]
         eta_bound: Option<f64>,
+        /// Frames per second instead of the script's (JSBSim's 120 Hz by default); the script's
+        /// events keep their times.
+        #[arg(long, value_parser = positive_f64)]
+        rate_hz: Option<f64>,
         #[command(flatten)]
         bridge: fly::BridgeArgs,
     },
@@ -184,6 +188,8 @@ enum Command {
         idle_timeout_s: f64,
         #[command(flatten)]
         idle: fly::IdleArgs,
+        #[command(flatten)]
+        cache: fly::CacheArgs,
         #[command(flatten)]
         native: NativeArgs,
     },
@@ -348,7 +354,7 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", report::trim_table(&m, &summary, how));
             }
         }
-        Command::Fly { script, level, damping, out, trim, eta_bound, bridge } => {
+        Command::Fly { script, level, damping, out, trim, eta_bound, rate_hz, bridge } => {
             let bridge = fly::BridgeSetup::find(&dir, bridge)?;
             let level: Level = level.into();
             let zeta = match &damping {
@@ -359,7 +365,7 @@ fn run(cli: Cli) -> Result<()> {
                 }
             };
             let out = out.unwrap_or_else(|| fly::default_csv(Path::new("runs"), &script, level));
-            let result = bridge.fly(&script, &out, &fly::FlyOptions { level, zeta, trim, eta_bound })?;
+            let result = bridge.fly(&script, &out, &fly::FlyOptions { level, zeta, trim, eta_bound, rate_hz })?;
             println!("flexsim fly: {} frames of {} at the {} level: {}", result["frames"], result["conf"].as_str().unwrap_or("?"), level.name(), out.display());
             if let Some(passed) = result.get("eta_bound_passed").filter(|p| !p.is_null()) {
                 println!("flexsim fly: eta{} passed the bound {} at t = {} s: the flexible state diverges", passed["mode"], result["eta_bound"], passed["time_s"]);
@@ -467,9 +473,9 @@ fn run(cli: Cli) -> Result<()> {
             }
             serve_native(&dir, native)?
         }
-        Command::Serve { bind, max_sessions, idle_timeout_s, idle, .. } => {
+        Command::Serve { bind, max_sessions, idle_timeout_s, idle, cache, .. } => {
             let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
-            serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout, idle: idle.daemon() })?;
+            serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout, idle: idle.daemon(), cache: cache.tolerance()? })?;
         }
         Command::Bench { conf, script, frames, repeat, profile, json, bridge } => {
             let m = load(&dir, &conf)?;

@@ -1,4 +1,4 @@
-//! The messages of the UDP protocol (`docs/protocol.md`, version 1) and their byte encoding. This
+//! The messages of the UDP protocol (`docs/protocol.md`, version 2) and their byte encoding. This
 //! is the only module that calls bincode, so the layout the Python bridge reads with `struct` is
 //! decided here and nowhere else. The types mirror the wire exactly; turning them into the core's
 //! `FlowCondition` and `RigidInputs` (and checking their values) is the daemon's job. Decoding
@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 /// `b"FLXS"` read as a little-endian u32.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"FLXS");
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 /// The largest datagram either side may send.
 pub const MAX_DATAGRAM: usize = 1024;
 /// magic u32, version u16, kind u32.
@@ -100,8 +100,11 @@ pub struct Welcome {
 pub struct StepReply {
     pub token: u64,
     pub seq: u64,
-    /// dL, dY (N, wind axes), dRoll, dM, dN (N m, body axes).
+    /// dL, dY (N, wind axes), dRoll, dM, dN (N m, body axes), at the frame's own time t_k.
     pub loads: [f64; 5],
+    /// The loads to apply over the coming frame: those predicted for t_(k+1), where the client's
+    /// next force evaluation happens (JSBSim's, at the end of its next step).
+    pub loads_next: [f64; 5],
     pub eta: Vec<f64>,
     pub eta_dot: Vec<f64>,
 }
@@ -278,7 +281,7 @@ mod tests {
             Body::Equilibrium(frame),
             Body::Close { token: 9 },
             Body::Welcome(Welcome { nonce: 7, token: 9, n_modes: 8, idle_timeout_s: 60.0 }),
-            Body::StepReply(StepReply { token: 9, seq: 3, loads: [1.0, -2.0, 3.5, -4.25, 5e6], eta: vec![0.1; 8], eta_dot: vec![-0.2; 8] }),
+            Body::StepReply(StepReply { token: 9, seq: 3, loads: [1.0, -2.0, 3.5, -4.25, 5e6], loads_next: [1.5, -2.5, 3.0, -4.0, 4e6], eta: vec![0.1; 8], eta_dot: vec![-0.2; 8] }),
             Body::Closed { token: 9 },
             Body::Error(ErrorReply { token: 9, seq: 3, code: 6, message: "sequence gap: expected seq 4".into() }),
         ]
@@ -287,7 +290,7 @@ mod tests {
     /// What Python's `struct.pack('<IHI', ...)` gives for the header.
     fn header(kind: u32) -> Vec<u8> {
         let mut b = b"FLXS".to_vec();
-        b.extend(1u16.to_le_bytes());
+        b.extend(2u16.to_le_bytes());
         b.extend(kind.to_le_bytes());
         b
     }
@@ -327,6 +330,22 @@ mod tests {
     }
 
     #[test]
+    fn a_step_reply_has_the_documented_layout() {
+        let d = Datagram::new(Body::StepReply(StepReply { token: 3, seq: 4, loads: [1.0, 2.0, 3.0, 4.0, 5.0], loads_next: [6.0, 7.0, 8.0, 9.0, 10.0], eta: vec![0.5], eta_dot: vec![-0.5, 0.25] }));
+        let mut expected = header(5);
+        expected.extend(3u64.to_le_bytes());
+        expected.extend(4u64.to_le_bytes());
+        for v in 1..=10 {
+            expected.extend(f64::from(v).to_le_bytes());
+        }
+        expected.extend(1u64.to_le_bytes());
+        reals(&mut expected, &[0.5]);
+        expected.extend(2u64.to_le_bytes());
+        reals(&mut expected, &[-0.5, 0.25]);
+        assert_eq!(encode(&d), expected);
+    }
+
+    #[test]
     fn a_hello_has_the_documented_layout() {
         let d = Datagram::new(Body::Hello(Hello { nonce: 7, conf: "conf1".into(), level: 2, damping: vec![0.01, 0.02], initial: 1, state: state() }));
         let mut expected = header(0);
@@ -348,10 +367,12 @@ mod tests {
         assert!(matches!(decode(&bytes), Err(WireError::BadMagic { .. })));
         assert!(matches!(decode(b"XY"), Err(WireError::TooShort { len: 2 })));
         assert_eq!(decode(b"FLXS"), Err(WireError::TooShort { len: 4 }));
-        assert_eq!(decode(b"FLXS\x02\x00"), Err(WireError::BadVersion { found: 2 }));
-        assert_eq!(decode(b"FLXS\x01\x00\x03"), Err(WireError::TooShort { len: 7 }));
+        // Version 1 replied with the loads of the frame's start only: a client of it would
+        // apply them a frame late.
+        assert_eq!(decode(b"FLXS\x01\x00"), Err(WireError::BadVersion { found: 1 }));
+        assert_eq!(decode(b"FLXS\x02\x00\x03"), Err(WireError::TooShort { len: 7 }));
         assert_eq!(decode(&[]), Err(WireError::TooShort { len: 0 }));
-        assert_eq!(WireError::BadVersion { found: 2 }.code(), ErrorCode::BadVersion);
+        assert_eq!(WireError::BadVersion { found: 1 }.code(), ErrorCode::BadVersion);
     }
 
     #[test]

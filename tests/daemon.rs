@@ -127,9 +127,10 @@ fn bits(v: &[f64]) -> Vec<u64> {
 
 /// Bit for bit: the daemon must compute exactly what the library computes.
 fn assert_same(reply: &Body, token: u64, seq: u64, expected: &FrameOutput) {
-    let Body::StepReply(StepReply { token: t, seq: s, loads, eta, eta_dot }) = reply else { panic!("not a StepReply: {reply:?}") };
+    let Body::StepReply(StepReply { token: t, seq: s, loads, loads_next, eta, eta_dot }) = reply else { panic!("not a StepReply: {reply:?}") };
     assert_eq!((*t, *s), (token, seq));
     assert_eq!(bits(loads), bits(&expected.loads.to_array()), "loads of frame {seq}");
+    assert_eq!(bits(loads_next), bits(&expected.loads_next.to_array()), "loads to apply after frame {seq}");
     assert_eq!(bits(eta), bits(&expected.eta), "eta of frame {seq}");
     assert_eq!(bits(eta_dot), bits(&expected.eta_dot), "eta_dot of frame {seq}");
 }
@@ -498,7 +499,7 @@ fn sessionless_cases() -> Vec<Case> {
     let mut oversized = step.clone();
     oversized.resize(1070, 0);
     let welcome = encode(Body::Welcome(Welcome { nonce: 1, token: 2, n_modes: 8, idle_timeout_s: 1.0 }));
-    let reply = encode(Body::StepReply(StepReply { token: 2, seq: 0, loads: [0.0; 5], eta: vec![0.0; 8], eta_dot: vec![0.0; 8] }));
+    let reply = encode(Body::StepReply(StepReply { token: 2, seq: 0, loads: [0.0; 5], loads_next: [0.0; 5], eta: vec![0.0; 8], eta_dot: vec![0.0; 8] }));
     let nan_hello = hello_bytes("conf1", 2, vec![], 1, spoiled(|s| s.alpha_rad = f64::NAN));
     vec![
         Case { name: "empty datagram", request: vec![], expect: Expect::Silence, in_session: false },

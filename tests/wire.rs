@@ -79,8 +79,8 @@ fn body(r: BoxedStrategy<f64>) -> BoxedStrategy<Body> {
         frame.prop_map(Body::Equilibrium),
         any::<u64>().prop_map(|token| Body::Close { token }),
         (any::<u64>(), any::<u64>(), any::<u32>(), r.clone()).prop_map(|(nonce, token, n_modes, idle_timeout_s)| Body::Welcome(Welcome { nonce, token, n_modes, idle_timeout_s })),
-        (any::<u64>(), any::<u64>(), prop::array::uniform5(r.clone()), prop::collection::vec(r.clone(), 0..70), prop::collection::vec(r, 0..70))
-            .prop_map(|(token, seq, loads, eta, eta_dot)| Body::StepReply(StepReply { token, seq, loads, eta, eta_dot })),
+        (any::<u64>(), any::<u64>(), prop::array::uniform5(r.clone()), prop::array::uniform5(r.clone()), prop::collection::vec(r.clone(), 0..70), prop::collection::vec(r, 0..70))
+            .prop_map(|(token, seq, loads, loads_next, eta, eta_dot)| Body::StepReply(StepReply { token, seq, loads, loads_next, eta, eta_dot })),
         any::<u64>().prop_map(|token| Body::Closed { token }),
         (any::<u64>(), any::<u64>(), any::<u16>(), text()).prop_map(|(token, seq, code, message)| Body::Error(ErrorReply { token, seq, code, message })),
     ]
@@ -128,7 +128,8 @@ fn apply(mut bytes: Vec<u8>, spoils: &[Spoil]) -> Vec<u8> {
 /// spoiled, and plausible requests (real configuration names, values near and past the limits).
 fn datagram() -> BoxedStrategy<Vec<u8>> {
     let header = (0u32..10).prop_map(|kind| {
-        let mut h = b"FLXS\x01\x00".to_vec();
+        let mut h = b"FLXS".to_vec();
+        h.extend(wire::VERSION.to_le_bytes());
         h.extend(kind.to_le_bytes());
         h
     });
@@ -220,7 +221,7 @@ proptest! {
             Ok(d) => prop_assert_eq!(&wire::encode(&d), &bytes),
             Err(e) => prop_assert!((1..=3).contains(&e.code().as_u16()), "{e}"),
         }
-        if bytes.len() < HEADER_LEN || !bytes.starts_with(b"FLXS\x01\x00") {
+        if bytes.len() < HEADER_LEN || !bytes.starts_with(&[b"FLXS".as_slice(), &wire::VERSION.to_le_bytes()].concat()) {
             prop_assert!(wire::decode(&bytes).is_err());
         }
     }
@@ -388,6 +389,7 @@ fn fixtures() -> Vec<(&'static str, Body)> {
                 token,
                 seq: 41,
                 loads: [-52011.75, 12.5, -3.0e6, -21924.463319662333, 0.0],
+                loads_next: [-52011.5, 12.25, -2.9e6, -21924.25, -0.0],
                 eta: vec![-0.8414, 0.0125, -0.0, 1e-9, -2.5, 3.25, 0.0678, -1.0e-12],
                 eta_dot: vec![0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7, -0.8],
             }),

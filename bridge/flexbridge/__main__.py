@@ -98,6 +98,8 @@ def main(argv=None) -> int:
     r.add_argument("--aircraft", help="fly this aircraft from the paper's condition instead of a script")
     r.add_argument("--duration", type=float, help="stop after this many seconds")
     r.add_argument("--trim", action="store_true", help="coupled trim before the first frame")
+    r.add_argument("--dt", type=positive, metavar="S",
+                   help="frame time step in seconds instead of the script's (its events keep their times)")
     r.add_argument("--out", help="CSV time history to write")
     r.add_argument("--eta-bound", type=bound, default=DEFAULT_ETA_BOUND, metavar="ETA",
                    help=f"warn (once) and record in the result when a |eta_i| first passes this "
@@ -134,7 +136,7 @@ def main(argv=None) -> int:
                 p.error("give a script or --aircraft")
             result = run(a.root, port=a.port, host=a.host, script=a.script, aircraft=a.aircraft,
                          duration_s=a.duration, level=a.level, damping=a.damping, out_csv=a.out,
-                         trim=a.trim, eta_bound=a.eta_bound, **client)
+                         trim=a.trim, eta_bound=a.eta_bound, dt_s=a.dt, **client)
         elif a.command == "bench":
             if a.profile and a.port is None:
                 p.error("bench --profile times the parts of a lockstep frame: give --port")

@@ -1,8 +1,10 @@
 """JSBSim in lockstep with the flexsim daemon.
 
-Each frame k: read the rigid state from JSBSim, send it as Step k, wait for the loads at t_k, set
-them as the magnitudes of the aircraft's external reactions, then `fdm.run()` advances JSBSim
-to t_{k+1}. The daemon advances the flexible state over the same interval. On a terminal, a
+Each frame k: read the rigid state from JSBSim at t_k, send it as Step k; the daemon advances the
+flexible state to t_k and answers the loads at t_k (for the CSV) and those predicted for t_{k+1};
+the bridge sets the latter as the magnitudes of the aircraft's external reactions, then
+`fdm.run()` advances JSBSim to t_{k+1}, where its force evaluation uses them (JSBSim integrates
+first, then evaluates the forces of the new state: docs/coupling.md). On a terminal, a
 one-line progress bar on stderr (`_Progress`) shows how far the run is.
 
 A long study must not lose what it has: every CSV line is flushed as it is written, so when the
@@ -31,7 +33,10 @@ from .client import (DEFAULT_IDLE, DEFAULT_RESEND_S, DEFAULT_SPIN_US, DEFAULT_TI
 FT_M = 0.3048
 LBF_N = 4.4482216152605
 LBF_FT_N_M = LBF_N * FT_M
-SLUG_FT3_KG_M3 = 515.378818
+# A slug is a pound-force second squared per foot: exact, as src/units.rs has it.
+SLUG_FT3_KG_M3 = LBF_N / FT_M / FT_M ** 3
+# JSBSim's Nz divides by standard gravity in its units.
+G0_FT_S2 = 9.80665 / FT_M
 
 SURFACES = ["dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"]
 # The incremental loads: (external-reaction magnitude property, SI to JSBSim unit factor).
@@ -114,7 +119,9 @@ class Aircraft:
         self.p, self.q, self.r = (node(f"velocities/{a}-rad_sec") for a in "pqr")
         self.alpha_dot, self.beta_dot = node("aero/alphadot-rad_sec"), node("aero/betadot-rad_sec")
         self.phi, self.theta, self.psi = (node(f"attitude/{a}-rad") for a in ("phi", "theta", "psi"))
-        self.h, self.nz = node("position/h-sl-ft"), node("accelerations/Nz")
+        # JSBSim's accelerations/Nz divides forces of the frame before by the mass (its
+        # FGAuxiliary runs before the forces are summed): the CSV's nz is this frame's.
+        self.h, self.fz, self.mass = node("position/h-sl-ft"), node("forces/fbz-total-lbs"), node("inertia/mass-slugs")
         self.time = node("simulation/sim-time-sec")
         self.surfaces = [node(f"fcs/{s}-rad") for s in SURFACES]
         # The pilot's throttle: the engine position is it times the density lapse (docs/conventions.md).
@@ -138,7 +145,7 @@ def _frame_functions(plane: Aircraft):
     dt = plane.fdm.get_delta_t
     time_s, p, q, r = get(plane.time), get(plane.p), get(plane.q), get(plane.r)
     phi, theta, psi = get(plane.phi), get(plane.theta), get(plane.psi)
-    h, nz, throttle = get(plane.h), get(plane.nz), get(plane.throttle)
+    h, fz, mass, throttle = get(plane.h), get(plane.fz), get(plane.mass), get(plane.throttle)
     (set_l, f_l), (set_y, f_y), (set_roll, f_roll), (set_m, f_m), (set_n, f_n) = (
         (n.set_double_value, factor) for n, factor in plane.loads)
     pack = wire.STEP_DATAGRAM.pack
@@ -175,17 +182,20 @@ def _frame_functions(plane: Aircraft):
 
     def row_reads() -> tuple:
         """What the CSV line takes from JSBSim beside the state sent, read once the loads are in."""
-        return (time_s(), p(), q(), r(), phi(), theta(), psi(), h() * FT_M, nz(), throttle())
+        return (time_s(), p(), q(), r(), phi(), theta(), psi(), h() * FT_M, -fz() / (mass() * G0_FT_S2),
+                throttle())
+
+    loads_now, eta_of, eta_dot_of = wire.REPLY_LOADS, wire.reply_eta, wire.reply_eta_dot
 
     def row_text(state: Sequence[float], reads: tuple, reply: tuple) -> str:
         """The CSV line of a frame (csv_header's columns): `state` as sent (state_values' order),
-        `reads` from row_reads, `reply` flat (wire.StepReplyReader's tuple). Exactly the bytes
-        csv.writer wrote for these floats (each is its repr, none needs quoting), without its
-        per-field checks; the reprs still cost some 45 us a line."""
-        n = reply[10]
+        `reads` from row_reads, `reply` flat (wire.StepReplyReader's tuple): the modal state and
+        the loads at the frame's time. Exactly the bytes csv.writer wrote for these floats (each
+        is its repr, none needs quoting), without its per-field checks; the reprs still cost
+        some 45 us a line."""
         return ",".join(map(repr, (
             reads[0], state[0], state[2], state[3], *reads[1:9], *state[9:17], reads[9],
-            *reply[11:11 + n], *reply[12 + n:], *reply[5:10]))) + "\r\n"
+            *eta_of(reply), *eta_dot_of(reply), *reply[loads_now]))) + "\r\n"
 
     return state_values, step_datagram, set_loads, row_reads, row_text
 
@@ -197,7 +207,13 @@ def csv_header(n_modes: int) -> List[str]:
             + ["dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m"])
 
 
-def load_fdm(root: str, script: Optional[str], aircraft: Optional[str]) -> jsbsim.FGFDMExec:
+def load_fdm(root: str, script: Optional[str], aircraft: Optional[str],
+             dt_s: Optional[float] = None) -> jsbsim.FGFDMExec:
+    """JSBSim with the script (or the aircraft at the paper's condition) loaded and initialized;
+    `dt_s` replaces the script's time step (its events are in time, they fire at the same times)."""
+    if dt_s is not None and not (math.isfinite(dt_s) and 0 < dt_s <= 0.1):
+        raise BridgeError(f"--dt {dt_s}: give a frame time step in seconds, above 0 and at most 0.1 "
+                          f"(JSBSim's 120 Hz is 0.008333...)")
     fdm = jsbsim.FGFDMExec(root)
     fdm.set_debug_level(0)
     fdm.disable_output()
@@ -210,6 +226,8 @@ def load_fdm(root: str, script: Optional[str], aircraft: Optional[str]) -> jsbsi
         fdm["ic/h-sl-ft"] = PAPER_ALTITUDE_FT
         fdm["ic/vt-fps"] = PAPER_SPEED_M_S / FT_M
         fdm["ic/gamma-deg"] = 0.0
+    if dt_s is not None:
+        fdm.set_dt(dt_s)
     fdm.run_ic()
     return fdm
 
@@ -324,7 +342,7 @@ class _Progress:
 
 
 # The reply of a frame flown without a daemon, flat as wire.StepReplyReader's: zero loads, no modes.
-NO_REPLY = wire.step_reply_tuple(wire.StepReply(0, 0, [0.0] * 5, [], []))
+NO_REPLY = wire.step_reply_tuple(wire.StepReply(0, 0, [0.0] * 5, [0.0] * 5, [], []))
 
 
 class Lockstep:
@@ -358,6 +376,7 @@ class Lockstep:
         step_datagram, set_loads = plane.step_datagram, plane.set_loads
         state_values, row_reads, row_text = plane.state_values, plane.row_reads, plane.row_text
         step_state = wire.step_state
+        loads_next, eta_of = wire.REPLY_LOADS_NEXT, wire.reply_eta
         pending = None  # (datagram, row reads, reply) of the frame whose line is not written yet
 
         def write_pending():
@@ -382,8 +401,8 @@ class Lockstep:
                 if step is not None:
                     sent = step_datagram(token, seq)
                     reply = step(seq, sent, write_pending if pending is not None else None)
-                    set_loads(reply[5:10])
-                    eta = reply[11:11 + reply[10]]
+                    set_loads(reply[loads_next])
+                    eta = eta_of(reply)
                     # Not max |eta_i| <= bound (as check has it, NaN included), without a call
                     # per frame; check then flags the frame, once.
                     if eta and not (max(eta) <= bound and min(eta) >= -bound):
@@ -426,11 +445,12 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
         damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False,
         eta_bound: Optional[float] = DEFAULT_ETA_BOUND, resend_s: float = DEFAULT_RESEND_S,
         timeout_s: float = DEFAULT_TIMEOUT_S, idle: str = DEFAULT_IDLE,
-        spin_s: float = DEFAULT_SPIN_US * 1e-6) -> dict:
-    """Flies the script frame by frame; `port=None` flies JSBSim alone (no daemon, no loads set),
-    the reference for the rigid level. Raises RunStopped when it cannot finish."""
+        spin_s: float = DEFAULT_SPIN_US * 1e-6, dt_s: Optional[float] = None) -> dict:
+    """Flies the script frame by frame (every `dt_s` instead of the script's step if given);
+    `port=None` flies JSBSim alone (no daemon, no loads set), the reference for the rigid level.
+    Raises RunStopped when it cannot finish."""
     watch = EtaWatch(eta_bound)
-    fdm = load_fdm(root, script, aircraft)
+    fdm = load_fdm(root, script, aircraft, dt_s)
     plane = Aircraft(fdm)
     client = (Client(host, port, resend_s=resend_s, timeout_s=timeout_s, idle=idle, spin_s=spin_s)
               if port is not None else None)
@@ -490,7 +510,7 @@ def profile_frames(fdm, plane: Aircraft, client: Client, first_seq: int, frames:
         t1 = clock()
         reply = step(seq, sent)
         t2 = clock()
-        set_loads(reply[5:10])
+        set_loads(reply[wire.REPLY_LOADS_NEXT])
         t3 = clock()
         run_jsbsim()
         t4 = clock()

@@ -1,4 +1,4 @@
-"""The flexsim UDP protocol, version 1 (docs/protocol.md), with the standard library's struct.
+"""The flexsim UDP protocol, version 2 (docs/protocol.md), with the standard library's struct.
 
 Every message is `magic, version, kind` then the fields of that kind, little-endian, fixed width.
 Every kind can be encoded and decoded (the bridge sends requests and reads replies; tests play
@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import List, Optional, Sequence
 
 MAGIC = 0x53584C46  # b"FLXS"
-VERSION = 1
+VERSION = 2
 MAX_DATAGRAM = 1024
 
 HELLO, STEP, EQUILIBRIUM, CLOSE, WELCOME, STEP_REPLY, CLOSED, ERROR = range(8)
@@ -28,7 +28,7 @@ STEP_STATE_OFFSET = STEP_DATAGRAM.size - _STATE.size
 
 
 class WireError(Exception):
-    """A datagram that is not a valid protocol-1 message."""
+    """A datagram that is not a valid protocol-2 message."""
 
 
 @dataclass
@@ -99,7 +99,8 @@ class Welcome:
 class StepReply:
     token: int
     seq: int
-    loads: List[float]  # dL (N), dY (N), dRoll, dM, dN (N m)
+    loads: List[float]  # dL (N), dY (N), dRoll, dM, dN (N m) at the frame's time t_k
+    loads_next: List[float]  # the loads to apply over the coming frame (predicted for t_(k+1))
     eta: List[float] = field(default_factory=list)
     eta_dot: List[float] = field(default_factory=list)
 
@@ -159,17 +160,33 @@ def welcome(nonce: int, token: int, n_modes: int, idle_timeout_s: float) -> byte
     return _header(WELCOME) + struct.pack("<QQId", nonce, token, n_modes, idle_timeout_s)
 
 
-def step_reply(token: int, seq: int, loads: Sequence[float], eta: Sequence[float],
-               eta_dot: Sequence[float]) -> bytes:
-    return (_header(STEP_REPLY) + struct.pack("<QQ5d", token, seq, *loads) + _reals(eta)
-            + _reals(eta_dot))
+def step_reply(token: int, seq: int, loads: Sequence[float], loads_next: Sequence[float],
+               eta: Sequence[float], eta_dot: Sequence[float]) -> bytes:
+    return (_header(STEP_REPLY) + struct.pack("<QQ5d5d", token, seq, *loads, *loads_next)
+            + _reals(eta) + _reals(eta_dot))
+
+
+# Where the fields of a StepReply sit in its flat tuple (step_reply_tuple, StepReplyReader.read).
+REPLY_LOADS = slice(5, 10)
+REPLY_LOADS_NEXT = slice(10, 15)
+REPLY_N_ETA = 15
+
+
+def reply_eta(t: tuple) -> tuple:
+    """eta of a flat StepReply."""
+    return t[REPLY_N_ETA + 1:REPLY_N_ETA + 1 + t[REPLY_N_ETA]]
+
+
+def reply_eta_dot(t: tuple) -> tuple:
+    """eta_dot of a flat StepReply."""
+    return t[REPLY_N_ETA + 2 + t[REPLY_N_ETA]:]
 
 
 def step_reply_tuple(msg: StepReply) -> tuple:
     """A StepReply flat, in wire order, as StepReplyReader.read returns it: magic, version, kind,
-    token, seq, the 5 loads, len(eta), eta..., len(eta_dot), eta_dot..."""
-    return (MAGIC, VERSION, STEP_REPLY, msg.token, msg.seq, *msg.loads, len(msg.eta), *msg.eta,
-            len(msg.eta_dot), *msg.eta_dot)
+    token, seq, the 5 loads, the 5 loads_next, len(eta), eta..., len(eta_dot), eta_dot..."""
+    return (MAGIC, VERSION, STEP_REPLY, msg.token, msg.seq, *msg.loads, *msg.loads_next,
+            len(msg.eta), *msg.eta, len(msg.eta_dot), *msg.eta_dot)
 
 
 class StepReplyReader:
@@ -183,10 +200,10 @@ class StepReplyReader:
 
     def __init__(self, n_modes: int):
         self.n_modes = n_modes
-        self.struct = struct.Struct(f"<IHIQQ5dQ{n_modes}dQ{n_modes}d")
+        self.struct = struct.Struct(f"<IHIQQ5d5dQ{n_modes}dQ{n_modes}d")
         self.size = self.struct.size
         self._unpack = self.struct.unpack_from
-        self._eta_dot_count = 11 + n_modes  # the index of len(eta_dot)
+        self._eta_dot_count = REPLY_N_ETA + 1 + n_modes  # the index of len(eta_dot)
 
     def read(self, data, length: int, token: int, seq: int) -> Optional[tuple]:
         """The first `length` bytes of `data` as step_reply_tuple's flat tuple, or None."""
@@ -195,7 +212,7 @@ class StepReplyReader:
         t = self._unpack(data)
         n = self.n_modes
         if (t[4] == seq and t[3] == token and t[0] == MAGIC and t[1] == VERSION and t[2] == STEP_REPLY
-                and t[10] == n and t[self._eta_dot_count] == n):
+                and t[REPLY_N_ETA] == n and t[self._eta_dot_count] == n):
             return t
         return None
 
@@ -243,7 +260,7 @@ class _Reader:
 
 
 def decode(data: bytes):
-    """Any message of protocol version 1, as its dataclass; WireError for anything else."""
+    """Any message of protocol version 2, as its dataclass; WireError for anything else."""
     if len(data) > MAX_DATAGRAM:
         raise WireError(f"datagram of {len(data)} bytes is longer than the {MAX_DATAGRAM} allowed")
     if len(data) < _HEADER.size:
@@ -270,8 +287,8 @@ def decode(data: bytes):
         msg = Welcome(*r.take("QQId"))
     elif kind == STEP_REPLY:
         token, seq = r.take("QQ")
-        loads = list(r.take("5d"))
-        msg = StepReply(token, seq, loads, r.reals(), r.reals())
+        loads, loads_next = list(r.take("5d")), list(r.take("5d"))
+        msg = StepReply(token, seq, loads, loads_next, r.reals(), r.reals())
     elif kind == CLOSED:
         msg = Closed(*r.take("Q"))
     elif kind == ERROR:

@@ -256,7 +256,7 @@ class FakeDaemon:
                     self.steps.append(msg.seq)
                 bad = isinstance(msg, wire.Step) and msg.seq >= self.bad_frame
                 loads = [0.0, 0.0, 0.0, math.inf if bad else 0.0, 0.0]
-                reply = wire.step_reply(99, msg.seq, loads, zero, zero)
+                reply = wire.step_reply(99, msg.seq, loads, loads, zero, zero)
             else:
                 reply = wire.closed(99)
             self.sock.sendto(reply, addr)

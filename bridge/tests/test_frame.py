@@ -11,7 +11,7 @@ import pytest
 
 from conftest import ROOT
 from flexbridge import wire
-from flexbridge.run import FT_M, NO_REPLY, Aircraft, BridgeError, load_fdm, trim_jsbsim
+from flexbridge.run import FT_M, G0_FT_S2, NO_REPLY, Aircraft, BridgeError, load_fdm, trim_jsbsim
 
 DOUBLET = os.path.join("scripts", "conf1_elevator_doublet.xml")
 
@@ -45,7 +45,8 @@ def old_row(plane, state, reply):
     g = lambda n: n.get_double_value()
     return ([g(plane.time), state.v_m_s, state.alpha_rad, state.beta_rad, g(plane.p),
              g(plane.q), g(plane.r), g(plane.phi), g(plane.theta), g(plane.psi),
-             g(plane.h) * FT_M, g(plane.nz)] + list(state.surfaces_rad) + [g(plane.throttle)]
+             g(plane.h) * FT_M, -g(plane.fz) / (g(plane.mass) * G0_FT_S2)] + list(state.surfaces_rad)
+            + [g(plane.throttle)]
             + list(reply.eta) + list(reply.eta_dot) + list(reply.loads))
 
 
@@ -61,8 +62,9 @@ def test_the_csv_line_is_what_csv_writer_wrote(plane):
         sent = plane.step_datagram(7, k)
         state = wire.FlightState.unpack(wire.step_state(sent))
         for flat in (reply, NO_REPLY):
-            general = wire.StepReply(flat[3], flat[4], list(flat[5:10]), list(flat[11:11 + flat[10]]),
-                                     list(flat[12 + flat[10]:]))
+            general = wire.StepReply(flat[3], flat[4], list(flat[wire.REPLY_LOADS]),
+                                     list(flat[wire.REPLY_LOADS_NEXT]), list(wire.reply_eta(flat)),
+                                     list(wire.reply_eta_dot(flat)))
             line = plane.row_text(wire.step_state(sent), plane.row_reads(), flat)
             assert line == written_by_csv(old_row(plane, state, general))
         plane.fdm.run()

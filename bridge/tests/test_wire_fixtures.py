@@ -42,7 +42,7 @@ def encode(kind, f):
     if kind == "Welcome":
         return wire.welcome(f["nonce"], f["token"], f["n_modes"], f["idle_timeout_s"])
     if kind == "StepReply":
-        return wire.step_reply(f["token"], f["seq"], f["loads"], f["eta"], f["eta_dot"])
+        return wire.step_reply(f["token"], f["seq"], f["loads"], f["loads_next"], f["eta"], f["eta_dot"])
     if kind == "Closed":
         return wire.closed(f["token"])
     if kind == "Error":
@@ -61,7 +61,7 @@ def expected(kind, f):
     if kind == "Welcome":
         return wire.Welcome(f["nonce"], f["token"], f["n_modes"], f["idle_timeout_s"])
     if kind == "StepReply":
-        return wire.StepReply(f["token"], f["seq"], f["loads"], f["eta"], f["eta_dot"])
+        return wire.StepReply(f["token"], f["seq"], f["loads"], f["loads_next"], f["eta"], f["eta_dot"])
     if kind == "Closed":
         return wire.Closed(f["token"])
     return wire.Error(f["token"], f["seq"], f["code"], f["message"])
@@ -150,7 +150,7 @@ def test_the_fast_read_takes_nothing_but_the_expected_step_reply():
         assert reader.read(changed, len(changed), token, seq) is None, field
     # A StepReply of the same length whose eta and eta_dot counts differ (9 + 7 instead of 8 + 8).
     f9 = dict(f, eta=f["eta"] + [0.5], eta_dot=f["eta_dot"][:-1])
-    odd = wire.step_reply(token, seq, f9["loads"], f9["eta"], f9["eta_dot"])
+    odd = wire.step_reply(token, seq, f9["loads"], f9["loads_next"], f9["eta"], f9["eta_dot"])
     assert len(odd) == len(data) and reader.read(odd, len(odd), token, seq) is None
     for name in NAMES:
         other, kind, fields = fixture(name)

@@ -37,6 +37,8 @@ pub enum FlexError {
     SingularMass { speed_m_s: f64, density_kg_m3: f64 },
     #[error("no static aeroelastic equilibrium at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3 (divergence: the aerodynamic stiffness cancels the structural one)")]
     NoEquilibrium { speed_m_s: f64, density_kg_m3: f64 },
+    #[error("a half of the flexible model has {found} modes; the stepper takes at most {max}")]
+    TooManyModes { found: usize, max: usize },
     #[error("input {name} = {value} is not finite")]
     BadInput { name: &'static str, value: f64 },
     /// Only a diverging damping set (conf1's flutter set) gets here, after many seconds of

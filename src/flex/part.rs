@@ -30,7 +30,7 @@ enum Rate {
 }
 
 /// The scalars a flow condition contributes to the equations.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Scalars {
     /// Dynamic pressure, Pa.
     qd: f64,
@@ -60,7 +60,8 @@ impl Scalars {
 }
 
 /// One half: its modes, inputs and loads (indices into the whole model's), and the paper's
-/// matrices restricted to them, row-major.
+/// matrices restricted to them, row-major, laid out for a frame's few dot products over the
+/// state `x = [eta, eta_dot, lag1, lag2]` with its eta_dot block scaled by cw/2V.
 #[derive(Debug, Clone)]
 pub(super) struct Part {
     /// Indices of its modes, of its columns of Table 14, of its load rows.
@@ -71,18 +72,22 @@ pub(super) struct Part {
     mu: Vec<f64>,
     stiffness: Vec<f64>,
     damping: Vec<f64>,
-    /// Tables 15/18/21 for [eta, eta_dot, eta_ddot, lag1, lag2], nm x nm each.
-    genforce: [Vec<f64>; 5],
+    /// Tables 15/18/21 beside each other, [C_eta | C_eta_dot | C_lag1 | C_lag2], nm x 4nm.
+    state_forces: Vec<f64>,
+    /// C_eta (nm x nm), for the static equilibrium, and C_eta_ddot (nm x nm).
+    eta_forces: Vec<f64>,
+    accel_forces: Vec<f64>,
     /// Table 14's columns of the inputs, nm x m.
-    genforce_inputs: Vec<f64>,
-    /// Tables 13/16/19, nl x nm each.
-    load_tables: [Vec<f64>; 5],
+    input_forces: Vec<f64>,
+    /// Tables 13/16/19 the same way: [L_eta | L_eta_dot | L_lag1 | L_lag2] (nl x 4nm), L_eta and
+    /// L_eta_ddot (nl x nm).
+    state_loads: Vec<f64>,
+    eta_loads: Vec<f64>,
+    accel_loads: Vec<f64>,
     /// Sw times the reference length of each load row (1 for the forces, bw or cw).
     load_area: Vec<f64>,
     lag_roots: Vec<f64>,
 }
-
-const VARS: [FlexVar; 5] = [FlexVar::Eta, FlexVar::EtaDot, FlexVar::EtaDdot, FlexVar::Lag1, FlexVar::Lag2];
 
 impl Part {
     /// The symmetric and the anti-symmetric half (a half without modes is left out).
@@ -105,7 +110,10 @@ impl Part {
                 _ => Rate::None,
             })
             .collect();
-        let pick = |m: &DMatrix<f64>, rows: &[usize], cols: &[usize]| rows.iter().flat_map(|&i| cols.iter().map(move |&j| m[(i, j)])).collect::<Vec<f64>>();
+        // Rows `rows` of the blocks `tables` side by side, over the columns `cols` of each.
+        let beside = |tables: &[&DMatrix<f64>], rows: &[usize], cols: &[usize]| -> Vec<f64> { rows.iter().flat_map(|&i| tables.iter().flat_map(move |t| cols.iter().map(move |&j| t[(i, j)]))).collect() };
+        let (gf, l) = (&model.genforce_flex, &model.loads);
+        let state = [FlexVar::Eta, FlexVar::EtaDot, FlexVar::Lag1, FlexVar::Lag2];
         let g = &model.geometry;
         let reference = [1.0, 1.0, g.bw_m, g.cw_m, g.bw_m];
         Some(Part {
@@ -113,9 +121,13 @@ impl Part {
             mu: modes.iter().map(|&i| model.modes[i].mu_kg_m2).collect(),
             stiffness: modes.iter().map(|&i| model.modes[i].mu_kg_m2 * model.modes[i].omega_rad_s.powi(2)).collect(),
             damping: modes.iter().map(|&i| 2.0 * model.modes[i].mu_kg_m2 * zeta[i] * model.modes[i].omega_rad_s).collect(),
-            genforce: VARS.map(|v| pick(&model.genforce_flex[v as usize], &modes, &modes)),
-            genforce_inputs: pick(&model.genforce_rigid, &modes, &inputs),
-            load_tables: VARS.map(|v| pick(&model.loads[v as usize], &loads, &modes)),
+            state_forces: beside(&state.map(|v| &gf[v as usize]), &modes, &modes),
+            eta_forces: beside(&[&gf[FlexVar::Eta as usize]], &modes, &modes),
+            accel_forces: beside(&[&gf[FlexVar::EtaDdot as usize]], &modes, &modes),
+            input_forces: beside(&[&model.genforce_rigid], &modes, &inputs),
+            state_loads: beside(&state.map(|v| &l[v as usize]), &loads, &modes),
+            eta_loads: beside(&[&l[FlexVar::Eta as usize]], &loads, &modes),
+            accel_loads: beside(&[&l[FlexVar::EtaDdot as usize]], &loads, &modes),
             load_area: loads.iter().map(|&r| g.sw_m2 * reference[r]).collect(),
             lag_roots: model.flight.lag_roots.clone(),
             modes,
@@ -133,61 +145,98 @@ impl Part {
         4 * self.modes.len()
     }
 
-    /// Scratch a frame's solves need: an nm x nm matrix and an nm vector.
+    /// Scratch a frame needs: an nm x nm matrix, an nm vector, the scaled state and inputs.
     pub(super) fn scratch_len(&self) -> usize {
         let nm = self.n_modes();
-        nm * nm + nm
+        nm * nm + nm + 4 * nm + self.inputs.len()
+    }
+
+    /// The inputs with the rate columns made dimensional, into `out`.
+    fn scaled_inputs(&self, s: &Scalars, u: &[f64], out: &mut [f64]) {
+        for ((o, v), r) in out.iter_mut().zip(u).zip(&self.rates) {
+            *o = v * s.rate(*r);
+        }
+    }
+
+    /// Factors the static stiffness K - qd Sw cw C_eta into `lu`: what the static equilibrium
+    /// and the quasi-steady rate response both solve with. False when it is singular (static
+    /// divergence).
+    pub(super) fn factor_static(&self, s: &Scalars, lu: &mut Lu) -> bool {
+        let nm = self.n_modes();
+        for i in 0..nm {
+            for j in 0..nm {
+                lu.a[i * nm + j] = -s.force * self.eta_forces[i * nm + j];
+            }
+            lu.a[i * nm + i] += self.stiffness[i];
+        }
+        lu.factor(nm)
     }
 
     /// The static aeroelastic equilibrium eta of the inputs `u` (this half's, physical units):
-    /// (K - qd Sw cw C_eta) eta = qd Sw cw C_u u. False when that matrix is singular (static
-    /// divergence).
-    pub(super) fn static_eta(&self, s: &Scalars, u: &[f64], eta: &mut [f64], scratch: &mut [f64]) -> bool {
-        let nm = self.n_modes();
-        let (a, _) = scratch.split_at_mut(nm * nm);
-        for i in 0..nm {
-            for j in 0..nm {
-                a[i * nm + j] = -s.force * self.genforce[0][i * nm + j];
-            }
-            a[i * nm + i] += self.stiffness[i];
-            eta[i] = s.force * self.input_force(s, i, u);
+    /// (K - qd Sw cw C_eta) eta = qd Sw cw C_u u, with `lu` from [`Self::factor_static`].
+    pub(super) fn static_eta(&self, s: &Scalars, lu: &Lu, u: &[f64], eta: &mut [f64], scratch: &mut [f64]) {
+        let m = self.inputs.len();
+        let us = &mut scratch[..m];
+        self.scaled_inputs(s, u, us);
+        for (i, e) in eta.iter_mut().enumerate() {
+            *e = s.force * dot(&self.input_forces[i * m..(i + 1) * m], us);
         }
-        solve(a, eta, nm)
+        lu.solve(eta);
     }
 
-    /// sum_j C_u[i][j] u_j with the rate columns made dimensional.
-    fn input_force(&self, s: &Scalars, i: usize, u: &[f64]) -> f64 {
-        let m = self.inputs.len();
-        let row = &self.genforce_inputs[i * m..(i + 1) * m];
-        row.iter().zip(u).zip(&self.rates).map(|((c, v), r)| c * v * s.rate(*r)).sum()
+    /// The state that `x_dot = A x + [rate; 0; 0; 0]` is at rest in, x1 = A^-1 [rate; 0; 0; 0]:
+    /// the quasi-steady response to the static eta moving at `rate`. Its eta_dot is the rate,
+    /// each lag the rate over its root, and eta balances the forces they make:
+    /// (K - qd Sw cw C_eta) eta = (qd Sw cw (cw/2V) C_eta_dot - D) eta_dot + qd Sw cw sum C_lag lag.
+    pub(super) fn rate_response(&self, s: &Scalars, lu: &Lu, rate: &[f64], x1: &mut [f64], scratch: &mut [f64]) {
+        let nm = self.n_modes();
+        x1[..nm].fill(0.0);
+        x1[nm..2 * nm].copy_from_slice(rate);
+        for (n_lag, root) in self.lag_roots.iter().enumerate() {
+            let a = s.lag * root;
+            for (l, r) in x1[(2 + n_lag) * nm..(3 + n_lag) * nm].iter_mut().zip(rate) {
+                *l = r / a;
+            }
+        }
+        let xs = &mut scratch[..4 * nm];
+        xs.copy_from_slice(x1);
+        xs[nm..2 * nm].iter_mut().for_each(|v| *v *= s.chord);
+        let mut eta = [0.0; MAX_HALF_MODES];
+        for i in 0..nm {
+            eta[i] = s.force * dot(&self.state_forces[i * 4 * nm..(i + 1) * 4 * nm], xs) - self.damping[i] * rate[i];
+        }
+        lu.solve(&mut eta[..nm]);
+        x1[..nm].copy_from_slice(&eta[..nm]);
     }
 
     /// The loads (this half's rows) at state `x` and inputs `u`: Eq 64 solved for eta_ddot, then
     /// Eqs 52-56. False when the aerodynamic mass matrix is singular.
-    pub(super) fn loads(&self, s: &Scalars, x: &[f64], u: &[f64], y: &mut [f64], scratch: &mut [f64]) -> bool {
-        let nm = self.n_modes();
-        let (eta, rest) = x.split_at(nm);
-        let (eta_dot, rest) = rest.split_at(nm);
-        let (lag1, lag2) = rest.split_at(nm);
-        let (a, rhs) = scratch.split_at_mut(nm * nm);
+    pub(super) fn loads(&self, s: &Scalars, x: &[f64], u: &[f64], y: &mut [f64], lu: &mut Lu, scratch: &mut [f64]) -> bool {
+        let (nm, m) = (self.n_modes(), self.inputs.len());
+        let (rhs, rest) = scratch.split_at_mut(nm);
+        let (xs, rest) = rest.split_at_mut(4 * nm);
+        let us = &mut rest[..m];
+        let a = &mut lu.a;
+        // The state with eta_dot made dimensionless as Eqs 52-56 and 64 take it (cw/2V).
+        xs.copy_from_slice(x);
+        xs[nm..2 * nm].iter_mut().for_each(|v| *v *= s.chord);
+        self.scaled_inputs(s, u, us);
         // (diag(mu) - qd Sw cw (cw/2V)^2 C_eta_ddot) eta_ddot = Q(eta, eta_dot, lags, u).
         let accel = s.force * s.chord * s.chord;
         for i in 0..nm {
-            let row = |t: usize| &self.genforce[t][i * nm..(i + 1) * nm];
             for j in 0..nm {
-                a[i * nm + j] = -accel * row(2)[j];
+                a[i * nm + j] = -accel * self.accel_forces[i * nm + j];
             }
             a[i * nm + i] += self.mu[i];
-            let aero = dot(row(0), eta) + s.chord * dot(row(1), eta_dot) + dot(row(3), lag1) + dot(row(4), lag2) + self.input_force(s, i, u);
-            rhs[i] = s.force * aero - self.stiffness[i] * eta[i] - self.damping[i] * eta_dot[i];
+            let aero = dot(&self.state_forces[i * 4 * nm..(i + 1) * 4 * nm], xs) + dot(&self.input_forces[i * m..(i + 1) * m], us);
+            rhs[i] = s.force * aero - self.stiffness[i] * x[i] - self.damping[i] * x[nm + i];
         }
-        if !solve(a, rhs, nm) {
+        if !lu.factor(nm) {
             return false;
         }
-        let eta_ddot = &rhs[..nm];
+        lu.solve(rhs);
         for (k, out) in y.iter_mut().enumerate() {
-            let row = |t: usize| &self.load_tables[t][k * nm..(k + 1) * nm];
-            let c = dot(row(0), eta) + s.chord * dot(row(1), eta_dot) + s.chord * s.chord * dot(row(2), eta_ddot) + dot(row(3), lag1) + dot(row(4), lag2);
+            let c = dot(&self.state_loads[k * 4 * nm..(k + 1) * 4 * nm], xs) + s.chord * s.chord * dot(&self.accel_loads[k * nm..(k + 1) * nm], rhs);
             *out = s.qd * self.load_area[k] * c;
         }
         true
@@ -197,7 +246,7 @@ impl Part {
     pub(super) fn static_loads(&self, s: &Scalars, eta: &[f64], y: &mut [f64]) {
         let nm = self.n_modes();
         for (k, out) in y.iter_mut().enumerate() {
-            *out = s.qd * self.load_area[k] * dot(&self.load_tables[0][k * nm..(k + 1) * nm], eta);
+            *out = s.qd * self.load_area[k] * dot(&self.eta_loads[k * nm..(k + 1) * nm], eta);
         }
     }
 
@@ -205,17 +254,23 @@ impl Part {
     /// None when the aerodynamic mass matrix is singular.
     pub(super) fn state_matrix(&self, s: &Scalars) -> Option<DMatrix<f64>> {
         let nm = self.n_modes();
-        let g = |t: usize| DMatrix::from_row_slice(nm, nm, &self.genforce[t]);
         let diag = |v: &[f64]| DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(v));
-        let m_inv = (diag(&self.mu) - g(2) * (s.force * s.chord * s.chord)).try_inverse()?;
-        let blocks = [g(0) * s.force - diag(&self.stiffness), g(1) * (s.force * s.chord) - diag(&self.damping), g(3) * s.force, g(4) * s.force];
+        let accel = DMatrix::from_row_slice(nm, nm, &self.accel_forces);
+        let m_inv = (diag(&self.mu) - accel * (s.force * s.chord * s.chord)).try_inverse()?;
+        // Generalized forces per unit of each state block: the aerodynamic ones (eta_dot's by
+        // cw/2V), less the structure's stiffness and damping.
+        let g = DMatrix::from_row_slice(nm, 4 * nm, &self.state_forces);
+        let mut forces = g * s.force;
+        forces.view_mut((0, nm), (nm, nm)).scale_mut(s.chord);
+        for i in 0..nm {
+            forces[(i, i)] -= self.stiffness[i];
+            forces[(i, nm + i)] -= self.damping[i];
+        }
         let n = self.n_states();
         let mut a = DMatrix::zeros(n, n);
         let eye = DMatrix::<f64>::identity(nm, nm);
         a.view_mut((0, nm), (nm, nm)).copy_from(&eye);
-        for (b, block) in blocks.iter().enumerate() {
-            a.view_mut((nm, b * nm), (nm, nm)).copy_from(&(&m_inv * block));
-        }
+        a.view_mut((nm, 0), (nm, n)).copy_from(&(&m_inv * forces));
         for (n_lag, root) in self.lag_roots.iter().enumerate() {
             let row = (2 + n_lag) * nm;
             a.view_mut((row, nm), (nm, nm)).copy_from(&eye);
@@ -225,27 +280,87 @@ impl Part {
     }
 }
 
-/// Eight partial sums: enough independent additions in flight to hide their latency.
+/// Four partial sums: the products here are 4 to 25 long, and independent additions in flight
+/// hide their latency.
+#[inline]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    const LANES: usize = 8;
-    let mut acc = [0.0; LANES];
-    let (a8, b8) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
-    let tail: f64 = a8.remainder().iter().zip(b8.remainder()).map(|(x, y)| x * y).sum();
-    for (x, y) in a8.zip(b8) {
-        for k in 0..LANES {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4.remainder().iter().zip(b4.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in a4.zip(b4) {
+        for k in 0..4 {
             acc[k] += x[k] * y[k];
         }
     }
-    acc.iter().sum::<f64>() + tail
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
-/// Solves `a x = b` in place (`a`: n x n row-major, overwritten; `b` becomes x) by Gaussian
-/// elimination with partial pivoting: the systems here are at most one half's modes square, a
-/// few dozen operations, and a library's general LU would allocate every frame. False when `a`
-/// is singular.
-fn solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
+/// The most modes a half may have: the paper's configurations have 4 and 5.
+pub(super) const MAX_HALF_MODES: usize = 16;
+
+/// An LU factorization with partial pivoting of a matrix of at most [`MAX_HALF_MODES`] square,
+/// on the stack: a library's general LU would allocate every frame, and these are a few dozen
+/// operations.
+#[derive(Clone)]
+pub(super) struct Lu {
+    /// The matrix (row-major, `n x n`), then its factors.
+    pub(super) a: [f64; MAX_HALF_MODES * MAX_HALF_MODES],
+    piv: [usize; MAX_HALF_MODES],
+    n: usize,
+}
+
+impl Lu {
+    pub(super) fn new() -> Lu {
+        Lu { a: [0.0; MAX_HALF_MODES * MAX_HALF_MODES], piv: [0; MAX_HALF_MODES], n: 0 }
+    }
+
+    /// Factors the `n x n` matrix in `a` (row-major, stride `n`); false when it is singular.
+    pub(super) fn factor(&mut self, n: usize) -> bool {
+        self.n = n;
+        // The halves have 4 or 5 modes: with the size known at compile time the loops unroll
+        // and the bounds checks go (five times faster than the general loop).
+        match n {
+            4 => factor_n::<4>(&mut self.a, &mut self.piv),
+            5 => factor_n::<5>(&mut self.a, &mut self.piv),
+            _ => factor_any(&mut self.a, &mut self.piv, n),
+        }
+    }
+
+    /// b = A^-1 b for the factored A.
+    pub(super) fn solve(&self, b: &mut [f64]) {
+        match self.n {
+            4 => solve_n::<4>(&self.a, &self.piv, b),
+            5 => solve_n::<5>(&self.a, &self.piv, b),
+            n => solve_any(&self.a, &self.piv, b, n),
+        }
+    }
+}
+
+#[inline(always)]
+fn factor_n<const N: usize>(a: &mut [f64; MAX_HALF_MODES * MAX_HALF_MODES], piv: &mut [usize; MAX_HALF_MODES]) -> bool {
+    factor_any(a, piv, N)
+}
+
+#[inline(always)]
+fn solve_n<const N: usize>(a: &[f64; MAX_HALF_MODES * MAX_HALF_MODES], piv: &[usize; MAX_HALF_MODES], b: &mut [f64]) {
+    let b: &mut [f64; N] = (&mut b[..N]).try_into().expect("a vector of the matrix's size");
+    solve_any(a, piv, b, N)
+}
+
+/// LU with partial pivoting of the `n x n` matrix at the start of `a`, in place.
+#[inline(always)]
+fn factor_any(a: &mut [f64], piv: &mut [usize], n: usize) -> bool {
+    let a = &mut a[..n * n];
     for c in 0..n {
-        let p = (c..n).max_by(|&i, &j| a[i * n + c].abs().total_cmp(&a[j * n + c].abs())).unwrap_or(c);
+        let mut p = c;
+        for i in c + 1..n {
+            if a[i * n + c].abs() > a[p * n + c].abs() {
+                p = i;
+            }
+        }
+        piv[c] = p;
         let pivot = a[p * n + c];
         if pivot == 0.0 || !pivot.is_finite() {
             return false;
@@ -254,23 +369,39 @@ fn solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
             for j in 0..n {
                 a.swap(p * n + j, c * n + j);
             }
-            b.swap(p, c);
         }
+        let inv = 1.0 / pivot;
         for i in c + 1..n {
-            let f = a[i * n + c] / pivot;
-            if f != 0.0 {
-                for j in c..n {
-                    a[i * n + j] -= f * a[c * n + j];
-                }
-                b[i] -= f * b[c];
+            let f = a[i * n + c] * inv;
+            a[i * n + c] = f;
+            for j in c + 1..n {
+                a[i * n + j] -= f * a[c * n + j];
             }
         }
     }
-    for c in (0..n).rev() {
-        let tail: f64 = (c + 1..n).map(|j| a[c * n + j] * b[j]).sum();
-        b[c] = (b[c] - tail) / a[c * n + c];
-    }
     true
+}
+
+#[inline(always)]
+fn solve_any(a: &[f64], piv: &[usize], b: &mut [f64], n: usize) {
+    let (a, b) = (&a[..n * n], &mut b[..n]);
+    // The rows were exchanged whole, L's multipliers with them: all exchanges first.
+    for c in 0..n {
+        b.swap(c, piv[c]);
+    }
+    for c in 0..n {
+        let bc = b[c];
+        for i in c + 1..n {
+            b[i] -= a[i * n + c] * bc;
+        }
+    }
+    for c in (0..n).rev() {
+        let mut v = b[c];
+        for j in c + 1..n {
+            v -= a[c * n + j] * b[j];
+        }
+        b[c] = v / a[c * n + c];
+    }
 }
 
 #[cfg(test)]
@@ -310,12 +441,23 @@ mod tests {
                     let up: Vec<f64> = p.inputs.iter().map(|&j| u[j]).collect();
                     let mut scratch = vec![0.0; p.scratch_len()];
                     let mut yp = vec![0.0; p.loads.len()];
-                    assert!(p.loads(&s, &xp, &up, &mut yp, &mut scratch));
+                    assert!(p.loads(&s, &xp, &up, &mut yp, &mut Lu::new(), &mut scratch));
                     for (k, &r) in p.loads.iter().enumerate() {
                         assert!((yp[k] - y[r]).abs() <= 1e-10 * y.amax(), "{name} {v} {rho}: load {r}: {} vs {}", yp[k], y[r]);
                     }
                     let mut eta = vec![0.0; pm];
-                    assert!(p.static_eta(&s, &up, &mut eta, &mut scratch));
+                    let mut lu = Lu::new();
+                    assert!(p.factor_static(&s, &mut lu));
+                    p.static_eta(&s, &lu, &up, &mut eta, &mut scratch);
+                    // The rate response is at rest: A x1 = [rate; 0; 0; 0].
+                    let rate: Vec<f64> = (0..pm).map(|i| 0.3 - 0.1 * i as f64).collect();
+                    let mut x1 = vec![0.0; p.n_states()];
+                    p.rate_response(&s, &lu, &rate, &mut x1, &mut scratch);
+                    let ax1 = p.state_matrix(&s).unwrap() * DVector::from_column_slice(&x1);
+                    for (k, v) in ax1.iter().enumerate() {
+                        let want = if k < pm { rate[k] } else { 0.0 };
+                        assert!((v - want).abs() <= 1e-9, "{name}: (A x1)[{k}] = {v}, want {want}");
+                    }
                     for (k, &i) in p.modes.iter().enumerate() {
                         assert!((eta[k] - eta_s[i]).abs() <= 1e-12 * eta_s.amax(), "{name}: eta{}", i + 1);
                     }
@@ -338,16 +480,18 @@ mod tests {
 
     #[test]
     fn the_small_solver_solves_and_refuses_a_singular_matrix() {
-        let mut a = vec![0.0, 2.0, 1.0, 1.0, 1.0, 0.0, 3.0, 0.0, 1.0];
-        let mut b = vec![5.0, 3.0, 6.0];
-        // The first pivot is zero: only a row exchange solves it.
-        assert!(solve(&mut a, &mut b, 3));
         let a0 = [0.0, 2.0, 1.0, 1.0, 1.0, 0.0, 3.0, 0.0, 1.0];
+        let mut lu = Lu::new();
+        lu.a[..9].copy_from_slice(&a0);
+        // The first pivot is zero: only a row exchange solves it.
+        assert!(lu.factor(3));
+        let mut b = [5.0, 3.0, 6.0];
+        lu.solve(&mut b);
         for i in 0..3 {
             let lhs: f64 = (0..3).map(|j| a0[i * 3 + j] * b[j]).sum();
             assert!((lhs - [5.0, 3.0, 6.0][i]).abs() < 1e-12, "{b:?}");
         }
-        let mut singular = vec![1.0, 2.0, 2.0, 4.0];
-        assert!(!solve(&mut singular, &mut [1.0, 1.0], 2));
+        lu.a[..4].copy_from_slice(&[1.0, 2.0, 2.0, 4.0]);
+        assert!(!lu.factor(2));
     }
 }

@@ -17,11 +17,10 @@
 
 use std::sync::Arc;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
-use super::part::{dot, Part, Scalars};
+use super::part::{dot, Lu, Part, Scalars, MAX_HALF_MODES};
 use super::{check_damping, CacheTolerance, FlexError, FlowCondition, FrameOutput, Level, Loads, RigidInputs, N_FLEX_INPUTS};
-use crate::discretize::zoh;
 use crate::model::AircraftModel;
 
 /// Advances one aircraft's flexible states frame by frame (one per session or run).
@@ -42,6 +41,10 @@ pub struct FlexStepper {
     discretizations: u64,
     scratch: Vec<f64>,
     z: Vec<f64>,
+    x1: Vec<f64>,
+    x1_last: Vec<f64>,
+    /// The aerodynamic mass matrix of the frame's loads, factored.
+    mass: Box<Lu>,
 }
 
 /// One frame, per half: the state [eta, eta_dot, lag1, lag2], the inputs, the static
@@ -51,39 +54,30 @@ struct Snapshot {
     x: Vec<Vec<f64>>,
     u: Vec<Vec<f64>>,
     eta_static: Vec<Vec<f64>>,
+    /// Each half's static stiffness at the frame's flow condition, factored, and the flow's
+    /// scalars.
+    statics: Vec<Lu>,
+    scalars: Scalars,
     flow: FlowCondition,
     loads: [f64; 5],
     dt_next_s: f64,
 }
 
-/// The state transition of each half over `dt_s` at one flow condition, as the rows of
-/// [Ad | -Phi_eta] over z = [deviation; rate of the static eta] (see [`FlexStepper::frame`]).
+/// The state transition Ad = exp(A dt_s) of each half at one flow condition, and its
+/// derivatives with respect to V and rho there, by rows: within the tolerance the transition is
+/// Ad + dAd/dV (V - V0) + dAd/drho (rho - rho0), off by the square of the flow's change.
 #[derive(Clone)]
 struct Cached {
     flow: FlowCondition,
     dt_s: f64,
-    halves: Vec<Rows>,
+    halves: Vec<[Rows; 3]>,
 }
 
-/// A matrix stored by rows for `out = M z`: each output is one dot product over contiguous
-/// memory, which the compiler vectorizes.
+/// A square matrix stored by rows for `out = M z`: each output is one dot product over
+/// contiguous memory, which the compiler vectorizes.
 #[derive(Clone)]
 struct Rows {
-    cols: usize,
     values: Vec<f64>,
-}
-
-impl Rows {
-    /// [left right], row by row.
-    fn beside(left: &DMatrix<f64>, right: &DMatrix<f64>) -> Rows {
-        let cols = left.ncols() + right.ncols();
-        let mut values = Vec::with_capacity(left.nrows() * cols);
-        for i in 0..left.nrows() {
-            values.extend(left.row(i).iter());
-            values.extend(right.row(i).iter());
-        }
-        Rows { cols, values }
-    }
 }
 
 /// Flow conditions a stepper keeps transitions for. In turbulence the airspeed wanders over
@@ -101,13 +95,18 @@ impl FlexStepper {
             x: per_half(&|p| p.n_states()),
             u: per_half(&|p| p.inputs.len()),
             eta_static: per_half(&|p| p.n_modes()),
+            statics: parts.iter().map(|_| Lu::new()).collect(),
+            scalars: Scalars::new(&model, 1.0, 1.0),
             flow: FlowCondition { speed_m_s: 0.0, density_kg_m3: 0.0 },
             loads: [0.0; 5],
             dt_next_s: 0.0,
         };
+        if let Some(p) = parts.iter().find(|p| p.n_modes() > MAX_HALF_MODES) {
+            return Err(FlexError::TooManyModes { found: p.n_modes(), max: MAX_HALF_MODES });
+        }
         let scratch = vec![0.0; parts.iter().map(Part::scratch_len).max().unwrap_or(0)];
-        let z = vec![0.0; parts.iter().map(|p| p.n_states() + p.n_modes()).max().unwrap_or(0)];
-        Ok(FlexStepper { model, level, tolerance: CacheTolerance::default(), parts, next: snapshot.clone(), now: snapshot, stepped: false, cache: Vec::new(), discretizations: 0, scratch, z })
+        let z = vec![0.0; parts.iter().map(Part::n_states).max().unwrap_or(0)];
+        Ok(FlexStepper { model, level, tolerance: CacheTolerance::default(), parts, next: snapshot.clone(), now: snapshot, stepped: false, cache: Vec::new(), discretizations: 0, scratch, x1: z.clone(), x1_last: z.clone(), z, mass: Box::new(Lu::new()) })
     }
 
     /// The same stepper with another cache tolerance (`CacheTolerance::EXACT`: a transition is
@@ -189,13 +188,15 @@ impl FlexStepper {
 
     /// The static equilibrium eta of each half at this frame, into `next`.
     fn statics(&mut self, s: &Scalars, flow: FlowCondition, u: &[f64; N_FLEX_INPUTS]) -> Result<(), FlexError> {
+        self.next.scalars = *s;
         for (h, p) in self.parts.iter().enumerate() {
             for (slot, &j) in self.next.u[h].iter_mut().zip(&p.inputs) {
                 *slot = u[j];
             }
-            if !p.static_eta(s, &self.next.u[h], &mut self.next.eta_static[h], &mut self.scratch) {
+            if !p.factor_static(s, &mut self.next.statics[h]) {
                 return Err(FlexError::NoEquilibrium { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 });
             }
+            p.static_eta(s, &self.next.statics[h], &self.next.u[h], &mut self.next.eta_static[h], &mut self.scratch);
         }
         Ok(())
     }
@@ -212,12 +213,13 @@ impl FlexStepper {
         loads
     }
 
-    /// One frame. With x_s the static equilibrium of the frame's inputs at its flow (exact), the
-    /// deviation e = x - x_s obeys e_dot = A e - x_s_dot; over the frame x_s moves linearly from
-    /// the last frame's to this one's (the inputs' first-order hold), so that
-    /// `e_k = Ad e_(k-1) - Phi (x_s,k - x_s,(k-1)) / dt` with Ad = exp(A dt) and
-    /// Phi = A^-1 (Ad - I): exact for a ramp input at a constant flow condition. A is taken at
-    /// the mid-frame flow condition, from the cache within its tolerance.
+    /// One frame. With x_s the static equilibrium of the frame's inputs at its flow and x1 the
+    /// quasi-steady response to its rate of change (both exact, from this frame's V and rho;
+    /// x_s moving linearly from the last frame's over the frame, the inputs' first-order hold),
+    /// the rest e obeys e_dot = A e and over the frame `x_k = x_s,k + x1 + Ad (x_(k-1) - x_s,(k-1)
+    /// - x1)`, Ad = exp(A dt): exact for a ramp input at a constant flow condition. Only Ad comes
+    /// from the cache (at the mid-frame flow condition, within its tolerance), and it acts only on
+    /// what is left once the equilibrium and its quasi-steady lag are taken out.
     fn frame(&mut self, flow: FlowCondition, inputs: &RigidInputs, elapsed_s: Option<f64>, dt_next_s: f64) -> Result<FrameOutput, FlexError> {
         // Checked before anything changes, so that an error leaves the stepper as it was.
         flow.check()?;
@@ -244,20 +246,28 @@ impl FlexStepper {
                 None => &*fresh.insert(discretize(&self.model, &self.parts, mid, elapsed)?),
             };
             for (h, p) in self.parts.iter().enumerate() {
-                let nm = p.n_modes();
+                let (nm, n) = (p.n_modes(), p.n_states());
                 let (now, next) = (&self.now, &mut self.next);
-                let z = &mut self.z[..p.n_states() + nm];
-                z[..p.n_states()].copy_from_slice(&now.x[h]);
-                for i in 0..nm {
-                    z[i] -= now.eta_static[h][i];
-                    z[p.n_states() + i] = (next.eta_static[h][i] - now.eta_static[h][i]) / elapsed;
+                let rate = &mut self.z[..nm];
+                for ((r, new), old) in rate.iter_mut().zip(&next.eta_static[h]).zip(&now.eta_static[h]) {
+                    *r = (new - old) / elapsed;
                 }
-                let rows = &transition.halves[h];
-                for (o, row) in next.x[h].iter_mut().zip(rows.values.chunks_exact(rows.cols)) {
-                    *o = dot(row, z);
+                // A^-1 at the mid-frame flow, to second order: the mean of the frame's and the last's.
+                let (x1, x1_last) = (&mut self.x1[..n], &mut self.x1_last[..n]);
+                p.rate_response(&s, &next.statics[h], &self.z[..nm], x1, &mut self.scratch);
+                p.rate_response(&now.scalars, &now.statics[h], &self.z[..nm], x1_last, &mut self.scratch);
+                for (a, b) in x1.iter_mut().zip(x1_last.iter()) {
+                    *a = 0.5 * (*a + b);
                 }
-                for i in 0..nm {
-                    next.x[h][i] += next.eta_static[h][i];
+                let z = &mut self.z[..n];
+                for (k, zk) in z.iter_mut().enumerate() {
+                    *zk = now.x[h][k] - x1[k] - if k < nm { now.eta_static[h][k] } else { 0.0 };
+                }
+                let [ad, by_v, by_rho] = &transition.halves[h];
+                let (dv, drho) = (mid.speed_m_s - transition.flow.speed_m_s, mid.density_kg_m3 - transition.flow.density_kg_m3);
+                let rows = ad.values.chunks_exact(n).zip(by_v.values.chunks_exact(n)).zip(by_rho.values.chunks_exact(n));
+                for (k, (o, ((a, v), r))) in next.x[h].iter_mut().zip(rows).enumerate() {
+                    *o = dot(a, z) + dv * dot(v, z) + drho * dot(r, z) + x1[k] + if k < nm { next.eta_static[h][k] } else { 0.0 };
                 }
             }
         } else {
@@ -273,7 +283,7 @@ impl FlexStepper {
             let yp = &mut y[..p.loads.len()];
             if self.level == Level::QuasiStatic {
                 p.static_loads(&s, &self.next.eta_static[h], yp);
-            } else if !p.loads(&s, &self.next.x[h], &self.next.u[h], yp, &mut self.scratch) {
+            } else if !p.loads(&s, &self.next.x[h], &self.next.u[h], yp, &mut self.mass, &mut self.scratch) {
                 return Err(FlexError::SingularMass { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 });
             }
             for (k, &r) in p.loads.iter().enumerate() {
@@ -335,20 +345,27 @@ fn set_static(x: &mut [f64], eta: &[f64]) {
     x[..eta.len()].copy_from_slice(eta);
 }
 
-/// Each half's [Ad | -Phi_eta] at a flow condition over `dt_s`.
+/// Each half's Ad = exp(A dt_s) at a flow condition.
 fn discretize(model: &AircraftModel, parts: &[Part], flow: FlowCondition, dt_s: f64) -> Result<Cached, FlexError> {
-    let s = Scalars::new(model, flow.speed_m_s, flow.density_kg_m3);
+    let (v, rho) = (flow.speed_m_s, flow.density_kg_m3);
+    let singular = FlexError::SingularMass { speed_m_s: v, density_kg_m3: rho };
     let halves = parts
         .iter()
         .map(|p| {
-            let a = p.state_matrix(&s).ok_or(FlexError::SingularMass { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 })?;
-            let eta_columns = DMatrix::<f64>::identity(p.n_states(), p.n_modes());
-            let d = zoh(&a, &eta_columns, dt_s);
-            Ok(Rows::beside(&d.ad, &(-d.bd)))
+            let ad = |v: f64, rho: f64| p.state_matrix(&Scalars::new(model, v, rho)).map(|a| (a * dt_s).exp()).ok_or(singular.clone());
+            // Central differences: off by (FD_STEP)^2 of the third derivative, 1e-8 relative,
+            // and by rounding of 1e-16 / FD_STEP.
+            let (hv, hr) = (FD_STEP * v, FD_STEP * rho);
+            let by_v = (ad(v + hv, rho)? - ad(v - hv, rho)?) / (2.0 * hv);
+            let by_rho = (ad(v, rho + hr)? - ad(v, rho - hr)?) / (2.0 * hr);
+            Ok([ad(v, rho)?, by_v, by_rho].map(|m| Rows { values: m.transpose().as_slice().to_vec() }))
         })
         .collect::<Result<Vec<_>, FlexError>>()?;
     Ok(Cached { flow, dt_s, halves })
 }
+
+/// The relative step of the finite differences that give a transition's flow derivatives.
+const FD_STEP: f64 = 1e-4;
 
 /// The input vector in Table 14's column order, every value finite.
 fn checked_inputs(inputs: &RigidInputs) -> Result<[f64; N_FLEX_INPUTS], FlexError> {
