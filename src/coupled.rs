@@ -5,7 +5,7 @@
 
 use nalgebra::DVector;
 
-use crate::atmosphere::Air;
+use crate::atmosphere::{Air, G0_M_S2};
 use crate::flex::{FlexError, FlexStateSpace, FlowCondition, Level, Loads, RigidInputs};
 use crate::model::AircraftModel;
 use crate::rigid::{self, Controls, RigidState, ThrustCoupling};
@@ -28,6 +28,12 @@ pub struct Evaluation {
     pub eta: DVector<f64>,
     pub alpha_dot: f64,
     pub beta_dot: f64,
+    /// Every force but gravity (aerodynamics with the flexible increments, and thrust along
+    /// body x), in body axes, N: what an accelerometer at the cg measures, times the mass.
+    pub body_force_n: [f64; 3],
+    /// The normal load factor as JSBSim's `accelerations/Nz` defines it: `-body_force_n[2] / (m g0)`.
+    /// Along body z, not the lift axis: cos(theta) in level flight (body-axis thrust), not 1.
+    pub nz: f64,
 }
 
 impl<'a> CoupledModel<'a> {
@@ -105,10 +111,8 @@ impl<'a> CoupledModel<'a> {
         };
         let (t, mt) = rigid::thrust(self.model, controls.throttle, flow.density_kg_m3);
         let qd = flow.dynamic_pressure_pa();
-        let rigid_dot = |ad: f64, bd: f64| {
-            let aero = rigid::rigid_aero(self.model, &rigid, ad, bd, &controls.surfaces, qd).plus(&loads);
-            rigid::derivatives(self.model, &rigid, &aero, t, mt, self.thrust)
-        };
+        let aero_at = |ad: f64, bd: f64| rigid::rigid_aero(self.model, &rigid, ad, bd, &controls.surfaces, qd).plus(&loads);
+        let rigid_dot = |ad: f64, bd: f64| rigid::derivatives(self.model, &rigid, &aero_at(ad, bd), t, mt, self.thrust);
         // The forces are affine in (alpha_dot, beta_dot), so three evaluations give the
         // fixed point alpha_dot = f_alpha(alpha_dot, beta_dot), beta_dot = f_beta(...) exactly.
         let f0 = rigid_dot(0.0, 0.0);
@@ -123,14 +127,20 @@ impl<'a> CoupledModel<'a> {
         let rhs = nalgebra::Vector2::new(f0.alpha_rad, f0.beta_rad);
         let sol = m.lu().solve(&rhs).ok_or(FlexError::SingularMass { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 })?;
         let (alpha_dot, beta_dot) = (sol[0], sol[1]);
-        let rd = rigid_dot(alpha_dot, beta_dot);
+        let aero = aero_at(alpha_dot, beta_dot);
+        let rd = rigid::derivatives(self.model, &rigid, &aero, t, mt, self.thrust);
+        // Thrust along body x under either coupling: the paper's leaves its alpha-equation term
+        // out of the equations of motion, not out of the force (it has no body-z part anyway).
+        let mut body_force_n = aero.body_force_n(rigid.alpha_rad, rigid.beta_rad);
+        body_force_n[0] += t;
+        let nz = -body_force_n[2] / (self.model.mass.mass_kg * G0_M_S2);
 
         let mut x_dot = DVector::zeros(self.n_states());
         x_dot.rows_mut(0, RigidState::LEN).copy_from_slice(&rd.to_array());
         if self.level == Level::Dynamic {
             x_dot.rows_mut(RigidState::LEN, flex_dot.len()).copy_from(&flex_dot);
         }
-        Ok(Evaluation { x_dot, loads, eta, alpha_dot, beta_dot })
+        Ok(Evaluation { x_dot, loads, eta, alpha_dot, beta_dot, body_force_n, nz })
     }
 
     /// A standalone time simulation by classical RK4 with a fixed step (1 ms resolves the
@@ -181,6 +191,31 @@ mod tests {
         let ed = d.evaluate(&d.state(&rigid, &DVector::from_element(32, 0.1)), &controls).unwrap();
         assert_eq!(er.x_dot, ed.x_dot.rows(0, 10).into_owned());
         assert!(ed.x_dot.rows(10, 32).amax() > 0.0);
+    }
+
+    /// JSBSim's Nz is along body z: in level flight the forces other than gravity sum to m g0
+    /// straight up, which body z sees as m g0 cos(theta), so nz = 1 only at theta = 0. Exactly so
+    /// under the body-axis thrust (JSBSim's, and replay's); the paper's alpha equation lacks the
+    /// thrust's part and balances a slightly different lift.
+    #[test]
+    fn in_trimmed_level_flight_the_forces_balance_the_weight_and_nz_is_cos_theta() {
+        for name in ["conf1", "conf3"] {
+            let m = conf(name);
+            for level in [Level::Rigid, Level::QuasiStatic, Level::Dynamic] {
+                let mut c = CoupledModel::new(&m, m.damping_stable.clone(), level).unwrap();
+                c.thrust = ThrustCoupling::BodyAxis;
+                let t = crate::analysis::trim_at_paper_condition(&c).unwrap();
+                let e = c.evaluate(&t.state, &t.controls).unwrap();
+                let theta = t.rigid.theta_rad;
+                assert!(theta > 1e-3, "{name} {level:?}: theta {theta} would not tell cos(theta) from 1");
+                assert!((e.nz - theta.cos()).abs() < 1e-9, "{name} {level:?}: nz {} against cos(theta) {}", e.nz, theta.cos());
+                let w = m.mass.mass_kg * G0_M_S2;
+                let weight = [w * theta.sin(), 0.0, -w * theta.cos()];
+                for (f, g) in e.body_force_n.iter().zip(weight) {
+                    assert!((f - g).abs() < 1e-9 * w, "{name} {level:?}: body force {:?} against the weight's {weight:?}", e.body_force_n);
+                }
+            }
+        }
     }
 
     #[test]

@@ -408,17 +408,20 @@ fn run(cli: Cli) -> Result<()> {
             // JSBSim is a full 6-DOF model: thrust enters the alpha equation there.
             coupled.thrust = flexsim::rigid::ThrustCoupling::BodyAxis;
             let result = flexsim::replay::replay(&coupled, &rec).with_context(|| format!("replaying {}", csv.display()))?;
+            let worst = flexsim::replay::worst(&result);
             if args.json {
-                print_json(&serde_json::json!({ "states": result }))?;
+                let worst = worst.map(|w| serde_json::json!({ "state": w.state, "fraction": w.fraction }));
+                print_json(&serde_json::json!({ "conf": m.name, "level": coupled.level.name(), "frames": rec.rows.len(), "states": result, "worst": worst }))?;
             } else {
-                println!("{}: {} replayed through the reference model ({} frames)", m.name, csv.display(), rec.rows.len());
-                println!("{:<10} {:>14} {:>14} {:>12}", "state", "rms diff", "peak excursion", "rms / peak");
+                println!("{}: {} replayed through the reference model at the {} level ({} frames)", m.name, csv.display(), coupled.level.name(), rec.rows.len());
+                println!("{:<10} {:<6} {:>14} {:>14} {:>12}", "state", "unit", "rms diff", "peak excursion", "rms / peak");
                 for r in &result {
-                    if r.peak_excursion > flexsim::replay::STILL {
-                        println!("{:<10} {:>14.6e} {:>14.6e} {:>11.3}%", r.state, r.rms_difference, r.peak_excursion, 100.0 * r.fraction);
-                    } else {
-                        println!("{:<10} {:>14.6e} {:>14.6e}  did not move", r.state, r.rms_difference, r.peak_excursion);
-                    }
+                    let fraction = if r.moved() { format!("{:>11.4}%", 100.0 * r.fraction) } else { "  did not move".to_string() };
+                    println!("{:<10} {:<6} {:>14.6e} {:>14.6e} {fraction}", r.state, r.unit, r.rms_difference, r.peak_excursion);
+                }
+                match worst {
+                    Some(w) => println!("worst: {} {:.4} %", w.state, 100.0 * w.fraction),
+                    None => println!("worst: none (no state moved by more than {:e})", flexsim::replay::STILL),
                 }
             }
         }

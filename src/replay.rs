@@ -1,12 +1,15 @@
 //! Replays a recorded run (the bridge's CSV) through the standalone reference model: the same
-//! surfaces and throttle, held over each recorded frame, from the same initial state; then says,
-//! for each state, how far apart the two histories are (RMS difference as a fraction of the
-//! recorded peak excursion).
+//! surfaces and throttle, linear between recorded frames, from the same initial state; then says,
+//! for every state and output the recording has, how far apart the two histories are (RMS
+//! difference as a fraction of the recorded peak excursion).
+//!
+//! The recording's h_m is geometric, as the reference model's h is: no conversion. Its loads
+//! are those of the frame's own time t_k; its nz is a frame late (see [`replay_with_substep`]).
 
 use nalgebra::DVector;
 
-use crate::coupled::CoupledModel;
-use crate::flex::{FlexError, Level, Surfaces};
+use crate::coupled::{CoupledModel, Evaluation};
+use crate::flex::{FlexError, Level};
 use crate::model::SURFACES;
 use crate::rigid::{Controls, RigidState};
 
@@ -16,6 +19,8 @@ pub enum ReplayError {
     Empty,
     #[error("the recording lacks the column {0:?}: is it a CSV written by the bridge (flexsim fly --out)?")]
     MissingColumn(String),
+    #[error("the recording lacks the column {column:?} that a {level} replay compares: it was flown without the daemon (JSBSim alone); replay it with --level rigid, or fly it with `flexsim fly --level {level} --out FILE.csv`")]
+    NoModes { column: String, level: &'static str },
     #[error("line {line}: {problem}")]
     BadRow { line: usize, problem: String },
     #[error("the recording has fewer than two frames")]
@@ -52,102 +57,168 @@ impl Recording {
         Ok(Recording { columns, rows })
     }
 
+    pub fn has_column(&self, name: &str) -> bool {
+        self.columns.iter().any(|c| c == name)
+    }
+
     pub fn column(&self, name: &str) -> Result<Vec<f64>, ReplayError> {
         let j = self.columns.iter().position(|c| c == name).ok_or_else(|| ReplayError::MissingColumn(name.to_string()))?;
         Ok(self.rows.iter().map(|r| r[j]).collect())
     }
 
     fn n_modes(&self) -> usize {
-        (1..).take_while(|i| self.columns.iter().any(|c| *c == format!("eta{i}"))).count()
+        (1..).take_while(|i| self.has_column(&format!("eta{i}"))).count()
     }
 }
 
-/// A peak excursion at or below this (in the state's SI unit) means the state did not move.
-pub const STILL: f64 = 1e-9;
+/// A peak excursion at or below this, in the state's SI unit (rad, m, m/s, rad/s, g, N, N m,
+/// modal amplitude), means the state did not move, and its fraction is reported as 0. In a
+/// symmetric manoeuvre the lateral states carry only the trim's rounding (1e-16), amplified by
+/// JSBSim's integration (to 1e-8 at most; the elevator doublets' stay below 1e-12, loads in N
+/// included): a fraction of such dust would be noise over noise.
+pub const STILL: f64 = 1e-6;
+
+/// The largest RK4 substep of the replay, s (a 120 Hz frame takes 9 of 0.93 ms). Measured on
+/// the conf3 dynamic elevator doublet (`flexsim fly scripts/conf3_elevator_doublet.xml`, 120 Hz,
+/// 20 s): going to 0.25 ms changes no fraction by more than 3.3e-10 of its excursion (eta_dot8;
+/// eta_dot4 1e-10, V 9e-12, q 5e-13), and 2 ms would change them by up to 3.4e-9; a conf1
+/// recording made by the reference model itself at 0.23 ms replays within 1e-7 of every
+/// excursion (tests/simulation.rs). Either is far below the 1e-3 to 1e-2 by which JSBSim's runs
+/// differ from the reference.
+pub const MAX_SUBSTEP_S: f64 = 1e-3;
 
 /// How one state's replayed history compares with the recorded one.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct StateComparison {
     pub state: String,
+    pub unit: String,
     pub rms_difference: f64,
+    /// max |x - x(0)| over the recorded history.
     pub peak_excursion: f64,
     /// rms_difference / peak_excursion (0 when the state did not move: peak <= [`STILL`]).
     pub fraction: f64,
 }
 
+impl StateComparison {
+    pub fn moved(&self) -> bool {
+        self.peak_excursion > STILL
+    }
+}
+
+/// The state with the largest fraction among those that moved.
+pub fn worst(states: &[StateComparison]) -> Option<&StateComparison> {
+    states.iter().filter(|s| s.moved()).max_by(|a, b| a.fraction.total_cmp(&b.fraction))
+}
+
 /// The recorded rigid states, in [`RigidState::NAMES`] order, by their CSV column.
 const RIGID_COLUMNS: [&str; 10] = ["V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m"];
+const PSI: usize = 8;
+/// The incremental loads: compared name, unit, CSV column, in [`crate::flex::Loads::to_array`] order.
+const LOADS: [(&str, &str, &str); 5] = [("dL", "N", "dL_N"), ("dY", "N", "dY_N"), ("dRoll", "N m", "dRoll_N_m"), ("dM", "N m", "dM_N_m"), ("dN", "N m", "dN_N_m")];
 
 /// Replays `rec` through `coupled` (which should use the body-axis thrust, as JSBSim does).
 pub fn replay(coupled: &CoupledModel, rec: &Recording) -> Result<Vec<StateComparison>, ReplayError> {
+    replay_with_substep(coupled, rec, MAX_SUBSTEP_S)
+}
+
+/// [`replay`] with RK4 substeps of at most `max_substep_s`.
+pub fn replay_with_substep(coupled: &CoupledModel, rec: &Recording, max_substep_s: f64) -> Result<Vec<StateComparison>, ReplayError> {
     if rec.rows.len() < 2 {
         return Err(ReplayError::TooShort);
     }
     let nm = coupled.model.n_modes();
-    if rec.n_modes() != nm {
-        return Err(ReplayError::ModeCount { found: rec.n_modes(), expected: nm });
+    let level = coupled.level;
+    let found = rec.n_modes();
+    if found == 0 && level != Level::Rigid {
+        return Err(ReplayError::NoModes { column: "eta1".into(), level: level.name() });
+    }
+    // JSBSim alone has no modes; any other count is another configuration's recording.
+    if found != 0 && found != nm {
+        return Err(ReplayError::ModeCount { found, expected: nm });
     }
     let time = rec.column("time_s")?;
-    let recorded: Vec<Vec<f64>> = RIGID_COLUMNS.iter().map(|c| rec.column(c)).collect::<Result<_, _>>()?;
-    let etas: Vec<Vec<f64>> = (1..=nm).map(|i| rec.column(&format!("eta{i}"))).collect::<Result<_, _>>()?;
-    let eta_dots: Vec<Vec<f64>> = (1..=nm).map(|i| rec.column(&format!("eta_dot{i}_1_s"))).collect::<Result<_, _>>()?;
+    let rigid: Vec<Vec<f64>> = RIGID_COLUMNS.iter().map(|c| rec.column(c)).collect::<Result<_, _>>()?;
+    let nz = rec.column("nz_g")?;
     let surfaces: Vec<Vec<f64>> = SURFACES.iter().map(|s| rec.column(&format!("{s}_rad"))).collect::<Result<_, _>>()?;
     let throttle = rec.column("throttle")?;
+    let (etas, eta_dots) = if level == Level::Rigid {
+        (Vec::new(), Vec::new())
+    } else {
+        let etas: Vec<Vec<f64>> = (1..=nm).map(|i| rec.column(&format!("eta{i}"))).collect::<Result<_, _>>()?;
+        let eta_dots: Vec<Vec<f64>> = if level == Level::Dynamic { (1..=nm).map(|i| rec.column(&format!("eta_dot{i}_1_s"))).collect::<Result<_, _>>()? } else { Vec::new() };
+        (etas, eta_dots)
+    };
+    let loads: Vec<Vec<f64>> = if level == Level::Rigid {
+        // JSBSim alone writes them as zeros, or a foreign tool not at all: nothing to compare.
+        let present = LOADS.iter().all(|(_, _, c)| rec.has_column(c));
+        let cols: Vec<Vec<f64>> = if present { LOADS.iter().map(|(_, _, c)| rec.column(c)).collect::<Result<_, _>>()? } else { Vec::new() };
+        if cols.iter().flatten().all(|v| *v == 0.0) { Vec::new() } else { cols }
+    } else {
+        LOADS.iter().map(|(_, _, c)| rec.column(c)).collect::<Result<_, _>>()?
+    };
     let controls_at = |k: usize| {
-        let mut s = [0.0; 8];
+        let mut u = [0.0; Controls::LEN];
         for (j, col) in surfaces.iter().enumerate() {
-            s[j] = col[k];
+            u[j] = col[k];
         }
-        Controls { surfaces: Surfaces::from_array(s), throttle: throttle[k] }
+        u[8] = throttle[k];
+        Controls::from_slice(&u)
     };
 
-    let rigid0: Vec<f64> = recorded.iter().map(|c| c[0]).collect();
+    let rigid0: Vec<f64> = rigid.iter().map(|c| c[0]).collect();
     let rigid0 = RigidState::from_slice(&rigid0);
-    let flex0 = initial_flex(coupled, &rigid0, &etas, &eta_dots);
-    let mut x = coupled.state(&rigid0, &flex0);
+    let mut x = coupled.state(&rigid0, &initial_flex(coupled, &rigid0, &etas, &eta_dots));
 
-    let mut replayed = vec![x.clone()];
-    for k in 0..rec.rows.len() - 1 {
+    let frames = rec.rows.len();
+    let mut states = vec![x.clone()];
+    let mut outputs = vec![coupled.evaluate(&x, &controls_at(0))?];
+    for k in 0..frames - 1 {
         let dt = time[k + 1] - time[k];
-        let substeps = (dt / 1e-3).ceil().max(1.0) as usize;
-        let (c0, c1) = (controls_at(k), controls_at(k + 1));
-        let foh = std::env::var_os("FOH").is_some();
+        let substeps = (dt / max_substep_s).ceil().max(1.0) as usize;
+        let (c0, c1) = (controls_at(k).to_array(), controls_at(k + 1).to_array());
+        // First-order hold: JSBSim's multistep integrators see a sampled input as the straight
+        // line between its samples, and the scripts' ramps are sampled exactly at frames.
         let at = |t: f64| {
-            if !foh { return c0; }
             let w = t / dt;
-            let (a, b) = (c0.surfaces.to_array(), c1.surfaces.to_array());
-            let mut s = [0.0; 8];
-            for j in 0..8 { s[j] = a[j] + w * (b[j] - a[j]); }
-            Controls { surfaces: Surfaces::from_array(s), throttle: c0.throttle + w * (c1.throttle - c0.throttle) }
+            let u: [f64; Controls::LEN] = std::array::from_fn(|j| c0[j] + w * (c1[j] - c0[j]));
+            Controls::from_slice(&u)
         };
         x = coupled.simulate(&x, at, dt / substeps as f64, dt, |_, _, _| {})?;
-        replayed.push(x.clone());
+        outputs.push(coupled.evaluate(&x, &controls_at(k + 1))?);
+        states.push(x.clone());
     }
 
-    if let Some(path) = std::env::var_os("REPLAY_DUMP") {
-        let text: String = replayed.iter().zip(&time).map(|(x, t)| format!("{t},{}\n", x.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","))).collect();
-        std::fs::write(path, text).unwrap();
-    }
+    let series = |f: &dyn Fn(&DVector<f64>, &Evaluation) -> f64| -> Vec<f64> { states.iter().zip(&outputs).map(|(x, e)| f(x, e)).collect() };
     let mut out = Vec::new();
-    for (i, (name, _)) in RigidState::NAMES.iter().enumerate() {
-        let rep: Vec<f64> = replayed.iter().map(|x| x[i]).collect();
-        out.push(compare(name, &recorded[i], &rep));
+    for (i, (name, unit)) in RigidState::NAMES.iter().enumerate() {
+        let replayed = series(&|x, _| x[i]);
+        out.push(if i == PSI { compare_angle(name, unit, &rigid[i], &replayed) } else { compare(name, unit, &rigid[i], &replayed) });
     }
-    if coupled.level == Level::Dynamic {
-        for (i, eta) in etas.iter().enumerate() {
-            let rep: Vec<f64> = replayed.iter().map(|x| x[RigidState::LEN + i]).collect();
-            out.push(compare(&format!("eta{}", i + 1), eta, &rep));
-        }
+    // JSBSim's accelerations/Nz read at t_k is from the step before: each step FGAuxiliary runs
+    // before FGAccelerations and takes the body acceleration that one computed in the previous
+    // step, from the forces at t_(k-1). So the recorded nz of frame k+1 is the model's of frame k
+    // (compared frame by frame, a conf3 doublet's nz differs by 1.0 % of its excursion, so 0.50 %).
+    out.push(compare("nz", "g", &nz[1..], &series(&|_, e| e.nz)[..frames - 1]));
+    for (i, eta) in etas.iter().enumerate() {
+        // The state at the dynamic level, the static equilibrium at the quasi-static one.
+        out.push(compare(&format!("eta{}", i + 1), "1", eta, &series(&|_, e| e.eta[i])));
+    }
+    for (i, eta_dot) in eta_dots.iter().enumerate() {
+        out.push(compare(&format!("eta_dot{}", i + 1), "1/s", eta_dot, &series(&|x, _| x[RigidState::LEN + nm + i])));
+    }
+    for (j, recorded) in loads.iter().enumerate() {
+        let (name, unit, _) = LOADS[j];
+        out.push(compare(name, unit, recorded, &series(&|_, e| e.loads.to_array()[j])));
     }
     Ok(out)
 }
 
 /// eta and eta_dot as recorded; each lag at the value it settles to under a steady eta_dot.
 fn initial_flex(coupled: &CoupledModel, rigid: &RigidState, etas: &[Vec<f64>], eta_dots: &[Vec<f64>]) -> DVector<f64> {
-    let nm = etas.len();
     if coupled.level != Level::Dynamic {
         return DVector::zeros(0);
     }
+    let nm = etas.len();
     let b = coupled.model.geometry.cw_m / 2.0;
     let mut xf = DVector::zeros(4 * nm);
     for i in 0..nm {
@@ -160,14 +231,34 @@ fn initial_flex(coupled: &CoupledModel, rigid: &RigidState, etas: &[Vec<f64>], e
     xf
 }
 
-fn compare(name: &str, recorded: &[f64], replayed: &[f64]) -> StateComparison {
-    let n = recorded.len() as f64;
-    let rms = (recorded.iter().zip(replayed).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / n).sqrt();
-    let peak = recorded.iter().map(|v| (v - recorded[0]).abs()).fold(0.0, f64::max);
-    // Below this a state only carries rounding noise (an anti-symmetric mode in a doublet): a
-    // fraction of it would be noise over noise.
-    let moved = peak > STILL;
-    StateComparison { state: name.to_string(), rms_difference: rms, peak_excursion: peak, fraction: if moved { rms / peak } else { 0.0 } }
+fn compare(name: &str, unit: &str, recorded: &[f64], replayed: &[f64]) -> StateComparison {
+    let differences: Vec<f64> = recorded.iter().zip(replayed).map(|(a, b)| a - b).collect();
+    let excursions: Vec<f64> = recorded.iter().map(|v| v - recorded[0]).collect();
+    comparison(name, unit, &differences, &excursions)
+}
+
+/// An angle that JSBSim reports in [0, 2 pi) (psi): a heading near north jumps between 0 and
+/// 6.28 there, so differences and excursions are taken modulo a turn, into (-pi, pi].
+fn compare_angle(name: &str, unit: &str, recorded: &[f64], replayed: &[f64]) -> StateComparison {
+    let differences: Vec<f64> = recorded.iter().zip(replayed).map(|(a, b)| wrap(a - b)).collect();
+    let excursions: Vec<f64> = recorded.iter().map(|v| wrap(v - recorded[0])).collect();
+    comparison(name, unit, &differences, &excursions)
+}
+
+fn wrap(angle_rad: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let a = angle_rad.rem_euclid(TAU);
+    if a > PI { a - TAU } else { a }
+}
+
+fn comparison(name: &str, unit: &str, differences: &[f64], excursions: &[f64]) -> StateComparison {
+    let rms = (differences.iter().map(|d| d * d).sum::<f64>() / differences.len() as f64).sqrt();
+    let peak = excursions.iter().map(|e| e.abs()).fold(0.0, f64::max);
+    let mut s = StateComparison { state: name.to_string(), unit: unit.to_string(), rms_difference: rms, peak_excursion: peak, fraction: 0.0 };
+    if s.moved() {
+        s.fraction = rms / peak;
+    }
+    s
 }
 
 #[cfg(test)]
@@ -186,5 +277,15 @@ mod tests {
     fn a_foreign_csv_names_the_missing_column() {
         let rec = Recording::parse("t,x\n0,1\n1,2\n").unwrap();
         assert!(matches!(rec.column("time_s"), Err(ReplayError::MissingColumn(_))));
+    }
+
+    #[test]
+    fn a_heading_across_north_is_a_small_difference() {
+        let tau = std::f64::consts::TAU;
+        let s = compare_angle("psi", "rad", &[tau - 1e-3, 1e-3, 2e-3], &[tau - 1e-3, tau - 1e-3, 1e-3]);
+        assert!((s.peak_excursion - 3e-3).abs() < 1e-12, "{s:?}");
+        let rms = ((4e-6f64 + 1e-6) / 3.0).sqrt();
+        assert!((s.rms_difference - rms).abs() < 1e-12, "{s:?}");
+        assert!((wrap(std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-15 && (wrap(-std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-15);
     }
 }

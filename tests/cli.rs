@@ -213,3 +213,35 @@ fn bench_bad_options_are_named() {
     assert!(failure(&["bench", "--conf", "conf9"]).contains("conf9"));
     assert!(failure(&["serve", "--jsbsim-native", "--idle", "spin"]).contains("always blocks"));
 }
+
+/// `flexsim replay` of a recording laid out as JSBSim alone writes it (no eta columns, zero
+/// loads): the documented JSON at the rigid level, and at a flexible level an error naming the
+/// missing column and the fix; a malformed line names the line and the value.
+#[test]
+fn replay_json_has_the_documented_fields_and_its_errors_name_the_column() {
+    let header = "time_s,V_m_s,alpha_rad,beta_rad,p_rad_s,q_rad_s,r_rad_s,phi_rad,theta_rad,psi_rad,h_m,nz_g,dei_rad,deo_rad,dasi_rad,daso_rad,daai_rad,daao_rad,drl_rad,dru_rad,throttle,dL_N,dY_N,dRoll_N_m,dM_N_m,dN_N_m";
+    let row = |k: usize| format!("{},224.6,0.01,0,0,0,0,0,{},0,10015.7,1,0,0,0,0,0,0,0,0,0.35,0,0,0,0,0", k as f64 / 120.0, 0.01 + 1e-3 * k as f64);
+    let dir = std::env::temp_dir().join(format!("flexsim-cli-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("alone.csv");
+    std::fs::write(&csv, format!("{header}\n{}\n{}\n{}\n", row(0), row(1), row(2))).unwrap();
+    let path = csv.to_str().unwrap();
+    let j = json(&["replay", path, "--conf", "conf1", "--level", "rigid", "--json"]);
+    assert_eq!((j["conf"].as_str(), j["level"].as_str(), j["frames"].as_u64()), (Some("conf1"), Some("rigid"), Some(3)), "{j}");
+    let states = j["states"].as_array().unwrap();
+    let names: Vec<&str> = states.iter().map(|s| s["state"].as_str().unwrap()).collect();
+    assert_eq!(names, ["V", "alpha", "beta", "p", "q", "r", "phi", "theta", "psi", "h", "nz"], "zero loads are not compared");
+    for s in states {
+        for k in ["unit", "rms_difference", "peak_excursion", "fraction"] {
+            assert!(!s[k].is_null(), "{k} missing in {s}");
+        }
+    }
+    assert_eq!(j["worst"]["state"], "theta", "{j}");
+    assert!(j["worst"]["fraction"].as_f64().unwrap() > 0.0, "{j}");
+    let err = failure(&["replay", path, "--conf", "conf1"]);
+    assert!(err.contains("\"eta1\"") && err.contains("--level rigid"), "{err}");
+    std::fs::write(&csv, format!("{header}\n{}\n{}x\n", row(0), row(1))).unwrap();
+    let err = failure(&["replay", path, "--conf", "conf1", "--level", "rigid"]);
+    assert!(err.contains("line 3") && err.contains("x\""), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -50,43 +50,112 @@ fn a_small_elevator_step_follows_the_linear_model() {
     }
 }
 
-/// A recording made by the reference model itself replays with no difference: the plumbing
-/// (columns, units, initial state, held controls) is right.
-#[test]
-fn a_reference_recording_replays_exactly() {
-    use flexsim::replay::{replay, Recording};
-    let m = conf("conf1");
-    let c = CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
-    let t = trim_at_paper_condition(&c).unwrap();
-    let nm = m.n_modes();
+/// A piecewise-linear function of time through (t, value) knots, constant outside them.
+fn ramps(knots: &[(f64, f64)], t: f64) -> f64 {
+    let (first, last) = (knots[0], knots[knots.len() - 1]);
+    if t <= first.0 {
+        return first.1;
+    }
+    if t >= last.0 {
+        return last.1;
+    }
+    let i = knots.windows(2).position(|w| t < w[1].0).unwrap();
+    let ((t0, v0), (t1, v1)) = (knots[i], knots[i + 1]);
+    v0 + (t - t0) / (t1 - t0) * (v1 - v0)
+}
+
+const FRAME_S: f64 = 1.0 / 120.0;
+
+/// What the bridge writes at `level` (bridge/flexbridge/run.py `csv_header`, in its column
+/// order), made by the reference model itself at 120 Hz, its RK4 step 36 to a frame (four times
+/// finer than replay's): a 1 deg elevator doublet and a 2 deg anti-symmetric aileron pulse, ramps
+/// of 0.1 s between knots on frames, so that the first-order hold of replay is exact and only the
+/// integration differs. `modes: false` leaves eta and eta_dot out, as JSBSim alone does.
+fn reference_recording(c: &CoupledModel, modes: bool) -> String {
+    let t = {
+        let mut body_axis = c.clone();
+        body_axis.thrust = flexsim::rigid::ThrustCoupling::BodyAxis;
+        trim_at_paper_condition(&body_axis).unwrap()
+    };
+    let nm = c.model.n_modes();
     let mut header: Vec<String> = ["time_s", "V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m", "nz_g"].iter().map(|s| s.to_string()).collect();
-    header.extend(["dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"].iter().map(|s| format!("{s}_rad")));
+    header.extend(flexsim::model::SURFACES.iter().map(|s| format!("{s}_rad")));
     header.push("throttle".into());
-    header.extend((1..=nm).map(|i| format!("eta{i}")));
-    header.extend((1..=nm).map(|i| format!("eta_dot{i}_1_s")));
-    let mut csv = header.join(",") + "\n";
-    let dt = 1.0 / 120.0;
+    if modes {
+        header.extend((1..=nm).map(|i| format!("eta{i}")));
+        header.extend((1..=nm).map(|i| format!("eta_dot{i}_1_s")));
+    }
+    header.extend(["dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m"].iter().map(|s| s.to_string()));
+    let elevator = [(0.5, 0.0), (0.6, 1.0), (1.0, 1.0), (1.2, -1.0), (1.6, -1.0), (1.7, 0.0)].map(|(t, d): (f64, f64)| (t, d.to_radians()));
+    let aileron = [(0.3, 0.0), (0.4, 2.0), (0.8, 2.0), (0.9, 0.0)].map(|(t, d): (f64, f64)| (t, d.to_radians()));
     let controls = |time: f64| {
         let mut u = t.controls;
-        if (0.5..1.5).contains(&time) {
-            u.surfaces.dei_rad += 0.5f64.to_radians();
-        }
+        u.surfaces.dei_rad += ramps(&elevator, time);
+        u.surfaces.deo_rad += ramps(&elevator, time);
+        u.surfaces.daai_rad += ramps(&aileron, time);
         u
     };
     let mut x = t.state.clone();
+    let mut csv = header.join(",") + "\n";
+    let mut nz_before = None;
     for k in 0..360 {
-        let time = k as f64 * dt;
+        let time = k as f64 * FRAME_S;
         let u = controls(time);
+        let e = c.evaluate(&x, &u).unwrap();
         let mut row = vec![time];
         row.extend(x.iter().take(10).copied());
-        row.push(1.0);
+        // JSBSim's Nz at t_k is from the forces at t_(k-1) (replay.rs says why).
+        row.push(nz_before.unwrap_or(e.nz));
+        nz_before = Some(e.nz);
         row.extend(u.to_array());
-        row.extend(x.iter().skip(10).take(2 * nm).copied());
+        if modes {
+            row.extend(e.eta.iter().copied());
+            row.extend((0..nm).map(|i| if c.level == Level::Dynamic { x[10 + nm + i] } else { 0.0 }));
+        }
+        row.extend(e.loads.to_array());
         csv += &(row.iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(",") + "\n");
-        x = c.simulate(&x, |_| u, dt / 9.0, dt, |_, _, _| {}).unwrap();
+        x = c.simulate(&x, |s| controls(time + s), FRAME_S / 36.0, FRAME_S, |_, _, _| {}).unwrap();
     }
-    let rec = Recording::parse(&csv).unwrap();
-    for s in replay(&c, &rec).unwrap() {
-        assert!(s.fraction < 1e-6, "{}: {} of its peak", s.state, s.fraction);
+    csv
+}
+
+/// The reference's own error: a recording made by the reference model itself, with every
+/// column the bridge writes, replays within 1e-6 of every state's excursion at every level, and
+/// every state moves (the aileron pulse moves the lateral states and the anti-symmetric modes).
+#[test]
+fn a_reference_recording_replays_within_a_millionth() {
+    use flexsim::replay::{replay, worst, Recording};
+    let m = conf("conf1");
+    for level in [Level::Dynamic, Level::QuasiStatic, Level::Rigid] {
+        let mut c = CoupledModel::new(&m, m.damping_stable.clone(), level).unwrap();
+        c.thrust = flexsim::rigid::ThrustCoupling::BodyAxis;
+        let rec = Recording::parse(&reference_recording(&c, level != Level::Rigid)).unwrap();
+        let states = replay(&c, &rec).unwrap();
+        let n = match level {
+            Level::Dynamic => 11 + 2 * m.n_modes() + 5,
+            Level::QuasiStatic => 11 + m.n_modes() + 5,
+            // JSBSim alone: no modes, and its loads are zeros, which are not compared.
+            Level::Rigid => 11,
+        };
+        assert_eq!(states.len(), n, "{level:?}: {:?}", states.iter().map(|s| &s.state).collect::<Vec<_>>());
+        for s in &states {
+            assert!(s.moved(), "{level:?}: {} did not move ({} {})", s.state, s.peak_excursion, s.unit);
+            assert!(s.fraction < 1e-6, "{level:?}: {} differs by {:e} of its excursion", s.state, s.fraction);
+        }
+        eprintln!("{level:?}: worst {:?}", worst(&states).map(|w| (&w.state, w.fraction)));
+    }
+}
+
+/// Without eta columns (JSBSim alone) a flexible replay says which column it lacks and what to do.
+#[test]
+fn a_flexible_replay_of_jsbsim_alone_names_the_missing_column() {
+    use flexsim::replay::{replay, Recording};
+    let m = conf("conf1");
+    let rigid = CoupledModel::new(&m, m.damping_stable.clone(), Level::Rigid).unwrap();
+    let rec = Recording::parse(&reference_recording(&rigid, false)).unwrap();
+    for level in [Level::Dynamic, Level::QuasiStatic] {
+        let c = CoupledModel::new(&m, m.damping_stable.clone(), level).unwrap();
+        let err = replay(&c, &rec).unwrap_err().to_string();
+        assert!(err.contains("\"eta1\"") && err.contains("--level rigid") && err.contains(level.name()), "{err}");
     }
 }
