@@ -1,10 +1,13 @@
 //! The daemon's per-frame cost (README, Performance): `cargo bench --bench step`.
 //!
-//! - `step/confN`: one `FlexStepper::step` at the dynamic level, V and rho fixed (the cached
-//!   discrete matrices reused), the inputs moving as in a doublet.
+//! - `step/confN`: one `FlexStepper::step` at the dynamic level, the inputs moving as in a
+//!   doublet and V and rho with them, by a few 1e-5 (as in flight: every frame's loads and
+//!   static equilibrium at its own flow condition, the cached transition corrected for it).
+//! - `step-fixed-flow/confN`: the same with V and rho fixed to the bit.
 //! - `datagram/confN`: what the daemon does for one Step datagram: decode, step, encode the reply.
 //! - `rediscretize/confN`: a step whose V moved beyond the cache tolerance, so that the
-//!   state-space is rebuilt and discretized again (a matrix exponential) before the step.
+//!   state transition and its flow derivatives are computed again (five matrix exponentials
+//!   of each half) before the step.
 //!
 //! Frames are flown in runs of 20 s from the static equilibrium (set up untimed): conf3's
 //! flexible subsystem alone, with the rigid body frozen, has a mode growing at 0.03 1/s that
@@ -38,6 +41,12 @@ fn model(conf: &str) -> Arc<AircraftModel> {
 }
 
 const CRUISE: FlowCondition = FlowCondition { speed_m_s: 224.6, density_kg_m3: 0.41271 };
+
+/// The flow condition of frame k of the doublet-like input: V by +-0.02 m/s, rho by +-1e-5.
+fn flow(k: u64) -> FlowCondition {
+    let s = (k as f64 * DT_S * 3.0).sin();
+    FlowCondition { speed_m_s: CRUISE.speed_m_s + 0.02 * s, density_kg_m3: CRUISE.density_kg_m3 * (1.0 + 1e-5 * s) }
+}
 
 /// Frame k of an elevator doublet-like input, small enough to stay in the linear range.
 fn inputs(k: u64) -> RigidInputs {
@@ -76,6 +85,11 @@ fn step(c: &mut Criterion) {
         let fresh = stepper(conf);
         c.bench_function(&format!("step/{conf}"), |b| {
             b.iter_custom(|iters| in_runs(iters, || fresh.clone(), |s, k| {
+                black_box(s.step(flow(k), &inputs(k), DT_S).unwrap());
+            }))
+        });
+        c.bench_function(&format!("step-fixed-flow/{conf}"), |b| {
+            b.iter_custom(|iters| in_runs(iters, || fresh.clone(), |s, k| {
                 black_box(s.step(CRUISE, &inputs(k), DT_S).unwrap());
             }))
         });
@@ -84,7 +98,8 @@ fn step(c: &mut Criterion) {
 
 fn state(k: u64) -> FlightState {
     let u = inputs(k);
-    FlightState { v_m_s: CRUISE.speed_m_s, rho_kg_m3: CRUISE.density_kg_m3, alpha_rad: u.alpha_rad, q_rad_s: u.q_rad_s, surfaces_rad: u.surfaces.to_array(), dt_s: DT_S, ..Default::default() }
+    let f = flow(k);
+    FlightState { v_m_s: f.speed_m_s, rho_kg_m3: f.density_kg_m3, alpha_rad: u.alpha_rad, q_rad_s: u.q_rad_s, surfaces_rad: u.surfaces.to_array(), dt_s: DT_S, ..Default::default() }
 }
 
 /// A new session, its frames encoded beforehand (only the daemon's work is timed); its first
@@ -131,9 +146,9 @@ fn rediscretize(c: &mut Criterion) {
         let fresh = stepper(conf);
         c.bench_function(&format!("rediscretize/{conf}"), |b| {
             b.iter_custom(|iters| in_runs(iters, || fresh.clone(), |s, k| {
-                // 90 airspeeds 0.11 % apart in turn, within 5 % of cruise: each beyond the 0.1 %
-                // tolerance of every other, and more than the stepper keeps.
-                let flow = FlowCondition { speed_m_s: CRUISE.speed_m_s * (0.95 + 0.0011 * (k % 90) as f64), ..CRUISE };
+                // 20 airspeeds 0.7 % apart in turn, within 10 % of cruise: each mid-frame flow
+                // beyond the 0.3 % tolerance of every other, and more than the stepper keeps.
+                let flow = FlowCondition { speed_m_s: CRUISE.speed_m_s * (0.93 + 0.007 * (k % 20) as f64), ..CRUISE };
                 black_box(s.step(flow, &inputs(k), DT_S).unwrap());
             }))
         });

@@ -82,7 +82,7 @@ pub struct BridgeArgs {
 #[derive(Clone, Copy, Default, clap::Args)]
 pub struct CacheArgs {
     /// Relative change of V and rho within which the daemon reuses a discretized state transition
-    /// (default 0.001; 0: only for the very same flow condition). The loads and the static
+    /// (default 0.003; 0: only for the very same flow condition). The loads and the static
     /// equilibrium follow every frame's V and rho exactly whatever this is (README, Fidelity).
     #[arg(long, value_name = "REL")]
     pub cache_tolerance: Option<f64>,

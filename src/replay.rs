@@ -4,7 +4,8 @@
 //! difference as a fraction of the recorded peak excursion).
 //!
 //! The recording's h_m is geometric, as the reference model's h is: no conversion. Its loads
-//! are those of the frame's own time t_k; its nz is a frame late (see [`replay_with_substep`]).
+//! and its nz are those of the frame's own time t_k (the bridge computes nz from the forces of
+//! the frame, not JSBSim's accelerations/Nz, which is a frame late).
 
 use nalgebra::DVector;
 
@@ -194,11 +195,7 @@ pub fn replay_with_substep(coupled: &CoupledModel, rec: &Recording, max_substep_
         let replayed = series(&|x, _| x[i]);
         out.push(if i == PSI { compare_angle(name, unit, &rigid[i], &replayed) } else { compare(name, unit, &rigid[i], &replayed) });
     }
-    // JSBSim's accelerations/Nz read at t_k is from the step before: each step FGAuxiliary runs
-    // before FGAccelerations and takes the body acceleration that one computed in the previous
-    // step, from the forces at t_(k-1). So the recorded nz of frame k+1 is the model's of frame k
-    // (compared frame by frame, a conf3 doublet's nz differs by 1.0 % of its excursion, so 0.50 %).
-    out.push(compare("nz", "g", &nz[1..], &series(&|_, e| e.nz)[..frames - 1]));
+    out.push(compare("nz", "g", &nz, &series(&|_, e| e.nz)));
     for (i, eta) in etas.iter().enumerate() {
         // The state at the dynamic level, the static equilibrium at the quasi-static one.
         out.push(compare(&format!("eta{}", i + 1), "1", eta, &series(&|_, e| e.eta[i])));

@@ -97,16 +97,13 @@ fn reference_recording(c: &CoupledModel, modes: bool) -> String {
     };
     let mut x = t.state.clone();
     let mut csv = header.join(",") + "\n";
-    let mut nz_before = None;
     for k in 0..360 {
         let time = k as f64 * FRAME_S;
         let u = controls(time);
         let e = c.evaluate(&x, &u).unwrap();
         let mut row = vec![time];
         row.extend(x.iter().take(10).copied());
-        // JSBSim's Nz at t_k is from the forces at t_(k-1) (replay.rs says why).
-        row.push(nz_before.unwrap_or(e.nz));
-        nz_before = Some(e.nz);
+        row.push(e.nz);
         row.extend(u.to_array());
         if modes {
             row.extend(e.eta.iter().copied());
