@@ -1,7 +1,8 @@
 //! The JSBSim aircraft of one configuration, as text: `confN/confN.xml` (metrics, mass balance,
 //! propulsion, the external reactions the bridge drives, the flight controls, the rigid
-//! aerodynamics of Eq 65), its engine and thruster under `confN/Engines/`, and the initial
-//! condition `confN/cruise.xml` at the paper's flight condition; and the real-time variant
+//! aerodynamics of Eq 65), its engine and thruster under `confN/Engines/`, the system carrying
+//! the integrator choices under `confN/Systems/`, and the initial condition `confN/cruise.xml` at
+//! the paper's flight condition; and the real-time variant
 //! `confN-rt/` ([`generate_native`]): the same aircraft, plus JSBSim's own sockets for
 //! `flexsim serve --jsbsim-native` and a FlightGear `-set.xml`. Pure: an [`AircraftModel`] in,
 //! file names and contents out; `flexsim gen-aircraft` writes them. The property names other
@@ -30,6 +31,29 @@ pub mod property {
     pub const FLEX_YAW_LBFFT: &str = "external_reactions/flex-yaw/magnitude-lbsft";
     /// The thrust density lapse `(rho / rho_ref)^n` (dimensionless).
     pub const THRUST_LAPSE: &str = "fcs/thrust-lapse";
+    /// alpha_dot (rad/s) of Eq 65's alpha_dot terms: FGAuxiliary's formula at this frame's body
+    /// velocities with the body accelerations extrapolated from the two frames before,
+    /// 2 a(k-1) - a(k-2). JSBSim's own `aero/alphadot-rad_sec` takes the previous frame's
+    /// accelerations as they are (its accelerations are computed last in a frame, its alpha_dot
+    /// before the aerodynamics): one frame stale, which makes a whole run first order in the frame
+    /// rate.
+    pub const ALPHA_DOT_RAD_SEC: &str = "aero/flexsim/alphadot-rad_sec";
+    /// beta_dot (rad/s) of Eq 65's beta_dot terms, extrapolated as [`ALPHA_DOT_RAD_SEC`] is.
+    pub const BETA_DOT_RAD_SEC: &str = "aero/flexsim/betadot-rad_sec";
+
+    /// The body acceleration `accelerations/<axis>dot-ft_sec2` (ft/s^2, axis u, v or w) of
+    /// `frames_back` frames ago (1 or 2), kept by the aircraft's `Acceleration history` channel.
+    pub fn body_accel_history_ft_s2(axis: &str, frames_back: u8) -> String {
+        format!("flexsim/{axis}dot-km{frames_back}-ft_sec2")
+    }
+
+    /// The body acceleration (ft/s^2) extrapolated to this frame, 2 a(k-1) - a(k-2).
+    pub fn body_accel_extrapolated_ft_s2(axis: &str) -> String {
+        format!("aero/flexsim/{axis}dot-ex-ft_sec2")
+    }
+
+    /// The airspeed rate (ft/s^2) from the extrapolated accelerations, for beta_dot.
+    pub const VT_DOT_FT_S2: &str = "aero/flexsim/vtdot-ft_sec2";
 
     /// The deflection of a surface of Table 5 (rad, the paper's sign): pilot plus direct command.
     pub fn surface_rad(surface: &str) -> String {
@@ -54,11 +78,40 @@ const JSBSIM_LBF_PER_HP_DIRECT: f64 = 550.0;
 
 const ENGINE_FILE: &str = "flexsim_electric";
 const THRUSTER_FILE: &str = "flexsim_direct";
-/// The planet's radius: large enough that the Earth is flat for these flights, as in the paper's
-/// Eqs 29-34. On a sphere, level flight at V feels a centripetal relief V^2 / R: 5e-5 m/s^2 at
-/// 1e9 m, the weight of a 2 N lift error, which a replay of 20 s shows as centimetres of altitude;
-/// at 1e11 m it is 5e-7 m/s^2, and positions still resolve to 1e-5 m in JSBSim's doubles.
-const PLANET_RADIUS_M: f64 = 1.0e11;
+/// The system file (without `.xml`, under `confN/Systems/`) the integrator choices ride on.
+const INTEGRATORS_FILE: &str = "flexsim_integrators";
+
+/// JSBSim's integration schemes, numbered as its `simulation/integrator/...` properties take them
+/// (FGPropagate's eIntegrateType).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Integrator {
+    RectEuler = 1,
+    Trapezoidal = 2,
+    AdamsBashforth2 = 3,
+    AdamsBashforth3 = 4,
+    AdamsBashforth4 = 5,
+}
+
+/// The integrator of each of JSBSim's four integrated quantities: the one place to change them.
+/// JSBSim's defaults (rotational rate Euler, translational rate AB2, rotational position Euler,
+/// translational position AB3) are first order through the two Euler steps, so no run could
+/// converge at second order in the frame rate towards the reference model. Adams-Bashforth 3
+/// everywhere is the prototype's choice; the final one is to be made by measurement.
+pub const INTEGRATORS: [(&str, Integrator); 4] = [
+    ("simulation/integrator/rate/rotational", Integrator::AdamsBashforth3),
+    ("simulation/integrator/rate/translational", Integrator::AdamsBashforth3),
+    ("simulation/integrator/position/rotational", Integrator::AdamsBashforth3),
+    ("simulation/integrator/position/translational", Integrator::AdamsBashforth3),
+];
+
+/// The planet's radius: a sphere large enough to be flat for these flights, as the paper's Eqs
+/// 29-34 are. On a sphere, level flight at V is relieved by V^2 / r: 5e-5 m/s^2 at 1e9 m, the
+/// weight of a 2 N lift error, which a 20 s replay against the flat-Earth reference shows as
+/// centimetres of altitude. A larger radius shrinks the relief, but JSBSim keeps positions as
+/// doubles from the planet's centre, and at 1e11 m their round-off makes the altitude random-walk
+/// by about 1 mm in 20 s at 480 Hz. At 1e10 m, with the relief folded into GM ([`planet_gm_ft3_s2`]),
+/// the replay's V and h errors stayed at 2e-5 of their excursion at every frame rate.
+pub const PLANET_RADIUS_M: f64 = 1.0e10;
 /// The initial-condition file (without `.xml`), for `JSBSim --initfile` and `fdm.load_ic`.
 pub const CRUISE_IC: &str = "cruise";
 
@@ -77,6 +130,7 @@ pub fn generate(model: &AircraftModel) -> Vec<AircraftFile> {
         AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
         AircraftFile { relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")), text: thruster_xml(model) },
         AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
+        AircraftFile { relative_path: dir.join("Systems").join(format!("{INTEGRATORS_FILE}.xml")), text: integrators_system_xml(model) },
     ]
 }
 
@@ -102,8 +156,8 @@ pub fn native_name(model: &AircraftModel) -> String {
     format!("{}-rt", model.name)
 }
 
-/// The real-time variant `aircraft/confN-rt/`: the aircraft with its sockets, its engine and
-/// initial condition (the same as confN's), and `confN-rt-set.xml` for FlightGear.
+/// The real-time variant `aircraft/confN-rt/`: the aircraft with its sockets, its engine, initial
+/// condition and integrator system (the same as confN's), and `confN-rt-set.xml` for FlightGear.
 pub fn generate_native(model: &AircraftModel, sockets: &NativeSockets) -> Vec<AircraftFile> {
     let name = native_name(model);
     let dir = PathBuf::from("aircraft").join(&name);
@@ -112,6 +166,7 @@ pub fn generate_native(model: &AircraftModel, sockets: &NativeSockets) -> Vec<Ai
         AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
         AircraftFile { relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")), text: thruster_xml(model) },
         AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
+        AircraftFile { relative_path: dir.join("Systems").join(format!("{INTEGRATORS_FILE}.xml")), text: integrators_system_xml(model) },
         AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) },
     ]
 }
@@ -220,6 +275,7 @@ fn aircraft_xml(m: &AircraftModel, sockets: Option<&NativeSockets>) -> String {
     x.close("ground_reactions");
     propulsion(&mut x, m);
     external_reactions(&mut x, m);
+    integrators(&mut x);
     flight_control(&mut x, m);
     aerodynamics(&mut x, m);
     if let Some(s) = sockets {
@@ -476,7 +532,60 @@ fn flight_control(x: &mut Xml, m: &AircraftModel) {
     }
     x.close("channel");
     throttle_channel(x, m);
+    acceleration_history(x);
     x.close("flight_control");
+}
+
+/// The body axes of JSBSim's `accelerations/<axis>dot-ft_sec2` and `velocities/<axis>-aero-fps`.
+const BODY_AXES: [&str; 3] = ["u", "v", "w"];
+
+/// In the flight controls because systems run after the accelerations of the frame before and
+/// before the aerodynamics: each frame km2 takes km1's a(k-2) before km1 takes a(k-1), and the
+/// aerodynamics extrapolate from both.
+fn acceleration_history(x: &mut Xml) {
+    x.open("channel", &[("name", "Acceleration history")]);
+    x.comment(
+        "The body accelerations of the two frames before this one, for alpha_dot and beta_dot extrapolated to this \
+         frame (see the aerodynamics). In this order: km2 takes a(k-2) from km1 before km1 takes a(k-1).",
+    );
+    for a in BODY_AXES {
+        let accel = format!("accelerations/{a}dot-ft_sec2");
+        let (km1, km2) = (property::body_accel_history_ft_s2(a, 1), property::body_accel_history_ft_s2(a, 2));
+        for (to, from) in [(&km2, &km1), (&km1, &accel)] {
+            x.open("pure_gain", &[("name", to)]);
+            x.leaf("input", &[], from);
+            x.num("gain", None, 1.0);
+            x.close("pure_gain");
+        }
+    }
+    x.close("channel");
+}
+
+/// The integrator choices ([`INTEGRATORS`]) as properties of a `<system file=...>` element:
+/// JSBSim loads the file, then sets the element's own properties with override (FGModel::Upload),
+/// which is what a property JSBSim has already tied needs; a `<property value=...>` declared in
+/// `<flight_control>` keeps the tied value (and warns).
+fn integrators(x: &mut Xml) {
+    x.comment(
+        "JSBSim's integrators (1 Euler, 3 Adams-Bashforth 2, 4 AB3, 5 AB4): its defaults integrate the rotational \
+         rate and position by Euler steps, first order in the frame rate, where every state should converge at \
+         second order towards the reference model. Set here because the properties of a system element read from \
+         a file override tied properties; the file itself is empty.",
+    );
+    x.open("system", &[("file", INTEGRATORS_FILE)]);
+    for (name, integrator) in INTEGRATORS {
+        x.leaf("property", &[("value", &(integrator as u8).to_string())], name);
+    }
+    x.close("system");
+}
+
+/// `confN/Systems/flexsim_integrators.xml`: an empty system, the carrier of [`integrators`].
+fn integrators_system_xml(m: &AircraftModel) -> String {
+    let mut x = Xml::new(m);
+    x.comment("Empty: the aircraft's <system file=\"flexsim_integrators\"> element carries the integrator choices, which JSBSim applies over this file's with override.");
+    x.open("system", &[("name", "flexsim integrators")]);
+    x.close("system");
+    x.text
 }
 
 fn surface_sum(x: &mut Xml, surface: &str, pilot: Option<&str>) {
@@ -525,9 +634,9 @@ fn variable(column: &str) -> Vec<String> {
     let v: &[&str] = match column {
         "0" => &[],
         "alpha" => &["aero/alpha-rad"],
-        "alpha_dot" => &["aero/ci2vel", "aero/alphadot-rad_sec"],
+        "alpha_dot" => &["aero/ci2vel", property::ALPHA_DOT_RAD_SEC],
         "beta" => &["aero/beta-rad"],
-        "beta_dot" => &["aero/bi2vel", "aero/betadot-rad_sec"],
+        "beta_dot" => &["aero/bi2vel", property::BETA_DOT_RAD_SEC],
         "p" => &["aero/bi2vel", "velocities/p-aero-rad_sec"],
         "q" => &["aero/ci2vel", "velocities/q-aero-rad_sec"],
         "r" => &["aero/bi2vel", "velocities/r-aero-rad_sec"],
@@ -555,6 +664,7 @@ fn aerodynamics(x: &mut Xml, m: &AircraftModel) {
          the paper's normalizations (cw/2V for alpha_dot and q, bw/2V for beta_dot, p and r). Zero entries are \
          left out. Angles in radians, surfaces as fcs/s-rad.",
     );
+    flow_angle_rates(x);
     for (axis, row, length, coef) in AXES {
         x.open("axis", &[("name", axis)]);
         for (j, column) in RIGID_COLUMNS.iter().enumerate() {
@@ -582,6 +692,109 @@ fn aerodynamics(x: &mut Xml, m: &AircraftModel) {
     x.close("aerodynamics");
 }
 
+/// alpha_dot and beta_dot of this frame ([`property::ALPHA_DOT_RAD_SEC`]): FGAuxiliary's
+/// formulas, and its guards (zero below u^2 + w^2 = 1e-6 ft^2/s^2), at this frame's velocities,
+/// with the accelerations extrapolated from the two frames before. Functions at the
+/// aerodynamics' top level run before its axes, in the order written.
+fn flow_angle_rates(x: &mut Xml) {
+    let (u, v, w, vt) = ("velocities/u-aero-fps", "velocities/v-aero-fps", "velocities/w-aero-fps", "velocities/vt-fps");
+    let ex = property::body_accel_extrapolated_ft_s2;
+    x.comment(
+        "alpha_dot and beta_dot for Eq 65 from this frame's velocities and the body accelerations extrapolated to \
+         this frame, 2 a(k-1) - a(k-2). JSBSim's own aero/alphadot-rad_sec and betadot use a(k-1) (its accelerations \
+         come last in a frame), one frame stale: first order in the frame rate.",
+    );
+    for a in BODY_AXES {
+        x.open("function", &[("name", &ex(a))]);
+        x.open("difference", &[]);
+        x.open("product", &[]);
+        x.num("value", None, 2.0);
+        x.leaf("property", &[], &format!("accelerations/{a}dot-ft_sec2"));
+        x.close("product");
+        x.leaf("property", &[], &property::body_accel_history_ft_s2(a, 2));
+        x.close("difference");
+        x.close("function");
+    }
+    // (u wdot - w udot) / (u^2 + w^2)
+    x.open("function", &[("name", property::ALPHA_DOT_RAD_SEC)]);
+    x.open("ifthen", &[]);
+    uw_squared_at_least_threshold(x, u, w);
+    x.open("quotient", &[]);
+    x.open("difference", &[]);
+    product(x, &[u, &ex("w")]);
+    product(x, &[w, &ex("u")]);
+    x.close("difference");
+    sum_of_squares(x, u, w);
+    x.close("quotient");
+    x.num("value", None, 0.0);
+    x.close("ifthen");
+    x.close("function");
+    // (u udot + v vdot + w wdot) / Vt
+    x.open("function", &[("name", property::VT_DOT_FT_S2)]);
+    x.open("ifthen", &[]);
+    x.open("gt", &[]);
+    x.leaf("property", &[], vt);
+    x.num("value", None, AUX_MIN_VT_FPS);
+    x.close("gt");
+    x.open("quotient", &[]);
+    x.open("sum", &[]);
+    for (velocity, a) in [u, v, w].into_iter().zip(BODY_AXES) {
+        product(x, &[velocity, &ex(a)]);
+    }
+    x.close("sum");
+    x.leaf("property", &[], vt);
+    x.close("quotient");
+    x.num("value", None, 0.0);
+    x.close("ifthen");
+    x.close("function");
+    // (vdot Vt - v Vt_dot) / (Vt sqrt(u^2 + w^2))
+    x.open("function", &[("name", property::BETA_DOT_RAD_SEC)]);
+    x.open("ifthen", &[]);
+    uw_squared_at_least_threshold(x, u, w);
+    x.open("quotient", &[]);
+    x.open("difference", &[]);
+    product(x, &[&ex("v"), vt]);
+    product(x, &[v, property::VT_DOT_FT_S2]);
+    x.close("difference");
+    x.open("product", &[]);
+    x.leaf("property", &[], vt);
+    x.open("sqrt", &[]);
+    sum_of_squares(x, u, w);
+    x.close("sqrt");
+    x.close("product");
+    x.close("quotient");
+    x.num("value", None, 0.0);
+    x.close("ifthen");
+    x.close("function");
+}
+
+/// FGAuxiliary's guards: alpha_dot and beta_dot are 0 unless u^2 + w^2 >= 1e-6 ft^2/s^2, Vt_dot
+/// unless Vt > 0.001 ft/s (on the ground, at rest, no division by zero).
+const AUX_MIN_UW2_FT2_S2: f64 = 1e-6;
+const AUX_MIN_VT_FPS: f64 = 0.001;
+
+fn uw_squared_at_least_threshold(x: &mut Xml, u: &str, w: &str) {
+    x.open("ge", &[]);
+    sum_of_squares(x, u, w);
+    x.num("value", None, AUX_MIN_UW2_FT2_S2);
+    x.close("ge");
+}
+
+fn sum_of_squares(x: &mut Xml, a: &str, b: &str) {
+    x.open("sum", &[]);
+    product(x, &[a, a]);
+    product(x, &[b, b]);
+    x.close("sum");
+}
+
+fn product(x: &mut Xml, properties: &[&str]) {
+    x.open("product", &[]);
+    for p in properties {
+        x.leaf("property", &[], p);
+    }
+    x.close("product");
+}
+
 fn engine_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     let p = &m.propulsion;
@@ -606,18 +819,36 @@ fn thruster_xml(m: &AircraftModel) -> String {
 /// rotating) moves the trim alpha by up to 0.04 deg with latitude and heading (gravity 0.3 % to
 /// 0.6 % weaker, Coriolis 2 Omega V = 0.033 m/s^2), more than the paper's tables allow.
 fn planet(x: &mut Xml, m: &AircraftModel) {
-    let h_m = crate::atmosphere::geometric_from_geopotential_m(m.flight.altitude_m);
     let r_ft = PLANET_RADIUS_M / units::M_PER_FT;
-    let g_ft_s2 = crate::atmosphere::G0_M_S2 / units::M_PER_FT;
-    let gm = g_ft_s2 * ((PLANET_RADIUS_M + h_m) / units::M_PER_FT).powi(2);
-    x.comment(&format!("The paper's Earth: flat (a sphere of {PLANET_RADIUS_M:e} m radius), not rotating, gravity 9.80665 m/s^2 at the cruise altitude."));
+    x.comment(&format!(
+        "The paper's Earth: flat (a sphere of {PLANET_RADIUS_M:e} m radius), not rotating. GM = (g0 + V0^2 / r0) r0^2 with \
+         g0 = {g0} m/s^2, V0 = {v} m/s and r0 the radius plus the cruise altitude: gravity less the centripetal relief \
+         V0^2 / r0 of level flight over the sphere is g0 at the paper's condition, as on the flat Earth. A larger radius \
+         would shrink the relief, but the round-off of JSBSim's positions (doubles from the centre) would make the \
+         altitude random-walk.",
+        g0 = num(crate::atmosphere::G0_M_S2),
+        v = num(m.flight.speed_m_s)
+    ));
     x.open("planet", &[("name", "flexsim flat Earth")]);
     x.num("semimajor_axis", Some("FT"), r_ft);
     x.num("semiminor_axis", Some("FT"), r_ft);
     x.num("rotation_rate", Some("RAD/SEC"), 0.0);
-    x.num("GM", Some("FT3/SEC2"), gm);
+    x.num("GM", Some("FT3/SEC2"), planet_gm_ft3_s2(m));
     x.num("J2", None, 0.0);
     x.close("planet");
+}
+
+/// GM (ft^3/s^2) such that gravity less the centripetal relief of level flight at the paper's
+/// speed is g0 at the cruise altitude: GM = (g0 + V0^2 / r0) r0^2, r0 = R + h0 (geometric). The
+/// reference model flies a flat Earth with g0; JSBSim's sphere relieves level flight by V^2 / r,
+/// and folding that into GM at the cruise condition leaves only its change with V, 2 V0 dV / r0
+/// (4.5e-8 m/s^2 per m/s at 1e10 m), and with h, which a manoeuvre of a few m/s does not see.
+pub fn planet_gm_ft3_s2(m: &AircraftModel) -> f64 {
+    let h_m = crate::atmosphere::geometric_from_geopotential_m(m.flight.altitude_m);
+    let r0_ft = (PLANET_RADIUS_M + h_m) / units::M_PER_FT;
+    let g_ft_s2 = crate::atmosphere::G0_M_S2 / units::M_PER_FT;
+    let v_ft_s = m.flight.speed_m_s / units::M_PER_FT;
+    (g_ft_s2 + v_ft_s * v_ft_s / r0_ft) * r0_ft * r0_ft
 }
 
 fn cruise_xml(m: &AircraftModel) -> String {

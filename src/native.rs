@@ -79,8 +79,8 @@ pub const REQUIRED_STATE: [&str; 15] = [
 /// the reply the host last applied (the hold-back), the configuration (checked) and the five
 /// loads the host is applying (recorded).
 pub const OPTIONAL_STATE: [&str; 9] = [
-    "aero/alphadot-rad_sec",
-    "aero/betadot-rad_sec",
+    property::ALPHA_DOT_RAD_SEC,
+    property::BETA_DOT_RAD_SEC,
     LOADS_TIME,
     CONF_NUMBER,
     property::FLEX_LIFT_LBF,

@@ -91,6 +91,8 @@ fn every_file_is_well_formed_and_says_it_is_generated() {
             "initialize"
         } else if name.contains("Engines") {
             if name.contains("electric") { "electric_engine" } else { "direct" }
+        } else if name.contains("/Systems/") {
+            "system"
         } else {
             "fdm_config"
         };
@@ -120,12 +122,14 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
         assert_eq!((output.attribute("name"), output.attribute("port"), output.attribute("rate"), output.attribute("precision")), (Some("10.0.0.7"), Some("6001"), Some("120"), Some("12")));
         let input = root.children().find(|c| c.has_tag_name("input")).unwrap();
         assert_eq!((input.attribute("type"), input.attribute("port"), input.attribute("rate")), (Some("QTJSBSIM"), Some("6002"), Some("120")));
-        // The engine and the initial condition are the plain aircraft's.
+        // The engine, the initial condition and the integrator system are the plain aircraft's.
         let plain_files = jsbsim_xml::generate(&m);
-        for k in 1..4 {
+        assert_eq!(plain_files.len(), 5);
+        for k in 1..5 {
             assert_eq!(files[k].text, plain_files[k].text);
+            assert_eq!(files[k].relative_path.strip_prefix(format!("aircraft/{}-rt", m.name)).ok(), plain_files[k].relative_path.strip_prefix(format!("aircraft/{}", m.name)).ok());
         }
-        let set = roxmltree::Document::parse(&files[4].text).unwrap();
+        let set = roxmltree::Document::parse(&files[5].text).unwrap();
         let aero = set.descendants().find(|n| n.has_tag_name("aero")).and_then(|n| n.text());
         assert_eq!(aero, Some(format!("{}-rt", m.name).as_str()), "FlightGear loads <aircraft-dir>/<aero>.xml");
     }
@@ -198,5 +202,107 @@ fn the_aircraft_expose_the_documented_properties_and_no_sockets() {
         let ixz: f64 = child_text(mass, "ixz").unwrap().parse().unwrap();
         let back = ixz * flexsim::units::KG_M2_PER_SLUG_FT2;
         assert!((back - m.mass.ixz_kg_m2).abs() < 1e-9 * m.mass.ixz_kg_m2.abs() && ixz < 0.0, "{}: ixz {ixz}", m.name);
+    }
+}
+
+/// The first child element named `tag`.
+fn child<'a>(n: roxmltree::Node<'a, 'a>, tag: &str) -> roxmltree::Node<'a, 'a> {
+    n.children().find(|c| c.has_tag_name(tag)).unwrap_or_else(|| panic!("no <{tag}> in <{}>", n.tag_name().name()))
+}
+
+/// What makes a JSBSim run converge at second order towards the reference model: Eq 65's
+/// alpha_dot and beta_dot terms read the aircraft's own extrapolated rates (JSBSim's are a frame
+/// stale), the acceleration history shifts km1 into km2 before it refills km1, the integrators
+/// ride on a system file's element (whose properties override tied ones), and the planet's GM
+/// folds the centripetal relief of level flight into gravity.
+#[test]
+fn the_aircraft_carry_the_second_order_fixes() {
+    for m in models() {
+        let text = aircraft_doc_text(&m);
+        let doc = roxmltree::Document::parse(&text).unwrap();
+        let root = doc.root_element();
+
+        // Eq 65's rate terms: the new properties, never JSBSim's own.
+        let aero = child(root, "aerodynamics");
+        let coefficient_properties: Vec<&str> = aero
+            .descendants()
+            .filter(|n| n.has_tag_name("function") && n.attribute("name").is_some_and(|a| a.starts_with("aero/coefficient/")))
+            .flat_map(|f| f.descendants().filter(|n| n.has_tag_name("property")).filter_map(|n| n.text()))
+            .collect();
+        for (column, rate) in [("alpha_dot", property::ALPHA_DOT_RAD_SEC), ("beta_dot", property::BETA_DOT_RAD_SEC)] {
+            let uses = aero
+                .descendants()
+                .filter(|n| n.has_tag_name("function") && n.attribute("name").is_some_and(|a| a.ends_with(&format!("_{column}"))))
+                .map(|f| f.descendants().filter(|n| n.has_tag_name("property")).filter_map(|n| n.text()).collect::<Vec<_>>())
+                .collect::<Vec<_>>();
+            assert!(!uses.is_empty(), "{}: no {column} term", m.name);
+            assert!(uses.iter().all(|props| props.contains(&rate)), "{}: {column} terms {uses:?}", m.name);
+        }
+        for stale in ["aero/alphadot-rad_sec", "aero/betadot-rad_sec"] {
+            assert!(!coefficient_properties.contains(&stale), "{}: Eq 65 still reads {stale}", m.name);
+        }
+        // The rates are top-level functions, before the first axis, each defined before it is read.
+        let top: Vec<roxmltree::Node> = aero.children().filter(|n| n.is_element()).collect();
+        let first_axis = top.iter().position(|n| n.has_tag_name("axis")).unwrap();
+        let defined: Vec<&str> = top[..first_axis].iter().filter(|n| n.has_tag_name("function")).filter_map(|n| n.attribute("name")).collect();
+        let position = |name: &str| defined.iter().position(|d| *d == name).unwrap_or_else(|| panic!("{}: {name} not before the axes", m.name));
+        let (alpha_dot, beta_dot, vt_dot) = (position(property::ALPHA_DOT_RAD_SEC), position(property::BETA_DOT_RAD_SEC), position(property::VT_DOT_FT_S2));
+        for a in ["u", "v", "w"] {
+            let ex = position(&property::body_accel_extrapolated_ft_s2(a));
+            assert!(ex < alpha_dot && ex < vt_dot && vt_dot < beta_dot, "{}: {defined:?}", m.name);
+            // 2 a(k-1) - a(k-2).
+            let f = top[..first_axis].iter().find(|n| n.attribute("name") == Some(property::body_accel_extrapolated_ft_s2(a).as_str())).unwrap();
+            let difference = child(*f, "difference");
+            let parts: Vec<roxmltree::Node> = difference.children().filter(|n| n.is_element()).collect();
+            assert_eq!(parts.len(), 2);
+            assert_eq!(child_text(parts[0], "value"), Some("2"));
+            assert_eq!(child_text(parts[0], "property"), Some(format!("accelerations/{a}dot-ft_sec2").as_str()));
+            assert_eq!(parts[1].text(), Some(property::body_accel_history_ft_s2(a, 2).as_str()));
+        }
+
+        // The history: the last channel of the flight controls, km2 <- km1 before km1 <- a, per axis.
+        let fcs = child(root, "flight_control");
+        let channel = fcs.children().rfind(|c| c.has_tag_name("channel")).unwrap();
+        let gains: Vec<(&str, &str)> = channel
+            .children()
+            .filter(|c| c.has_tag_name("pure_gain"))
+            .map(|g| {
+                assert_eq!(child_text(g, "gain"), Some("1"));
+                (g.attribute("name").unwrap(), child_text(g, "input").unwrap())
+            })
+            .collect();
+        let mut want = Vec::new();
+        for a in ["u", "v", "w"] {
+            want.push((property::body_accel_history_ft_s2(a, 2), property::body_accel_history_ft_s2(a, 1)));
+            want.push((property::body_accel_history_ft_s2(a, 1), format!("accelerations/{a}dot-ft_sec2")));
+        }
+        assert_eq!(gains, want.iter().map(|(n, i)| (n.as_str(), i.as_str())).collect::<Vec<_>>(), "{}", m.name);
+
+        // The integrators: on the system file's element, with the table's values.
+        let system = root.children().find(|c| c.has_tag_name("system") && c.attribute("file") == Some("flexsim_integrators")).unwrap();
+        let set: Vec<(&str, &str)> = system.children().filter(|c| c.has_tag_name("property")).map(|p| (p.text().unwrap(), p.attribute("value").unwrap())).collect();
+        let table: Vec<(&str, String)> = jsbsim_xml::INTEGRATORS.iter().map(|(p, i)| (*p, (*i as u8).to_string())).collect();
+        assert_eq!(set, table.iter().map(|(p, v)| (*p, v.as_str())).collect::<Vec<_>>());
+        assert!(table.iter().all(|(_, v)| v == "4"), "Adams-Bashforth 3 everywhere: {table:?}");
+        let file = jsbsim_xml::generate(&m).into_iter().find(|f| f.relative_path.ends_with("Systems/flexsim_integrators.xml")).unwrap();
+        let file_doc = roxmltree::Document::parse(&file.text).unwrap();
+        assert_eq!(file_doc.root_element().attribute("name"), Some("flexsim integrators"));
+        assert!(file_doc.root_element().children().all(|c| !c.is_element()), "the system file stays empty");
+
+        // The planet: GM = (g0 + V0^2 / r0) r0^2 at the cruise altitude, in feet.
+        let planet = child(root, "planet");
+        let number = |tag: &str| -> f64 { child_text(planet, tag).unwrap().parse().unwrap() };
+        let ft = flexsim::units::M_PER_FT;
+        let radius_m = number("semimajor_axis") * ft;
+        assert!((radius_m - 1.0e10).abs() < 1e-3, "{radius_m}");
+        assert_eq!(number("semiminor_axis"), number("semimajor_axis"));
+        let r0_m = radius_m + flexsim::atmosphere::geometric_from_geopotential_m(m.flight.altitude_m);
+        let v0 = m.flight.speed_m_s;
+        let gm_m3_s2 = number("GM") * ft.powi(3);
+        let want = (flexsim::atmosphere::G0_M_S2 + v0 * v0 / r0_m) * r0_m * r0_m;
+        assert!((gm_m3_s2 - want).abs() < 1e-12 * want, "{}: GM {gm_m3_s2} m^3/s^2, want {want}", m.name);
+        // Gravity less the relief of level flight at V0 is g0 at r0.
+        let relieved = gm_m3_s2 / (r0_m * r0_m) - v0 * v0 / r0_m;
+        assert!((relieved - flexsim::atmosphere::G0_M_S2).abs() < 1e-12, "{relieved}");
     }
 }

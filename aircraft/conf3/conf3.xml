@@ -5,12 +5,12 @@
     <description>conf3: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in DESIGN.md). The flexible increments dL, dY, dRoll, dM, dN enter through external_reactions, set every frame by the flexsim bridge.</description>
     <reference refID="daSilva" author="A. L. da Silva, P. Paglione, T. Yoneyama" title="Conceptual Flexible Aircraft Model for Modeling, Analysis and Control Studies (AIAA)" date="2010"/>
   </fileheader>
-  <!-- The paper's Earth: flat (a sphere of 1e11 m radius), not rotating, gravity 9.80665 m/s^2 at the cruise altitude. -->
+  <!-- The paper's Earth: flat (a sphere of 1e10 m radius), not rotating. GM = (g0 + V0^2 / r0) r0^2 with g0 = 9.80665 m/s^2, V0 = 224.6 m/s and r0 the radius plus the cruise altitude: gravity less the centripetal relief V0^2 / r0 of level flight over the sphere is g0 at the paper's condition, as on the flat Earth. A larger radius would shrink the relief, but the round-off of JSBSim's positions (doubles from the centre) would make the altitude random-walk. -->
   <planet name="flexsim flat Earth">
-    <semimajor_axis unit="FT">328083989501.3123</semimajor_axis>
-    <semiminor_axis unit="FT">328083989501.3123</semiminor_axis>
+    <semimajor_axis unit="FT">32808398950.131233</semimajor_axis>
+    <semiminor_axis unit="FT">32808398950.131233</semiminor_axis>
     <rotation_rate unit="RAD/SEC">0</rotation_rate>
-    <GM unit="FT3/SEC2">3463186457771370600000000</GM>
+    <GM unit="FT3/SEC2">34631944827868890000000</GM>
     <J2>0</J2>
   </planet>
   <metrics>
@@ -112,6 +112,13 @@
       </direction>
     </moment>
   </external_reactions>
+  <!-- JSBSim's integrators (1 Euler, 3 Adams-Bashforth 2, 4 AB3, 5 AB4): its defaults integrate the rotational rate and position by Euler steps, first order in the frame rate, where every state should converge at second order towards the reference model. Set here because the properties of a system element read from a file override tied properties; the file itself is empty. -->
+  <system file="flexsim_integrators">
+    <property value="4">simulation/integrator/rate/rotational</property>
+    <property value="4">simulation/integrator/rate/translational</property>
+    <property value="4">simulation/integrator/position/rotational</property>
+    <property value="4">simulation/integrator/position/translational</property>
+  </system>
   <flight_control name="conf3 surfaces">
     <!-- Every surface s of Table 5 is fcs/s-rad (radians, the paper's sign) = pilot contribution + fcs/s-cmd-rad (a direct, additive command, default 0, for flexible-mode control studies). No actuator dynamics and no clipping of the sum: the paper models none. -->
     <property value="0">fcs/dei-cmd-rad</property>
@@ -223,9 +230,175 @@
         <output>fcs/throttle-pos-norm[0]</output>
       </fcs_function>
     </channel>
+    <channel name="Acceleration history">
+      <!-- The body accelerations of the two frames before this one, for alpha_dot and beta_dot extrapolated to this frame (see the aerodynamics). In this order: km2 takes a(k-2) from km1 before km1 takes a(k-1). -->
+      <pure_gain name="flexsim/udot-km2-ft_sec2">
+        <input>flexsim/udot-km1-ft_sec2</input>
+        <gain>1</gain>
+      </pure_gain>
+      <pure_gain name="flexsim/udot-km1-ft_sec2">
+        <input>accelerations/udot-ft_sec2</input>
+        <gain>1</gain>
+      </pure_gain>
+      <pure_gain name="flexsim/vdot-km2-ft_sec2">
+        <input>flexsim/vdot-km1-ft_sec2</input>
+        <gain>1</gain>
+      </pure_gain>
+      <pure_gain name="flexsim/vdot-km1-ft_sec2">
+        <input>accelerations/vdot-ft_sec2</input>
+        <gain>1</gain>
+      </pure_gain>
+      <pure_gain name="flexsim/wdot-km2-ft_sec2">
+        <input>flexsim/wdot-km1-ft_sec2</input>
+        <gain>1</gain>
+      </pure_gain>
+      <pure_gain name="flexsim/wdot-km1-ft_sec2">
+        <input>accelerations/wdot-ft_sec2</input>
+        <gain>1</gain>
+      </pure_gain>
+    </channel>
   </flight_control>
   <aerodynamics>
     <!-- Eq 65 with Tables 4 and 5: each nonzero derivative is one function, qbar Sw [bw or cw] C_x x, with the paper's normalizations (cw/2V for alpha_dot and q, bw/2V for beta_dot, p and r). Zero entries are left out. Angles in radians, surfaces as fcs/s-rad. -->
+    <!-- alpha_dot and beta_dot for Eq 65 from this frame's velocities and the body accelerations extrapolated to this frame, 2 a(k-1) - a(k-2). JSBSim's own aero/alphadot-rad_sec and betadot use a(k-1) (its accelerations come last in a frame), one frame stale: first order in the frame rate. -->
+    <function name="aero/flexsim/udot-ex-ft_sec2">
+      <difference>
+        <product>
+          <value>2</value>
+          <property>accelerations/udot-ft_sec2</property>
+        </product>
+        <property>flexsim/udot-km2-ft_sec2</property>
+      </difference>
+    </function>
+    <function name="aero/flexsim/vdot-ex-ft_sec2">
+      <difference>
+        <product>
+          <value>2</value>
+          <property>accelerations/vdot-ft_sec2</property>
+        </product>
+        <property>flexsim/vdot-km2-ft_sec2</property>
+      </difference>
+    </function>
+    <function name="aero/flexsim/wdot-ex-ft_sec2">
+      <difference>
+        <product>
+          <value>2</value>
+          <property>accelerations/wdot-ft_sec2</property>
+        </product>
+        <property>flexsim/wdot-km2-ft_sec2</property>
+      </difference>
+    </function>
+    <function name="aero/flexsim/alphadot-rad_sec">
+      <ifthen>
+        <ge>
+          <sum>
+            <product>
+              <property>velocities/u-aero-fps</property>
+              <property>velocities/u-aero-fps</property>
+            </product>
+            <product>
+              <property>velocities/w-aero-fps</property>
+              <property>velocities/w-aero-fps</property>
+            </product>
+          </sum>
+          <value>0.000001</value>
+        </ge>
+        <quotient>
+          <difference>
+            <product>
+              <property>velocities/u-aero-fps</property>
+              <property>aero/flexsim/wdot-ex-ft_sec2</property>
+            </product>
+            <product>
+              <property>velocities/w-aero-fps</property>
+              <property>aero/flexsim/udot-ex-ft_sec2</property>
+            </product>
+          </difference>
+          <sum>
+            <product>
+              <property>velocities/u-aero-fps</property>
+              <property>velocities/u-aero-fps</property>
+            </product>
+            <product>
+              <property>velocities/w-aero-fps</property>
+              <property>velocities/w-aero-fps</property>
+            </product>
+          </sum>
+        </quotient>
+        <value>0</value>
+      </ifthen>
+    </function>
+    <function name="aero/flexsim/vtdot-ft_sec2">
+      <ifthen>
+        <gt>
+          <property>velocities/vt-fps</property>
+          <value>0.001</value>
+        </gt>
+        <quotient>
+          <sum>
+            <product>
+              <property>velocities/u-aero-fps</property>
+              <property>aero/flexsim/udot-ex-ft_sec2</property>
+            </product>
+            <product>
+              <property>velocities/v-aero-fps</property>
+              <property>aero/flexsim/vdot-ex-ft_sec2</property>
+            </product>
+            <product>
+              <property>velocities/w-aero-fps</property>
+              <property>aero/flexsim/wdot-ex-ft_sec2</property>
+            </product>
+          </sum>
+          <property>velocities/vt-fps</property>
+        </quotient>
+        <value>0</value>
+      </ifthen>
+    </function>
+    <function name="aero/flexsim/betadot-rad_sec">
+      <ifthen>
+        <ge>
+          <sum>
+            <product>
+              <property>velocities/u-aero-fps</property>
+              <property>velocities/u-aero-fps</property>
+            </product>
+            <product>
+              <property>velocities/w-aero-fps</property>
+              <property>velocities/w-aero-fps</property>
+            </product>
+          </sum>
+          <value>0.000001</value>
+        </ge>
+        <quotient>
+          <difference>
+            <product>
+              <property>aero/flexsim/vdot-ex-ft_sec2</property>
+              <property>velocities/vt-fps</property>
+            </product>
+            <product>
+              <property>velocities/v-aero-fps</property>
+              <property>aero/flexsim/vtdot-ft_sec2</property>
+            </product>
+          </difference>
+          <product>
+            <property>velocities/vt-fps</property>
+            <sqrt>
+              <sum>
+                <product>
+                  <property>velocities/u-aero-fps</property>
+                  <property>velocities/u-aero-fps</property>
+                </product>
+                <product>
+                  <property>velocities/w-aero-fps</property>
+                  <property>velocities/w-aero-fps</property>
+                </product>
+              </sum>
+            </sqrt>
+          </product>
+        </quotient>
+        <value>0</value>
+      </ifthen>
+    </function>
     <axis name="DRAG">
       <function name="aero/coefficient/CD0">
         <description>CD 0 = 0.0217 (Table 4)</description>
@@ -298,7 +471,7 @@
         <product>
           <property>aero/qbar-area</property>
           <property>aero/bi2vel</property>
-          <property>aero/betadot-rad_sec</property>
+          <property>aero/flexsim/betadot-rad_sec</property>
           <value>0.018</value>
         </product>
       </function>
@@ -374,7 +547,7 @@
         <product>
           <property>aero/qbar-area</property>
           <property>aero/ci2vel</property>
-          <property>aero/alphadot-rad_sec</property>
+          <property>aero/flexsim/alphadot-rad_sec</property>
           <value>5.94</value>
         </product>
       </function>
@@ -436,7 +609,7 @@
           <property>aero/qbar-area</property>
           <property>metrics/bw-ft</property>
           <property>aero/bi2vel</property>
-          <property>aero/betadot-rad_sec</property>
+          <property>aero/flexsim/betadot-rad_sec</property>
           <value>0.0029</value>
         </product>
       </function>
@@ -521,7 +694,7 @@
           <property>aero/qbar-area</property>
           <property>metrics/cbarw-ft</property>
           <property>aero/ci2vel</property>
-          <property>aero/alphadot-rad_sec</property>
+          <property>aero/flexsim/alphadot-rad_sec</property>
           <value>-29</value>
         </product>
       </function>
@@ -588,7 +761,7 @@
           <property>aero/qbar-area</property>
           <property>metrics/bw-ft</property>
           <property>aero/bi2vel</property>
-          <property>aero/betadot-rad_sec</property>
+          <property>aero/flexsim/betadot-rad_sec</property>
           <value>0.007</value>
         </product>
       </function>

@@ -30,6 +30,7 @@ FT = 0.3048
 LBF = 4.4482216152605
 LBF_FT = LBF * FT
 KG_M3_PER_SLUG_FT3 = LBF / FT / FT**3
+G0 = 9.80665
 
 # The paper's condition: 10000 m geopotential is 32860.09 ft geometric in JSBSim's atmosphere
 # (rho = 0.41271 kg/m^3), V = 224.6 m/s. The aircraft's planet is flat and does not rotate, so
@@ -37,6 +38,12 @@ KG_M3_PER_SLUG_FT3 = LBF / FT / FT**3
 H_FT = 32860.09
 V_FPS = 224.6 / FT
 LATITUDE_DEG = 30.0
+
+# The rates Eq 65's alpha_dot and beta_dot terms use (src/jsbsim_xml.rs, property::ALPHA_DOT_RAD_SEC):
+# JSBSim's formula with the accelerations extrapolated to this frame; a named function's property
+# reads the value cached when the aerodynamics ran.
+ALPHA_DOT = "aero/flexsim/alphadot-rad_sec"
+BETA_DOT = "aero/flexsim/betadot-rad_sec"
 
 ELEVATOR_MAX = math.radians(20.0)
 AILERON_MAX = math.radians(20.0)
@@ -140,8 +147,8 @@ def jsbsim_state(fdm):
         "r_rad_s": fdm["velocities/r-aero-rad_sec"],
         "phi_rad": fdm["attitude/phi-rad"],
         "theta_rad": fdm["attitude/theta-rad"],
-        "alpha_dot_rad_s": fdm["aero/alphadot-rad_sec"],
-        "beta_dot_rad_s": fdm["aero/betadot-rad_sec"],
+        "alpha_dot_rad_s": fdm[ALPHA_DOT],
+        "beta_dot_rad_s": fdm[BETA_DOT],
         "throttle": fdm["fcs/throttle-cmd-norm"],
         "surfaces_rad": {s: fdm[f"fcs/{s}-rad"] for s in SURFACES},
     }
@@ -306,8 +313,8 @@ STATES = [
 
 
 def advanced(conf, state):
-    """The state after two frames, so that alpha_dot and beta_dot (JSBSim takes them from the
-    previous frame's accelerations) are not zero."""
+    """The state after two frames, so that alpha_dot and beta_dot (extrapolated from the two
+    frames before) are not zero."""
     fdm = at_state(conf, **state)
     fdm.run()
     fdm.run()
@@ -359,6 +366,15 @@ def test_rigid_dynamics_equal_the_reference_model(conf, index):
     # with thrust along body x in all three (the reference's body-axis form, as rigid-forces uses).
     u, v, w = (fdm[f"velocities/{a}-aero-fps"] * FT for a in "uvw")
     accel = [fdm[f"accelerations/{a}dot-ft_sec2"] * FT for a in "uvw"]
+    # The planet's GM carries the centripetal relief of level flight at the paper's speed
+    # (src/jsbsim_xml.rs, planet): JSBSim's gravity here is g0 + V0^2 / r0, 5e-6 m/s^2 more than
+    # the flat-Earth reference's g0, and its sphere takes the relief back through the turning
+    # local vertical, not in the body accelerations of one instant. Take the excess out along
+    # the weight.
+    excess = fdm["accelerations/gravity-ft_sec2"] * FT - G0
+    assert 0 < excess < 1e-5, excess
+    weight = [fdm[f"forces/fb{a}-weight-lbs"] / fdm["inertia/weight-lbs"] for a in "xyz"]
+    accel = [a - excess * k for a, k in zip(accel, weight)]
     got = wind_rates([u, v, w], accel)
     want = [d["v_dot_m_s2"], d["alpha_dot_rad_s"], d["beta_dot_rad_s"]]
     assert got == pytest.approx(want, rel=1e-6, abs=1e-8), (got, want)
@@ -393,3 +409,101 @@ def test_jsbsim_trim_lands_on_the_reference_trim(conf):
     assert abs(diffs["dei_deg"]) < 5e-4, diffs
     assert abs(diffs["throttle"]) < 1e-5, diffs
 
+
+
+# --- the generated scripts: integrators, alpha_dot and beta_dot, event timing ------------------
+
+INTEGRATOR_PROPERTIES = ["simulation/integrator/rate/rotational", "simulation/integrator/rate/translational",
+                         "simulation/integrator/position/rotational", "simulation/integrator/position/translational"]
+FRAME_S = 1.0 / 120.0
+
+
+def scripted(name, trim=True):
+    """A generated script loaded, initialized and (as the bridge does) trimmed."""
+    fdm = jsbsim.FGFDMExec(str(ROOT))
+    fdm.set_debug_level(0)
+    assert fdm.load_script(str(ROOT / "scripts" / f"{name}.xml")), name
+    fdm.run_ic()
+    if trim:
+        fdm["simulation/do_simple_trim"] = 1
+    return fdm
+
+
+def flow_angle_rates(uvw, accel):
+    """FGAuxiliary's alpha_dot and beta_dot from body velocities and accelerations (ft/s, ft/s^2)."""
+    (u, v, w), (ud, vd, wd) = uvw, accel
+    uw2 = u * u + w * w
+    vt = math.sqrt(uw2 + v * v)
+    vt_dot = (u * ud + v * vd + w * wd) / vt
+    return (u * wd - w * ud) / uw2, (vd * vt - v * vt_dot) / (vt * math.sqrt(uw2))
+
+
+@pytest.mark.parametrize("conf", CONFS)
+def test_the_integrators_are_the_generators_choice_after_load_and_trim(conf):
+    # The values the aircraft file's <system file="flexsim_integrators"> element sets
+    # (tests/aircraft_xml.rs ties them to src/jsbsim_xml.rs's INTEGRATORS table).
+    root = ET.parse(ROOT / "aircraft" / conf / f"{conf}.xml").getroot()
+    system = next(s for s in root.findall("system") if s.get("file") == "flexsim_integrators")
+    table = {p.text.strip(): float(p.get("value")) for p in system.findall("property")}
+    assert sorted(table) == sorted(INTEGRATOR_PROPERTIES)
+    assert (ROOT / "aircraft" / conf / "Systems" / "flexsim_integrators.xml").is_file()
+    # JSBSim's defaults, which the element must have overridden.
+    assert [table[p] for p in INTEGRATOR_PROPERTIES] != [1.0, 3.0, 1.0, 4.0]
+    fdm = scripted(f"{conf}_elevator_doublet", trim=False)
+    assert {p: fdm[p] for p in INTEGRATOR_PROPERTIES} == table
+    fdm["simulation/do_simple_trim"] = 1
+    fdm.run()
+    assert {p: fdm[p] for p in INTEGRATOR_PROPERTIES} == table
+
+
+@pytest.mark.parametrize("script, rate", [("conf1_elevator_doublet", 0), ("conf2_rudder_doublet", 1)])
+def test_alpha_dot_and_beta_dot_extrapolate_the_last_two_frames(script, rate):
+    """Eq 65's rates are FGAuxiliary's formulas at this frame's velocities with the accelerations
+    extrapolated from the two frames before, 2 a(k-1) - a(k-2), exactly; JSBSim's own apply them to
+    a(k-1). Against the rates of this frame's own accelerations (read after the frame: JSBSim
+    computes them last) the extrapolated ones are closer by far: second order against first."""
+    fdm = scripted(script)
+    history = []
+    ours_error = jsbsim_error = 0.0
+    for k in range(1, 481):
+        fdm.run()
+        uvw = [fdm[f"velocities/{a}-aero-fps"] for a in "uvw"]
+        accel = [fdm[f"accelerations/{a}dot-ft_sec2"] for a in "uvw"]
+        ours = (fdm[ALPHA_DOT], fdm[BETA_DOT])
+        jsbsims = (fdm["aero/alphadot-rad_sec"], fdm["aero/betadot-rad_sec"])
+        if len(history) >= 2:
+            extrapolated = [2 * a1 - a2 for a1, a2 in zip(history[-1], history[-2])]
+            assert ours == pytest.approx(flow_angle_rates(uvw, extrapolated), rel=1e-12, abs=1e-15), k
+            assert jsbsims == pytest.approx(flow_angle_rates(uvw, history[-1]), rel=1e-12, abs=1e-15), k
+        if k > 120:  # from the first ramp on
+            exact = flow_angle_rates(uvw, accel)[rate]
+            ours_error += abs(ours[rate] - exact)
+            jsbsim_error += abs(jsbsims[rate] - exact)
+        history.append(accel)
+    assert jsbsim_error > 1e-3, "the manoeuvre did not move the rate"
+    assert ours_error < 0.1 * jsbsim_error, (ours_error, jsbsim_error)
+
+
+def test_an_event_at_one_second_fires_at_frame_120_and_ramps_over_whole_frames():
+    """JSBSim's clock at frame 120 of a 1/120 s run is 0.9999999999999989: `ge 1` would fire at
+    frame 121; the generated `ge 1 - 1e-6` fires at frame 120, and the 0.1 s ramp from there
+    reaches the new value 12 frames later, sampled exactly at frames."""
+    script = ET.parse(ROOT / "scripts" / "conf1_elevator_doublet.xml").getroot()
+    event = script.find("run/event")
+    prop, _, threshold = event.find("condition").text.split()
+    assert prop == "simulation/sim-time-sec" and float(threshold) == pytest.approx(1 - 1e-6, abs=1e-15)
+    setting = event.find("set")
+    assert (setting.get("name"), setting.get("action"), float(setting.get("tc"))) == ("fcs/elevator-cmd-norm", "FG_RAMP", 0.1)
+    target = float(setting.get("value"))
+    fdm = scripted("conf1_elevator_doublet")
+    commands, times = {}, {}
+    for k in range(1, 136):
+        fdm.run()
+        commands[k], times[k] = fdm["fcs/elevator-cmd-norm"], fdm["simulation/sim-time-sec"]
+    assert times[120] == pytest.approx(1.0, abs=1e-12) and times[120] < 1.0, times[120]
+    assert all(commands[k] == 0.0 for k in range(1, 121)), "the ramp starts from the value at the event"
+    for k in range(121, 136):
+        fraction = min((times[k] - times[120]) / 0.1, 1.0)
+        assert commands[k] == pytest.approx(target * fraction, abs=1e-12), k
+    assert commands[121] == pytest.approx(target * FRAME_S / 0.1, abs=1e-12), "fired a frame late"
+    assert commands[132] == pytest.approx(target, abs=1e-12)
