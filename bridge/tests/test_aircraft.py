@@ -439,7 +439,7 @@ def flow_angle_rates(uvw, accel):
 
 
 @pytest.mark.parametrize("conf", CONFS)
-def test_the_integrators_are_the_generators_choice_after_load_and_trim(conf):
+def test_the_integrators_are_the_generators_choice_after_load_trim_and_reset(conf):
     # The values the aircraft file's <system file="flexsim_integrators"> element sets
     # (tests/aircraft_xml.rs ties them to src/jsbsim_xml.rs's INTEGRATORS table).
     root = ET.parse(ROOT / "aircraft" / conf / f"{conf}.xml").getroot()
@@ -453,6 +453,9 @@ def test_the_integrators_are_the_generators_choice_after_load_and_trim(conf):
     assert {p: fdm[p] for p in INTEGRATOR_PROPERTIES} == table
     fdm["simulation/do_simple_trim"] = 1
     fdm.run()
+    assert {p: fdm[p] for p in INTEGRATOR_PROPERTIES} == table
+    # A reset re-initializes FGPropagate (its defaults), then the systems (the element's values).
+    fdm.reset_to_initial_conditions(0)
     assert {p: fdm[p] for p in INTEGRATOR_PROPERTIES} == table
 
 
