@@ -427,7 +427,7 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 match worst {
                     Some(w) => println!("worst: {} {:.4} %", w.state, 100.0 * w.fraction),
-                    None => println!("worst: none (no state moved by more than {:e})", flexsim::replay::STILL),
+                    None => println!("worst: none (no state moved by more than {:e}, loads {:e})", flexsim::replay::STILL, flexsim::replay::STILL_LOAD),
                 }
             }
         }

@@ -72,12 +72,21 @@ impl Recording {
     }
 }
 
-/// A peak excursion at or below this, in the state's SI unit (rad, m, m/s, rad/s, g, N, N m,
-/// modal amplitude), means the state did not move, and its fraction is reported as 0. In a
+/// A peak excursion at or below this, in the state's SI unit (rad, m, m/s, rad/s, g, modal
+/// amplitude), means the state did not move, and its fraction is reported as 0. In a
 /// symmetric manoeuvre the lateral states carry only the trim's rounding (1e-16), amplified by
-/// JSBSim's integration (to 1e-8 at most; the elevator doublets' stay below 1e-12, loads in N
-/// included): a fraction of such dust would be noise over noise.
+/// JSBSim's integration (to 1e-8 at most): a fraction of such dust would be noise over noise.
 pub const STILL: f64 = 1e-6;
+
+/// The same for the loads (N, N m): the lateral loads of an elevator doublet are such dust at
+/// 1e-5 to 3e-4 N or N m, against a weight of 4.4e5 N and trim moments of 1e5 N m; a
+/// thousandth of a newton is 2e-9 of the weight.
+pub const STILL_LOAD: f64 = 1e-3;
+
+/// What "did not move" is for a quantity in `unit`.
+pub fn still(unit: &str) -> f64 {
+    if unit.starts_with('N') { STILL_LOAD } else { STILL }
+}
 
 /// The largest RK4 substep of the replay, s (a 120 Hz frame takes 9 of 0.93 ms). Measured on
 /// the conf3 dynamic elevator doublet (`flexsim fly scripts/conf3_elevator_doublet.xml`, 120 Hz,
@@ -96,13 +105,13 @@ pub struct StateComparison {
     pub rms_difference: f64,
     /// max |x - x(0)| over the recorded history.
     pub peak_excursion: f64,
-    /// rms_difference / peak_excursion (0 when the state did not move: peak <= [`STILL`]).
+    /// rms_difference / peak_excursion (0 when the state did not move: peak <= [`still`]).
     pub fraction: f64,
 }
 
 impl StateComparison {
     pub fn moved(&self) -> bool {
-        self.peak_excursion > STILL
+        self.peak_excursion > still(&self.unit)
     }
 }
 

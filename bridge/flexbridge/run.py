@@ -117,7 +117,9 @@ class Aircraft:
         # The flexible model sees the air-relative rates (turbulence included); the CSV the body rates.
         self.p_aero, self.q_aero, self.r_aero = (node(f"velocities/{a}-aero-rad_sec") for a in "pqr")
         self.p, self.q, self.r = (node(f"velocities/{a}-rad_sec") for a in "pqr")
-        self.alpha_dot, self.beta_dot = node("aero/alphadot-rad_sec"), node("aero/betadot-rad_sec")
+        # The rates the aircraft's rigid aerodynamics use: this frame's (aero/alphadot-rad_sec is
+        # the frame before's; docs/conventions.md, Aerodynamics).
+        self.alpha_dot, self.beta_dot = node("aero/flexsim/alphadot-rad_sec"), node("aero/flexsim/betadot-rad_sec")
         self.phi, self.theta, self.psi = (node(f"attitude/{a}-rad") for a in ("phi", "theta", "psi"))
         # JSBSim's accelerations/Nz divides forces of the frame before by the mass (its
         # FGAuxiliary runs before the forces are summed): the CSV's nz is this frame's.
@@ -416,7 +418,7 @@ class Lockstep:
                 running = run_jsbsim()
                 if step is not None and trimmed() == 1:
                     # The script trimmed JSBSim with stale loads: redo it with the flexibility.
-                    self.result["trim_iterations"] += coupled_trim(fdm, plane, client)
+                    self.result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL)
                 seq += 1
                 if not running and to_script_end:
                     break
@@ -580,11 +582,94 @@ def _stopped_message(e: Exception, frame: int, time_s: float, out_csv: Optional[
 
 
 def trim_jsbsim(fdm, plane: Aircraft, client: Optional[Client], mode: int) -> int:
-    """The coupled trim, or JSBSim's own when there is no daemon."""
+    """The coupled trim, or JSBSim's own when there is no daemon; a full trim (straight and
+    level) is then refined to the last bit (refine_level_trim). The iterations it took."""
     if client:
-        return coupled_trim(fdm, plane, client, mode)
-    fdm.do_trim(mode)
-    return 1
+        iterations = coupled_trim(fdm, plane, client, mode)
+    else:
+        fdm.do_trim(mode)
+        iterations = 1
+    if mode == TRIM_FULL:
+        iterations += refine_level_trim(fdm, plane, client)
+    return iterations
+
+
+# What refine_level_trim moves: alpha (theta with it, the flight path kept), throttle and the
+# pitch trim, as JSBSim's own full trim does for the longitudinal axes.
+LEVEL_TRIM_CONTROLS = ("ic/alpha-rad", "fcs/throttle-cmd-norm", "fcs/pitch-trim-cmd-norm")
+# The residual: udot, wdot (m/s^2) and qdot times 10 m, so that the three weigh alike.
+_QDOT_LENGTH_M = 10.0
+
+
+def refine_level_trim(fdm, plane: Aircraft, client: Optional[Client], max_iterations: int = 12,
+                      step: float = 1e-6) -> int:
+    """Newton's method on alpha, throttle and pitch trim until udot, wdot and qdot stop falling.
+
+    JSBSim's trim stops at its tolerance, 1e-3 ft/s^2 on udot and wdot: it leaves up to 2e-4 m/s^2
+    in wdot (conf3, dynamic level), a drift of centimetres in 20 s hands-off, and its altitude
+    never follows so slow a descent (on the aircraft's 1e10 m planet a frame's climb below half a
+    position ulp, 0.6 um, is lost): replays against the reference model then see millimetres of
+    altitude that are nobody's dynamics. Each evaluation sets the state through JSBSim's initial
+    condition, as its trim does, and with a daemon first puts the loads at the static aeroelastic
+    equilibrium of that state (the coupled trim's fixed point); central differences give the
+    Jacobian. It ends at the best point found, with the loads and the daemon's flexible state at
+    its equilibrium: residuals of 1e-14 m/s^2, rounding. The iterations it took."""
+    get = lambda: [fdm[n] for n in LEVEL_TRIM_CONTROLS]
+    z = get()
+    z[0] = plane.alpha.get_double_value()  # ic/alpha-rad is the initial condition's, not the trimmed
+
+    def residual(values):
+        for name, v in zip(LEVEL_TRIM_CONTROLS, values):
+            fdm[name] = v
+        fdm.run_ic()
+        if client is not None:
+            plane.set_loads(client.equilibrium(plane.flight_state()).loads)
+            fdm.run_ic()
+        return [fdm["accelerations/udot-ft_sec2"] * FT_M, fdm["accelerations/wdot-ft_sec2"] * FT_M,
+                fdm["accelerations/qdot-rad_sec2"] * _QDOT_LENGTH_M]
+
+    norm = lambda r: math.sqrt(sum(v * v for v in r))
+    r = residual(z)
+    best, best_norm = list(z), norm(r)
+    iterations = 0
+    for iterations in range(1, max_iterations + 1):
+        jac = [[0.0] * 3 for _ in range(3)]
+        for j in range(3):
+            up, down = list(z), list(z)
+            up[j] += step
+            down[j] -= step
+            ru, rd = residual(up), residual(down)
+            for i in range(3):
+                jac[i][j] = (ru[i] - rd[i]) / (2 * step)
+        try:
+            dz = _solve3(jac, [-v for v in r])
+        except ZeroDivisionError:
+            break
+        z = [a + b for a, b in zip(z, dz)]
+        r = residual(z)
+        if norm(r) < best_norm:
+            best, best_norm = list(z), norm(r)
+        elif iterations > 2:
+            break  # at the rounding floor: the residual no longer falls
+    residual(best)
+    return iterations
+
+
+def _solve3(a, b):
+    """x with a x = b, 3 x 3, by Cramer's rule (ZeroDivisionError when singular)."""
+    det = lambda m: (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                     - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                     + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
+    d = det(a)
+    if d == 0 or not math.isfinite(d):
+        raise ZeroDivisionError("singular trim Jacobian")
+    out = []
+    for k in range(3):
+        m = [row[:] for row in a]
+        for i in range(3):
+            m[i][k] = b[i]
+        out.append(det(m) / d)
+    return out
 
 
 def trim_only(root: str, *, port: int, host: str = "127.0.0.1", aircraft: str, level: str = "dynamic",
@@ -597,7 +682,7 @@ def trim_only(root: str, *, port: int, host: str = "127.0.0.1", aircraft: str, l
     client = Client(host, port, resend_s=resend_s, timeout_s=timeout_s, idle=idle, spin_s=spin_s)
     try:
         client.open(aircraft, level, damping, True, plane.flight_state())
-        iterations = coupled_trim(fdm, plane, client)
+        iterations = trim_jsbsim(fdm, plane, client, TRIM_FULL)
         state = plane.flight_state()
         reply = client.equilibrium(state)
         return {
