@@ -29,9 +29,11 @@ test: venv build
 gen-aircraft: build
 	$(FLEXSIM) gen-aircraft
 
-# The main job: conf1's elevator doublet flown rigid, quasi-static and dynamic through JSBSim;
-# the figure, the three CSVs and the summary land in runs/.
+# The main job: conf3's and conf1's elevator doublets flown rigid, quasi-static and dynamic through
+# JSBSim; for each, the figure, the three CSVs and the summary land in runs/ (the README's first
+# figure is conf3's, docs/figures/conf3_elevator_doublet.png).
 demo: venv build
+	$(FLEXSIM) compare scripts/conf3_elevator_doublet.xml --out runs
 	$(FLEXSIM) compare scripts/conf1_elevator_doublet.xml --out runs
 
 # Coverage-guided fuzzing of one target in fuzz/ (decode, sessions) for FUZZ_SECONDS, on the stable

@@ -80,7 +80,7 @@ pub struct Analysis {
 
 pub fn trim_at_paper_condition(coupled: &CoupledModel) -> Result<Trim, AnalysisError> {
     let fc = &coupled.model.flight;
-    Ok(trim_level(coupled, fc.speed_m_s, crate::atmosphere::geometric_from_geopotential_m(fc.altitude_m))?)
+    Ok(trim_level(coupled, fc.speed_m_s, fc.altitude_m)?)
 }
 
 pub fn analyse(coupled: &CoupledModel) -> Result<Analysis, AnalysisError> {

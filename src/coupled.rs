@@ -17,6 +17,20 @@ pub struct CoupledModel<'a> {
     pub zeta: Vec<f64>,
     pub level: Level,
     pub thrust: ThrustCoupling,
+    pub altitude: Altitude,
+}
+
+/// What the altitude state is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Altitude {
+    /// The paper's H: on its flat Earth with constant gravity the geopotential altitude is the
+    /// height itself, and the standard atmosphere is read at it (rho(10000 m) = 0.41271).
+    #[default]
+    Geopotential,
+    /// JSBSim's: the geometric height above its planet, the air read at the geopotential altitude
+    /// of that height on the real Earth (the US 1976 r0), whose density gradient per metre is
+    /// 0.3 % smaller at the paper's altitude. What a replay of a JSBSim run needs.
+    Geometric,
 }
 
 /// Everything one evaluation of `f` yields.
@@ -39,7 +53,7 @@ pub struct Evaluation {
 impl<'a> CoupledModel<'a> {
     pub fn new(model: &'a AircraftModel, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
         crate::flex::check_damping(model, &zeta)?;
-        Ok(CoupledModel { model, zeta, level, thrust: ThrustCoupling::Paper })
+        Ok(CoupledModel { model, zeta, level, thrust: ThrustCoupling::Paper, altitude: Altitude::Geopotential })
     }
 
     pub fn n_flex_states(&self) -> usize {
@@ -71,8 +85,12 @@ impl<'a> CoupledModel<'a> {
         x
     }
 
-    pub fn flow(rigid: &RigidState) -> FlowCondition {
-        FlowCondition { speed_m_s: rigid.v_m_s, density_kg_m3: Air::at_geometric(rigid.h_m).density_kg_m3 }
+    pub fn flow(&self, rigid: &RigidState) -> FlowCondition {
+        let air = match self.altitude {
+            Altitude::Geopotential => Air::at(rigid.h_m),
+            Altitude::Geometric => Air::at_geometric(rigid.h_m),
+        };
+        FlowCondition { speed_m_s: rigid.v_m_s, density_kg_m3: air.density_kg_m3 }
     }
 
     pub fn flex_inputs(rigid: &RigidState, controls: &Controls) -> RigidInputs {
@@ -89,7 +107,7 @@ impl<'a> CoupledModel<'a> {
     /// `f(x, u)` with the implicit alpha_dot and beta_dot of Eq 65 solved exactly.
     pub fn evaluate(&self, x: &DVector<f64>, controls: &Controls) -> Result<Evaluation, FlexError> {
         let rigid = RigidState::from_slice(x.as_slice());
-        let flow = Self::flow(&rigid);
+        let flow = self.flow(&rigid);
         let u = Self::flex_inputs(&rigid, controls).to_vector()?;
         let nm = self.model.n_modes();
         let (loads, eta, flex_dot) = match self.level {

@@ -11,6 +11,7 @@
 
 pub mod analysis;
 pub mod atmosphere;
+pub mod convergence;
 pub mod coupled;
 pub mod daemon;
 pub mod discretize;

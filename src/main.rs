@@ -18,6 +18,7 @@ mod bench;
 mod compare;
 mod devtools;
 mod fly;
+mod rates;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
 use flexsim::poles::compare;
@@ -152,6 +153,29 @@ enum Command {
         out: PathBuf,
         #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
         damping: DampingChoice,
+        #[command(flatten)]
+        bridge: fly::BridgeArgs,
+    },
+    /// Flies one script per configuration at several frame rates and replays each: how the
+    /// difference from the reference model falls (README, Fidelity).
+    Convergence {
+        /// Configurations to fly.
+        #[arg(long, value_delimiter = ',', default_value = "conf1,conf3")]
+        confs: Vec<String>,
+        /// The script of each: scripts/<conf>_<SCRIPT>.xml.
+        #[arg(long, default_value = "elevator_doublet")]
+        script: String,
+        /// Frame rates.
+        #[arg(long, value_delimiter = ',', default_value = "30,60,120,240,480")]
+        rates_hz: Vec<f64>,
+        #[arg(long, value_enum, default_value = "dynamic")]
+        level: LevelArg,
+        /// Folder for the CSVs, convergence.md and convergence.json.
+        #[arg(long, default_value = "runs/convergence")]
+        out: PathBuf,
+        /// Print the JSON instead of the Markdown.
+        #[arg(long)]
+        json: bool,
         #[command(flatten)]
         bridge: fly::BridgeArgs,
     },
@@ -391,6 +415,16 @@ fn run(cli: Cli) -> Result<()> {
                 println!("csv:     {}", c.display());
             }
         }
+        Command::Convergence { confs, script, rates_hz, level, out, json, bridge } => {
+            let bridge = fly::BridgeSetup::find(&dir, bridge)?;
+            let plan = rates::Plan { confs: &confs, script: &script, rates_hz: &rates_hz, level: level.into() };
+            let tables = rates::convergence(&dir, &bridge, &plan, &out)?;
+            if json {
+                print_json(&tables)?;
+            } else {
+                println!("{}", tables.iter().map(|t| t.markdown()).collect::<Vec<_>>().join("\n"));
+            }
+        }
         Command::Modes { args } => {
             let m = load(&dir, &args.conf)?;
             let c = coupled(&m, &args, Level::Dynamic)?;
@@ -410,9 +444,7 @@ fn run(cli: Cli) -> Result<()> {
             let zeta = args.damping.resolve(&m)?;
             let text = std::fs::read_to_string(&csv).with_context(|| format!("reading the recording {}", csv.display()))?;
             let rec = flexsim::replay::Recording::parse(&text).with_context(|| format!("reading the recording {}", csv.display()))?;
-            let mut coupled = flexsim::coupled::CoupledModel::new(&m, zeta, level.into())?;
-            // JSBSim is a full 6-DOF model: thrust enters the alpha equation there.
-            coupled.thrust = flexsim::rigid::ThrustCoupling::BodyAxis;
+            let coupled = flexsim::replay::jsbsim_reference(&m, zeta, level.into())?;
             let result = flexsim::replay::replay(&coupled, &rec).with_context(|| format!("replaying {}", csv.display()))?;
             let worst = flexsim::replay::worst(&result);
             if args.json {

@@ -380,7 +380,9 @@ pub fn record_header(n_modes: usize) -> String {
     for s in crate::model::SURFACES {
         let _ = write!(h, ",{s}_rad");
     }
-    for name in ["host_dL_N", "host_dY_N", "host_dRoll_N_m", "host_dM_N_m", "host_dN_N_m", "dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m"] {
+    // host_*: what the host applied in this frame; then the loads at this frame's time; next_*:
+    // what the reply sends, the loads predicted for the next frame, which the host applies there.
+    for name in ["host_dL_N", "host_dY_N", "host_dRoll_N_m", "host_dM_N_m", "host_dN_N_m", "dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m", "next_dL_N", "next_dY_N", "next_dRoll_N_m", "next_dM_N_m", "next_dN_N_m"] {
         let _ = write!(h, ",{name}");
     }
     for i in 1..=n_modes {
@@ -415,7 +417,7 @@ impl Row {
         for k in 0..5 {
             let _ = write!(t, ",{}", opt(f.applied_loads.map(|a| a[k])));
         }
-        for v in self.out.loads.to_array().iter().chain(&self.out.eta).chain(&self.out.eta_dot) {
+        for v in self.out.loads.to_array().iter().chain(&self.out.loads_next.to_array()).chain(&self.out.eta).chain(&self.out.eta_dot) {
             let _ = write!(t, ",{}", number(*v));
         }
         t

@@ -11,7 +11,7 @@ use nalgebra::DVector;
 
 use crate::coupled::{CoupledModel, Evaluation};
 use crate::flex::{FlexError, Level};
-use crate::model::SURFACES;
+use crate::model::{AircraftModel, SURFACES};
 use crate::rigid::{Controls, RigidState};
 
 #[derive(Debug, thiserror::Error)]
@@ -70,6 +70,16 @@ impl Recording {
     fn n_modes(&self) -> usize {
         (1..).take_while(|i| self.has_column(&format!("eta{i}"))).count()
     }
+}
+
+/// The reference model as a JSBSim run needs it: thrust along body x in every equation (JSBSim
+/// is a full 6-DOF model: thrust enters the alpha equation there), and the geometric altitude
+/// JSBSim flies, the air at its geopotential altitude.
+pub fn jsbsim_reference(model: &AircraftModel, zeta: Vec<f64>, level: Level) -> Result<CoupledModel<'_>, FlexError> {
+    let mut coupled = CoupledModel::new(model, zeta, level)?;
+    coupled.thrust = crate::rigid::ThrustCoupling::BodyAxis;
+    coupled.altitude = crate::coupled::Altitude::Geometric;
+    Ok(coupled)
 }
 
 /// A peak excursion at or below this, in the state's SI unit (rad, m, m/s, rad/s, g, modal

@@ -84,7 +84,7 @@ pub fn trim_level(coupled: &CoupledModel, speed_m_s: f64, altitude_m: f64) -> Re
         return Err(TrimError::Unphysical { alpha_deg: z[0].to_degrees(), throttle: z[1], elevator_deg: z[2].to_degrees() });
     }
     let (rigid, controls) = setup(&z);
-    let flow = CoupledModel::flow(&rigid);
+    let flow = coupled.flow(&rigid);
     let (eta, flex) = match coupled.level {
         Level::Rigid => (DVector::zeros(coupled.model.n_modes()), DVector::zeros(0)),
         level => {

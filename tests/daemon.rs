@@ -509,7 +509,7 @@ fn sessionless_cases() -> Vec<Case> {
         case("oversized (1070 bytes)", oversized, 1, "longer than the 1024 bytes"),
         case("oversized (4000 bytes)", vec![0x46; 4000], 1, "longer than the 1024 bytes"),
         case("wrong magic", with(0, b"XLXS"), 2, "wrong magic"),
-        case("wrong version", with(4, &2u16.to_le_bytes()), 3, "version 2 is not supported"),
+        case("wrong version", with(4, &1u16.to_le_bytes()), 3, "version 1 is not supported"),
         case("unknown kind", with(6, &8u32.to_le_bytes()), 1, "malformed"),
         case("a reply kind sent to the daemon", reply, 10, "StepReply is a reply; send Hello, Step"),
         // 38 bytes: room for 2 bytes of message, no more.

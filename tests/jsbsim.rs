@@ -76,34 +76,145 @@ fn the_coupled_trim_matches_table_10() {
     }
 }
 
+/// The coupled trim is refined to the rounding floor: 60 s hands-off, neither level drifts but
+/// by what the planet does to a straight flight (it climbs away from a 1e10 m sphere by
+/// V^2 t^2 / 2R, 1.0 mm in 20 s), and the dynamic level flies as the rigid one does (before the
+/// refinement JSBSim's trim tolerance made conf3's dynamic level lose 1.9 cm in 20 s, the rigid
+/// level 0.2 cm).
 #[test]
 fn after_the_coupled_trim_60_s_hands_off_stay_trimmed() {
     for conf in ["conf1", "conf2", "conf3"] {
-        let out = temp_csv(&format!("{conf}-cruise.csv"));
-        fly(&format!("scripts/{conf}_cruise.xml"), "dynamic", &out);
-        let c = columns(&out);
-        assert!(c["time_s"].last().unwrap() >= &59.99, "{conf}: the run stopped early");
-        let drift = |k: &str| c[k].iter().map(|v| (v - c[k][0]).abs()).fold(0.0, f64::max);
-        assert!(drift("alpha_rad").to_degrees() < 0.02, "{conf}: alpha drifted {} deg", drift("alpha_rad").to_degrees());
-        assert!(drift("h_m") < 5.0, "{conf}: h drifted {} m", drift("h_m"));
-        // The run starts at the aeroelastic equilibrium: no transient in the modes either.
-        assert!(drift("eta1") < 1e-3 * c["eta1"][0].abs(), "{conf}: eta1 moved by {}", drift("eta1"));
+        let runs: Vec<_> = ["rigid", "dynamic"]
+            .iter()
+            .map(|level| {
+                let out = temp_csv(&format!("{conf}-cruise-{level}.csv"));
+                fly(&format!("scripts/{conf}_cruise.xml"), level, &out);
+                columns(&out)
+            })
+            .collect();
+        for (level, c) in ["rigid", "dynamic"].iter().zip(&runs) {
+            assert!(c["time_s"].last().unwrap() >= &59.99, "{conf} {level}: the run stopped early");
+            let drift = |k: &str| c[k].iter().map(|v| (v - c[k][0]).abs()).fold(0.0, f64::max);
+            assert!(drift("alpha_rad").to_degrees() < 1e-4, "{conf} {level}: alpha drifted {} deg", drift("alpha_rad").to_degrees());
+            assert!(drift("h_m") < 0.01, "{conf} {level}: h drifted {} m", drift("h_m"));
+            assert!(drift("V_m_s") < 1e-3, "{conf} {level}: V drifted {} m/s", drift("V_m_s"));
+            if *level == "dynamic" {
+                // The run starts at the aeroelastic equilibrium: no transient in the modes either.
+                assert!(drift("eta1") < 1e-5 * c["eta1"][0].abs(), "{conf}: eta1 moved by {}", drift("eta1"));
+            }
+        }
+        let at_20_s = |c: &std::collections::HashMap<String, Vec<f64>>| {
+            let k = c["time_s"].iter().position(|t| *t >= 20.0 - 1e-9).unwrap();
+            c["h_m"][k] - c["h_m"][0]
+        };
+        let (rigid, dynamic) = (at_20_s(&runs[0]), at_20_s(&runs[1]));
+        assert!((dynamic - rigid).abs() < 1e-4 && rigid.abs() < 2e-3, "{conf}: h after 20 s: rigid {rigid} m, dynamic {dynamic} m");
     }
 }
 
+/// `flexsim replay --json` of a recording.
+fn replay(csv: &Path, conf: &str, level: &str) -> Value {
+    serde_json::from_str(&flexsim(&["replay", csv.to_str().unwrap(), "--conf", conf, "--level", level, "--json"])).unwrap()
+}
+
+/// Every configuration, manoeuvre and level at 120 Hz: every state and load of the run (V, h and
+/// nz as much as alpha and q, every eta_i and eta_dot_i) within 1 % of its excursion of the
+/// standalone reference model. What each manoeuvre must move, moved.
 #[test]
-fn an_elevator_doublet_in_jsbsim_matches_the_reference_model() {
-    for conf in ["conf1", "conf3"] {
-        let out = temp_csv(&format!("{conf}-doublet.csv"));
-        fly(&format!("scripts/{conf}_elevator_doublet.xml"), "dynamic", &out);
-        let j: Value = serde_json::from_str(&flexsim(&["replay", out.to_str().unwrap(), "--conf", conf, "--json"])).unwrap();
-        for state in ["alpha", "q", "theta", "eta1"] {
-            let s = j["states"].as_array().unwrap().iter().find(|s| s["state"] == state).unwrap();
-            let fraction = s["fraction"].as_f64().unwrap();
-            assert!(s["peak_excursion"].as_f64().unwrap() > 0.0, "{conf}: {state} never moved");
-            assert!(fraction < 0.02, "{conf}: {state} differs by {:.2} % of its peak excursion\n{j:#}", 100.0 * fraction);
+fn every_state_of_every_manoeuvre_matches_the_reference_model() {
+    let moves: [(&str, &[&str]); 3] = [("elevator_doublet", &["V", "alpha", "q", "theta", "h", "nz"]), ("aileron_pulse", &["beta", "p", "r", "phi", "psi"]), ("rudder_doublet", &["beta", "p", "r", "phi", "psi"])];
+    let runs: Vec<(String, &str, &str, &[&str])> = ["conf1", "conf2", "conf3"]
+        .iter()
+        .flat_map(|conf| moves.iter().flat_map(move |(script, moved)| ["rigid", "quasi-static", "dynamic"].map(|level| (conf.to_string(), *script, level, *moved))))
+        .collect();
+    let mut results = Vec::new();
+    for (conf, script, level, moved) in &runs {
+        let out = temp_csv(&format!("{conf}-{script}-{level}.csv"));
+        fly(&format!("scripts/{conf}_{script}.xml"), level, &out);
+        let j = replay(&out, conf, level);
+        let states = j["states"].as_array().unwrap();
+        for s in states {
+            let (state, fraction) = (s["state"].as_str().unwrap(), s["fraction"].as_f64().unwrap());
+            if fraction > 0.01 {
+                results.push(format!("{conf} {script} {level}: {state} differs by {:.3} % of its excursion", 100.0 * fraction));
+            }
+            if moved.contains(&state) && s["peak_excursion"].as_f64().unwrap() <= 1e-6 {
+                results.push(format!("{conf} {script} {level}: {state} never moved"));
+            }
+        }
+        let flexible: &[&str] = match *level {
+            "dynamic" => &["eta1", "eta_dot1", "dL", "dM"],
+            "quasi-static" => &["eta1", "dL", "dM"],
+            _ => &[],
+        };
+        for name in flexible {
+            assert!(states.iter().any(|s| s["state"] == *name), "{conf} {script} {level}: {name} not compared");
         }
     }
+    assert!(results.is_empty(), "{}", results.join("\n"));
+}
+
+/// `flexsim convergence`: conf1's and conf3's elevator doublets at 30-480 Hz. Over 60-480 Hz
+/// every state converges at second order (a fitted order of at least 1.8), but those that stop
+/// falling below 1e-4 of their excursion, the floor of JSBSim's arithmetic on its planet (V and
+/// h; docs/coupling.md), where an order says nothing of the exchange. README's table is this
+/// command's.
+#[test]
+fn the_doublets_converge_at_second_order_and_the_readme_has_the_table() {
+    let dir = temp_csv("convergence");
+    let out = flexsim(&["convergence", "--out", dir.to_str().unwrap(), "--json"]);
+    let tables: Value = serde_json::from_str(&out).unwrap();
+    for t in tables.as_array().unwrap() {
+        let conf = t["conf"].as_str().unwrap();
+        let states = t["states"].as_array().unwrap();
+        assert!(states.iter().filter(|s| !s["order"].is_null()).count() >= 12, "{conf}: too few states moved");
+        for s in states.iter().filter(|s| !s["order"].is_null()) {
+            let (state, order) = (s["state"].as_str().unwrap(), s["order"].as_f64().unwrap());
+            let fractions: Vec<f64> = s["fractions"].as_array().unwrap().iter().map(|f| f.as_f64().unwrap()).collect();
+            if s["at_floor"].as_bool().unwrap() {
+                assert!(*fractions.last().unwrap() < 1e-4, "{conf} {state}: {fractions:?}");
+            } else {
+                assert!(order >= 1.8, "{conf} {state}: order {order:.2} over 60-480 Hz: {fractions:?}");
+            }
+        }
+        // What the exchange changes most converges above the floor.
+        for name in ["q", "eta1", "dM"] {
+            let s = states.iter().find(|s| s["state"] == name).unwrap();
+            assert!(!s["at_floor"].as_bool().unwrap(), "{conf}: {name} at the floor: {s}");
+        }
+    }
+    let markdown = std::fs::read_to_string(dir.join("convergence.md")).unwrap();
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let block = readme.split("<!-- convergence:begin -->\n").nth(1).and_then(|r| r.split("<!-- convergence:end -->").next()).expect("README.md has the convergence markers");
+    assert_eq!(block, markdown, "README.md's convergence table is stale: paste {}", dir.join("convergence.md").display());
+}
+
+/// The only approximation the daemon makes: a state transition reused within 0.3 % of its flow
+/// condition, corrected to first order. Over conf1's turbulence script (the airspeed wanders over
+/// 220-230 m/s) no state, mode or load differs from a run without the cache by more than 0.1 %
+/// of its excursion (measured: 4e-5).
+#[test]
+fn the_cache_changes_no_state_in_turbulence() {
+    let script = "scripts/conf1_turbulence.xml";
+    let (cached, exact) = (temp_csv("turbulence-cached.csv"), temp_csv("turbulence-exact.csv"));
+    flexsim(&["fly", script, "--out", cached.to_str().unwrap()]);
+    flexsim(&["fly", script, "--out", exact.to_str().unwrap(), "--cache-tolerance", "0"]);
+    let (a, b) = (columns(&cached), columns(&exact));
+    let mut checked = 0;
+    for (name, x) in &b {
+        let still = if name.starts_with('d') && name.contains("_N") { 1e-3 } else { 1e-6 };
+        let excursion = x.iter().map(|v| (v - x[0]).abs()).fold(0.0, f64::max);
+        if name == "time_s" || excursion <= still {
+            continue;
+        }
+        let y = &a[name];
+        // psi is in [0, 2 pi): a difference across north is a small one.
+        let wrap = |d: f64| if name == "psi_rad" { (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI } else { d };
+        let rms = (x.iter().zip(y).map(|(p, q)| wrap(p - q).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
+        assert!(rms <= 1e-3 * excursion, "{name}: the cache moves it by {:.4} % of its excursion", 100.0 * rms / excursion);
+        checked += 1;
+    }
+    assert!(checked > 30, "only {checked} columns moved");
 }
 
 #[test]

@@ -374,7 +374,7 @@ fn the_host_flies_on_through_a_listener_restart_and_takes_the_new_replies() {
     // Meanwhile the host kept the last loads it had: the echo and the applied loads are those
     // of the first listener's last reply.
     assert_eq!(num(first, "loads_time_s"), num(last_reply, "time_s"), "the host's last applied reply");
-    for (host_col, sent_col) in [("host_dL_N", "dL_N"), ("host_dM_N_m", "dM_N_m")] {
+    for (host_col, sent_col) in [("host_dL_N", "next_dL_N"), ("host_dM_N_m", "next_dM_N_m")] {
         let (held, sent) = (num(first, host_col), num(last_reply, sent_col));
         assert!((held - sent).abs() <= 1e-9 * sent.abs().max(1.0), "{host_col}: the host applies {held}, the last reply was {sent}");
     }

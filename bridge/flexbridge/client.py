@@ -89,6 +89,7 @@ class Client:
         self._view = memoryview(self._buf)
         self.token = 0
         self.n_modes = 0
+        self.level: Optional[str] = None  # the open session's
         self._replies: Optional[wire.StepReplyReader] = None
         self.next_equilibrium_seq = EQUILIBRIUM_SEQ_BASE
         self.gone = False
@@ -176,7 +177,7 @@ class Client:
         msg = wire.hello(nonce, conf, level, damping, initial_equilibrium, state)
         welcome = self._request(msg, lambda r: getattr(r, "nonce", None) == nonce
                                 or (isinstance(r, wire.Error) and r.token == 0), "the Hello")
-        self.token, self.n_modes = welcome.token, welcome.n_modes
+        self.token, self.n_modes, self.level = welcome.token, welcome.n_modes, level
         self._replies = wire.StepReplyReader(welcome.n_modes)
         return welcome
 

@@ -582,15 +582,18 @@ def _stopped_message(e: Exception, frame: int, time_s: float, out_csv: Optional[
 
 
 def trim_jsbsim(fdm, plane: Aircraft, client: Optional[Client], mode: int) -> int:
-    """The coupled trim, or JSBSim's own when there is no daemon; a full trim (straight and
-    level) is then refined to the last bit (refine_level_trim). The iterations it took."""
-    if client:
-        iterations = coupled_trim(fdm, plane, client, mode)
+    """The coupled trim, or JSBSim's own when there are no loads (no daemon, or the rigid level,
+    whose loads are zero: the same steps as JSBSim alone, so that the rigid level stays JSBSim
+    alone bit for bit); a full trim (straight and level) is then refined to the last bit
+    (refine_level_trim). The iterations it took."""
+    flexible = client if client is not None and client.level != "rigid" else None
+    if flexible:
+        iterations = coupled_trim(fdm, plane, flexible, mode)
     else:
         fdm.do_trim(mode)
         iterations = 1
     if mode == TRIM_FULL:
-        iterations += refine_level_trim(fdm, plane, client)
+        iterations += refine_level_trim(fdm, plane, flexible)
     return iterations
 
 

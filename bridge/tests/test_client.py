@@ -31,7 +31,7 @@ def cruise(**changes):
 def test_a_step_has_the_documented_layout():
     b = wire.step(5, 7, cruise())
     assert len(b) == 4 + 2 + 4 + 8 + 8 + 18 * 8
-    assert b[:4] == b"FLXS" and b[4:6] == b"\x01\x00" and b[6:10] == b"\x01\x00\x00\x00"
+    assert b[:4] == b"FLXS" and b[4:6] == b"\x02\x00" and b[6:10] == b"\x01\x00\x00\x00"
 
 
 def test_a_session_steps_exactly_once(daemon, idle):
@@ -117,7 +117,7 @@ def test_the_fast_step_reads_what_the_general_step_reads(daemon, idle):
     flat = c.step_datagram(0, wire.step(c.token, 0, cruise()))
     general = c.step(0, cruise())  # a resend: the daemon's cached reply
     assert flat == wire.step_reply_tuple(general)
-    assert flat[3:5] == (c.token, 0) and flat[10] == c.n_modes == 8
+    assert flat[3:5] == (c.token, 0) and flat[wire.REPLY_N_ETA] == c.n_modes == 8
     with pytest.raises(DaemonError, match="error 6"):
         c.step_datagram(5, wire.step(c.token, 5, cruise()))
     c.close()

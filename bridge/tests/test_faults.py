@@ -161,7 +161,8 @@ def test_a_killed_daemon_stops_the_run_in_its_timeout_with_a_complete_csv(killab
                   "--out", out, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
-        while not (out.exists() and out.read_bytes().count(b"\n") > 500):
+        # The header and more than 500 frames: the kill must come after frame 500 is written.
+        while not (out.exists() and out.read_bytes().count(b"\n") > 501):
             assert run_.poll() is None and time.monotonic() < deadline, "the run ended before the kill"
             time.sleep(0.002)
         proc.kill()  # SIGKILL: no goodbye

@@ -9,11 +9,12 @@
 //! next step (docs/coupling.md derives the exchange and its order).
 //!
 //! The advance splits the state into its static aeroelastic equilibrium at the frame's flow and
-//! inputs, computed exactly every frame, and the deviation from it, which the exact zero-order
-//! transition of the linear system carries over the frame. Only that transition is cached per
-//! flow condition: the large static part of the loads (conf3's pitching moment is about
+//! inputs and the quasi-steady response to its rate of change, both computed exactly every
+//! frame, and what is left, which the exact transition of the linear system carries over the
+//! frame. Only that transition is cached per flow condition (with its first-order correction
+//! for the flow's change): the large static part of the loads (conf3's pitching moment is about
 //! -1.4e5 N m at trim) follows V and rho exactly, and a cached matrix only acts on the small
-//! dynamic part.
+//! remainder.
 
 use std::sync::Arc;
 
