@@ -75,7 +75,8 @@ fn stepper(conf: &str) -> FlexStepper {
     let m = model(conf);
     let mut stepper = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Dynamic).unwrap();
     stepper.set_equilibrium(CRUISE, &inputs(0)).unwrap();
-    // The first step discretizes: done here, untimed.
+    // The first step starts from the equilibrium, the second discretizes: done here, untimed.
+    stepper.step(CRUISE, &inputs(0), DT_S).unwrap();
     stepper.step(CRUISE, &inputs(0), DT_S).unwrap();
     stepper
 }
@@ -102,14 +103,15 @@ fn state(k: u64) -> FlightState {
     FlightState { v_m_s: f.speed_m_s, rho_kg_m3: f.density_kg_m3, alpha_rad: u.alpha_rad, q_rad_s: u.q_rad_s, surfaces_rad: u.surfaces.to_array(), dt_s: DT_S, ..Default::default() }
 }
 
-/// A new session, its frames encoded beforehand (only the daemon's work is timed); its first
-/// frame, which discretizes, already handled.
+/// A new session, its frames encoded beforehand (only the daemon's work is timed); its first two
+/// frames (the second discretizes) already handled.
 fn open(sessions: &mut Sessions, peer: SocketAddr, conf: &str, nonce: u64) -> (u64, Vec<Vec<u8>>) {
     let hello = Hello { nonce, conf: conf.into(), level: 2, damping: vec![], initial: 1, state: state(0) };
     let welcome = sessions.handle(Instant::now(), peer, &wire::encode(&Datagram::new(Body::Hello(hello)))).unwrap();
     let Body::Welcome(w) = wire::decode(&welcome).unwrap().body else { panic!("no Welcome") };
-    let frames: Vec<Vec<u8>> = (0..=RUN_FRAMES).map(|seq| wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq, state: state(seq) })))).collect();
+    let frames: Vec<Vec<u8>> = (0..=RUN_FRAMES + 1).map(|seq| wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq, state: state(seq) })))).collect();
     sessions.handle(Instant::now(), peer, &frames[0]).unwrap();
+    sessions.handle(Instant::now(), peer, &frames[1]).unwrap();
     (w.token, frames)
 }
 
@@ -128,7 +130,7 @@ fn datagram(c: &mut Criterion) {
                     let n = RUN_FRAMES.min(iters - done) as usize;
                     let now = Instant::now();
                     let t = Instant::now();
-                    for d in &frames[1..=n] {
+                    for d in &frames[2..=n + 1] {
                         black_box(sessions.handle(now, peer, d).unwrap());
                     }
                     total += t.elapsed();

@@ -37,6 +37,8 @@ pub enum FlexError {
     SingularMass { speed_m_s: f64, density_kg_m3: f64 },
     #[error("no static aeroelastic equilibrium at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3 (divergence: the aerodynamic stiffness cancels the structural one)")]
     NoEquilibrium { speed_m_s: f64, density_kg_m3: f64 },
+    #[error("the Schur decomposition of a half of the flexible model did not converge")]
+    NoSchurForm,
     #[error("a half of the flexible model has {found} modes; the stepper takes at most {max}")]
     TooManyModes { found: usize, max: usize },
     #[error("input {name} = {value} is not finite")]

@@ -20,7 +20,7 @@ use std::sync::Arc;
 
 use nalgebra::DVector;
 
-use super::part::{dot, Lu, Part, Scalars, MAX_HALF_MODES};
+use super::part::{dot, Part, Scalars, MAX_HALF_MODES};
 use super::{check_damping, CacheTolerance, FlexError, FlowCondition, FrameOutput, Level, Loads, RigidInputs, N_FLEX_INPUTS};
 use crate::model::AircraftModel;
 
@@ -43,9 +43,6 @@ pub struct FlexStepper {
     scratch: Vec<f64>,
     z: Vec<f64>,
     x1: Vec<f64>,
-    x1_last: Vec<f64>,
-    /// The aerodynamic mass matrix of the frame's loads, factored.
-    mass: Box<Lu>,
 }
 
 /// One frame, per half: the state [eta, eta_dot, lag1, lag2], the inputs, the static
@@ -55,10 +52,6 @@ struct Snapshot {
     x: Vec<Vec<f64>>,
     u: Vec<Vec<f64>>,
     eta_static: Vec<Vec<f64>>,
-    /// Each half's static stiffness at the frame's flow condition, factored, and the flow's
-    /// scalars.
-    statics: Vec<Lu>,
-    scalars: Scalars,
     flow: FlowCondition,
     loads: [f64; 5],
     dt_next_s: f64,
@@ -71,11 +64,11 @@ struct Snapshot {
 struct Cached {
     flow: FlowCondition,
     dt_s: f64,
-    halves: Vec<[Rows; 3]>,
+    halves: Vec<Rows>,
 }
 
-/// A square matrix stored by rows for `out = M z`: each output is one dot product over
-/// contiguous memory, which the compiler vectorizes.
+/// A half's corrected transition by rows, each row [Ad | dAd/dV | dAd/drho] (3n long): one dot
+/// product over contiguous memory a row, which the compiler vectorizes.
 #[derive(Clone)]
 struct Rows {
     values: Vec<f64>,
@@ -90,14 +83,12 @@ const CACHED_FLOWS: usize = 16;
 impl FlexStepper {
     pub fn new(model: Arc<AircraftModel>, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
         check_damping(&model, &zeta)?;
-        let parts = Part::split(&model, &zeta);
+        let parts = Part::split(&model, &zeta).ok_or(FlexError::NoSchurForm)?;
         let per_half = |len: &dyn Fn(&Part) -> usize| parts.iter().map(|p| vec![0.0; len(p)]).collect::<Vec<_>>();
         let snapshot = Snapshot {
             x: per_half(&|p| p.n_states()),
             u: per_half(&|p| p.inputs.len()),
             eta_static: per_half(&|p| p.n_modes()),
-            statics: parts.iter().map(|_| Lu::new()).collect(),
-            scalars: Scalars::new(&model, 1.0, 1.0),
             flow: FlowCondition { speed_m_s: 0.0, density_kg_m3: 0.0 },
             loads: [0.0; 5],
             dt_next_s: 0.0,
@@ -106,8 +97,9 @@ impl FlexStepper {
             return Err(FlexError::TooManyModes { found: p.n_modes(), max: MAX_HALF_MODES });
         }
         let scratch = vec![0.0; parts.iter().map(Part::scratch_len).max().unwrap_or(0)];
-        let z = vec![0.0; parts.iter().map(Part::n_states).max().unwrap_or(0)];
-        Ok(FlexStepper { model, level, tolerance: CacheTolerance::default(), parts, next: snapshot.clone(), now: snapshot, stepped: false, cache: Vec::new(), discretizations: 0, scratch, x1: z.clone(), x1_last: z.clone(), z, mass: Box::new(Lu::new()) })
+        let n = parts.iter().map(Part::n_states).max().unwrap_or(0);
+        let z = vec![0.0; 3 * n];
+        Ok(FlexStepper { model, level, tolerance: CacheTolerance::default(), parts, next: snapshot.clone(), now: snapshot, stepped: false, cache: Vec::new(), discretizations: 0, scratch, x1: vec![0.0; n], z })
     }
 
     /// The same stepper with another cache tolerance (`CacheTolerance::EXACT`: a transition is
@@ -189,15 +181,13 @@ impl FlexStepper {
 
     /// The static equilibrium eta of each half at this frame, into `next`.
     fn statics(&mut self, s: &Scalars, flow: FlowCondition, u: &[f64; N_FLEX_INPUTS]) -> Result<(), FlexError> {
-        self.next.scalars = *s;
         for (h, p) in self.parts.iter().enumerate() {
             for (slot, &j) in self.next.u[h].iter_mut().zip(&p.inputs) {
                 *slot = u[j];
             }
-            if !p.factor_static(s, &mut self.next.statics[h]) {
+            if !p.static_eta(s, &self.next.u[h], &mut self.next.eta_static[h], &mut self.scratch) {
                 return Err(FlexError::NoEquilibrium { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 });
             }
-            p.static_eta(s, &self.next.statics[h], &self.next.u[h], &mut self.next.eta_static[h], &mut self.scratch);
         }
         Ok(())
     }
@@ -240,6 +230,7 @@ impl FlexStepper {
             }
         } else if self.stepped {
             let mid = FlowCondition { speed_m_s: 0.5 * (self.now.flow.speed_m_s + flow.speed_m_s), density_kg_m3: 0.5 * (self.now.flow.density_kg_m3 + flow.density_kg_m3) };
+            let mid_scalars = Scalars::new(&self.model, mid.speed_m_s, mid.density_kg_m3);
             let tolerance = self.tolerance;
             found = self.cache.iter().rposition(|c| near(mid.speed_m_s, c.flow.speed_m_s, tolerance.relative_flow) && near(mid.density_kg_m3, c.flow.density_kg_m3, tolerance.relative_flow) && near(elapsed, c.dt_s, tolerance.relative_dt));
             let transition = match found {
@@ -253,22 +244,24 @@ impl FlexStepper {
                 for ((r, new), old) in rate.iter_mut().zip(&next.eta_static[h]).zip(&now.eta_static[h]) {
                     *r = (new - old) / elapsed;
                 }
-                // A^-1 at the mid-frame flow, to second order: the mean of the frame's and the last's.
-                let (x1, x1_last) = (&mut self.x1[..n], &mut self.x1_last[..n]);
-                p.rate_response(&s, &next.statics[h], &self.z[..nm], x1, &mut self.scratch);
-                p.rate_response(&now.scalars, &now.statics[h], &self.z[..nm], x1_last, &mut self.scratch);
-                for (a, b) in x1.iter_mut().zip(x1_last.iter()) {
-                    *a = 0.5 * (*a + b);
+                // A^-1 at the mid-frame flow condition.
+                let x1 = &mut self.x1[..n];
+                if !p.rate_response(&mid_scalars, &self.z[..nm], x1, &mut self.scratch) {
+                    return Err(FlexError::NoEquilibrium { speed_m_s: mid.speed_m_s, density_kg_m3: mid.density_kg_m3 });
                 }
-                let z = &mut self.z[..n];
-                for (k, zk) in z.iter_mut().enumerate() {
-                    *zk = now.x[h][k] - x1[k] - if k < nm { now.eta_static[h][k] } else { 0.0 };
-                }
-                let [ad, by_v, by_rho] = &transition.halves[h];
+                // One product a row over [e; (V - V0) e; (rho - rho0) e], the rows being
+                // [Ad | dAd/dV | dAd/drho]: the corrected transition applied to e.
                 let (dv, drho) = (mid.speed_m_s - transition.flow.speed_m_s, mid.density_kg_m3 - transition.flow.density_kg_m3);
-                let rows = ad.values.chunks_exact(n).zip(by_v.values.chunks_exact(n)).zip(by_rho.values.chunks_exact(n));
-                for (k, (o, ((a, v), r))) in next.x[h].iter_mut().zip(rows).enumerate() {
-                    *o = dot(a, z) + dv * dot(v, z) + drho * dot(r, z) + x1[k] + if k < nm { next.eta_static[h][k] } else { 0.0 };
+                let z = &mut self.z[..3 * n];
+                for k in 0..n {
+                    let e = now.x[h][k] - x1[k] - if k < nm { now.eta_static[h][k] } else { 0.0 };
+                    z[k] = e;
+                    z[n + k] = dv * e;
+                    z[2 * n + k] = drho * e;
+                }
+                let rows = &transition.halves[h];
+                for (k, (o, row)) in next.x[h].iter_mut().zip(rows.values.chunks_exact(3 * n)).enumerate() {
+                    *o = dot(row, z) + x1[k] + if k < nm { next.eta_static[h][k] } else { 0.0 };
                 }
             }
         } else {
@@ -284,7 +277,7 @@ impl FlexStepper {
             let yp = &mut y[..p.loads.len()];
             if self.level == Level::QuasiStatic {
                 p.static_loads(&s, &self.next.eta_static[h], yp);
-            } else if !p.loads(&s, &self.next.x[h], &self.next.u[h], yp, &mut self.mass, &mut self.scratch) {
+            } else if !p.loads(&s, &self.next.x[h], &self.next.u[h], yp, &mut self.scratch) {
                 return Err(FlexError::SingularMass { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 });
             }
             for (k, &r) in p.loads.iter().enumerate() {
@@ -359,7 +352,9 @@ fn discretize(model: &AircraftModel, parts: &[Part], flow: FlowCondition, dt_s: 
             let (hv, hr) = (FD_STEP * v, FD_STEP * rho);
             let by_v = (ad(v + hv, rho)? - ad(v - hv, rho)?) / (2.0 * hv);
             let by_rho = (ad(v, rho + hr)? - ad(v, rho - hr)?) / (2.0 * hr);
-            Ok([ad(v, rho)?, by_v, by_rho].map(|m| Rows { values: m.transpose().as_slice().to_vec() }))
+            let (a, n) = (ad(v, rho)?, p.n_states());
+            let values = (0..n).flat_map(|i| [&a, &by_v, &by_rho].into_iter().flat_map(move |m| m.row(i).iter().copied().collect::<Vec<f64>>())).collect();
+            Ok(Rows { values })
         })
         .collect::<Result<Vec<_>, FlexError>>()?;
     Ok(Cached { flow, dt_s, halves })
