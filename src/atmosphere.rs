@@ -13,7 +13,7 @@ const SEA_LEVEL_T_R: f64 = 518.67;
 const SEA_LEVEL_P_PSF: f64 = 2116.228;
 /// The first layer of JSBSim's temperature table: 389.97 R at 36089.2388 ft geopotential (11 km).
 const TROPOPAUSE_T_R: f64 = 389.97;
-const TROPOPAUSE_FT: f64 = 36_089.2388;
+const TROPOPAUSE_FT: f64 = 36_089.238_8;
 /// Rstar / Mair (8.31432 J/(mol K) over 28.9645 g/mol), JSBSim's Rdry, in J/(kg K).
 const R_AIR_J_KG_K: f64 = 8.31432 / 28.9645e-3;
 const GAMMA_AIR: f64 = 1.4;

@@ -41,7 +41,7 @@ pub fn convergence(aircraft_dir: &Path, bridge: &BridgeSetup, plan: &Plan, out: 
                 replays.push(scope.spawn(move || -> Result<Vec<StateComparison>> {
                     let text = std::fs::read_to_string(&csv).with_context(|| format!("reading {}", csv.display()))?;
                     let coupled = jsbsim_reference(m, m.damping_stable.clone(), plan.level)?;
-                    Ok(replay(&coupled, &Recording::parse(&text)?).with_context(|| format!("replaying {}", csv.display()))?)
+                    replay(&coupled, &Recording::parse(&text)?).with_context(|| format!("replaying {}", csv.display()))
                 }));
             }
             replays.into_iter().map(|h| h.join().map_err(|_| anyhow::anyhow!("a replay panicked"))?).collect()

@@ -205,12 +205,13 @@ impl FlexStepper {
     }
 
     /// One frame. With x_s the static equilibrium of the frame's inputs at its flow and x1 the
-    /// quasi-steady response to its rate of change (both exact, from this frame's V and rho;
-    /// x_s moving linearly from the last frame's over the frame, the inputs' first-order hold),
-    /// the rest e obeys e_dot = A e and over the frame `x_k = x_s,k + x1 + Ad (x_(k-1) - x_s,(k-1)
-    /// - x1)`, Ad = exp(A dt): exact for a ramp input at a constant flow condition. Only Ad comes
-    /// from the cache (at the mid-frame flow condition, within its tolerance), and it acts only on
-    /// what is left once the equilibrium and its quasi-steady lag are taken out.
+    /// quasi-steady response to its rate of change (both exact; x1 at the mid-frame flow, x_s
+    /// moving linearly from the last frame's over the frame, the inputs' first-order hold), the
+    /// rest e obeys e_dot = A e, and over the frame
+    /// `x_k = x_s,k + x1 + Ad (x_(k-1) - x_s,(k-1) - x1)` with Ad = exp(A dt): exact for a ramp
+    /// input at a constant flow condition. Only Ad comes from the cache (at the mid-frame flow
+    /// condition, corrected to first order for its distance from the cached one), and it acts
+    /// only on what is left once the equilibrium and its quasi-steady lag are taken out.
     fn frame(&mut self, flow: FlowCondition, inputs: &RigidInputs, elapsed_s: Option<f64>, dt_next_s: f64) -> Result<FrameOutput, FlexError> {
         // Checked before anything changes, so that an error leaves the stepper as it was.
         flow.check()?;
