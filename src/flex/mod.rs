@@ -116,13 +116,11 @@ pub struct RigidInputs {
 impl RigidInputs {
     /// The input vector `u` in the column order of Table 14, physical units.
     pub fn to_vector(&self) -> Result<DVector<f64>, FlexError> {
-        let mut u = DVector::zeros(N_FLEX_INPUTS);
-        self.write_to(&mut u)?;
-        Ok(u)
+        self.checked().map(|u| DVector::from_row_slice(&u))
     }
 
-    /// As [`Self::to_vector`], into `u` (the stepper's own, so that a frame allocates nothing).
-    fn write_to(&self, u: &mut DVector<f64>) -> Result<(), FlexError> {
+    /// As [`Self::to_vector`], on the stack (a frame allocates nothing for it).
+    pub(crate) fn checked(&self) -> Result<[f64; N_FLEX_INPUTS], FlexError> {
         let s = self.surfaces;
         let named = [
             ("constant", 1.0),
@@ -143,10 +141,7 @@ impl RigidInputs {
         if let Some((name, value)) = named.iter().find(|(_, v)| !v.is_finite()) {
             return Err(FlexError::BadInput { name, value: *value });
         }
-        for (slot, (_, v)) in u.iter_mut().zip(named) {
-            *slot = v;
-        }
-        Ok(())
+        Ok(named.map(|(_, v)| v))
     }
 }
 

@@ -20,7 +20,7 @@ use std::sync::Arc;
 
 use nalgebra::DVector;
 
-use super::part::{dot, Part, Scalars, MAX_HALF_MODES};
+use super::part::{Part, Scalars, MAX_HALF_MODES};
 use super::{check_damping, CacheTolerance, FlexError, FlowCondition, FrameOutput, Level, Loads, RigidInputs, N_FLEX_INPUTS};
 use crate::model::AircraftModel;
 
@@ -64,14 +64,53 @@ struct Snapshot {
 struct Cached {
     flow: FlowCondition,
     dt_s: f64,
-    halves: Vec<Rows>,
+    halves: Vec<Columns>,
 }
 
-/// A half's corrected transition by rows, each row [Ad | dAd/dV | dAd/drho] (3n long): one dot
-/// product over contiguous memory a row, which the compiler vectorizes.
+/// A half's corrected transition [Ad | dAd/dV | dAd/drho] (n x 3n) by columns: the product is
+/// a sum of columns scaled by z's entries, vectorized down the rows with no horizontal sums
+/// (by rows, a frame spent a third of its instructions adding up each row's partial sums).
 #[derive(Clone)]
-struct Rows {
+struct Columns {
+    n: usize,
     values: Vec<f64>,
+}
+
+impl Columns {
+    /// out = [Ad | dAd/dV | dAd/drho] z.
+    fn apply(&self, z: &[f64], out: &mut [f64]) {
+        // The halves have 16 or 20 states: with the size known at compile time the sums stay in
+        // registers. Written as blocks of four rows, the compiler keeps each block in vector
+        // registers; written row by row, it paired rows five apart and shuffled them every
+        // column (twice the instructions).
+        match self.n {
+            16 => self.apply_blocks::<4>(z, out),
+            20 => self.apply_blocks::<5>(z, out),
+            _ => self.apply_any(z, out),
+        }
+    }
+
+    #[inline(always)]
+    fn apply_blocks<const B: usize>(&self, z: &[f64], out: &mut [f64]) {
+        let mut acc = [[0.0; 4]; B];
+        for (col, &zj) in self.values.chunks_exact(4 * B).zip(z) {
+            for (a, c) in acc.iter_mut().zip(col.chunks_exact(4)) {
+                for l in 0..4 {
+                    a[l] += c[l] * zj;
+                }
+            }
+        }
+        for (o, a) in out.chunks_exact_mut(4).zip(&acc) {
+            o.copy_from_slice(a);
+        }
+    }
+
+    fn apply_any(&self, z: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        for (col, &zj) in self.values.chunks_exact(self.n).zip(z) {
+            out.iter_mut().zip(col).for_each(|(o, c)| *o += c * zj);
+        }
+    }
 }
 
 /// Flow conditions a stepper keeps transitions for. In turbulence the airspeed wanders over
@@ -137,7 +176,7 @@ impl FlexStepper {
     /// here without advancing.
     pub fn equilibrium(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<FrameOutput, FlexError> {
         flow.check()?;
-        let u = checked_inputs(inputs)?;
+        let u = inputs.checked()?;
         if self.level != Level::Rigid {
             let s = Scalars::new(&self.model, flow.speed_m_s, flow.density_kg_m3);
             self.statics(&s, flow, &u)?;
@@ -216,7 +255,7 @@ impl FlexStepper {
         // Checked before anything changes, so that an error leaves the stepper as it was.
         flow.check()?;
         check_time_step(dt_next_s)?;
-        let u = checked_inputs(inputs)?;
+        let u = inputs.checked()?;
         let elapsed = elapsed_s.unwrap_or(self.now.dt_next_s);
         if self.level == Level::Rigid {
             return Ok(FrameOutput { loads: Loads::default(), loads_next: Loads::default(), eta: vec![0.0; self.model.n_modes()], eta_dot: vec![0.0; self.model.n_modes()] });
@@ -250,19 +289,28 @@ impl FlexStepper {
                 if !p.rate_response(&mid_scalars, &self.z[..nm], x1, &mut self.scratch) {
                     return Err(FlexError::NoEquilibrium { speed_m_s: mid.speed_m_s, density_kg_m3: mid.density_kg_m3 });
                 }
-                // One product a row over [e; (V - V0) e; (rho - rho0) e], the rows being
-                // [Ad | dAd/dV | dAd/drho]: the corrected transition applied to e.
+                // The corrected transition [Ad | dAd/dV | dAd/drho] applied to
+                // [e; (V - V0) e; (rho - rho0) e].
                 let (dv, drho) = (mid.speed_m_s - transition.flow.speed_m_s, mid.density_kg_m3 - transition.flow.density_kg_m3);
-                let z = &mut self.z[..3 * n];
-                for k in 0..n {
-                    let e = now.x[h][k] - x1[k] - if k < nm { now.eta_static[h][k] } else { 0.0 };
-                    z[k] = e;
-                    z[n + k] = dv * e;
-                    z[2 * n + k] = drho * e;
+                let (e, by_flow) = self.z[..3 * n].split_at_mut(n);
+                for ((e, x), x1) in e.iter_mut().zip(&now.x[h]).zip(x1.iter()) {
+                    *e = x - x1;
                 }
-                let rows = &transition.halves[h];
-                for (k, (o, row)) in next.x[h].iter_mut().zip(rows.values.chunks_exact(3 * n)).enumerate() {
-                    *o = dot(row, z) + x1[k] + if k < nm { next.eta_static[h][k] } else { 0.0 };
+                for (e, eta) in e.iter_mut().zip(&now.eta_static[h]) {
+                    *e -= eta;
+                }
+                let (by_v, by_rho) = by_flow.split_at_mut(n);
+                for ((v, r), e) in by_v.iter_mut().zip(by_rho.iter_mut()).zip(e.iter()) {
+                    *v = dv * e;
+                    *r = drho * e;
+                }
+                let x = &mut next.x[h];
+                transition.halves[h].apply(&self.z[..3 * n], x);
+                for ((o, x1), eta) in x.iter_mut().zip(x1.iter()).zip(&next.eta_static[h]) {
+                    *o += x1 + eta;
+                }
+                for (o, x1) in x[nm..].iter_mut().zip(&x1[nm..]) {
+                    *o += x1;
                 }
             }
         } else {
@@ -354,8 +402,8 @@ fn discretize(model: &AircraftModel, parts: &[Part], flow: FlowCondition, dt_s: 
             let by_v = (ad(v + hv, rho)? - ad(v - hv, rho)?) / (2.0 * hv);
             let by_rho = (ad(v, rho + hr)? - ad(v, rho - hr)?) / (2.0 * hr);
             let (a, n) = (ad(v, rho)?, p.n_states());
-            let values = (0..n).flat_map(|i| [&a, &by_v, &by_rho].into_iter().flat_map(move |m| m.row(i).iter().copied().collect::<Vec<f64>>())).collect();
-            Ok(Rows { values })
+            let values = [a, by_v, by_rho].iter().flat_map(|m| m.as_slice().iter().copied()).collect();
+            Ok(Columns { n, values })
         })
         .collect::<Result<Vec<_>, FlexError>>()?;
     Ok(Cached { flow, dt_s, halves })
@@ -363,14 +411,6 @@ fn discretize(model: &AircraftModel, parts: &[Part], flow: FlowCondition, dt_s: 
 
 /// The relative step of the finite differences that give a transition's flow derivatives.
 const FD_STEP: f64 = 1e-4;
-
-/// The input vector in Table 14's column order, every value finite.
-fn checked_inputs(inputs: &RigidInputs) -> Result<[f64; N_FLEX_INPUTS], FlexError> {
-    let u = inputs.to_vector()?;
-    let mut a = [0.0; N_FLEX_INPUTS];
-    a.copy_from_slice(u.as_slice());
-    Ok(a)
-}
 
 /// `Err(Diverged)` unless every value is finite: checked before the state is replaced, so that a
 /// non-finite number never leaves the stepper and never becomes its state.
@@ -395,6 +435,19 @@ mod tests {
     fn conf(name: &str) -> Arc<AircraftModel> {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft");
         Arc::new(AircraftModel::load_named(&dir, name).unwrap())
+    }
+
+    /// The unrolled product adds the same terms in the same order as the plain one.
+    #[test]
+    fn the_unrolled_transition_product_is_the_plain_one() {
+        for n in [16, 20] {
+            let columns = Columns { n, values: (0..3 * n * n).map(|i| (i as f64 * 0.37).sin()).collect() };
+            let z: Vec<f64> = (0..3 * n).map(|i| (i as f64 * 0.11).cos()).collect();
+            let (mut fast, mut plain) = (vec![0.0; n], vec![1.0; n]);
+            columns.apply(&z, &mut fast);
+            columns.apply_any(&z, &mut plain);
+            assert_eq!(fast, plain, "n = {n}");
+        }
     }
 
     fn cruise() -> FlowCondition {
