@@ -58,7 +58,7 @@ struct Snapshot {
 }
 
 /// The state transition Ad = exp(A dt_s) of each half at one flow condition, and its
-/// derivatives with respect to V and rho there, by rows: within the tolerance the transition is
+/// derivatives with respect to V and rho there, by columns: within the tolerance the transition is
 /// Ad + dAd/dV (V - V0) + dAd/drho (rho - rho0), off by the square of the flow's change.
 #[derive(Clone)]
 struct Cached {
@@ -69,7 +69,7 @@ struct Cached {
 
 /// A half's corrected transition [Ad | dAd/dV | dAd/drho] (n x 3n) by columns: the product is
 /// a sum of columns scaled by z's entries, vectorized down the rows with no horizontal sums
-/// (by rows, a frame spent a third of its instructions adding up each row's partial sums).
+/// (with a dot product per row, conf3's frame took a quarter more instructions).
 #[derive(Clone)]
 struct Columns {
     n: usize,
