@@ -25,9 +25,6 @@ use crate::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello, St
 pub const DEFAULT_PORT: u16 = 5490;
 pub const DEFAULT_MAX_SESSIONS: usize = 256;
 pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
-/// The spec's bounds on a state: |alpha|, |beta| <= 90 deg, 0 < dt <= 1 s.
-const MAX_ANGLE_RAD: f64 = std::f64::consts::FRAC_PI_2;
-const MAX_DT_S: f64 = 1.0;
 /// At most one warning per peer per interval, so that a misbehaving client cannot flood the log.
 const WARN_INTERVAL: Duration = Duration::from_secs(1);
 /// Bounds the rate limiter's memory when datagrams come from very many addresses.
@@ -431,26 +428,23 @@ fn gap_message(got: u64, expected: u64) -> String {
     }
 }
 
-/// The wire state as the core's types, after the spec's value checks. `uses_dt`: only a Step
-/// uses `dt_s`, so only a Step is refused for its range (it must still be finite everywhere).
+/// The wire state as the core's types, after the spec's value checks: every field finite and
+/// within its physical range (docs/protocol.md). `uses_dt`: only a Step uses `dt_s`, so only a
+/// Step is refused for its range (it must still be finite everywhere).
 fn checked_state(s: &FlightState, uses_dt: bool) -> Result<(FlowCondition, RigidInputs), Fault> {
     let bad = |m: String| Err(Fault::new(ErrorCode::BadValue, m));
-    if let Some((name, v)) = s.named_fields().into_iter().find(|(_, v)| !v.is_finite()) {
+    let fields = s.named_fields();
+    if let Some((name, v)) = fields.iter().find(|(_, v)| !v.is_finite()) {
         return bad(format!("state.{name} = {v} must be finite"));
     }
-    if s.v_m_s <= 0.0 {
-        return bad(format!("state.v_m_s = {} m/s must be > 0", s.v_m_s));
-    }
-    if s.rho_kg_m3 <= 0.0 {
-        return bad(format!("state.rho_kg_m3 = {} kg/m^3 must be > 0", s.rho_kg_m3));
-    }
-    for (name, v) in [("alpha_rad", s.alpha_rad), ("beta_rad", s.beta_rad)] {
-        if v.abs() > MAX_ANGLE_RAD {
-            return bad(format!("state.{name} = {v} ({:.1} deg) must be within +-90 deg", v.to_degrees()));
+    for ((name, v), range) in fields.iter().zip(FlightState::ranges()) {
+        if *name == "dt_s" && !uses_dt {
+            continue;
         }
+        range.check(&format!("state.{name}"), *v).map_err(|e| Fault::new(ErrorCode::BadValue, e.to_string()))?;
     }
-    if uses_dt && !(s.dt_s > 0.0 && s.dt_s <= MAX_DT_S) {
-        return bad(format!("state.dt_s = {} s must be > 0 and <= {MAX_DT_S} s", s.dt_s));
+    if uses_dt && s.dt_s <= 0.0 {
+        return bad(format!("state.dt_s = {} s must be > 0", s.dt_s));
     }
     let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
     let inputs = RigidInputs { alpha_rad: s.alpha_rad, beta_rad: s.beta_rad, p_rad_s: s.p_rad_s, q_rad_s: s.q_rad_s, r_rad_s: s.r_rad_s, surfaces: Surfaces::from_array(s.surfaces_rad) };

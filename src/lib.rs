@@ -24,6 +24,7 @@ pub mod linear;
 pub mod model;
 pub mod native;
 pub mod poles;
+pub mod ranges;
 pub mod replay;
 pub mod report;
 pub mod rigid;

@@ -1,0 +1,65 @@
+//! The physical range of every value a host sends the flexible model, one table for both
+//! daemons (docs/protocol.md, Physical ranges). A value outside it is not a flight state of this
+//! aircraft: it is refused by name before any arithmetic, instead of surfacing as a divergence
+//! (V = 1e-300 m/s used to be "a damping set that flutters?") or as loads of 1e303 N.
+//!
+//! The bounds are wide on purpose: they refuse nonsense, not manoeuvres. The model is linear and
+//! its data are for cruise, so values well inside these ranges can still be outside what the
+//! paper's tables describe; that is the user's judgement, not the daemon's.
+
+/// A closed interval in SI units, with the unit to print.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Range {
+    pub lo: f64,
+    pub hi: f64,
+    pub unit: &'static str,
+}
+
+/// Airspeed: from a walking pace to Mach 3 at sea level.
+pub const SPEED_M_S: Range = Range { lo: 1.0, hi: 1000.0, unit: "m/s" };
+/// Air density: from some 50 km up (1e-3) to twice sea level.
+pub const DENSITY_KG_M3: Range = Range { lo: 1e-3, hi: 2.5, unit: "kg/m^3" };
+/// Angle of attack and sideslip: +-90 deg.
+pub const FLOW_ANGLE_RAD: Range = Range { lo: -std::f64::consts::FRAC_PI_2, hi: std::f64::consts::FRAC_PI_2, unit: "rad" };
+/// Body rates: +-20 rad/s (over 1,100 deg/s, beyond any airframe's).
+pub const BODY_RATE_RAD_S: Range = Range { lo: -20.0, hi: 20.0, unit: "rad/s" };
+/// alpha_dot and beta_dot: +-20 rad/s.
+pub const FLOW_ANGLE_RATE_RAD_S: Range = Range { lo: -20.0, hi: 20.0, unit: "rad/s" };
+/// Control surfaces: +-1 rad (57 deg; real stops are at 20-30 deg).
+pub const SURFACE_RAD: Range = Range { lo: -1.0, hi: 1.0, unit: "rad" };
+/// The time to the next frame: up to 1 s (a host at 1 Hz); it must be > 0, checked apart.
+pub const DT_S: Range = Range { lo: 0.0, hi: 1.0, unit: "s" };
+
+/// A value outside its physical range, or not a number at all.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field} = {value} {unit} is outside its physical range [{lo}, {hi}] {unit}", unit = .range.unit, lo = .range.lo, hi = .range.hi)]
+pub struct OutOfRange {
+    pub field: String,
+    pub value: f64,
+    pub range: Range,
+}
+
+impl Range {
+    /// `Err` naming `field` unless `value` is finite and within the range.
+    pub fn check(&self, field: &str, value: f64) -> Result<(), OutOfRange> {
+        if value.is_finite() && (self.lo..=self.hi).contains(&value) { Ok(()) } else { Err(OutOfRange { field: field.to_string(), value, range: *self }) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_outside_or_not_numbers_are_refused_by_name() {
+        assert!(SPEED_M_S.check("v", 224.6).is_ok());
+        for v in [1e-300, 0.0, -1.0, 1e200, f64::NAN, f64::INFINITY] {
+            let e = SPEED_M_S.check("state.v_m_s", v).unwrap_err();
+            assert_eq!(e.field, "state.v_m_s");
+            let text = e.to_string();
+            assert!(text.contains("state.v_m_s") && text.contains("[1, 1000] m/s"), "{text}");
+        }
+        assert!(SURFACE_RAD.check("s", 1e300).is_err());
+        assert!(SURFACE_RAD.check("s", -1.0).is_ok());
+    }
+}
