@@ -25,6 +25,9 @@ use crate::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello, St
 pub const DEFAULT_PORT: u16 = 5490;
 pub const DEFAULT_MAX_SESSIONS: usize = 256;
 pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
+/// How far an Equilibrium's seq may move past the last one: a seq near 2^64 would make every
+/// later Equilibrium stale and the session impossible to restart.
+const MAX_EQUILIBRIUM_JUMP: u64 = 1 << 32;
 /// At most one warning per peer per interval, so that a misbehaving client cannot flood the log.
 const WARN_INTERVAL: Duration = Duration::from_secs(1);
 /// Bounds the rate limiter's memory when datagrams come from very many addresses.
@@ -168,8 +171,10 @@ struct Session {
     conf: String,
     level: Level,
     stepper: FlexStepper,
-    /// The Hello and its Welcome, to answer a resent Hello (a lost Welcome) with the same session.
+    /// The Hello, the address it came from and its Welcome, to answer a resent Hello (a lost
+    /// Welcome) with the same session, also once the session has moved to another port.
     hello: Vec<u8>,
+    hello_from: SocketAddr,
     welcome: Vec<u8>,
     next_seq: u64,
     last_reply: Option<(u64, Vec<u8>)>,
@@ -247,7 +252,7 @@ impl Sessions {
         let timeout = self.config.idle_timeout;
         let idle: Vec<u64> = self.sessions.iter().filter(|(_, s)| now.saturating_duration_since(s.last_active) >= timeout).map(|(t, _)| *t).collect();
         for token in &idle {
-            self.end(*token, "idle timeout");
+            self.end(now, *token, "idle timeout");
         }
         self.warnings.prune(now);
         idle.len()
@@ -255,11 +260,12 @@ impl Sessions {
 
     /// Closes every session and logs the warnings still held back.
     pub fn close_all(&mut self, reason: &str) {
+        let now = Instant::now();
         let tokens: Vec<u64> = self.sessions.keys().copied().collect();
         for token in tokens {
-            self.end(token, reason);
+            self.end(now, token, reason);
         }
-        self.warnings.prune(Instant::now() + WARN_INTERVAL);
+        self.warnings.prune(now + WARN_INTERVAL);
     }
 
     fn dispatch(&mut self, now: Instant, from: SocketAddr, body: Body, raw: &[u8]) -> Result<Vec<u8>, Fault> {
@@ -297,17 +303,21 @@ impl Sessions {
         let token = self.new_token()?;
         let welcome = Welcome { nonce: hello.nonce, token, n_modes: model.n_modes() as u32, idle_timeout_s: self.config.idle_timeout.as_secs_f64() };
         let welcome = wire::encode(&Datagram::new(Body::Welcome(welcome)));
-        info!(token = %format_args!("{token:016x}"), peer = %from, conf = %model.name, level = level.name(), sessions = self.sessions.len() + 1, "session opened");
-        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), welcome: welcome.clone(), next_seq: 0, last_reply: None, last_equilibrium: None, last_active: now };
+        if self.warnings.admit(now) {
+            info!(token = %format_args!("{token:016x}"), peer = %from, conf = %model.name, level = level.name(), sessions = self.sessions.len() + 1, "session opened");
+        }
+        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), hello_from: from, welcome: welcome.clone(), next_seq: 0, last_reply: None, last_equilibrium: None, last_active: now };
         self.sessions.insert(token, session);
         Ok(welcome)
     }
 
     /// The Welcome already sent for this very Hello from this peer: a resend (a lost Welcome), or
     /// a duplicate the network delivered late, after frames have run; neither opens a session. A
-    /// client opening another session sends another nonce, hence another Hello.
+    /// client opening another session sends another nonce, hence another Hello. The Hello's own
+    /// source counts as well as the session's peer: a duplicate delayed past a port change comes
+    /// from the old port.
     fn resent_hello(&mut self, now: Instant, from: SocketAddr, raw: &[u8]) -> Option<Vec<u8>> {
-        let s = self.sessions.values_mut().find(|s| s.peer == from && s.hello == raw)?;
+        let s = self.sessions.values_mut().find(|s| (s.peer == from || s.hello_from == from) && s.hello == raw)?;
         s.last_active = now;
         Some(s.welcome.clone())
     }
@@ -341,6 +351,11 @@ impl Sessions {
             if frame.seq < *last {
                 return Err(echo(Fault::new(ErrorCode::SequenceGap, format!("stale Equilibrium: seq {} is older than the last one, {last}; Equilibrium seqs must increase", frame.seq))));
             }
+            if frame.seq - last > MAX_EQUILIBRIUM_JUMP {
+                return Err(echo(Fault::new(ErrorCode::SequenceGap, format!("Equilibrium seq {} is more than 2^32 past the last one, {last}: count up from it (a client that lost count opens a new session)", frame.seq))));
+            }
+        } else if frame.seq > u64::MAX - MAX_EQUILIBRIUM_JUMP {
+            return Err(echo(Fault::new(ErrorCode::SequenceGap, format!("Equilibrium seq {} leaves no room for the next ones: start below 2^64 - 2^32 (the bridge starts at 2^63)", frame.seq))));
         }
         let (flow, inputs) = checked_state(&frame.state, false).map_err(echo)?;
         let out = session.stepper.equilibrium(flow, &inputs).map_err(|e| echo(flex_fault(e)))?;
@@ -353,7 +368,7 @@ impl Sessions {
     /// learns the same thing, and the reply is no larger than the request.
     fn close(&mut self, now: Instant, token: u64) -> Vec<u8> {
         let idle = self.sessions.get(&token).is_some_and(|s| now.saturating_duration_since(s.last_active) >= self.config.idle_timeout);
-        self.end(token, if idle { "idle timeout" } else { "closed by client" });
+        self.end(now, token, if idle { "idle timeout" } else { "closed by client" });
         wire::encode(&Datagram::new(Body::Closed { token }))
     }
 
@@ -361,7 +376,7 @@ impl Sessions {
     fn session(&mut self, now: Instant, from: SocketAddr, token: u64, seq: u64) -> Result<&mut Session, Fault> {
         let timeout = self.config.idle_timeout;
         if self.sessions.get(&token).is_some_and(|s| now.saturating_duration_since(s.last_active) >= timeout) {
-            self.end(token, "idle timeout");
+            self.end(now, token, "idle timeout");
         }
         match self.sessions.get_mut(&token) {
             Some(s) => {
@@ -373,8 +388,10 @@ impl Sessions {
         }
     }
 
-    fn end(&mut self, token: u64, reason: &str) {
-        if let Some(s) = self.sessions.remove(&token) {
+    fn end(&mut self, now: Instant, token: u64, reason: &str) {
+        if let Some(s) = self.sessions.remove(&token)
+            && self.warnings.admit(now)
+        {
             info!(token = %format_args!("{token:016x}"), peer = %s.peer, conf = %s.conf, level = s.level.name(), frames = s.next_seq, reason, "session closed");
         }
     }
@@ -484,13 +501,20 @@ struct Muted {
     suppressed: u64,
 }
 
+/// The one rate limiter every log line a peer can cause goes through: errors (one line per peer
+/// per interval), the sessions it opens and closes, and the summaries of what was held back, all
+/// within one budget of lines per interval (the summary of lines beyond it once per interval on
+/// top: at most 65 lines a second, whatever arrives).
 #[derive(Default)]
 struct Warnings {
     peers: HashMap<SocketAddr, Muted>,
-    /// Errors not logged for the global budget, or from peers the table had no room for.
+    /// Lines not logged for the global budget, or errors from peers the table had no room for.
     unlisted: u64,
-    /// The start of the current budget interval and the warnings logged in it.
+    /// The start of the current budget interval and the lines logged in it.
     window: Option<(Instant, u32)>,
+    last_summary: Option<Instant>,
+    /// Lines logged, for tests.
+    lines: u64,
 }
 
 impl Warnings {
@@ -519,6 +543,17 @@ impl Warnings {
         warn!(%peer, code = f.code.as_u16(), token = %format_args!("{:016x}", f.token), seq = f.seq, suppressed, "{}", f.message);
     }
 
+    /// Whether one more line may be logged now (spent if so); if not, it is counted for the summary.
+    fn admit(&mut self, now: Instant) -> bool {
+        if self.within_budget(now) {
+            self.spend(now);
+            true
+        } else {
+            self.unlisted += 1;
+            false
+        }
+    }
+
     fn within_budget(&self, now: Instant) -> bool {
         match self.window {
             Some((start, logged)) => now.saturating_duration_since(start) >= WARN_INTERVAL || logged < MAX_WARNINGS_PER_INTERVAL,
@@ -527,6 +562,7 @@ impl Warnings {
     }
 
     fn spend(&mut self, now: Instant) {
+        self.lines += 1;
         self.window = match self.window {
             Some((start, logged)) if now.saturating_duration_since(start) < WARN_INTERVAL => Some((start, logged + 1)),
             _ => Some((now, 1)),
@@ -534,16 +570,27 @@ impl Warnings {
     }
 
     fn prune(&mut self, now: Instant) {
+        let mut held = Vec::new();
         self.peers.retain(|peer, m| {
             let quiet = now.saturating_duration_since(m.since) >= WARN_INTERVAL;
             if quiet && m.suppressed > 0 {
-                warn!(%peer, suppressed = m.suppressed, "further errors from this peer were not logged");
+                held.push((*peer, m.suppressed));
             }
             !quiet
         });
-        if self.unlisted > 0 {
-            warn!(suppressed = self.unlisted, "errors beyond the log's rate limit (too many peers, or too many errors) were not logged");
+        for (peer, suppressed) in held {
+            if self.admit(now) {
+                warn!(%peer, suppressed, "further errors from this peer were not logged");
+            } else {
+                self.unlisted += suppressed - 1;
+            }
+        }
+        // Once per interval: the expiry sweep runs on every Hello while the table is full.
+        if self.unlisted > 0 && self.last_summary.is_none_or(|t| now.saturating_duration_since(t) >= WARN_INTERVAL) {
+            self.lines += 1;
+            warn!(suppressed = self.unlisted, "log lines beyond the rate limit (errors from too many peers or too many errors, sessions opened and closed) were not logged");
             self.unlisted = 0;
+            self.last_summary = Some(now);
         }
     }
 }
@@ -662,11 +709,18 @@ mod tests {
         let now = Instant::now();
         let token = open(&mut s, now, 1);
         type Spoil = fn(&mut FlightState);
-        let cases: [(Spoil, &str); 6] = [
+        let cases: [(Spoil, &str); 13] = [
             (|st| st.v_m_s = 0.0, "v_m_s"),
+            (|st| st.v_m_s = 1e-300, "v_m_s = 1e-300 m/s is outside its physical range [1, 1000] m/s"),
+            (|st| st.v_m_s = 1e200, "v_m_s"),
             (|st| st.rho_kg_m3 = -1.0, "rho_kg_m3"),
+            (|st| st.rho_kg_m3 = 1e300, "rho_kg_m3 = 1e300 kg/m^3 is outside"),
             (|st| st.beta_rad = 1.6, "beta_rad"),
+            (|st| st.p_rad_s = 1e300, "p_rad_s = 1e300 rad/s is outside its physical range [-20, 20] rad/s"),
+            (|st| st.r_rad_s = -21.0, "r_rad_s"),
+            (|st| st.surfaces_rad[0] = 1e300, "surfaces_rad[0] (dei) = 1e300 rad is outside"),
             (|st| st.dt_s = 1.5, "dt_s"),
+            (|st| st.dt_s = 0.0, "dt_s"),
             (|st| st.surfaces_rad[6] = f64::INFINITY, "drl"),
             (|st| st.alpha_dot_rad_s = f64::NAN, "alpha_dot_rad_s"),
         ];
@@ -774,6 +828,60 @@ mod tests {
         assert_eq!(w.peers[&peer(1)].suppressed, 0);
         w.prune(now + 3 * WARN_INTERVAL);
         assert!(w.peers.is_empty());
+    }
+
+    /// A full session table runs the expiry sweep on every Hello, and each sweep may summarize:
+    /// 100,000 Hellos from 200 ports over 2 s, then 100,000 Hello + Close pairs, log at most the
+    /// budget's lines a second, summaries included.
+    #[test]
+    fn no_flood_of_hellos_or_sessions_writes_more_than_the_budget() {
+        let mut s = sessions(1);
+        let t0 = Instant::now();
+        open(&mut s, t0, 1);
+        let lines = s.warnings.lines;
+        let tick = Duration::from_micros(20);
+        for k in 0..100_000u32 {
+            assert_eq!(code(s.handle(t0 + tick * k, peer(1000 + (k % 200) as u16), &hello(10 + u64::from(k), 2))), 9);
+        }
+        let per_second = u64::from(MAX_WARNINGS_PER_INTERVAL) + 1;
+        assert!(s.warnings.lines - lines <= 3 * per_second, "{} lines", s.warnings.lines - lines);
+        let mut s = sessions(4);
+        let t1 = t0 + Duration::from_secs(10);
+        let lines = s.warnings.lines;
+        for k in 0..100_000u32 {
+            let token = match body(s.handle(t1 + tick * k, peer(2000 + (k % 200) as u16), &hello(u64::from(k), 0))) {
+                Body::Welcome(w) => w.token,
+                other => panic!("{other:?}"),
+            };
+            s.handle(t1 + tick * k, peer(2000 + (k % 200) as u16), &wire::encode(&Datagram::new(Body::Close { token })));
+        }
+        assert!(s.warnings.lines - lines <= 3 * per_second, "{} lines", s.warnings.lines - lines);
+    }
+
+    /// A Hello delayed past a port change (the session's peer moved) is still the same Hello.
+    #[test]
+    fn a_late_hello_after_a_port_change_opens_nothing() {
+        let mut s = sessions(4);
+        let now = Instant::now();
+        let welcome = s.handle(now, peer(1), &hello(7, 2));
+        let Body::Welcome(w) = body(welcome.clone()) else { panic!("no Welcome") };
+        assert!(matches!(body(s.handle(now, peer(2), &frame(Body::Step, w.token, 0, cruise()))), Body::StepReply(_)));
+        assert_eq!(s.handle(now, peer(1), &hello(7, 2)), welcome);
+        assert_eq!(s.len(), 1);
+    }
+
+    /// One Equilibrium near 2^64 used to make every later one stale, for good.
+    #[test]
+    fn an_equilibrium_seq_cannot_jump_out_of_reach() {
+        let mut s = sessions(4);
+        let now = Instant::now();
+        let token = open(&mut s, now, 1);
+        let eq = |s: &mut Sessions, seq: u64| body(s.handle(now, peer(1), &frame(Body::Equilibrium, token, seq, cruise())));
+        assert!(matches!(eq(&mut s, u64::MAX), Body::Error(e) if e.code == 6 && e.message.contains("no room")));
+        assert!(matches!(eq(&mut s, 1 << 63), Body::StepReply(_)));
+        assert!(matches!(eq(&mut s, u64::MAX), Body::Error(e) if e.code == 6 && e.message.contains("more than 2^32 past")));
+        assert!(matches!(eq(&mut s, (1 << 63) + 1), Body::StepReply(_)));
+        assert!(matches!(eq(&mut s, (1 << 63) + 1 + (1 << 32)), Body::StepReply(_)));
     }
 
     #[test]

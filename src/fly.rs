@@ -86,17 +86,32 @@ pub struct CacheArgs {
     /// equilibrium follow every frame's V and rho exactly whatever this is (README, Fidelity).
     #[arg(long, value_name = "REL")]
     pub cache_tolerance: Option<f64>,
+    /// How many flow conditions' transitions each session keeps (default 16). A session's memory
+    /// is about this many times 12 kB (conf1) or 16 kB (conf3), plus 10 kB: with the default
+    /// 256 sessions of conf3, some 67 MB (docs/threat-model.md). Fewer means more
+    /// re-discretizations in turbulence, none means one every frame.
+    #[arg(long, value_name = "N")]
+    pub cached_flows: Option<usize>,
 }
 
 impl CacheArgs {
     pub fn tolerance(&self) -> Result<CacheTolerance> {
-        match self.cache_tolerance {
-            None => Ok(CacheTolerance::default()),
-            Some(t) if t.is_finite() && (0.0..0.1).contains(&t) => Ok(CacheTolerance { relative_flow: t, ..CacheTolerance::default() }),
+        let relative_flow = match self.cache_tolerance {
+            None => CacheTolerance::default().relative_flow,
+            Some(t) if t.is_finite() && (0.0..0.1).contains(&t) => t,
             Some(t) => bail!("--cache-tolerance {t}: give a relative change of V and rho from 0 (no reuse) to below 0.1"),
-        }
+        };
+        let flows = match self.cached_flows {
+            None => CacheTolerance::default().flows,
+            Some(n) if n <= MAX_CACHED_FLOWS => n,
+            Some(n) => bail!("--cached-flows {n}: keep at most {MAX_CACHED_FLOWS} flow conditions a session (each some 16 kB)"),
+        };
+        Ok(CacheTolerance { relative_flow, flows, ..CacheTolerance::default() })
     }
 }
+
+/// Bounds a session's memory at some 1 MB (conf3).
+const MAX_CACHED_FLOWS: usize = 64;
 
 /// Where the bridge runs: the JSBSim root (holding aircraft/ and scripts/), its Python, and how
 /// both ends wait.

@@ -32,7 +32,7 @@ pub const DT_S: Range = Range { lo: 0.0, hi: 1.0, unit: "s" };
 
 /// A value outside its physical range, or not a number at all.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field} = {value} {unit} is outside its physical range [{lo}, {hi}] {unit}", unit = .range.unit, lo = .range.lo, hi = .range.hi)]
+#[error("{field} = {} {unit} is outside its physical range [{lo}, {hi}] {unit}", readable(*.value), unit = .range.unit, lo = .range.lo, hi = .range.hi)]
 pub struct OutOfRange {
     pub field: String,
     pub value: f64,
@@ -44,6 +44,11 @@ impl Range {
     pub fn check(&self, field: &str, value: f64) -> Result<(), OutOfRange> {
         if value.is_finite() && (self.lo..=self.hi).contains(&value) { Ok(()) } else { Err(OutOfRange { field: field.to_string(), value, range: *self }) }
     }
+}
+
+/// Plain for everyday magnitudes, scientific beyond (Rust prints 1e-300 with 300 zeros).
+fn readable(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e7).contains(&v.abs()) { format!("{v}") } else { format!("{v:e}") }
 }
 
 #[cfg(test)]
@@ -59,7 +64,8 @@ mod tests {
             let text = e.to_string();
             assert!(text.contains("state.v_m_s") && text.contains("[1, 1000] m/s"), "{text}");
         }
-        assert!(SURFACE_RAD.check("s", 1e300).is_err());
+        assert!(SURFACE_RAD.check("s", 1e300).unwrap_err().to_string().starts_with("s = 1e300 rad is outside"));
+        assert!(SPEED_M_S.check("v", 1500.5).unwrap_err().to_string().starts_with("v = 1500.5 m/s"));
         assert!(SURFACE_RAD.check("s", -1.0).is_ok());
     }
 }

@@ -140,6 +140,14 @@ fn a_wrong_damping_count_is_a_clear_error() {
 }
 
 #[test]
+fn out_of_range_cache_settings_are_clear_errors() {
+    let err = failure(&["serve", "--cached-flows", "1000"]);
+    assert!(err.contains("--cached-flows 1000") && err.contains("at most 64"), "{err}");
+    let err = failure(&["serve", "--cache-tolerance", "0.5"]);
+    assert!(err.contains("--cache-tolerance 0.5"), "{err}");
+}
+
+#[test]
 fn a_missing_data_folder_is_a_clear_error() {
     let err = failure(&["model", "--conf", "conf1", "--aircraft-dir", "/nonexistent"]);
     assert!(err.contains("/nonexistent does not exist") && err.contains("--aircraft-dir"), "{err}");

@@ -267,8 +267,17 @@ fn between() -> impl Strategy<Value = Between> {
     prop_oneof![
         3 => datagram().prop_map(Between::Noise),
         2 => (-3i8..3, state(any_bits()), any::<bool>()).prop_map(|(seq_offset, state, equilibrium)| Between::Spoiled { seq_offset, state, equilibrium }),
+        2 => (-3i8..3, physical_state(), any::<bool>()).prop_map(|(seq_offset, state, equilibrium)| Between::Spoiled { seq_offset, state, equilibrium }),
         1 => Just(Between::Repeat),
     ]
+}
+
+/// A state within every physical range, at flow conditions far from the watched session's: were
+/// a refused frame to touch the session's discretization cache, it would evict or add entries.
+fn physical_state() -> BoxedStrategy<FlightState> {
+    (150.0..300.0f64, 0.3..1.2f64, -0.1..0.1f64, -0.1..0.1f64, 1e-3..0.05f64)
+        .prop_map(|(v, rho, angle, rate, dt)| FlightState { v_m_s: v, rho_kg_m3: rho, alpha_rad: angle, beta_rad: -angle, p_rad_s: rate, q_rad_s: -rate, r_rad_s: rate, surfaces_rad: [angle; 8], dt_s: dt, ..Default::default() })
+        .boxed()
 }
 
 fn local_stepper() -> FlexStepper {
@@ -276,20 +285,18 @@ fn local_stepper() -> FlexStepper {
     FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Dynamic).expect("a stepper")
 }
 
+/// Frame k of the watched session: its airspeed steps through 20 values 0.7 % apart, each beyond
+/// the cache tolerance of the others and more than a stepper keeps, so that its frames keep
+/// adding and evicting cached transitions.
 fn cruise(k: u64) -> FlightState {
     let de = 0.02 + 0.01 * ((k as f64) * 0.3).sin();
-    FlightState { v_m_s: 224.6, rho_kg_m3: 0.41271, alpha_rad: 0.02, q_rad_s: 0.001, surfaces_rad: [de, de, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt_s: 1.0 / 120.0, ..Default::default() }
+    FlightState { v_m_s: 224.6 * (0.93 + 0.007 * (k % 20) as f64), rho_kg_m3: 0.41271, alpha_rad: 0.02, q_rad_s: 0.001, surfaces_rad: [de, de, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt_s: 1.0 / 120.0, ..Default::default() }
 }
 
-/// The spec's value limits (docs/protocol.md, code 5); `dt_s` only counts for a Step.
+/// The spec's value limits (docs/protocol.md, code 5: every field finite and within its
+/// physical range); `dt_s` only counts for a Step.
 fn in_range(s: &FlightState, uses_dt: bool) -> bool {
-    let right = std::f64::consts::FRAC_PI_2;
-    s.named_fields().iter().all(|(_, v)| v.is_finite())
-        && s.v_m_s > 0.0
-        && s.rho_kg_m3 > 0.0
-        && s.alpha_rad.abs() <= right
-        && s.beta_rad.abs() <= right
-        && (!uses_dt || (s.dt_s > 0.0 && s.dt_s <= 1.0))
+    s.named_fields().iter().zip(FlightState::ranges()).all(|((name, v), range)| v.is_finite() && (*name == "dt_s" && !uses_dt || range.check(name, *v).is_ok())) && (!uses_dt || s.dt_s > 0.0)
 }
 
 fn bits(v: &[f64]) -> Vec<u64> {
@@ -300,8 +307,10 @@ proptest! {
     #![proptest_config(config(128))]
 
     /// A session's frames are exactly those of a local stepper whatever arrives between them:
-    /// noise from other peers, bad values, gaps, stale seqs and resends under its own token.
-    /// An invalid frame (non-finite, out of range, wrong seq) changes nothing.
+    /// noise from other peers, bad values, gaps, stale seqs and resends under its own token, and
+    /// refused frames at flow conditions far from its own while its own frames keep adding and
+    /// evicting cached transitions. An invalid frame (non-finite, out of range, wrong seq)
+    /// changes nothing, the cache included.
     #[test]
     fn noise_between_frames_never_disturbs_a_session(noise in prop::collection::vec(between(), 0..60)) {
         let mut s = sessions();

@@ -326,16 +326,25 @@ fn load_scale(model: &AircraftModel, qd: f64) -> DMatrix<f64> {
 
 /// When a cached state transition may be reused: relative changes of V and rho (of the
 /// mid-frame flow condition), and of dt. It acts only on the deviation from the static
-/// equilibrium (the loads and the equilibrium follow each frame's V and rho exactly).
+/// equilibrium (the loads and the equilibrium follow each frame's V and rho exactly). `flows`:
+/// how many flow conditions' transitions a stepper keeps (least recently used out), which is
+/// what a session's memory is made of ([`FlexStepper::max_cache_bytes`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CacheTolerance {
     pub relative_flow: f64,
     pub relative_dt: f64,
+    pub flows: usize,
 }
+
+/// Flow conditions a stepper keeps transitions for by default. In turbulence the airspeed
+/// wanders over many tolerance bands (conf1's turbulence script: 220-230 m/s) and keeps coming
+/// back: with one entry an earlier form of the cache re-discretized every fifth frame, with 16
+/// (least recently used out) 63 times in 7201 frames.
+pub const DEFAULT_CACHED_FLOWS: usize = 16;
 
 impl CacheTolerance {
     /// Reuse only for the very same flow condition and time step: no approximation at all.
-    pub const EXACT: CacheTolerance = CacheTolerance { relative_flow: 0.0, relative_dt: 0.0 };
+    pub const EXACT: CacheTolerance = CacheTolerance { relative_flow: 0.0, relative_dt: 0.0, flows: DEFAULT_CACHED_FLOWS };
 }
 
 impl Default for CacheTolerance {
@@ -344,7 +353,7 @@ impl Default for CacheTolerance {
     /// the cache, no state or load differs by more than 4e-5 of its excursion, and the stepper
     /// computes 19 transitions in 7201 frames (tests/jsbsim.rs, README Fidelity).
     fn default() -> Self {
-        CacheTolerance { relative_flow: 3e-3, relative_dt: 1e-6 }
+        CacheTolerance { relative_flow: 3e-3, relative_dt: 1e-6, flows: DEFAULT_CACHED_FLOWS }
     }
 }
 

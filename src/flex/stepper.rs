@@ -113,12 +113,6 @@ impl Columns {
     }
 }
 
-/// Flow conditions a stepper keeps transitions for. In turbulence the airspeed wanders over
-/// some 45 tolerance bands (conf1's turbulence script: 220-230 m/s) and keeps coming back: with
-/// one entry it re-discretized every fifth frame, with 16 (least recently used out) 63 times in
-/// 7201 frames. About 7 kB an entry (conf3): at most 110 kB a session.
-const CACHED_FLOWS: usize = 16;
-
 impl FlexStepper {
     pub fn new(model: Arc<AircraftModel>, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
         check_damping(&model, &zeta)?;
@@ -159,6 +153,14 @@ impl FlexStepper {
             }
         }
         x
+    }
+
+    /// The most memory the cache of transitions takes (`flows` entries of [Ad | dAd/dV |
+    /// dAd/drho] per half): what a session's size is made of (conf3 at 16 flows: 252 kB; the
+    /// rest of a stepper is some 10 kB).
+    pub fn max_cache_bytes(&self) -> usize {
+        let entry: usize = self.parts.iter().map(|p| 3 * p.n_states() * p.n_states() * std::mem::size_of::<f64>()).sum();
+        entry * self.tolerance.flows
     }
 
     /// How many times a state transition was computed (for tests and benchmarks).
@@ -354,10 +356,13 @@ impl FlexStepper {
         match (fresh, found) {
             (Some(entry), _) => {
                 self.discretizations += 1;
-                if self.cache.len() == CACHED_FLOWS {
-                    self.cache.remove(0);
+                let keep = self.tolerance.flows;
+                if keep > 0 {
+                    while self.cache.len() >= keep {
+                        self.cache.remove(0);
+                    }
+                    self.cache.push(entry);
                 }
-                self.cache.push(entry);
             }
             (None, Some(i)) if i + 1 < self.cache.len() => {
                 let hit = self.cache.remove(i);
@@ -429,7 +434,7 @@ fn check_time_step(dt_s: f64) -> Result<(), FlexError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::flex::{FlexStateSpace, Surfaces};
+    use crate::flex::{FlexStateSpace, Surfaces, DEFAULT_CACHED_FLOWS};
     use std::path::Path;
 
     fn conf(name: &str) -> Arc<AircraftModel> {
@@ -661,15 +666,36 @@ mod tests {
         let mut s = stepper("conf1", Level::Dynamic);
         s.step(cruise(), &inputs(), 0.01).unwrap();
         s.step(cruise(), &inputs(), 0.01).unwrap();
-        for k in 1..=CACHED_FLOWS {
+        for k in 1..=DEFAULT_CACHED_FLOWS {
             let f = FlowCondition { speed_m_s: 100.0 + k as f64, ..cruise() };
             s.step(f, &inputs(), 0.01).unwrap();
             s.step(f, &inputs(), 0.01).unwrap();
         }
-        assert_eq!(s.discretizations(), 1 + 2 * CACHED_FLOWS as u64);
+        assert_eq!(s.discretizations(), 1 + 2 * DEFAULT_CACHED_FLOWS as u64);
         s.step(cruise(), &inputs(), 0.01).unwrap();
         s.step(cruise(), &inputs(), 0.01).unwrap();
-        assert_eq!(s.discretizations(), 3 + 2 * CACHED_FLOWS as u64);
+        assert_eq!(s.discretizations(), 3 + 2 * DEFAULT_CACHED_FLOWS as u64);
+        // A smaller cache keeps fewer (and is what a session's memory is made of): the same
+        // frames through four airspeeds and back, each transition kept with 16, some computed
+        // again with 2.
+        let fly = |flows: usize| {
+            let mut s = stepper("conf1", Level::Dynamic).with_cache_tolerance(CacheTolerance { flows, ..CacheTolerance::default() });
+            let start = s.discretizations();
+            for v in [200.0, 210.0, 220.0, 230.0, 200.0, 210.0, 220.0, 230.0] {
+                s.step(FlowCondition { speed_m_s: v, ..cruise() }, &inputs(), 0.01).unwrap();
+            }
+            (s.discretizations() - start, s)
+        };
+        let (kept, _) = fly(16);
+        let (small, s) = fly(2);
+        // The first frame starts the run (nothing to advance); then mid-frame flows 205, 215,
+        // 225, 215, 205, 215, 225: three distinct, and with two kept 225 and 205 push each other out.
+        assert_eq!(kept, 3);
+        assert_eq!(small, 5);
+        assert!(small > kept, "{small} transitions with 2 kept, {kept} with 16");
+        assert_eq!(s.max_cache_bytes(), 2 * 3 * 2 * 16 * 16 * 8);
+        let conf3 = FlexStepper::new(conf("conf3"), conf("conf3").damping_stable.clone(), Level::Dynamic).unwrap();
+        assert_eq!(conf3.max_cache_bytes(), 16 * 3 * (20 * 20 + 16 * 16) * 8);
     }
 
     /// A refused frame changes nothing: the frames after it are bit for bit those of a stepper
