@@ -7,32 +7,33 @@
 //! its data are for cruise, so values well inside these ranges can still be outside what the
 //! paper's tables describe; that is the user's judgement, not the daemon's.
 
-/// A closed interval in SI units, with the unit to print.
+/// A closed interval in SI units, with its unit and how to print it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Range {
     pub lo: f64,
     pub hi: f64,
     pub unit: &'static str,
+    pub text: &'static str,
 }
 
 /// Airspeed: from a walking pace to Mach 3 at sea level.
-pub const SPEED_M_S: Range = Range { lo: 1.0, hi: 1000.0, unit: "m/s" };
+pub const SPEED_M_S: Range = Range { lo: 1.0, hi: 1000.0, unit: "m/s", text: "[1, 1000] m/s" };
 /// Air density: from some 50 km up (1e-3) to twice sea level.
-pub const DENSITY_KG_M3: Range = Range { lo: 1e-3, hi: 2.5, unit: "kg/m^3" };
+pub const DENSITY_KG_M3: Range = Range { lo: 1e-3, hi: 2.5, unit: "kg/m^3", text: "[0.001, 2.5] kg/m^3" };
 /// Angle of attack and sideslip: +-90 deg.
-pub const FLOW_ANGLE_RAD: Range = Range { lo: -std::f64::consts::FRAC_PI_2, hi: std::f64::consts::FRAC_PI_2, unit: "rad" };
+pub const FLOW_ANGLE_RAD: Range = Range { lo: -std::f64::consts::FRAC_PI_2, hi: std::f64::consts::FRAC_PI_2, unit: "rad", text: "[-pi/2, pi/2] rad (+-90 deg)" };
 /// Body rates: +-20 rad/s (over 1,100 deg/s, beyond any airframe's).
-pub const BODY_RATE_RAD_S: Range = Range { lo: -20.0, hi: 20.0, unit: "rad/s" };
+pub const BODY_RATE_RAD_S: Range = Range { lo: -20.0, hi: 20.0, unit: "rad/s", text: "[-20, 20] rad/s" };
 /// alpha_dot and beta_dot: +-20 rad/s.
-pub const FLOW_ANGLE_RATE_RAD_S: Range = Range { lo: -20.0, hi: 20.0, unit: "rad/s" };
+pub const FLOW_ANGLE_RATE_RAD_S: Range = Range { lo: -20.0, hi: 20.0, unit: "rad/s", text: "[-20, 20] rad/s" };
 /// Control surfaces: +-1 rad (57 deg; real stops are at 20-30 deg).
-pub const SURFACE_RAD: Range = Range { lo: -1.0, hi: 1.0, unit: "rad" };
+pub const SURFACE_RAD: Range = Range { lo: -1.0, hi: 1.0, unit: "rad", text: "[-1, 1] rad (+-57 deg)" };
 /// The time to the next frame: up to 1 s (a host at 1 Hz); it must be > 0, checked apart.
-pub const DT_S: Range = Range { lo: 0.0, hi: 1.0, unit: "s" };
+pub const DT_S: Range = Range { lo: 0.0, hi: 1.0, unit: "s", text: "(0, 1] s" };
 
 /// A value outside its physical range, or not a number at all.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field} = {} {unit} is outside its physical range [{lo}, {hi}] {unit}", readable(*.value), unit = .range.unit, lo = .range.lo, hi = .range.hi)]
+#[error("{field} = {} {unit} is outside its physical range {text}", readable(*.value), unit = .range.unit, text = .range.text)]
 pub struct OutOfRange {
     pub field: String,
     pub value: f64,

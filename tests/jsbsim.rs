@@ -265,7 +265,7 @@ fn the_flutter_case_is_flagged_flies_on_and_stops_cleanly() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{err}");
     assert_eq!(err.matches("passed --eta-bound 20 at t = ").count(), 1, "{err}");
-    assert!(err.contains("must be within +-90 deg") && err.contains("every line complete"), "{err}");
+    assert!(err.contains("is outside its physical range") && err.contains("every line complete"), "{err}");
     let c = columns(&csv);
     assert!(c.values().flatten().all(|v| v.is_finite()));
     let peak = (1..=8).flat_map(|i| c[&format!("eta{i}")].iter().map(|v| v.abs())).fold(0.0, f64::max);

@@ -208,7 +208,7 @@ def test_a_diverging_run_is_flagged_once_and_goes_on(daemon, tmp_path):
     # the CSV complete and every load in it finite.
     whole = bridge(daemon, "--damping", flutter_zetas(), "run", DOUBLET, "--out", out)
     assert whole.returncode == 1
-    assert "passed --eta-bound" in whole.stderr and "must be within +-90 deg" in whole.stderr
+    assert "passed --eta-bound" in whole.stderr and "is outside its physical range" in whole.stderr
     partial = result_json(whole.stdout)
     assert partial["eta_bound_passed"] == passed and not partial["completed"]
     header, rows = read_csv(out)
