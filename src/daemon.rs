@@ -20,18 +20,12 @@ use tracing::{debug, info, warn};
 use crate::flex::{check_damping, CacheTolerance, FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
 use crate::idle::{Idle, Receiver};
 use crate::model::{AircraftModel, ModelError};
+use crate::ratelimit::{Warnings, WARN_INTERVAL};
 use crate::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello, StepReply, Welcome, MAX_DATAGRAM};
 
 pub const DEFAULT_PORT: u16 = 5490;
 pub const DEFAULT_MAX_SESSIONS: usize = 256;
 pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
-/// At most one warning per peer per interval, so that a misbehaving client cannot flood the log.
-const WARN_INTERVAL: Duration = Duration::from_secs(1);
-/// Bounds the rate limiter's memory when datagrams come from very many addresses.
-const MAX_WARN_PEERS: usize = 4096;
-/// At most this many warnings per interval from all peers together: spoofed source addresses
-/// each pass the per-peer limit, and must not flood the log either.
-const MAX_WARNINGS_PER_INTERVAL: u32 = 64;
 /// Echoed configuration names are cut to this many characters in messages.
 const MAX_ECHO_CHARS: usize = 40;
 /// The longest a stop waits for the receive loop when its wake-up datagram does not arrive.
@@ -478,72 +472,10 @@ fn model_fault(e: ModelError) -> Fault {
     }
 }
 
-/// When a peer was last warned about, and how many of its errors were not logged since.
-struct Muted {
-    since: Instant,
-    suppressed: u64,
-}
-
-#[derive(Default)]
-struct Warnings {
-    peers: HashMap<SocketAddr, Muted>,
-    /// Errors not logged for the global budget, or from peers the table had no room for.
-    unlisted: u64,
-    /// The start of the current budget interval and the warnings logged in it.
-    window: Option<(Instant, u32)>,
-}
-
 impl Warnings {
     fn warn(&mut self, now: Instant, peer: SocketAddr, f: &Fault) {
-        if !self.within_budget(now) {
-            self.unlisted += 1;
-            return;
-        }
-        let full = self.peers.len() >= MAX_WARN_PEERS;
-        let suppressed = match self.peers.get_mut(&peer) {
-            Some(m) if now.saturating_duration_since(m.since) < WARN_INTERVAL => {
-                m.suppressed += 1;
-                return;
-            }
-            Some(m) => std::mem::replace(m, Muted { since: now, suppressed: 0 }).suppressed,
-            None if full => {
-                self.unlisted += 1;
-                return;
-            }
-            None => {
-                self.peers.insert(peer, Muted { since: now, suppressed: 0 });
-                0
-            }
-        };
-        self.spend(now);
-        warn!(%peer, code = f.code.as_u16(), token = %format_args!("{:016x}", f.token), seq = f.seq, suppressed, "{}", f.message);
-    }
-
-    fn within_budget(&self, now: Instant) -> bool {
-        match self.window {
-            Some((start, logged)) => now.saturating_duration_since(start) >= WARN_INTERVAL || logged < MAX_WARNINGS_PER_INTERVAL,
-            None => true,
-        }
-    }
-
-    fn spend(&mut self, now: Instant) {
-        self.window = match self.window {
-            Some((start, logged)) if now.saturating_duration_since(start) < WARN_INTERVAL => Some((start, logged + 1)),
-            _ => Some((now, 1)),
-        };
-    }
-
-    fn prune(&mut self, now: Instant) {
-        self.peers.retain(|peer, m| {
-            let quiet = now.saturating_duration_since(m.since) >= WARN_INTERVAL;
-            if quiet && m.suppressed > 0 {
-                warn!(%peer, suppressed = m.suppressed, "further errors from this peer were not logged");
-            }
-            !quiet
-        });
-        if self.unlisted > 0 {
-            warn!(suppressed = self.unlisted, "errors beyond the log's rate limit (too many peers, or too many errors) were not logged");
-            self.unlisted = 0;
+        if let Some(suppressed) = self.admit(now, peer) {
+            warn!(%peer, code = f.code.as_u16(), token = %format_args!("{:016x}", f.token), seq = f.seq, suppressed, "{}", f.message);
         }
     }
 }
@@ -551,6 +483,7 @@ impl Warnings {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ratelimit::MAX_WARNINGS_PER_INTERVAL;
 
     fn sessions(max_sessions: usize) -> Sessions {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft");

@@ -25,6 +25,7 @@ pub mod model;
 pub mod native;
 pub mod poles;
 pub mod ranges;
+mod ratelimit;
 pub mod replay;
 pub mod report;
 pub mod rigid;

@@ -12,7 +12,6 @@
 //! otherwise add a frame of lag for good). [`Exchange`] takes the time as an argument and never
 //! touches a socket; [`run`] is the thin tokio loop around it.
 
-use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::future::Future;
 use std::io::Write;
@@ -25,6 +24,8 @@ use tracing::{debug, info, warn};
 
 use crate::flex::{FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
 use crate::jsbsim_xml::property;
+use crate::ranges::{self, Range};
+use crate::ratelimit::Warnings;
 use crate::units;
 use crate::model::AircraftModel;
 
@@ -126,8 +127,12 @@ pub const STUCK_REPLIES: u32 = 240;
 pub const SILENCE: Duration = Duration::from_secs(1);
 /// The echo is a printed number (12 digits): replies within this are the same reply.
 const TIME_EPS_S: f64 = 1e-6;
-/// At most one warning of a kind per interval.
-const WARN_INTERVAL: Duration = Duration::from_secs(1);
+/// The listener serves the host whose `<LABELS>` or state line it took first, and refuses every
+/// other source address until that host has sent nothing for this long: otherwise anyone who can
+/// reach the port could silence the host (a `<LABELS>` line that misses a column), change its
+/// loads (one that swaps two surfaces) or restart its flight (any line). A host that exits is
+/// silent at once; its restart (a new process, a new source port) is served this long after.
+pub const HOST_SWITCH_SILENCE: Duration = Duration::from_secs(2);
 
 #[derive(Debug, thiserror::Error)]
 pub enum NativeError {
@@ -141,6 +146,10 @@ pub enum NativeError {
     NotANumber { index: usize, label: String, text: String },
     #[error("{label} = {value} {problem}")]
     BadValue { label: &'static str, value: f64, problem: &'static str },
+    /// A value outside its physical range (src/ranges.rs), checked in SI: `sent` is the number
+    /// on the line, in `unit`, when the host's unit is not SI.
+    #[error("{range}{}", .sent.map(|(v, unit)| format!(" (the host sent {v} {unit})")).unwrap_or_default())]
+    OutOfRange { range: ranges::OutOfRange, sent: Option<(f64, &'static str)> },
     #[error("the state line is not text: {0}")]
     NotText(String),
     #[error("one state line per datagram: this one holds {0}")]
@@ -158,6 +167,8 @@ pub enum NativeError {
     #[error("writing the record failed: {0}")]
     Record(std::io::Error),
 }
+
+const LABELS_ORIGIN: &str = "the host's <LABELS> line";
 
 /// Where each input sits in a state line (column 0 is the time stamp).
 #[derive(Debug, Clone, PartialEq)]
@@ -191,7 +202,7 @@ impl Layout {
             *slot = find(name).unwrap_or_default();
         }
         let optional = OPTIONAL_STATE.map(find);
-        Ok(Layout { labels, required, optional, origin: "the host's <LABELS> line" })
+        Ok(Layout { labels, required, optional, origin: LABELS_ORIGIN })
     }
 
     /// The layout the generated real-time aircraft sends, for a listener that starts after the
@@ -242,15 +253,22 @@ impl Layout {
         if !(time_s.is_finite() && time_s >= 0.0) {
             return Err(NativeError::BadValue { label: "Time", value: time_s, problem: "s must be finite and >= 0" });
         }
-        if req(0) <= 0.0 {
-            return Err(NativeError::BadValue { label: REQUIRED_STATE[0], value: req(0), problem: "ft/s must be > 0" });
+        // In SI, against the lockstep daemon's table, so that both refuse the same states.
+        let speed_m_s = req(0) * units::M_PER_FT;
+        let density_kg_m3 = req(1) * units::KG_M3_PER_SLUG_FT3;
+        in_range(REQUIRED_STATE[0], speed_m_s, ranges::SPEED_M_S, Some((req(0), "ft/s")))?;
+        in_range(REQUIRED_STATE[1], density_kg_m3, ranges::DENSITY_KG_M3, Some((req(1), "slug/ft^3")))?;
+        for (i, label) in REQUIRED_STATE.into_iter().enumerate().skip(2) {
+            let range = match i {
+                2 | 3 => ranges::FLOW_ANGLE_RAD,
+                4..=6 => ranges::BODY_RATE_RAD_S,
+                _ => ranges::SURFACE_RAD,
+            };
+            in_range(label, req(i), range, None)?;
         }
-        if req(1) <= 0.0 {
-            return Err(NativeError::BadValue { label: REQUIRED_STATE[1], value: req(1), problem: "slug/ft^3 must be > 0" });
-        }
-        for i in [2, 3] {
-            if req(i).abs() > std::f64::consts::FRAC_PI_2 {
-                return Err(NativeError::BadValue { label: REQUIRED_STATE[i], value: req(i), problem: "rad must be within +-90 deg" });
+        for i in [ALPHA_DOT, BETA_DOT] {
+            if let Some(v) = opt(i) {
+                in_range(OPTIONAL_STATE[i], v, ranges::FLOW_ANGLE_RATE_RAD_S, None)?;
             }
         }
         let mut surfaces = [0.0; 8];
@@ -263,7 +281,7 @@ impl Layout {
         };
         Ok(HostFrame {
             time_s,
-            flow: FlowCondition { speed_m_s: req(0) * units::M_PER_FT, density_kg_m3: req(1) * units::KG_M3_PER_SLUG_FT3 },
+            flow: FlowCondition { speed_m_s, density_kg_m3 },
             inputs: RigidInputs { alpha_rad: req(2), beta_rad: req(3), p_rad_s: req(4), q_rad_s: req(5), r_rad_s: req(6), surfaces: Surfaces::from_array(surfaces) },
             alpha_dot_rad_s: opt(ALPHA_DOT),
             beta_dot_rad_s: opt(BETA_DOT),
@@ -276,6 +294,10 @@ impl Layout {
 
 fn finite(label: &'static str, v: f64) -> Result<(), NativeError> {
     if v.is_finite() { Ok(()) } else { Err(NativeError::BadValue { label, value: v, problem: "must be finite" }) }
+}
+
+fn in_range(label: &'static str, si: f64, range: Range, sent: Option<(f64, &'static str)>) -> Result<(), NativeError> {
+    range.check(label, si).map_err(|range| NativeError::OutOfRange { range, sent })
 }
 
 /// One state line of the host, in SI units.
@@ -332,6 +354,9 @@ pub enum Event {
     Stale,
     /// Not used (the log says why): a bad line, no layout yet, the wrong configuration.
     Rejected,
+    /// From another source address than the host's, while the host is not silent for
+    /// [`HOST_SWITCH_SILENCE`]: changes nothing, no reply.
+    OtherHost,
 }
 
 /// Why the flexible state was (re)set at the static equilibrium.
@@ -340,7 +365,8 @@ pub enum Start {
     /// The first frame of a flight: after the host's initial condition or `<LABELS>`, or the
     /// first the listener sees.
     NewFlight,
-    /// State lines from another address: another host process.
+    /// State lines from another address, after the host was silent for [`HOST_SWITCH_SILENCE`]:
+    /// another host process.
     NewHost,
     /// The host time went back by more than [`REORDER_WINDOW_S`]: the host was reset.
     TimeWentBack,
@@ -440,6 +466,8 @@ pub struct Stats {
     pub stale: u64,
     pub gaps: u64,
     pub rejected: u64,
+    /// Datagrams refused for coming from another address than the host's.
+    pub other_host: u64,
 }
 
 /// What the listener serves.
@@ -497,21 +525,42 @@ enum Phase {
     Flying(Box<Flying>),
 }
 
-/// The listener's state: the layout, the flight, the reply stamps. One host at a time.
+/// What a log line is about, for the rate limiter: its source and its kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Source {
+    from: SocketAddr,
+    kind: &'static str,
+}
+
+impl std::fmt::Display for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ({})", self.from, self.kind)
+    }
+}
+
+/// The listener's state: the layout, the flight, the reply stamps. One host at a time: the
+/// layout and the flight belong to the host (source address) that announced them.
 pub struct Exchange {
     config: NativeConfig,
     conf_number: Option<u32>,
     started_at: Instant,
     layout: Option<Layout>,
+    /// The host: the source of the layout and the flight. Nothing from another source counts
+    /// until the host was silent for [`HOST_SWITCH_SILENCE`].
     peer: Option<SocketAddr>,
+    /// A good `<LABELS>` line refused for its source: the host sends it once, so a host that
+    /// restarts before the old one's silence ran out would otherwise never be read by its labels.
+    pending: Option<(SocketAddr, Layout)>,
     phase: Phase,
     /// Stamps never go back while the listener runs: JSBSim keeps its newest stamp for good, so
     /// a host reset in-process would otherwise drop every reply until its clock caught up.
     stamp_offset_s: f64,
     last_stamp_s: f64,
+    /// When the host last sent anything.
     last_line: Option<Instant>,
     silent: bool,
-    warnings: HashMap<&'static str, (Instant, u64)>,
+    /// Every log line a peer can cause goes through it.
+    log: Warnings<Source>,
     stats: Stats,
 }
 
@@ -525,12 +574,13 @@ impl Exchange {
             started_at: now,
             layout: None,
             peer: None,
+            pending: None,
             phase: Phase::Waiting,
             stamp_offset_s: 0.0,
             last_stamp_s: 0.0,
             last_line: None,
             silent: false,
-            warnings: HashMap::new(),
+            log: Warnings::default(),
             stats: Stats::default(),
         })
     }
@@ -546,47 +596,126 @@ impl Exchange {
     /// One datagram from `from`, received at `now`.
     pub fn handle(&mut self, now: Instant, from: SocketAddr, datagram: &[u8]) -> Handled {
         self.stats.lines += 1;
-        if self.silent {
-            let quiet = self.last_line.map_or(0.0, |t| now.saturating_duration_since(t).as_secs_f64());
-            info!(%from, after_s = format_args!("{quiet:.1}"), "state lines again");
-            self.silent = false;
-        }
-        self.last_line = Some(now);
+        let switching = match self.peer {
+            Some(host) if host != from => {
+                if self.last_line.is_some_and(|t| now.saturating_duration_since(t) < HOST_SWITCH_SILENCE) {
+                    return self.other_host(now, from, host, datagram);
+                }
+                true
+            }
+            Some(_) => {
+                if self.silent {
+                    let quiet = self.last_line.map_or(0.0, |t| now.saturating_duration_since(t).as_secs_f64());
+                    if self.may_log(now, from, "again") {
+                        info!(%from, after_s = format_args!("{quiet:.1}"), "state lines again");
+                    }
+                    self.silent = false;
+                }
+                self.last_line = Some(now);
+                false
+            }
+            None => false,
+        };
         let text = match std::str::from_utf8(datagram) {
             Ok(t) => t.trim_end_matches(['\r', '\n']),
-            Err(e) => return self.reject(now, "not-text", NativeError::NotText(e.to_string())),
+            Err(e) => return self.reject(now, from, "not-text", NativeError::NotText(e.to_string())),
         };
         if text.contains('\n') {
-            return self.reject(now, "lines", NativeError::SeveralLines(text.lines().count()));
+            return self.reject(now, from, "lines", NativeError::SeveralLines(text.lines().count()));
         }
         if text.trim_start().starts_with("<LABELS>") {
-            return self.labels(from, text);
+            return self.labels(now, from, text, switching);
         }
-        let frame = match self.layout_for(text).and_then(|l| l.parse(text)) {
-            Ok(f) => f,
-            Err(e) => return self.reject(now, "line", e),
+        let parsed = if switching {
+            // The old host's layout is not the new one's: its own labels if it sent them, else
+            // the generated layout, as for a listener started after the host.
+            let layout = match self.pending.take_if(|(source, _)| *source == from) {
+                Some((_, layout)) => Ok(layout),
+                None => generated_for(text),
+            };
+            layout.and_then(|l| l.parse(text).map(|f| (f, Some(l))))
+        } else {
+            self.layout_for(now, from, text).and_then(|l| l.parse(text)).map(|f| (f, None))
+        };
+        let (frame, layout) = match parsed {
+            Ok(p) => p,
+            Err(e) => return self.reject(now, from, "line", e),
         };
         if let (Some(host), Some(serving)) = (frame.conf_number, self.conf_number)
             && host != f64::from(serving)
         {
             let e = NativeError::WrongConfiguration { host: host.to_string(), serving: self.config.model.name.clone() };
-            return self.reject(now, "conf", e);
+            return self.reject(now, from, "conf", e);
         }
-        let new_host = self.peer.is_some_and(|p| p != from);
-        if new_host {
-            info!(%from, was = %self.peer.map(|p| p.to_string()).unwrap_or_default(), "state lines from another address: a new host, a new flight");
+        if let Some(layout) = layout {
+            if layout.origin != LABELS_ORIGIN && self.may_log(now, from, "no-labels") {
+                info!(%from, columns = layout.columns(), "no <LABELS> line seen from this host: reading its lines in the layout of the generated real-time aircraft");
+            }
+            self.layout = Some(layout);
         }
-        self.peer = Some(from);
+        if switching {
+            self.switch_to(now, from, "state lines");
+        }
+        self.bind(now, from);
         if frame.time_s <= 0.0 {
-            info!(%from, "the host's initial condition (time 0, before its trim): a new flight begins with its next frame");
+            if self.may_log(now, from, "initial-condition") {
+                info!(%from, "the host's initial condition (time 0, before its trim): a new flight begins with its next frame");
+            }
             self.phase = Phase::Waiting;
             return Handled::bare(Event::InitialCondition);
         }
-        self.dispatch(now, frame, new_host)
+        self.dispatch(now, from, frame, switching)
+    }
+
+    /// A datagram from another source than the host's, while the host is not silent: nothing
+    /// changes, but a good `<LABELS>` line is kept for the day its source takes over.
+    fn other_host(&mut self, now: Instant, from: SocketAddr, host: SocketAddr, datagram: &[u8]) -> Handled {
+        self.stats.other_host += 1;
+        if let Ok(text) = std::str::from_utf8(datagram)
+            && text.trim_start().starts_with("<LABELS>")
+            && let Ok(layout) = Layout::from_labels(text.trim_end_matches(['\r', '\n']))
+        {
+            self.pending = Some((from, layout));
+        }
+        if self.may_log(now, from, "other-host") {
+            warn!(%from, %host, "a datagram from another address than the host's was refused: the listener serves the host at {host} until it has been silent for {} s", HOST_SWITCH_SILENCE.as_secs_f64());
+        }
+        Handled::bare(Event::OtherHost)
+    }
+
+    fn switch_to(&mut self, now: Instant, from: SocketAddr, what: &str) {
+        let was = self.peer.map(|p| p.to_string()).unwrap_or_default();
+        let quiet_s = self.last_line.map_or(0.0, |t| now.saturating_duration_since(t).as_secs_f64());
+        if self.may_log(now, from, "new-host") {
+            info!(%from, %was, quiet_s = format_args!("{quiet_s:.1}"), "{what} from another address, the host there silent for more than {} s: a new host, a new flight", HOST_SWITCH_SILENCE.as_secs_f64());
+        }
+    }
+
+    fn bind(&mut self, now: Instant, from: SocketAddr) {
+        if self.peer != Some(from) {
+            self.pending = None;
+            self.silent = false;
+        }
+        self.peer = Some(from);
+        self.last_line = Some(now);
+    }
+
+    /// Whether a line of `kind` that `from` caused may be logged now (src/ratelimit.rs); when
+    /// some of that kind were not, says how many first.
+    fn may_log(&mut self, now: Instant, from: SocketAddr, kind: &'static str) -> bool {
+        let key = Source { from, kind };
+        match self.log.admit(now, key) {
+            None => false,
+            Some(0) => true,
+            Some(suppressed) => {
+                warn!(source = %key, suppressed, "further lines of this kind were not logged");
+                true
+            }
+        }
     }
 
     /// A frame of the current host: a start, a step, or nothing.
-    fn dispatch(&mut self, now: Instant, frame: HostFrame, new_host: bool) -> Handled {
+    fn dispatch(&mut self, now: Instant, from: SocketAddr, frame: HostFrame, new_host: bool) -> Handled {
         let next = match &self.phase {
             Phase::Waiting => Next::Start(Start::NewFlight),
             Phase::Flying(_) if new_host => Next::Start(Start::NewHost),
@@ -604,78 +733,78 @@ impl Exchange {
                 return Handled::bare(Event::Stale);
             }
             Next::Start(Start::TimeWentBack) => {
-                info!(to_s = frame.time_s, "the host time went back: the host was reset, a new flight");
-                self.start(now, frame, Start::TimeWentBack)
+                if self.may_log(now, from, "time-back") {
+                    info!(to_s = frame.time_s, "the host time went back: the host was reset, a new flight");
+                }
+                self.start(now, from, frame, Start::TimeWentBack)
             }
             Next::Start(Start::Gap) => {
                 self.stats.gaps += 1;
-                warn!(time_s = frame.time_s, "no frames for longer than {MAX_GAP_S} s (lost, or the listener was away): the flexible state restarts at the static equilibrium");
-                self.start(now, frame, Start::Gap)
+                if self.may_log(now, from, "gap") {
+                    warn!(time_s = frame.time_s, "no frames for longer than {MAX_GAP_S} s (lost, or the listener was away): the flexible state restarts at the static equilibrium");
+                }
+                self.start(now, from, frame, Start::Gap)
             }
-            Next::Start(why) => self.start(now, frame, why),
-            Next::Step => self.step(now, frame),
+            Next::Start(why) => self.start(now, from, frame, why),
+            Next::Step => self.step(now, from, frame),
         };
-        answer.unwrap_or_else(|e| self.reject(now, "model", e))
+        answer.unwrap_or_else(|e| self.reject(now, from, "model", e))
     }
 
-    /// Called now and then: notices a host that went quiet.
+    /// Called now and then: notices a host that went quiet, and says what the log's rate limit kept out.
     pub fn tick(&mut self, now: Instant) {
-        if let (Phase::Flying(f), Some(last)) = (&self.phase, self.last_line)
+        if let (Phase::Flying(f), Some(last), Some(host)) = (&self.phase, self.last_line, self.peer)
             && !self.silent
             && now.saturating_duration_since(last) >= SILENCE
         {
-            warn!(last_time_s = f.last.time_s, "no state lines from the host for {} s: it stopped, paused or crashed; the flight goes on when its lines come back, a new one starts when it restarts", SILENCE.as_secs_f64());
+            let last_time_s = f.last.time_s;
+            if self.may_log(now, host, "silent") {
+                warn!(last_time_s, "no state lines from the host for {} s: it stopped, paused or crashed; the flight goes on when its lines come back, a new one starts when it restarts", SILENCE.as_secs_f64());
+            }
             self.silent = true;
         }
-        let quiet: Vec<(&'static str, u64)> = self.warnings.iter().filter(|(_, (since, _))| now.saturating_duration_since(*since) >= WARN_INTERVAL).map(|(k, (_, n))| (*k, *n)).collect();
-        for (kind, suppressed) in quiet {
-            if suppressed > 0 {
-                warn!(kind, suppressed, "further errors of this kind were not logged");
-            }
-            self.warnings.remove(kind);
-        }
+        self.log.prune(now);
     }
 
-    fn labels(&mut self, from: SocketAddr, text: &str) -> Handled {
+    fn labels(&mut self, now: Instant, from: SocketAddr, text: &str, switching: bool) -> Handled {
         match Layout::from_labels(text) {
             Ok(layout) => {
+                if switching {
+                    self.switch_to(now, from, "a <LABELS> line");
+                }
+                self.bind(now, from);
                 let missing: Vec<&str> = OPTIONAL_STATE.iter().filter(|p| !layout.has(p)).copied().collect();
-                info!(%from, columns = layout.columns(), "the host announced its columns (<LABELS>): it has just started");
-                if missing.contains(&LOADS_TIME) {
-                    warn!("no {LOADS_TIME} in the host's lines: replies are never held back, so a late reply adds a frame of lag for the rest of the flight");
+                if self.may_log(now, from, "labels") {
+                    info!(%from, columns = layout.columns(), "the host announced its columns (<LABELS>): it has just started");
+                    if missing.contains(&LOADS_TIME) {
+                        warn!("no {LOADS_TIME} in the host's lines: replies are never held back, so a late reply adds a frame of lag for the rest of the flight");
+                    }
                 }
                 if !missing.is_empty() {
                     debug!(?missing, "optional columns absent");
                 }
                 self.layout = Some(layout);
-                self.peer = Some(from);
                 self.phase = Phase::Waiting;
                 Handled::bare(Event::Labels)
             }
-            Err(e) => {
-                warn!(%from, "{e}");
-                self.stats.rejected += 1;
-                Handled::bare(Event::Rejected)
-            }
+            Err(e) => self.reject(now, from, "bad-labels", e),
         }
     }
 
     /// The announced layout, or the generated one when no `<LABELS>` line came (a listener
     /// started after the host) and the column count fits it.
-    fn layout_for(&mut self, text: &str) -> Result<&Layout, NativeError> {
+    fn layout_for(&mut self, now: Instant, from: SocketAddr, text: &str) -> Result<&Layout, NativeError> {
         if self.layout.is_none() {
-            let generated = Layout::generated();
-            let got = text.split(',').count();
-            if got != generated.columns() {
-                return Err(NativeError::ColumnCount { got, expected: generated.columns(), origin: "the generated real-time aircraft, and no <LABELS> line came: restart the host, or start the listener before it" });
+            let generated = generated_for(text)?;
+            if self.may_log(now, from, "no-labels") {
+                info!(columns = generated.columns(), "no <LABELS> line seen (the host started first): reading its lines in the layout of the generated real-time aircraft");
             }
-            info!(columns = got, "no <LABELS> line seen (the host started first): reading its lines in the layout of the generated real-time aircraft");
             self.layout = Some(generated);
         }
         Ok(self.layout.get_or_insert_with(Layout::generated))
     }
 
-    fn start(&mut self, now: Instant, frame: HostFrame, why: Start) -> Result<Handled, NativeError> {
+    fn start(&mut self, now: Instant, from: SocketAddr, frame: HostFrame, why: Start) -> Result<Handled, NativeError> {
         let mut stepper = FlexStepper::new(self.config.model.clone(), self.config.zeta.clone(), self.config.level)?;
         let out = stepper.start(frame.flow, &frame.inputs)?;
         let number = match (&self.phase, why) {
@@ -683,7 +812,9 @@ impl Exchange {
             _ => {
                 self.stats.flights += 1;
                 self.stamp_offset_s = self.last_stamp_s;
-                info!(flight = self.stats.flights, time_s = frame.time_s, conf = %self.config.model.name, level = self.config.level.name(), "flight started at the static aeroelastic equilibrium of the host's state");
+                if self.may_log(now, from, "flight") {
+                    info!(flight = self.stats.flights, time_s = frame.time_s, conf = %self.config.model.name, level = self.config.level.name(), "flight started at the static aeroelastic equilibrium of the host's state");
+                }
                 self.stats.flights
             }
         };
@@ -693,11 +824,11 @@ impl Exchange {
         };
         let flying = Flying { number, stepper, last: frame.clone(), last_sent_s, held_in_row, echo, replies_since_echo: 0, warned_stuck: false };
         self.phase = Phase::Flying(Box::new(flying));
-        self.answer(now, frame, out, Event::Started(why), false)
+        self.answer(now, from, frame, out, Event::Started(why), false)
     }
 
-    fn step(&mut self, now: Instant, frame: HostFrame) -> Result<Handled, NativeError> {
-        let Phase::Flying(f) = &mut self.phase else { return self.start(now, frame, Start::NewFlight) };
+    fn step(&mut self, now: Instant, from: SocketAddr, frame: HostFrame) -> Result<Handled, NativeError> {
+        let Phase::Flying(f) = &mut self.phase else { return self.start(now, from, frame, Start::NewFlight) };
         // As in lockstep: x advanced from the last frame to this one, the loads at this frame,
         // and those predicted for the next, which the host applies there (its step is fixed:
         // the next interval is this one's).
@@ -711,12 +842,13 @@ impl Exchange {
             _ => false,
         };
         let hold = unread && f.held_in_row < MAX_HELD_IN_ROW;
-        self.answer(now, frame, out, Event::Stepped { held: hold }, hold)
+        self.answer(now, from, frame, out, Event::Stepped { held: hold }, hold)
     }
 
-    fn answer(&mut self, now: Instant, frame: HostFrame, out: FrameOutput, event: Event, hold: bool) -> Result<Handled, NativeError> {
+    fn answer(&mut self, now: Instant, from: SocketAddr, frame: HostFrame, out: FrameOutput, event: Event, hold: bool) -> Result<Handled, NativeError> {
         let Phase::Flying(f) = &mut self.phase else { return Ok(Handled::bare(event)) };
         let number = f.number;
+        let mut stuck = None;
         let reply = if hold {
             f.held_in_row += 1;
             self.stats.held += 1;
@@ -729,40 +861,53 @@ impl Exchange {
             f.held_in_row = 0;
             f.last_sent_s = Some(frame.time_s);
             self.stats.replies += 1;
-            watch_echo(f, frame.loads_time_s, self.config.reply_to);
+            stuck = watch_echo(f, frame.loads_time_s);
             Some(text)
         };
+        if let Some(echo_s) = stuck
+            && self.may_log(now, from, "stuck")
+        {
+            let reply_to = self.config.reply_to;
+            warn!(%reply_to, echo_s, "the host applied none of the last {STUCK_REPLIES} replies ({LOADS_TIME} stays put): is its <input> port the --reply port, and free? (JSBSim says \"Could not bind\" when it is taken)");
+        }
         let row = Row { wall_s: now.saturating_duration_since(self.started_at).as_secs_f64(), flight: number, event, replied: reply.is_some(), frame, out };
         Ok(Handled { event, reply, row: Some(row) })
     }
 
-    fn reject(&mut self, now: Instant, kind: &'static str, e: NativeError) -> Handled {
+    fn reject(&mut self, now: Instant, from: SocketAddr, kind: &'static str, e: NativeError) -> Handled {
         self.stats.rejected += 1;
-        match self.warnings.get_mut(kind) {
-            Some((since, suppressed)) if now.saturating_duration_since(*since) < WARN_INTERVAL => *suppressed += 1,
-            _ => {
-                warn!("{e}");
-                self.warnings.insert(kind, (now, 0));
-            }
+        if self.may_log(now, from, kind) {
+            warn!(%from, "{e}");
         }
         Handled::bare(Event::Rejected)
     }
 }
 
-/// Warns once per flight when the host's echo stays put while replies go out: they do not
-/// reach its input.
-fn watch_echo(f: &mut Flying, echo: Option<f64>, reply_to: SocketAddr) {
-    let Some(echo) = echo else { return };
+/// The layout of the generated real-time aircraft, when the line's column count fits it.
+fn generated_for(text: &str) -> Result<Layout, NativeError> {
+    let generated = Layout::generated();
+    let got = text.split(',').count();
+    if got != generated.columns() {
+        return Err(NativeError::ColumnCount { got, expected: generated.columns(), origin: "the generated real-time aircraft, and no <LABELS> line came: restart the host, or start the listener before it" });
+    }
+    Ok(generated)
+}
+
+/// The echo, once per flight, when it stayed put while [`STUCK_REPLIES`] replies went out: they
+/// do not reach the host's input.
+fn watch_echo(f: &mut Flying, echo: Option<f64>) -> Option<f64> {
+    let echo = echo?;
     if f.echo != Some(echo) {
         f.echo = Some(echo);
         f.replies_since_echo = 0;
-        return;
+        return None;
     }
     f.replies_since_echo += 1;
     if f.replies_since_echo >= STUCK_REPLIES && !f.warned_stuck {
         f.warned_stuck = true;
-        warn!(%reply_to, echo_s = echo, "the host applied none of the last {STUCK_REPLIES} replies ({LOADS_TIME} stays put): is its <input> port the --reply port, and free? (JSBSim says \"Could not bind\" when it is taken)");
+        return Some(echo);
     }
+    None
 }
 
 /// Serves the host on `socket` (bound by the caller to the host's `<output>` address), replying
@@ -813,7 +958,7 @@ pub async fn run(socket: UdpSocket, mut exchange: Exchange, mut record: Option<B
         w.flush().map_err(NativeError::Record)?;
     }
     let s = exchange.stats().clone();
-    info!(lines = s.lines, flights = s.flights, replies = s.replies, held = s.held, duplicates = s.duplicates, stale = s.stale, gaps = s.gaps, rejected = s.rejected, "native listener stopped");
+    info!(lines = s.lines, flights = s.flights, replies = s.replies, held = s.held, duplicates = s.duplicates, stale = s.stale, gaps = s.gaps, rejected = s.rejected, other_host = s.other_host, "native listener stopped");
     Ok(s)
 }
 
@@ -1025,9 +1170,13 @@ mod tests {
         for k in 1..=10 {
             fly(&mut x, t0, &Host::at(k));
         }
-        let other = x.handle(t0, host(2), Host::at(11).line().as_bytes());
+        // Another address is refused while the host is not silent, and served once it is.
+        let early = x.handle(t0 + HOST_SWITCH_SILENCE / 2, host(2), Host::at(11).line().as_bytes());
+        assert_eq!((early.event, early.reply.is_none()), (Event::OtherHost, true));
+        let later = t0 + HOST_SWITCH_SILENCE;
+        let other = x.handle(later, host(2), Host::at(11).line().as_bytes());
         assert_eq!(other.event, Event::Started(Start::NewHost));
-        let gap = x.handle(t0, host(2), Host::at(11 + 61).line().as_bytes());
+        let gap = x.handle(later, host(2), Host::at(11 + 61).line().as_bytes());
         assert_eq!(gap.event, Event::Started(Start::Gap));
         let row = gap.row.unwrap();
         assert!(row.replied && row.flight == 2, "a gap is the same flight");
@@ -1126,5 +1275,184 @@ mod tests {
         assert_eq!((v[2], v[3], v[7]), (out.loads.lift_n / units::N_PER_LBF, out.loads.side_n / units::N_PER_LBF, out.eta[0]), "read back exactly");
         let bad = FrameOutput { eta: vec![f64::NAN], ..out };
         assert!(matches!(reply_text(1.0, 1.0, &bad), Err(NativeError::NotFinite(_))));
+    }
+
+    /// `labels()` with the labels `a` and `b` swapped: the same columns, two surfaces exchanged.
+    fn labels_swapped(a: &str, b: &str) -> String {
+        let names: Vec<&str> = std::iter::once("Time").chain(state_properties()).map(|n| if n == a { b } else if n == b { a } else { n }).collect();
+        format!("<LABELS> ,{}\n", names.join(","))
+    }
+
+    /// A flight of `frames` frames from host(1) at real-time pace, `disturb` called before each
+    /// frame k; the replies, bit for bit.
+    fn flight(frames: usize, mut disturb: impl FnMut(&mut Exchange, Instant, usize)) -> (Vec<Option<Vec<u8>>>, Exchange) {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        assert_eq!(x.handle(t0, host(1), labels().as_bytes()).event, Event::Labels);
+        let mut replies = Vec::new();
+        for k in 0..=frames {
+            let h = Host::at(k);
+            let now = t0 + Duration::from_secs_f64(h.time_s);
+            disturb(&mut x, now, k);
+            replies.push(fly(&mut x, now, &h).reply);
+        }
+        (replies, x)
+    }
+
+    #[test]
+    fn labels_and_lines_from_another_port_neither_silence_the_host_nor_change_its_loads_nor_restart_its_flight() {
+        let (undisturbed, _) = flight(240, |_, _, _| {});
+        let (disturbed, x) = flight(240, |x, now, k| {
+            let intruder = host(3);
+            let datagram = match k {
+                // One that lacks a column: taken, it would refuse every later line of the host.
+                40 => format!("<LABELS> ,Time,{}\n", REQUIRED_STATE[..14].join(",")),
+                // Two surfaces swapped: taken, it would change the loads silently.
+                80 => labels_swapped("fcs/dei-rad", "fcs/dru-rad"),
+                // Lines that would restart the flight: time back, time 0, and a new host.
+                120 => Host::at(3).line(),
+                160 => Host::at(0).line(),
+                200 => Host::at(k).line(),
+                _ => return,
+            };
+            let handled = x.handle(now, intruder, datagram.as_bytes());
+            assert_eq!((handled.event, handled.reply.is_none(), handled.row.is_none()), (Event::OtherHost, true, true), "frame {k}");
+        });
+        assert_eq!(disturbed.len(), undisturbed.len());
+        for (k, (d, u)) in disturbed.iter().zip(&undisturbed).enumerate() {
+            assert_eq!(d, u, "frame {k}: the reply differs from the undisturbed run's");
+        }
+        assert!(undisturbed[1..].iter().all(Option::is_some));
+        assert_eq!((x.stats().flights, x.stats().other_host, x.stats().rejected), (1, 5, 0));
+    }
+
+    #[test]
+    fn after_the_hosts_silence_a_new_host_is_served_by_its_own_labels() {
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        x.handle(t0, host(1), labels().as_bytes());
+        for k in 1..=10 {
+            fly(&mut x, t0, &Host::at(k));
+        }
+        // The new host (a restarted process) announces its columns while the old one is not yet
+        // silent: refused, but its labels are kept for it.
+        let swapped = labels_swapped("fcs/dei-rad", "fcs/dru-rad");
+        assert_eq!(x.handle(t0 + HOST_SWITCH_SILENCE / 2, host(2), swapped.as_bytes()).event, Event::OtherHost);
+        // Someone else's datagrams do not count as the host's: the silence still ends on time.
+        assert_eq!(x.handle(t0 + HOST_SWITCH_SILENCE - Duration::from_millis(1), host(3), Host::at(11).line().as_bytes()).event, Event::OtherHost);
+        let mut h = Host::at(1);
+        h.alpha_rad = 0.02;
+        let line = h.line();
+        let mut fields: Vec<&str> = line.trim().split(',').collect();
+        let (dei, dru) = (1 + REQUIRED_STATE.iter().position(|p| *p == "fcs/dei-rad").unwrap(), 1 + REQUIRED_STATE.iter().position(|p| *p == "fcs/dru-rad").unwrap());
+        fields.swap(dei, dru);
+        let text = fields.join(",");
+        let later = t0 + HOST_SWITCH_SILENCE;
+        let first = x.handle(later, host(2), text.as_bytes());
+        assert_eq!(first.event, Event::Started(Start::NewHost));
+        let row = first.row.unwrap();
+        assert_eq!((row.flight, row.frame.inputs.alpha_rad, row.frame.inputs.surfaces.dei_rad, row.frame.inputs.surfaces.dru_rad), (2, 0.02, 0.023, 0.0), "read by the new host's labels");
+        // The old host is now the other one.
+        assert_eq!(fly(&mut x, later, &Host::at(11)).event, Event::OtherHost);
+        // A new host may also take over with its <LABELS> line.
+        let quiet = later + HOST_SWITCH_SILENCE;
+        assert_eq!(x.handle(quiet, host(1), labels().as_bytes()).event, Event::Labels);
+        assert_eq!(fly(&mut x, quiet, &Host::at(1)).event, Event::Started(Start::NewFlight));
+        // Garbage from a third address after a silence binds nothing.
+        let mut y = exchange(t0);
+        fly(&mut y, t0, &Host::at(1));
+        assert_eq!(y.handle(t0 + HOST_SWITCH_SILENCE, host(4), b"1,2").event, Event::Rejected);
+        assert_eq!(fly(&mut y, t0 + HOST_SWITCH_SILENCE, &Host::at(2)).event, Event::Stepped { held: false });
+    }
+
+    #[test]
+    fn values_outside_their_physical_range_are_refused_naming_label_value_and_range() {
+        let layout = Layout::generated();
+        let with = |column: usize, v: f64| {
+            let mut values = Host::at(1).values();
+            values[column] = v;
+            std::iter::once(0.1).chain(values).map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+        };
+        let e = layout.parse(&with(0, 1e200)).unwrap_err();
+        assert!(matches!(e, NativeError::OutOfRange { .. }), "{e:?}");
+        let e = e.to_string();
+        assert!(e.contains("velocities/vt-fps = 30480000") && e.contains("[1, 1000] m/s") && e.contains("the host sent 100000000"), "{e}");
+        let e = layout.parse(&with(7, 1e300)).unwrap_err().to_string();
+        assert!(e.contains("fcs/dei-rad = 1000000") && e.contains("[-1, 1] rad") && !e.contains("the host sent"), "{e}");
+        for (column, v, label) in [(1, 1e-9, "atmosphere/rho-slugs_ft3"), (5, 25.0, "velocities/q-aero-rad_sec"), (15, -30.0, "aero/flexsim/alphadot-rad_sec"), (3, -2.0, "aero/beta-rad")] {
+            let e = layout.parse(&with(column, v)).unwrap_err().to_string();
+            assert!(e.contains(label) && e.contains("physical range"), "{e}");
+        }
+        // The bounds themselves are in range.
+        assert!(layout.parse(&with(7, -1.0)).is_ok() && layout.parse(&with(0, 1000.0 / units::M_PER_FT * (1.0 - 1e-12))).is_ok());
+        // The listener refuses the line and nothing advances.
+        let t0 = Instant::now();
+        let mut x = exchange(t0);
+        fly(&mut x, t0, &Host::at(1));
+        assert_eq!(x.handle(t0, host(1), with(0, 1e200).as_bytes()).event, Event::Rejected);
+        assert_eq!(fly(&mut x, t0, &Host::at(2)).event, Event::Stepped { held: false });
+    }
+
+    /// What `f` logs at the default level (info): lines and bytes.
+    fn logged(f: impl FnOnce()) -> (usize, usize, String) {
+        #[derive(Clone, Default)]
+        struct Buffer(Arc<std::sync::Mutex<Vec<u8>>>);
+        impl Write for Buffer {
+            fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+                self.0.lock().unwrap().extend_from_slice(b);
+                Ok(b.len())
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let buffer = Buffer::default();
+        let writer = buffer.clone();
+        let subscriber = tracing_subscriber::fmt().with_max_level(tracing::Level::INFO).with_ansi(false).with_writer(move || writer.clone()).finish();
+        tracing::subscriber::with_default(subscriber, f);
+        let text = String::from_utf8(buffer.0.lock().unwrap().clone()).unwrap();
+        (text.lines().count(), text.len(), text)
+    }
+
+    #[test]
+    fn a_hundred_thousand_hostile_lines_of_each_kind_write_a_few_kb_of_log() {
+        const N: usize = 100_000;
+        let many = |i: usize| SocketAddr::from(([127, (i >> 16) as u8, (i >> 8) as u8, i as u8], 7));
+        type Hostile = Box<dyn Fn(usize) -> (SocketAddr, Vec<u8>)>;
+        let kinds: Vec<(&str, usize, Hostile)> = vec![
+            ("bad <LABELS> from the host", N, Box::new(|_| (host(1), b"<LABELS> ,Time,aero/alpha-rad".to_vec()))),
+            ("good <LABELS> from the host", N, Box::new(|_| (host(1), labels().into_bytes()))),
+            ("<LABELS> from other ports", N, Box::new(move |i| (many(i), labels().into_bytes()))),
+            ("lines from alternating ports", N, Box::new(|i| (host(2 + (i % 2) as u16), Host::at(50 + i).line().into_bytes()))),
+            ("lines from many ports", N, Box::new(move |i| (many(i), Host::at(50 + i).line().into_bytes()))),
+            ("time zero from the host", N, Box::new(|_| (host(1), Host::at(0).line().into_bytes()))),
+            ("bad lines from the host", N, Box::new(|i| (host(1), if i % 2 == 0 { b"\xff\xfe".to_vec() } else { b"1,2,3".to_vec() }))),
+            ("out of range from the host", N, Box::new(|i| (host(1), Host::at(50 + i).line().replacen("736.8766", "1e200", 1).into_bytes()))),
+            // Each restarts the flexible state: a tenth as many keep the test quick.
+            ("gaps from the host", N / 10, Box::new(|i| (host(1), Host::at(50 + 61 * i).line().into_bytes()))),
+            ("time going back from the host", N / 10, Box::new(|i| (host(1), Host::at(if i % 2 == 0 { 5000 } else { 50 }).line().into_bytes()))),
+        ];
+        for (kind, n, hostile) in kinds {
+            let t0 = Instant::now();
+            let mut x = exchange(t0);
+            x.handle(t0, host(1), labels().as_bytes());
+            for k in 1..=10 {
+                fly(&mut x, t0, &Host::at(k));
+            }
+            // The whole flood within one second, as fast as a loopback sender manages.
+            let (lines, bytes, text) = logged(|| {
+                for i in 0..n {
+                    let (from, datagram) = hostile(i);
+                    x.handle(t0 + Duration::from_micros(10 * i as u64), from, &datagram);
+                }
+                for s in 1..=4 {
+                    x.tick(t0 + s * Duration::from_secs(1));
+                }
+            });
+            assert!(x.stats().lines >= n as u64);
+            eprintln!("{kind}: {n} datagrams, {lines} log lines, {bytes} bytes");
+            assert!(lines <= 150 && bytes <= 40_000, "{kind}: {lines} lines, {bytes} bytes of log:\n{}", &text[..text.len().min(4000)]);
+            assert!(lines >= 1, "{kind}: the flood was not logged at all");
+        }
     }
 }

@@ -269,7 +269,9 @@ fn real_time_doublet(dir: &Path, lock_csv: &Path) -> Doublet {
     std::fs::create_dir_all(dir).unwrap();
     let (listener, consoles) = fly_with_free_ports(dir, |root, listener_dir| {
         let first = Host::start(root, "conf1-rt_elevator_doublet.xml", DOUBLET_S, listener_dir.join("host1.txt")).finish();
-        // The host restarts: a new process, its clock back at 0, against the same listener.
+        // The host restarts: a new process, its clock back at 0, against the same listener, which
+        // serves a new source address only once the old host has been silent this long.
+        std::thread::sleep(flexsim::native::HOST_SWITCH_SILENCE + Duration::from_millis(200));
         let second = Host::start(root, "conf1-rt_elevator_doublet.xml", 2.0, listener_dir.join("host2.txt")).finish();
         vec![first, second]
     });
