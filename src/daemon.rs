@@ -20,6 +20,7 @@ use tracing::{debug, info, warn};
 use crate::flex::{check_damping, CacheTolerance, FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
 use crate::idle::{Idle, Receiver};
 use crate::model::{AircraftModel, ModelError};
+use crate::ratelimit::{Warnings, WARN_INTERVAL};
 use crate::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello, StepReply, Welcome, MAX_DATAGRAM};
 
 pub const DEFAULT_PORT: u16 = 5490;
@@ -28,13 +29,6 @@ pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
 /// How far an Equilibrium's seq may move past the last one: a seq near 2^64 would make every
 /// later Equilibrium stale and the session impossible to restart.
 const MAX_EQUILIBRIUM_JUMP: u64 = 1 << 32;
-/// At most one warning per peer per interval, so that a misbehaving client cannot flood the log.
-const WARN_INTERVAL: Duration = Duration::from_secs(1);
-/// Bounds the rate limiter's memory when datagrams come from very many addresses.
-const MAX_WARN_PEERS: usize = 4096;
-/// At most this many warnings per interval from all peers together: spoofed source addresses
-/// each pass the per-peer limit, and must not flood the log either.
-const MAX_WARNINGS_PER_INTERVAL: u32 = 64;
 /// Echoed configuration names are cut to this many characters in messages.
 const MAX_ECHO_CHARS: usize = 40;
 /// The longest a stop waits for the receive loop when its wake-up datagram does not arrive.
@@ -303,7 +297,7 @@ impl Sessions {
         let token = self.new_token()?;
         let welcome = Welcome { nonce: hello.nonce, token, n_modes: model.n_modes() as u32, idle_timeout_s: self.config.idle_timeout.as_secs_f64() };
         let welcome = wire::encode(&Datagram::new(Body::Welcome(welcome)));
-        if self.warnings.admit(now) {
+        if self.warnings.admit_any(now) {
             info!(token = %format_args!("{token:016x}"), peer = %from, conf = %model.name, level = level.name(), sessions = self.sessions.len() + 1, "session opened");
         }
         let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), hello_from: from, welcome: welcome.clone(), next_seq: 0, last_reply: None, last_equilibrium: None, last_active: now };
@@ -390,7 +384,7 @@ impl Sessions {
 
     fn end(&mut self, now: Instant, token: u64, reason: &str) {
         if let Some(s) = self.sessions.remove(&token)
-            && self.warnings.admit(now)
+            && self.warnings.admit_any(now)
         {
             info!(token = %format_args!("{token:016x}"), peer = %s.peer, conf = %s.conf, level = s.level.name(), frames = s.next_seq, reason, "session closed");
         }
@@ -495,102 +489,10 @@ fn model_fault(e: ModelError) -> Fault {
     }
 }
 
-/// When a peer was last warned about, and how many of its errors were not logged since.
-struct Muted {
-    since: Instant,
-    suppressed: u64,
-}
-
-/// The one rate limiter every log line a peer can cause goes through: errors (one line per peer
-/// per interval), the sessions it opens and closes, and the summaries of what was held back, all
-/// within one budget of lines per interval (the summary of lines beyond it once per interval on
-/// top: at most 65 lines a second, whatever arrives).
-#[derive(Default)]
-struct Warnings {
-    peers: HashMap<SocketAddr, Muted>,
-    /// Lines not logged for the global budget, or errors from peers the table had no room for.
-    unlisted: u64,
-    /// The start of the current budget interval and the lines logged in it.
-    window: Option<(Instant, u32)>,
-    last_summary: Option<Instant>,
-    /// Lines logged, for tests.
-    lines: u64,
-}
-
 impl Warnings {
     fn warn(&mut self, now: Instant, peer: SocketAddr, f: &Fault) {
-        if !self.within_budget(now) {
-            self.unlisted += 1;
-            return;
-        }
-        let full = self.peers.len() >= MAX_WARN_PEERS;
-        let suppressed = match self.peers.get_mut(&peer) {
-            Some(m) if now.saturating_duration_since(m.since) < WARN_INTERVAL => {
-                m.suppressed += 1;
-                return;
-            }
-            Some(m) => std::mem::replace(m, Muted { since: now, suppressed: 0 }).suppressed,
-            None if full => {
-                self.unlisted += 1;
-                return;
-            }
-            None => {
-                self.peers.insert(peer, Muted { since: now, suppressed: 0 });
-                0
-            }
-        };
-        self.spend(now);
-        warn!(%peer, code = f.code.as_u16(), token = %format_args!("{:016x}", f.token), seq = f.seq, suppressed, "{}", f.message);
-    }
-
-    /// Whether one more line may be logged now (spent if so); if not, it is counted for the summary.
-    fn admit(&mut self, now: Instant) -> bool {
-        if self.within_budget(now) {
-            self.spend(now);
-            true
-        } else {
-            self.unlisted += 1;
-            false
-        }
-    }
-
-    fn within_budget(&self, now: Instant) -> bool {
-        match self.window {
-            Some((start, logged)) => now.saturating_duration_since(start) >= WARN_INTERVAL || logged < MAX_WARNINGS_PER_INTERVAL,
-            None => true,
-        }
-    }
-
-    fn spend(&mut self, now: Instant) {
-        self.lines += 1;
-        self.window = match self.window {
-            Some((start, logged)) if now.saturating_duration_since(start) < WARN_INTERVAL => Some((start, logged + 1)),
-            _ => Some((now, 1)),
-        };
-    }
-
-    fn prune(&mut self, now: Instant) {
-        let mut held = Vec::new();
-        self.peers.retain(|peer, m| {
-            let quiet = now.saturating_duration_since(m.since) >= WARN_INTERVAL;
-            if quiet && m.suppressed > 0 {
-                held.push((*peer, m.suppressed));
-            }
-            !quiet
-        });
-        for (peer, suppressed) in held {
-            if self.admit(now) {
-                warn!(%peer, suppressed, "further errors from this peer were not logged");
-            } else {
-                self.unlisted += suppressed - 1;
-            }
-        }
-        // Once per interval: the expiry sweep runs on every Hello while the table is full.
-        if self.unlisted > 0 && self.last_summary.is_none_or(|t| now.saturating_duration_since(t) >= WARN_INTERVAL) {
-            self.lines += 1;
-            warn!(suppressed = self.unlisted, "log lines beyond the rate limit (errors from too many peers or too many errors, sessions opened and closed) were not logged");
-            self.unlisted = 0;
-            self.last_summary = Some(now);
+        if let Some(suppressed) = self.admit(now, peer) {
+            warn!(%peer, code = f.code.as_u16(), token = %format_args!("{:016x}", f.token), seq = f.seq, suppressed, "{}", f.message);
         }
     }
 }
@@ -598,6 +500,7 @@ impl Warnings {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ratelimit::MAX_WARNINGS_PER_INTERVAL;
 
     fn sessions(max_sessions: usize) -> Sessions {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft");

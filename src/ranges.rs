@@ -48,7 +48,7 @@ impl Range {
 }
 
 /// Plain for everyday magnitudes, scientific beyond (Rust prints 1e-300 with 300 zeros).
-fn readable(v: f64) -> String {
+pub fn readable(v: f64) -> String {
     if v == 0.0 || !v.is_finite() || (1e-4..1e7).contains(&v.abs()) { format!("{v}") } else { format!("{v:e}") }
 }
 
