@@ -4,7 +4,8 @@
 //! - [`jsbsim`]: one script flown by JSBSim alone, then through the bridge at the rigid and the
 //!   dynamic level against an in-process daemon; frames per second of each.
 //! - [`hosts`]: many sessions against one daemon from a load generator on a thread of its own:
-//!   lockstep as fast as the daemon answers, and paced as real-time hosts are.
+//!   lockstep as fast as the daemon answers, and paced as real-time hosts are; with `--abuse`,
+//!   a lockstep session beside a session flooding the daemon with expensive frames (issue 12).
 
 use std::collections::HashMap;
 use std::net::{SocketAddr, UdpSocket};
@@ -14,6 +15,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 
+use flexsim::abuse::{Flood, FloodStats};
 use flexsim::flex::Level;
 use flexsim::idle::Idle;
 use flexsim::wire::{self, Body, Datagram, FlightState, Frame, Hello};
@@ -137,6 +139,9 @@ pub enum Pace {
     /// Each session at `rate_hz` for `seconds`, the sessions' phases spread over a period, as
     /// independent real-time hosts would be.
     Rate { rate_hz: f64, seconds: f64 },
+    /// Lockstep, beside a flood (`flexsim::abuse`) of `rate_hz` datagrams a second (None: as fast
+    /// as it can) from a session of its own on another socket: what one abusive client costs the others.
+    Abused { frames: u64, rate_hz: Option<f64> },
 }
 
 /// One load: how many sessions, how they sent, and what they saw.
@@ -152,6 +157,9 @@ pub struct HostsRow {
     pub p99_us: f64,
     pub max_us: f64,
     pub resends: u64,
+    /// With a flood beside the load: what the flood saw (its refusals are the budget at work).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub flood: Option<FloodStats>,
 }
 
 /// A lost datagram is resent after this long (loopback rarely drops, a full buffer can).
@@ -169,6 +177,7 @@ pub fn hosts(aircraft_dir: &Path, idle: Idle, loads: &[(usize, Pace)]) -> Result
                 bail!("the rate ({rate_hz} Hz) and the duration ({seconds} s) must be finite and > 0")
             }
             Pace::Rate { rate_hz, seconds } if (rate_hz * seconds).round() < 1.0 => bail!("{rate_hz} Hz for {seconds} s is not even one frame"),
+            Pace::Abused { rate_hz: Some(hz), .. } if !(hz.is_finite() && hz > 0.0) => bail!("a flood of {hz} datagrams a second: give a rate > 0, or 0 for as fast as it can"),
             _ => {}
         }
     }
@@ -178,8 +187,18 @@ pub fn hosts(aircraft_dir: &Path, idle: Idle, loads: &[(usize, Pace)]) -> Result
             eprintln!("flexsim bench-hosts: {sessions} sessions, {}", match pace {
                 Pace::Lockstep { frames } => format!("lockstep, {frames} frames each"),
                 Pace::Rate { rate_hz, seconds } => format!("{rate_hz} Hz for {seconds} s"),
+                Pace::Abused { frames, rate_hz } => format!("lockstep, {frames} frames each, beside a flood of {}", rate_hz.map_or("as many datagrams a second as it can send".to_string(), |hz| format!("{hz} datagrams a second"))),
             });
-            drive(daemon, sessions, pace)
+            match pace {
+                Pace::Abused { frames, rate_hz } => {
+                    let flutter = flexsim::model::AircraftModel::load_named(aircraft_dir, "conf1")?.damping_flutter.context("conf1 has no flutter damping set for the flood")?;
+                    let flood = Flood::start(daemon, "conf1", flutter, rate_hz).context("starting the flood")?;
+                    let row = drive(daemon, sessions, Pace::Lockstep { frames });
+                    let stats = flood.stop().context("the flood failed")?;
+                    Ok(HostsRow { flood: Some(stats), ..row? })
+                }
+                _ => drive(daemon, sessions, pace),
+            }
         }).collect()
     })
 }
@@ -228,7 +247,7 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
     let mut hosts = open(&socket, n)?;
     let by_token: HashMap<u64, usize> = hosts.iter().enumerate().map(|(i, h)| (h.token, i)).collect();
     let (frames_each, period) = match pace {
-        Pace::Lockstep { frames } => (frames, Duration::ZERO),
+        Pace::Lockstep { frames } | Pace::Abused { frames, .. } => (frames, Duration::ZERO),
         Pace::Rate { rate_hz, seconds } => ((rate_hz * seconds).round() as u64, Duration::from_secs_f64(1.0 / rate_hz)),
     };
     let start = Instant::now();
@@ -303,7 +322,7 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
         sessions: n,
         rate_hz: match pace {
             Pace::Rate { rate_hz, .. } => Some(rate_hz),
-            Pace::Lockstep { .. } => None,
+            Pace::Lockstep { .. } | Pace::Abused { .. } => None,
         },
         frames,
         seconds,
@@ -312,6 +331,7 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
         p99_us: pct(0.99),
         max_us: pct(1.0),
         resends,
+        flood: None,
     })
 }
 
@@ -380,7 +400,14 @@ pub fn hosts_table(rows: &[HostsRow], idle: &str) -> String {
     let mut out = format!("flexsim bench-hosts: one daemon (idle {idle}), sessions from one polling thread\n  sessions  pace         frames   seconds   frames/s   p50 us   p99 us   max us  resends\n");
     for r in rows {
         let pace = r.rate_hz.map_or("lockstep".to_string(), |hz| format!("{hz} Hz"));
+        let pace = if r.flood.is_some() { "+ flood".to_string() } else { pace };
         out += &format!("  {:>8}  {pace:<10} {:>8} {:>9.2} {:>10.0} {:>8.1} {:>8.1} {:>8.1} {:>8}\n", r.sessions, r.frames, r.seconds, r.fps, r.p50_us, r.p99_us, r.max_us, r.resends);
+        if let Some(f) = &r.flood {
+            out += &format!(
+                "            the flood: {} datagrams in {:.2} s; {} computed ({} committed, {} diverged), {} refused for its budget (Error 13), {} replays, {} other errors\n",
+                f.sent, f.seconds, f.computed, f.committed, f.diverged, f.over_budget, f.replays, f.other_errors
+            );
+        }
     }
     out
 }

@@ -17,6 +17,7 @@ use std::time::{Duration, Instant};
 use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
+use crate::fair::{Budget, FairQueue, Kind};
 use crate::flex::{check_damping, CacheTolerance, FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
 use crate::idle::{Idle, Receiver};
 use crate::model::{AircraftModel, ModelError};
@@ -36,6 +37,14 @@ const MAX_WARNINGS_PER_INTERVAL: u32 = 64;
 const MAX_ECHO_CHARS: usize = 40;
 /// The longest a stop waits for the receive loop when its wake-up datagram does not arrive.
 const STOP_PATIENCE: Duration = Duration::from_millis(100);
+/// Datagrams waiting per source: more than a lockstep client ever has in flight, and more than
+/// the load generator's 100 paced sessions on one socket; beyond it a flood is dropped.
+const QUEUE_PER_SOURCE: usize = 128;
+/// Datagrams waiting in all (at most 4 MiB), whatever the number of (spoofed) sources.
+const QUEUE_CAPACITY: usize = 4096;
+/// At most this many datagrams are taken in per datagram served, so that a flood that never lets
+/// the socket run dry still gets served.
+const MAX_DRAIN: usize = 256;
 
 /// What the daemon serves and its limits.
 #[derive(Debug, Clone)]
@@ -102,39 +111,86 @@ pub async fn run(socket: UdpSocket, config: DaemonConfig, shutdown: impl Future<
     worker.await.map_err(|e| DaemonError::Worker(e.to_string()))?
 }
 
-/// The receive loop: a datagram in, its reply out, idle sessions swept, until `stop`.
+/// The receive loop: what the socket holds is drained into per-source queues, the sources are
+/// served one datagram each in turn (a reply out for each), idle sessions swept, until `stop`.
 fn serve(socket: &std::net::UdpSocket, config: DaemonConfig, stop: &AtomicBool) -> Result<(), DaemonError> {
     let sweep = sweep_period(config.idle_timeout);
     // Bounds how long a stop waits should the wake-up datagram be lost.
     let mut receiver = Receiver::new(socket, config.idle, sweep.min(STOP_PATIENCE))?;
     let mut sessions = Sessions::new(config);
+    let mut queue = FairQueue::new(QUEUE_PER_SOURCE, QUEUE_CAPACITY);
     let mut next_sweep = Instant::now() + sweep;
+    let mut drops = Drops::default();
     // One byte more than allowed, so that an oversized datagram is seen as such, not cut to fit.
     let mut buf = vec![0u8; MAX_DATAGRAM + 1];
     while !stop.load(Ordering::Relaxed) {
-        match receiver.recv_from(&mut buf) {
-            // The model work is a few small matrix products per frame (a matrix exponential
-            // when V, rho or dt move): short enough to do inline, which also keeps each
-            // session's frames in order.
-            Ok(Some((n, from))) if !stop.load(Ordering::Relaxed) => {
-                if let Some(reply) = sessions.handle(Instant::now(), from, &buf[..n])
-                    && let Err(e) = socket.send_to(&reply, from)
-                {
-                    debug!(%from, error = %e, "reply not sent");
+        // Wait (as the Idle strategy says) only with nothing queued; then take in whatever else
+        // has arrived, so that a datagram behind a flood in the socket's buffer gets its turn
+        // after one of the flood's, not after all of them.
+        let waited = queue.is_empty() && queued(receiver.recv_from(&mut buf), &buf, &mut queue)?;
+        if waited || !queue.is_empty() {
+            for _ in 0..MAX_DRAIN {
+                if !queued(receiver.try_recv_from(&mut buf), &buf, &mut queue)? {
+                    break;
                 }
             }
-            Ok(_) => {}
-            Err(e) if is_transient(&e) => debug!(error = %e, "receive failed; continuing"),
-            Err(e) => return Err(e.into()),
+        }
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        // The model work is a few small matrix products per frame (a matrix exponential when V,
+        // rho or dt move, bounded per session by its budget): short enough to do inline, one
+        // datagram per source in turn, which also keeps each session's frames in order.
+        if let Some((from, datagram)) = queue.pop() {
+            if let Some(reply) = sessions.handle(Instant::now(), from, &datagram)
+                && let Err(e) = socket.send_to(&reply, from)
+            {
+                debug!(%from, error = %e, "reply not sent");
+            }
+            queue.recycle(datagram);
         }
         let now = Instant::now();
         if now >= next_sweep {
             sessions.expire(now);
             next_sweep = now + sweep;
+            drops.report(now, queue.dropped());
         }
     }
     sessions.close_all("daemon shutdown");
     Ok(())
+}
+
+/// Queues what a receive gave; whether it gave a datagram. A transient error gave nothing.
+fn queued(received: std::io::Result<Option<(usize, SocketAddr)>>, buf: &[u8], queue: &mut FairQueue) -> Result<bool, DaemonError> {
+    match received {
+        Ok(Some((n, from))) => {
+            queue.push(from, &buf[..n]);
+            Ok(true)
+        }
+        Ok(None) => Ok(false),
+        Err(e) if is_transient(&e) => {
+            debug!(error = %e, "receive failed; continuing");
+            Ok(false)
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Datagrams the fair queue dropped: a source sending faster than it is served is worth a line,
+/// at most once a second.
+#[derive(Default)]
+struct Drops {
+    logged: u64,
+    at: Option<Instant>,
+}
+
+impl Drops {
+    fn report(&mut self, now: Instant, dropped: u64) {
+        if dropped > self.logged && self.at.is_none_or(|t| now.saturating_duration_since(t) >= WARN_INTERVAL) {
+            warn!(dropped = dropped - self.logged, per_source = QUEUE_PER_SOURCE, capacity = QUEUE_CAPACITY, "datagrams dropped: a source had more waiting than its queue holds (it sends faster than it is served)");
+            (self.logged, self.at) = (dropped, Some(now));
+        }
+    }
 }
 
 /// An empty datagram to the daemon's own address ends a blocking receive at once.
@@ -178,6 +234,8 @@ struct Session {
     /// has moved on: the same seq gets this reply, an older one an error, and neither changes state.
     last_equilibrium: Option<(u64, Vec<u8>)>,
     last_active: Instant,
+    /// What its expensive frames may still cost (issue 12: one session must not starve the others).
+    budget: Budget,
 }
 
 /// Why a request gets an Error reply. `in_session` marks requests with a valid token: only those
@@ -298,7 +356,7 @@ impl Sessions {
         let welcome = Welcome { nonce: hello.nonce, token, n_modes: model.n_modes() as u32, idle_timeout_s: self.config.idle_timeout.as_secs_f64() };
         let welcome = wire::encode(&Datagram::new(Body::Welcome(welcome)));
         info!(token = %format_args!("{token:016x}"), peer = %from, conf = %model.name, level = level.name(), sessions = self.sessions.len() + 1, "session opened");
-        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), welcome: welcome.clone(), next_seq: 0, last_reply: None, last_equilibrium: None, last_active: now };
+        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), welcome: welcome.clone(), next_seq: 0, last_reply: None, last_equilibrium: None, last_active: now, budget: Budget::new(now) };
         self.sessions.insert(token, session);
         Ok(welcome)
     }
@@ -324,7 +382,12 @@ impl Sessions {
             return Err(echo(Fault::new(ErrorCode::SequenceGap, gap_message(frame.seq, session.next_seq))));
         }
         let (flow, inputs) = checked_state(&frame.state, true).map_err(echo)?;
-        let out = session.stepper.step(flow, &inputs, frame.state.dt_s).map_err(|e| echo(flex_fault(e)))?;
+        // Known before the frame runs: once the budget is spent, it is refused having computed nothing.
+        session.budget.admit(now, Kind::Step, frame.seq, session.stepper.would_discretize(flow, None)).map_err(|e| echo(over_budget(e)))?;
+        let before = session.stepper.discretizations();
+        let out = session.stepper.step(flow, &inputs, frame.state.dt_s);
+        session.budget.settle(now, Kind::Step, frame.seq, session.stepper.discretizations() > before, out.is_err());
+        let out = out.map_err(|e| echo(flex_fault(e)))?;
         let reply = step_reply(frame.token, frame.seq, out);
         session.last_reply = Some((frame.seq, reply.clone()));
         session.next_seq += 1;
@@ -343,7 +406,11 @@ impl Sessions {
             }
         }
         let (flow, inputs) = checked_state(&frame.state, false).map_err(echo)?;
-        let out = session.stepper.equilibrium(flow, &inputs).map_err(|e| echo(flex_fault(e)))?;
+        // An equilibrium computes no transition; only a refused one is charged.
+        session.budget.admit(now, Kind::Equilibrium, frame.seq, false).map_err(|e| echo(over_budget(e)))?;
+        let out = session.stepper.equilibrium(flow, &inputs);
+        session.budget.settle(now, Kind::Equilibrium, frame.seq, false, out.is_err());
+        let out = out.map_err(|e| echo(flex_fault(e)))?;
         let reply = step_reply(frame.token, frame.seq, out);
         session.last_equilibrium = Some((frame.seq, reply.clone()));
         Ok(reply)
@@ -463,6 +530,10 @@ fn flex_fault(e: FlexError) -> Fault {
         FlexError::SingularMass { .. } | FlexError::NoEquilibrium { .. } | FlexError::TooManyModes { .. } | FlexError::NoSchurForm => Fault::new(ErrorCode::Internal, e.to_string()),
         FlexError::Diverged { .. } => Fault::new(ErrorCode::Diverged, format!("{e}: send an Equilibrium to restart from the static equilibrium, or open a session with stable dampings")),
     }
+}
+
+fn over_budget(e: crate::fair::OverBudget) -> Fault {
+    Fault::new(ErrorCode::OverBudget, e.to_string())
 }
 
 fn model_fault(e: ModelError) -> Fault {

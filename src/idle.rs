@@ -100,6 +100,17 @@ impl<'s> Receiver<'s> {
         }
     }
 
+    /// A datagram already waiting, or `Ok(None)` at once: how a busy loop drains the socket
+    /// between the datagrams it serves.
+    pub fn try_recv_from(&mut self, buf: &mut [u8]) -> io::Result<Option<(usize, SocketAddr)>> {
+        self.set_nonblocking(true)?;
+        match self.socket.recv_from(buf) {
+            Ok(got) => Ok(Some(got)),
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+
     /// Only on a change: a mode switch is a system call, and a busy end never blocks.
     fn set_nonblocking(&mut self, on: bool) -> io::Result<()> {
         if self.nonblocking != on {
@@ -125,6 +136,11 @@ mod tests {
             tx.send_to(b"abc", rx.local_addr().unwrap()).unwrap();
             let (n, from) = r.recv_from(&mut buf).unwrap().expect("the datagram");
             assert_eq!((&buf[..n], from), (&b"abc"[..], tx.local_addr().unwrap()), "{idle:?}");
+            assert_eq!(r.try_recv_from(&mut buf).unwrap(), None, "{idle:?}");
+            tx.send_to(b"de", rx.local_addr().unwrap()).unwrap();
+            // Loopback delivers at once, but give a loaded machine a moment.
+            let got = (0..1000).find_map(|_| r.try_recv_from(&mut buf).unwrap().or_else(|| { std::thread::sleep(Duration::from_millis(1)); None }));
+            assert_eq!(got.map(|(n, _)| n), Some(2), "{idle:?}");
         }
     }
 }

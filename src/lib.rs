@@ -9,12 +9,14 @@
 //! --realtime`, FlightGear) through JSBSim's own sockets.
 //! [`jsbsim_xml`] and [`jsbsim_scripts`] turn a configuration into its JSBSim aircraft and scripts.
 
+pub mod abuse;
 pub mod analysis;
 pub mod atmosphere;
 pub mod convergence;
 pub mod coupled;
 pub mod daemon;
 pub mod discretize;
+pub mod fair;
 pub mod flex;
 pub mod identify;
 pub mod idle;

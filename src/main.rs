@@ -258,6 +258,12 @@ enum Command {
         /// How long the paced load runs.
         #[arg(long, default_value_t = 10.0)]
         paced_seconds: f64,
+        /// Also one lockstep session of --frames frames beside a session flooding the daemon
+        /// with frames that each compute a new transition or are refused after computing (issue
+        /// 12), at this many datagrams a second (0: as fast as it can); prints the lockstep
+        /// session's latency and what the flood was refused.
+        #[arg(long)]
+        abuse: Option<f64>,
         #[arg(long)]
         json: bool,
         #[command(flatten)]
@@ -523,10 +529,13 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", bench::jsbsim_table(&b));
             }
         }
-        Command::BenchHosts { sessions, frames, paced_sessions, rate_hz, paced_seconds, json, idle } => {
+        Command::BenchHosts { sessions, frames, paced_sessions, rate_hz, paced_seconds, abuse, json, idle } => {
             let mut loads: Vec<(usize, bench::Pace)> = sessions.iter().map(|&n| (n, bench::Pace::Lockstep { frames })).collect();
             if paced_sessions > 0 {
                 loads.push((paced_sessions, bench::Pace::Rate { rate_hz, seconds: paced_seconds }));
+            }
+            if let Some(hz) = abuse {
+                loads.push((1, bench::Pace::Abused { frames, rate_hz: (hz != 0.0).then_some(hz) }));
             }
             let rows = bench::hosts(&dir, idle.daemon(), &loads)?;
             if json {

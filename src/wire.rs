@@ -173,6 +173,10 @@ pub enum ErrorCode {
     /// The session's flexible state would overflow (a damping set that flutters): the frame is
     /// refused, nothing advances, an Equilibrium restarts the session.
     Diverged = 12,
+    /// The session spent its compute budget (new state transitions, frames refused after
+    /// computing; `fair::Budget`): this frame would cost more, so it is refused before anything is
+    /// computed and nothing advances; the message says when to resend.
+    OverBudget = 13,
 }
 
 impl ErrorCode {

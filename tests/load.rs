@@ -2,8 +2,11 @@
 //! 127.0.0.1, every session on a client thread of its own, lockstep as the bridge is. Each
 //! session flies its own inputs on its own configuration and speed, and every reply must equal,
 //! bit for bit, a local `FlexStepper` driven identically: no crossed, lost or repeated state.
-//! Prints throughput and the reply latency's percentiles (not asserted: they depend on the
-//! machine) straight to stderr, past the test harness's capture, so `make test` shows them.
+//! Then one session flooding the daemon with expensive and refused frames (issue 12) beside a
+//! lockstep client, which must get the replies of an undisturbed run while the flood stays within
+//! its compute budget. Prints throughput and the reply latency's percentiles (not asserted: they
+//! depend on the machine; `flexsim bench-hosts --abuse` measures them) straight to stderr, past
+//! the test harness's capture, so `make test` shows them.
 
 use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};
@@ -11,7 +14,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use flexsim::abuse::Flood;
 use flexsim::daemon::{self, DaemonConfig};
+use flexsim::fair;
 use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
 use flexsim::wire::{self, Body, Datagram, FlightState, Frame, Hello};
@@ -186,5 +191,88 @@ fn sixty_four_sessions_of_ten_thousand_frames_never_cross() {
         percentile(&all, 0.50),
         percentile(&all, 0.99),
         all[all.len() - 1],
+    );
+}
+
+/// An in-process daemon on 127.0.0.1: its address, and what stops it.
+fn spawn_daemon() -> (SocketAddr, impl FnOnce()) {
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let socket = runtime.block_on(tokio::net::UdpSocket::bind("127.0.0.1:0")).unwrap();
+    let addr = socket.local_addr().unwrap();
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = std::thread::spawn(move || {
+        runtime.block_on(daemon::run(socket, DaemonConfig::new(aircraft_dir()), async {
+            let _ = stopped.await;
+        }))
+    });
+    (addr, move || {
+        stop.send(()).unwrap();
+        server.join().unwrap().unwrap();
+    })
+}
+
+const GOOD_FRAMES: u64 = 1000;
+
+/// A lockstep client's run: each reply's bytes past the session token, and each frame's latency (µs).
+fn lockstep(daemon: SocketAddr, nonce: u64) -> (Vec<Vec<u8>>, Vec<u32>) {
+    let plan = Plan::of(1);
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket.connect(daemon).unwrap();
+    socket.set_read_timeout(Some(RESEND)).unwrap();
+    let hello = Hello { nonce, conf: plan.conf.into(), level: 2, damping: vec![], initial: 1, state: plan.state(0) };
+    let (welcome, _) = ask(&socket, &wire::encode(&Datagram::new(Body::Hello(hello))), |b| matches!(b, Body::Welcome(w) if w.nonce == nonce));
+    let Body::Welcome(w) = welcome else { unreachable!() };
+    let (mut replies, mut latencies) = (Vec::new(), Vec::new());
+    for k in 0..GOOD_FRAMES {
+        let request = wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq: k, state: plan.state(k) })));
+        let t0 = Instant::now();
+        let (reply, _) = ask(&socket, &request, |b| matches!(b, Body::StepReply(r) if r.seq == k) || matches!(b, Body::Error(e) if e.seq == k));
+        latencies.push(t0.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
+        let Body::StepReply(r) = reply else { panic!("the good client's frame {k}: {reply:?}") };
+        let bytes = wire::encode(&Datagram::new(Body::StepReply(r)));
+        // magic, version, kind, token: 18 bytes, the token the only thing a session's own.
+        replies.push(bytes[18..].to_vec());
+    }
+    ask(&socket, &wire::encode(&Datagram::new(Body::Close { token: w.token })), |b| matches!(b, Body::Closed { token } if *token == w.token));
+    (replies, latencies)
+}
+
+#[test]
+fn a_flooding_session_changes_nothing_for_a_lockstep_client_and_stays_within_its_budget() {
+    let (addr, stop) = spawn_daemon();
+    let (undisturbed, _) = lockstep(addr, 1);
+    let model = AircraftModel::load_named(&aircraft_dir(), "conf1").unwrap();
+    let flood = Flood::start(addr, "conf1", model.damping_flutter.clone().expect("conf1 has a flutter set"), None).unwrap();
+    let (disturbed, mut latencies) = lockstep(addr, 2);
+    // However the machine's load split the time, the flood runs until the budget has refused it.
+    let waited = Instant::now();
+    while flood.over_budget() == 0 && waited.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let stats = flood.stop().unwrap();
+    stop();
+
+    assert_eq!(disturbed.len(), GOOD_FRAMES as usize, "every good frame is answered");
+    if let Some(k) = (0..disturbed.len()).find(|&k| disturbed[k] != undisturbed[k]) {
+        panic!("the flood changed the good client's reply to frame {k}");
+    }
+    assert!(stats.over_budget > 0, "the flood was never refused for its budget: {stats:?}");
+    let allowed = fair::BURST + fair::PER_SECOND * stats.seconds;
+    assert!(stats.computed as f64 <= allowed + 1.0, "the flood had {} frames computed in {:.2} s, beyond its budget of {allowed:.0}: {stats:?}", stats.computed, stats.seconds);
+    latencies.sort_unstable();
+    let _ = writeln!(
+        std::io::stderr(),
+        "load, flood: good client p50 {} us, p99 {} us, max {} us over {GOOD_FRAMES} frames; the flood: {} sent in {:.2} s, {} computed ({} committed, {} diverged), {} refused for its budget, {} replays, {} other errors",
+        percentile(&latencies, 0.50),
+        percentile(&latencies, 0.99),
+        latencies[latencies.len() - 1],
+        stats.sent,
+        stats.seconds,
+        stats.computed,
+        stats.committed,
+        stats.diverged,
+        stats.over_budget,
+        stats.replays,
+        stats.other_errors,
     );
 }

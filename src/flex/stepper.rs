@@ -166,6 +166,30 @@ impl FlexStepper {
         self.discretizations
     }
 
+    /// Whether the next frame at `flow` would compute a state transition (the expensive part of a
+    /// frame, five matrix exponentials per half), without computing anything: the daemon asks
+    /// before a frame, to refuse it cheaply once a session has spent its compute budget.
+    /// `elapsed_s` as in [`Self::step_after`]; None for [`Self::step`] (the last frame's time step).
+    /// An equilibrium never computes one.
+    pub fn would_discretize(&self, flow: FlowCondition, elapsed_s: Option<f64>) -> bool {
+        if self.level != Level::Dynamic || !self.stepped {
+            return false;
+        }
+        let elapsed = elapsed_s.unwrap_or(self.now.dt_next_s);
+        self.cached(self.mid_flow(flow), elapsed).is_none()
+    }
+
+    /// The flow condition halfway from the last frame to one at `flow`, where a frame's transition is taken.
+    fn mid_flow(&self, flow: FlowCondition) -> FlowCondition {
+        FlowCondition { speed_m_s: 0.5 * (self.now.flow.speed_m_s + flow.speed_m_s), density_kg_m3: 0.5 * (self.now.flow.density_kg_m3 + flow.density_kg_m3) }
+    }
+
+    /// The cached transition that serves a frame at `mid` over `elapsed`, the newest first.
+    fn cached(&self, mid: FlowCondition, elapsed: f64) -> Option<usize> {
+        let t = self.tolerance;
+        self.cache.iter().rposition(|c| near(mid.speed_m_s, c.flow.speed_m_s, t.relative_flow) && near(mid.density_kg_m3, c.flow.density_kg_m3, t.relative_flow) && near(elapsed, c.dt_s, t.relative_dt))
+    }
+
     /// Starts from the static aeroelastic equilibrium of a rigid state (zero at the rigid level).
     pub fn set_equilibrium(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<(), FlexError> {
         self.equilibrium(flow, inputs).map(|_| ())
@@ -269,10 +293,9 @@ impl FlexStepper {
                 set_static(&mut self.next.x[h], &self.next.eta_static[h]);
             }
         } else if self.stepped {
-            let mid = FlowCondition { speed_m_s: 0.5 * (self.now.flow.speed_m_s + flow.speed_m_s), density_kg_m3: 0.5 * (self.now.flow.density_kg_m3 + flow.density_kg_m3) };
+            let mid = self.mid_flow(flow);
             let mid_scalars = Scalars::new(&self.model, mid.speed_m_s, mid.density_kg_m3);
-            let tolerance = self.tolerance;
-            found = self.cache.iter().rposition(|c| near(mid.speed_m_s, c.flow.speed_m_s, tolerance.relative_flow) && near(mid.density_kg_m3, c.flow.density_kg_m3, tolerance.relative_flow) && near(elapsed, c.dt_s, tolerance.relative_dt));
+            found = self.cached(mid, elapsed);
             let transition = match found {
                 Some(i) => &self.cache[i],
                 None => &*fresh.insert(discretize(&self.model, &self.parts, mid, elapsed)?),
@@ -670,6 +693,26 @@ mod tests {
         s.step(cruise(), &inputs(), 0.01).unwrap();
         s.step(cruise(), &inputs(), 0.01).unwrap();
         assert_eq!(s.discretizations(), 3 + 2 * CACHED_FLOWS as u64);
+    }
+
+    /// The daemon's budget relies on it: the query says beforehand exactly which frames compute
+    /// a transition, across cache hits, misses, evictions and changes of time step.
+    #[test]
+    fn would_discretize_predicts_every_frame() {
+        for level in [Level::Rigid, Level::QuasiStatic, Level::Dynamic] {
+            let mut s = stepper("conf1", level);
+            for k in 0..400u32 {
+                let t = f64::from(k) * 0.01;
+                let flow = FlowCondition { speed_m_s: 224.6 * (1.0 + 0.05 * (0.7 * t).sin()), density_kg_m3: 0.41271 * (1.0 + 0.01 * (3.0 * t).sin()) };
+                let dt = if k % 97 < 50 { 0.01 } else { 0.02 };
+                let (predicted, before) = (s.would_discretize(flow, None), s.discretizations());
+                s.step(flow, &smooth(t), dt).unwrap();
+                assert_eq!(predicted, s.discretizations() > before, "{level:?} frame {k}");
+            }
+            assert_eq!(s.discretizations() > 0, level == Level::Dynamic, "{level:?}");
+            let later = FlowCondition { speed_m_s: 150.0, ..cruise() };
+            assert_eq!(s.would_discretize(later, Some(0.01)), level == Level::Dynamic);
+        }
     }
 
     /// A refused frame changes nothing: the frames after it are bit for bit those of a stepper
