@@ -159,8 +159,10 @@ fn run(socket: &UdpSocket, token: u64, mut seq: u64, rate_hz: Option<f64>, stop:
             }
             over_budget.store(stats.over_budget, Ordering::Relaxed);
         }
+        // Paced, it sleeps to its next datagram: an abuser on another machine would not take
+        // a core of the daemon's, and on a small one a spinning flood measures the scheduler.
         if period.is_some() {
-            std::hint::spin_loop();
+            std::thread::sleep(due.saturating_duration_since(Instant::now()));
         }
     }
     // The replies still on their way.

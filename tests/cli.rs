@@ -205,8 +205,20 @@ fn bench_hosts_reports_every_load_under_every_idle_strategy() {
     }
 }
 
+/// `--abuse`: one more lockstep load, beside a flood whose counts are reported (issue 12).
+#[test]
+fn bench_hosts_abuse_adds_a_load_beside_a_flood() {
+    let j = json(&["bench-hosts", "--sessions", "1", "--frames", "40", "--paced-sessions", "0", "--abuse", "2000", "--json"]);
+    let loads = j["loads"].as_array().unwrap();
+    assert_eq!(loads.len(), 2, "{j}");
+    assert!(loads[0].get("flood").is_none() && loads[1]["frames"] == 40, "{j}");
+    let flood = &loads[1]["flood"];
+    assert!(flood["sent"].as_u64().unwrap() > 0 && flood["computed"].as_u64().is_some() && flood["over_budget"].as_u64().is_some(), "{j}");
+}
+
 #[test]
 fn bench_bad_options_are_named() {
+    assert!(failure(&["bench-hosts", "--abuse=-5"]).contains("give a rate > 0"));
     assert!(failure(&["bench-hosts", "--sessions", "0"]).contains("at least 1"));
     assert!(failure(&["bench-hosts", "--sessions", "1", "--rate-hz", "0"]).contains("must be finite and > 0"));
     assert!(failure(&["bench-hosts", "--idle", "busy"]).contains("spin-then-block"));
