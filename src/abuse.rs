@@ -1,4 +1,4 @@
-//! The flood of issue 12, as a load generator for the daemon's own tests and benchmarks
+//! A flood of expensive frames, as a load generator for the daemon's own tests and benchmarks
 //! (tests/load.rs, `flexsim bench-hosts --abuse`). One session, on a socket of its own and with a
 //! damping set that flutters, first flies steadily (cheap frames: one transition, then the cache)
 //! until it diverges; then it sends Steps as fast as it can (or at a given rate), replaying the

@@ -5,7 +5,7 @@
 //!   dynamic level against an in-process daemon; frames per second of each.
 //! - [`hosts`]: many sessions against one daemon from a load generator on a thread of its own:
 //!   lockstep as fast as the daemon answers, and paced as real-time hosts are; with `--abuse`,
-//!   a lockstep session beside a session flooding the daemon with expensive frames (issue 12).
+//!   a lockstep session beside a session flooding the daemon with expensive frames.
 
 use std::collections::HashMap;
 use std::net::{SocketAddr, UdpSocket};

@@ -233,7 +233,7 @@ struct Session {
     /// has moved on: the same seq gets this reply, an older one an error, and neither changes state.
     last_equilibrium: Option<(u64, Vec<u8>)>,
     last_active: Instant,
-    /// What its expensive frames may still cost (issue 12: one session must not starve the others).
+    /// What its expensive frames may still cost (one session must not starve the others).
     budget: Budget,
 }
 

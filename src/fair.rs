@@ -1,4 +1,4 @@
-//! Fairness between the daemon's clients (issue 12): one session must not starve the others.
+//! Fairness between the daemon's clients: one session must not starve the others.
 //! Two parts, both sans-IO (time and bytes are passed in), so that their rules are unit-tested:
 //!
 //! - [`Budget`]: each session's expensive work is a token bucket. A frame whose stepper computes a

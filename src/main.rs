@@ -259,9 +259,9 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         paced_seconds: f64,
         /// Also one lockstep session of --frames frames beside a session flooding the daemon
-        /// with frames that each compute a new transition or are refused after computing (issue
-        /// 12), at this many datagrams a second (0: as fast as it can); prints the lockstep
-        /// session's latency and what the flood was refused.
+        /// with frames that each compute a new transition or are refused after computing, at
+        /// this many datagrams a second (0: as fast as it can); prints the lockstep session's
+        /// latency and what the flood was refused.
         #[arg(long)]
         abuse: Option<f64>,
         #[arg(long)]

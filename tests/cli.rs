@@ -213,7 +213,7 @@ fn bench_hosts_reports_every_load_under_every_idle_strategy() {
     }
 }
 
-/// `--abuse`: one more lockstep load, beside a flood whose counts are reported (issue 12).
+/// `--abuse`: one more lockstep load, beside a flood whose counts are reported.
 #[test]
 fn bench_hosts_abuse_adds_a_load_beside_a_flood() {
     let j = json(&["bench-hosts", "--sessions", "1", "--frames", "40", "--paced-sessions", "0", "--abuse", "2000", "--json"]);

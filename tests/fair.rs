@@ -1,4 +1,4 @@
-//! The compute budget of issue 12 through `Sessions::handle`, sans-IO (the time is passed in):
+//! The compute budget through `Sessions::handle`, sans-IO (the time is passed in):
 //! a session that keeps making the daemon compute new transitions, or replays a frame refused
 //! after computing, is refused with Error 13 before anything is computed once it has spent its
 //! budget, and the refusal changes nothing in it.

@@ -2,7 +2,7 @@
 //! 127.0.0.1, every session on a client thread of its own, lockstep as the bridge is. Each
 //! session flies its own inputs on its own configuration and speed, and every reply must equal,
 //! bit for bit, a local `FlexStepper` driven identically: no crossed, lost or repeated state.
-//! Then one session flooding the daemon with expensive and refused frames (issue 12) beside a
+//! Then one session flooding the daemon with expensive and refused frames beside a
 //! lockstep client, which must get the replies of an undisturbed run while the flood stays within
 //! its compute budget. Prints throughput and the reply latency's percentiles (not asserted: they
 //! depend on the machine; `flexsim bench-hosts --abuse` measures them) straight to stderr, past
