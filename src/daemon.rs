@@ -54,12 +54,16 @@ pub struct DaemonConfig {
     pub idle: Idle,
     /// When a session's stepper may reuse a state transition (`--cache-tolerance`).
     pub cache: CacheTolerance,
+    /// Whether each session's expensive frames are held to the compute budget (src/fair.rs).
+    /// `flexsim serve` holds them; the daemon `flexsim fly` starts in-process serves only its own
+    /// bridge on loopback, and with `--cache-tolerance 0` computes a transition every frame.
+    pub compute_budget: bool,
 }
 
 impl DaemonConfig {
     /// The defaults of the spec: 256 sessions, 60 s idle timeout; spin-then-block.
     pub fn new(aircraft_dir: impl Into<PathBuf>) -> Self {
-        DaemonConfig { aircraft_dir: aircraft_dir.into(), max_sessions: DEFAULT_MAX_SESSIONS, idle_timeout: DEFAULT_IDLE_TIMEOUT, idle: Idle::default(), cache: CacheTolerance::default() }
+        DaemonConfig { aircraft_dir: aircraft_dir.into(), max_sessions: DEFAULT_MAX_SESSIONS, idle_timeout: DEFAULT_IDLE_TIMEOUT, idle: Idle::default(), cache: CacheTolerance::default(), compute_budget: true }
     }
 
     pub fn check(&self) -> Result<(), DaemonError> {
@@ -375,6 +379,7 @@ impl Sessions {
     }
 
     fn step(&mut self, now: Instant, from: SocketAddr, frame: Frame) -> Result<Vec<u8>, Fault> {
+        let budgeted = self.config.compute_budget;
         let echo = |f: Fault| f.about(frame.token, frame.seq).in_session();
         let session = self.session(now, from, frame.token, frame.seq)?;
         if let Some((seq, reply)) = &session.last_reply
@@ -387,10 +392,14 @@ impl Sessions {
         }
         let (flow, inputs) = checked_state(&frame.state, true).map_err(echo)?;
         // Known before the frame runs: once the budget is spent, it is refused having computed nothing.
-        session.budget.admit(now, Kind::Step, frame.seq, session.stepper.would_discretize(flow, None)).map_err(|e| echo(over_budget(e)))?;
+        if budgeted {
+            session.budget.admit(now, Kind::Step, frame.seq, session.stepper.would_discretize(flow, None)).map_err(|e| echo(over_budget(e)))?;
+        }
         let before = session.stepper.discretizations();
         let out = session.stepper.step(flow, &inputs, frame.state.dt_s);
-        session.budget.settle(now, Kind::Step, frame.seq, session.stepper.discretizations() > before, out.is_err());
+        if budgeted {
+            session.budget.settle(now, Kind::Step, frame.seq, session.stepper.discretizations() > before, out.is_err());
+        }
         let out = out.map_err(|e| echo(flex_fault(e)))?;
         let reply = step_reply(frame.token, frame.seq, out);
         session.last_reply = Some((frame.seq, reply.clone()));
@@ -399,6 +408,7 @@ impl Sessions {
     }
 
     fn equilibrium(&mut self, now: Instant, from: SocketAddr, frame: Frame) -> Result<Vec<u8>, Fault> {
+        let budgeted = self.config.compute_budget;
         let echo = |f: Fault| f.about(frame.token, frame.seq).in_session();
         let session = self.session(now, from, frame.token, frame.seq)?;
         if let Some((last, reply)) = &session.last_equilibrium {
@@ -416,9 +426,13 @@ impl Sessions {
         }
         let (flow, inputs) = checked_state(&frame.state, false).map_err(echo)?;
         // An equilibrium computes no transition; only a refused one is charged.
-        session.budget.admit(now, Kind::Equilibrium, frame.seq, false).map_err(|e| echo(over_budget(e)))?;
+        if budgeted {
+            session.budget.admit(now, Kind::Equilibrium, frame.seq, false).map_err(|e| echo(over_budget(e)))?;
+        }
         let out = session.stepper.equilibrium(flow, &inputs);
-        session.budget.settle(now, Kind::Equilibrium, frame.seq, false, out.is_err());
+        if budgeted {
+            session.budget.settle(now, Kind::Equilibrium, frame.seq, false, out.is_err());
+        }
         let out = out.map_err(|e| echo(flex_fault(e)))?;
         let reply = step_reply(frame.token, frame.seq, out);
         session.last_equilibrium = Some((frame.seq, reply.clone()));

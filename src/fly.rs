@@ -84,6 +84,8 @@ pub struct CacheArgs {
     /// Relative change of V and rho within which the daemon reuses a discretized state transition
     /// (default 0.003; 0: only for the very same flow condition). The loads and the static
     /// equilibrium follow every frame's V and rho exactly whatever this is (README, Fidelity).
+    /// `flexsim serve` holds each session to 32 new transitions a second after a burst of 128
+    /// (Error 13 beyond); the daemon of `fly` and `compare` serves only its own bridge, unbounded.
     #[arg(long, value_name = "REL")]
     pub cache_tolerance: Option<f64>,
     /// How many flow conditions' transitions each session keeps (default 16). A session's memory
@@ -223,7 +225,9 @@ impl BridgeSetup {
 
 /// A daemon on 127.0.0.1 (a free port) for the duration of `f`.
 pub fn with_daemon<T>(aircraft_dir: &Path, idle: Idle, cache: CacheTolerance, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
-    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), idle, cache, ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
+    // Its only client is this run's bridge on loopback: no compute budget (with --cache-tolerance
+    // 0 every frame computes a transition, by the user's choice).
+    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), idle, cache, compute_budget: false, ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
     let socket = runtime.block_on(tokio::net::UdpSocket::bind("127.0.0.1:0")).context("binding a loopback UDP port for the daemon")?;
     let port = socket.local_addr()?.port();

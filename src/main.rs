@@ -516,7 +516,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Serve { bind, max_sessions, idle_timeout_s, idle, cache, .. } => {
             let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
-            serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout, idle: idle.daemon(), cache: cache.tolerance()? })?;
+            serve(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout, idle: idle.daemon(), cache: cache.tolerance()?, compute_budget: true })?;
         }
         Command::Bench { conf, script, frames, repeat, profile, json, bridge } => {
             let m = load(&dir, &conf)?;
