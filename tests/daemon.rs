@@ -14,6 +14,9 @@ use flexsim::flex::{FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs,
 use flexsim::model::AircraftModel;
 use flexsim::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome};
 use tokio::net::UdpSocket;
+
+mod common;
+use common::Log;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
@@ -387,42 +390,14 @@ fn the_binary_serves_on_a_free_port() {
 
 // ---- the bad-input suite --------------------------------------------------------------------
 
-/// The daemon's log, captured in-process for the whole test binary: a global subscriber, since
-/// a thread-scoped one misses callsites that other tests' threads reached first (tracing caches
-/// each callsite's interest). Tests tell their lines apart by the peers' addresses, unique per
-/// socket.
-#[derive(Clone, Default)]
-struct Log(Arc<std::sync::Mutex<Vec<u8>>>);
-
-impl std::io::Write for Log {
-    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
-        self.0.lock().unwrap().extend_from_slice(b);
-        Ok(b.len())
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-impl<'a> tracing_subscriber::fmt::MakeWriter<'a> for Log {
-    type Writer = Log;
-
-    fn make_writer(&'a self) -> Log {
-        self.clone()
-    }
-}
-
+// The daemon's log (tests/common), captured in-process for the whole test binary: a global
+// subscriber, since a thread-scoped one misses callsites that other tests' threads reached first
+// (tracing caches each callsite's interest). Tests tell their lines apart by the peers'
+// addresses, unique per socket.
 impl Log {
     fn capture() -> Log {
         static LOG: std::sync::OnceLock<Log> = std::sync::OnceLock::new();
-        LOG.get_or_init(|| {
-            let log = Log::default();
-            let subscriber = tracing_subscriber::fmt().with_writer(log.clone()).with_ansi(false).with_max_level(tracing::Level::INFO).finish();
-            tracing::subscriber::set_global_default(subscriber).expect("the only global subscriber");
-            log
-        })
-        .clone()
+        LOG.get_or_init(Log::install).clone()
     }
 
     fn lines(&self) -> Vec<String> {

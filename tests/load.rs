@@ -151,15 +151,7 @@ fn percentile(sorted: &[u32], p: f64) -> u32 {
 
 #[test]
 fn sixty_four_sessions_of_ten_thousand_frames_never_cross() {
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
-    let socket = runtime.block_on(tokio::net::UdpSocket::bind("127.0.0.1:0")).unwrap();
-    let addr = socket.local_addr().unwrap();
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = std::thread::spawn(move || {
-        runtime.block_on(daemon::run(socket, DaemonConfig::new(aircraft_dir()), async {
-            let _ = stopped.await;
-        }))
-    });
+    let (addr, stop) = spawn_daemon();
     let models: Vec<Arc<AircraftModel>> = ["conf1", "conf2", "conf3"].iter().map(|c| Arc::new(AircraftModel::load_named(&aircraft_dir(), c).unwrap())).collect();
 
     let start = Instant::now();
@@ -171,8 +163,7 @@ fn sixty_four_sessions_of_ten_thousand_frames_never_cross() {
         .collect();
     let outcomes: Vec<Outcome> = clients.into_iter().map(|c| c.join().expect("a session failed")).collect();
     let wall = start.elapsed();
-    stop.send(()).unwrap();
-    server.join().unwrap().unwrap();
+    stop();
 
     let checksums: std::collections::HashSet<u64> = outcomes.iter().map(|o| o.checksum).collect();
     assert_eq!(checksums.len(), SESSIONS, "two sessions saw the same replies");

@@ -4,33 +4,13 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use flexsim::daemon::{DaemonConfig, Sessions};
 use flexsim::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello};
 
-#[derive(Clone, Default)]
-struct Log(Arc<Mutex<Vec<u8>>>);
-
-impl std::io::Write for Log {
-    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
-        self.0.lock().unwrap().extend_from_slice(b);
-        Ok(b.len())
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-impl<'a> tracing_subscriber::fmt::MakeWriter<'a> for Log {
-    type Writer = Log;
-
-    fn make_writer(&'a self) -> Log {
-        self.clone()
-    }
-}
+mod common;
+use common::Log;
 
 fn cruise() -> FlightState {
     FlightState { v_m_s: 224.6, rho_kg_m3: 0.41271, alpha_rad: 0.02, surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt_s: 1.0 / 120.0, ..Default::default() }
@@ -46,9 +26,7 @@ fn hello(nonce: u64, conf: &str) -> Vec<u8> {
 
 #[test]
 fn a_hundred_thousand_hostile_datagrams_write_a_bounded_log() {
-    let log = Log::default();
-    let subscriber = tracing_subscriber::fmt().with_writer(log.clone()).with_ansi(false).with_max_level(tracing::Level::INFO).finish();
-    tracing::subscriber::set_global_default(subscriber).expect("the only subscriber of this binary");
+    let log = Log::install();
 
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft");
     let mut s = Sessions::new(DaemonConfig { max_sessions: 2, ..DaemonConfig::new(dir) });
