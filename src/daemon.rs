@@ -30,6 +30,9 @@ pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
 /// How far an Equilibrium's seq may move past the last one: a seq near 2^64 would make every
 /// later Equilibrium stale and the session impossible to restart.
 const MAX_EQUILIBRIUM_JUMP: u64 = 1 << 32;
+/// How many times a session may move to another address (a resent Hello from there): enough for a
+/// client whose NAT rebinds now and then, and a bound on the addresses a session remembers.
+const MAX_MOVES: usize = 8;
 /// Echoed configuration names are cut to this many characters in messages.
 const MAX_ECHO_CHARS: usize = 40;
 /// The longest a stop waits for the receive loop when its wake-up datagram does not arrive.
@@ -116,6 +119,7 @@ pub async fn run(socket: UdpSocket, config: DaemonConfig, shutdown: impl Future<
 /// served one datagram each in turn (a reply out for each), idle sessions swept, until `stop`.
 fn serve(socket: &std::net::UdpSocket, config: DaemonConfig, stop: &AtomicBool) -> Result<(), DaemonError> {
     let sweep = sweep_period(config.idle_timeout);
+    widen_receive_buffer(socket);
     // Bounds how long a stop waits should the wake-up datagram be lost.
     let mut receiver = Receiver::new(socket, config.idle, sweep.min(STOP_PATIENCE))?;
     let mut sessions = Sessions::new(config);
@@ -159,6 +163,19 @@ fn serve(socket: &std::net::UdpSocket, config: DaemonConfig, stop: &AtomicBool) 
     }
     sessions.close_all("daemon shutdown");
     Ok(())
+}
+
+/// The socket's receive buffer, asked for (the system caps it at `net.core.rmem_max`). The default
+/// (some 200 datagrams on Linux) fills in 3 ms under a flood of 64,000 a second, and what the
+/// kernel drops it drops without regard to source: a lockstep client's frame then waits a resend.
+const RECEIVE_BUFFER: usize = 4 << 20;
+
+fn widen_receive_buffer(socket: &std::net::UdpSocket) {
+    let socket = socket2::SockRef::from(socket);
+    if let Err(e) = socket.set_recv_buffer_size(RECEIVE_BUFFER) {
+        debug!(error = %e, "the receive buffer keeps its default size");
+    }
+    debug!(bytes = ?socket.recv_buffer_size().ok(), "receive buffer");
 }
 
 /// Queues what a receive gave; whether it gave a datagram. A transient error gave nothing.
@@ -225,11 +242,13 @@ struct Session {
     conf: String,
     level: Level,
     stepper: FlexStepper,
-    /// The Hello, the address it came from and its Welcome, to answer a resent Hello (a lost
-    /// Welcome) with the same session, also once the session has moved to another port.
+    /// The Hello and its Welcome, to answer a resent Hello (a lost Welcome, or a client that
+    /// moved) with the same session.
     hello: Vec<u8>,
-    hello_from: SocketAddr,
     welcome: Vec<u8>,
+    /// The addresses the session was at before `peer`, oldest first: a Hello from one of them is a
+    /// late duplicate and moves nothing.
+    left: Vec<SocketAddr>,
     next_seq: u64,
     last_reply: Option<(u64, Vec<u8>)>,
     /// The last Equilibrium's seq and reply. Equilibrium seqs increase, so that a duplicate
@@ -250,11 +269,14 @@ struct Fault {
     code: ErrorCode,
     message: String,
     in_session: bool,
+    /// Logged and counted, but not answered (a refusal for the budget within the interval of one
+    /// that was).
+    unanswered: bool,
 }
 
 impl Fault {
     fn new(code: ErrorCode, message: impl Into<String>) -> Self {
-        Fault { token: 0, seq: 0, code, message: message.into(), in_session: false }
+        Fault { token: 0, seq: 0, code, message: message.into(), in_session: false, unanswered: false }
     }
 
     fn about(self, token: u64, seq: u64) -> Self {
@@ -297,6 +319,9 @@ impl Sessions {
             Ok(reply) => Some(reply),
             Err(fault) => {
                 self.warnings.warn(now, from, &fault);
+                if fault.unanswered {
+                    return None;
+                }
                 let budget = if fault.in_session { MAX_DATAGRAM } else { datagram.len() };
                 wire::encode_error(fault.token, fault.seq, fault.code, &fault.message, budget)
             }
@@ -336,7 +361,7 @@ impl Sessions {
 
     fn open(&mut self, now: Instant, from: SocketAddr, hello: Hello, raw: &[u8]) -> Result<Vec<u8>, Fault> {
         if let Some(welcome) = self.resent_hello(now, from, raw) {
-            return Ok(welcome);
+            return welcome;
         }
         if self.sessions.len() >= self.config.max_sessions {
             self.expire(now);
@@ -362,20 +387,29 @@ impl Sessions {
         if self.warnings.admit_any(now) {
             info!(token = %format_args!("{token:016x}"), peer = %from, conf = %model.name, level = level.name(), sessions = self.sessions.len() + 1, "session opened");
         }
-        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), hello_from: from, welcome: welcome.clone(), next_seq: 0, last_reply: None, last_equilibrium: None, last_active: now, budget: Budget::new(now) };
+        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), welcome: welcome.clone(), left: Vec::new(), next_seq: 0, last_reply: None, last_equilibrium: None, last_active: now, budget: Budget::new(now) };
         self.sessions.insert(token, session);
         Ok(welcome)
     }
 
-    /// The Welcome already sent for this very Hello from this peer: a resend (a lost Welcome), or
-    /// a duplicate the network delivered late, after frames have run; neither opens a session. A
-    /// client opening another session sends another nonce, hence another Hello. The Hello's own
-    /// source counts as well as the session's peer: a duplicate delayed past a port change comes
-    /// from the old port.
-    fn resent_hello(&mut self, now: Instant, from: SocketAddr, raw: &[u8]) -> Option<Vec<u8>> {
-        let s = self.sessions.values_mut().find(|s| (s.peer == from || s.hello_from == from) && s.hello == raw)?;
+    /// The Welcome already sent for this very Hello: a resend (a lost Welcome), a duplicate the
+    /// network delivered late, or the client asking to move its session to the Hello's source;
+    /// none opens a session. A client opening another session sends another nonce, hence another
+    /// Hello. The session moves to a new address, never back to one it has left (a duplicate
+    /// delayed past a move comes from there), and at most MAX_MOVES times.
+    fn resent_hello(&mut self, now: Instant, from: SocketAddr, raw: &[u8]) -> Option<Result<Vec<u8>, Fault>> {
+        let (token, s) = self.sessions.iter_mut().find(|(_, s)| s.hello == raw)?;
         s.last_active = now;
-        Some(s.welcome.clone())
+        if s.peer != from && !s.left.contains(&from) {
+            if s.left.len() >= MAX_MOVES {
+                return Some(Err(Fault::new(ErrorCode::NotThePeer, format!("this session moved {MAX_MOVES} times already: open a new one (another nonce)"))));
+            }
+            s.left.push(std::mem::replace(&mut s.peer, from));
+            if self.warnings.admit_any(now) {
+                info!(token = %format_args!("{token:016x}"), peer = %from, left = %s.left[s.left.len() - 1], "session moved");
+            }
+        }
+        Some(Ok(s.welcome.clone()))
     }
 
     fn step(&mut self, now: Instant, from: SocketAddr, frame: Frame) -> Result<Vec<u8>, Fault> {
@@ -447,16 +481,18 @@ impl Sessions {
         wire::encode(&Datagram::new(Body::Closed { token }))
     }
 
-    /// The live session of `token`, marked active; an expired one is closed first.
+    /// The live session of `token`, marked active; an expired one is closed first. Only its peer
+    /// is served: a reply to another address, which has not shown that it is the client's (a
+    /// source address can be forged off loopback), is no larger than the request.
     fn session(&mut self, now: Instant, from: SocketAddr, token: u64, seq: u64) -> Result<&mut Session, Fault> {
         let timeout = self.config.idle_timeout;
         if self.sessions.get(&token).is_some_and(|s| now.saturating_duration_since(s.last_active) >= timeout) {
             self.end(now, token, "idle timeout");
         }
         match self.sessions.get_mut(&token) {
+            Some(s) if s.peer != from => Err(Fault::new(ErrorCode::NotThePeer, "frames of this session come from another address: to move it here, resend its Hello from here").about(token, seq)),
             Some(s) => {
                 s.last_active = now;
-                s.peer = from;
                 Ok(s)
             }
             None => Err(Fault::new(ErrorCode::UnknownToken, format!("unknown or expired session token {token:#x}: send a Hello to open a session")).about(token, seq)),
@@ -558,7 +594,7 @@ fn flex_fault(e: FlexError) -> Fault {
 }
 
 fn over_budget(e: crate::fair::OverBudget) -> Fault {
-    Fault::new(ErrorCode::OverBudget, e.to_string())
+    Fault { unanswered: !e.answer, ..Fault::new(ErrorCode::OverBudget, e.to_string()) }
 }
 
 fn model_fault(e: ModelError) -> Fault {
@@ -673,7 +709,8 @@ mod tests {
         assert_eq!(s.len(), 1);
         // The session is where it was: frame 3 is next.
         assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, 3, cruise()))), Body::StepReply(r) if r.seq == 3));
-        assert_ne!(s.handle(now, peer(2), &hello(5, 2)), first);
+        // Another Hello (another nonce) is another session.
+        assert_ne!(s.handle(now, peer(1), &hello(6, 2)), first);
         assert_eq!(s.len(), 2);
     }
 
@@ -846,16 +883,41 @@ mod tests {
         assert!(s.warnings.lines - lines <= 3 * per_second, "{} lines", s.warnings.lines - lines);
     }
 
-    /// A Hello delayed past a port change (the session's peer moved) is still the same Hello.
+    /// A session serves its peer only; it moves when its Hello comes from a new address, never
+    /// back to one it left (a duplicate delayed past the move), and a late Hello opens nothing.
     #[test]
-    fn a_late_hello_after_a_port_change_opens_nothing() {
+    fn a_session_moves_by_its_hello_only_and_a_late_hello_opens_nothing() {
         let mut s = sessions(4);
         let now = Instant::now();
         let welcome = s.handle(now, peer(1), &hello(7, 2));
         let Body::Welcome(w) = body(welcome.clone()) else { panic!("no Welcome") };
-        assert!(matches!(body(s.handle(now, peer(2), &frame(Body::Step, w.token, 0, cruise()))), Body::StepReply(_)));
+        let step = |s: &mut Sessions, from: u16, seq: u64| {
+            let request = frame(Body::Step, w.token, seq, cruise());
+            let reply = s.handle(now, peer(from), &request).expect("a reply");
+            (reply.len() <= request.len(), body(Some(reply)))
+        };
+        assert!(matches!(step(&mut s, 1, 0), (_, Body::StepReply(r)) if r.seq == 0));
+        // From another address: refused, no larger than the request, nothing advanced (a resend
+        // of frame 0 from there too).
+        for seq in [1, 0] {
+            assert!(matches!(step(&mut s, 2, seq), (true, Body::Error(e)) if e.code == 14 && e.token == w.token && e.message.contains("resend its Hello")));
+        }
+        // The Hello from there moves it: the same Welcome, frame 1 next.
+        assert_eq!(s.handle(now, peer(2), &hello(7, 2)), welcome);
+        assert!(matches!(step(&mut s, 2, 1), (_, Body::StepReply(r)) if r.seq == 1));
+        assert!(matches!(step(&mut s, 1, 2), (true, Body::Error(e)) if e.code == 14));
+        // A duplicate of the first Hello, late: the same Welcome, and the session stays.
         assert_eq!(s.handle(now, peer(1), &hello(7, 2)), welcome);
+        assert!(matches!(step(&mut s, 2, 2), (_, Body::StepReply(r)) if r.seq == 2));
         assert_eq!(s.len(), 1);
+        // Moves are bounded; beyond, the Hello is refused no larger than itself.
+        for k in 0..MAX_MOVES as u16 - 1 {
+            assert_eq!(s.handle(now, peer(10 + k), &hello(7, 2)), welcome);
+        }
+        let request = hello(7, 2);
+        let refused = s.handle(now, peer(100), &request).expect("a reply");
+        assert!(refused.len() <= request.len() && matches!(body(Some(refused)), Body::Error(e) if e.code == 14 && e.message.contains("open a new one")));
+        assert!(matches!(step(&mut s, 10 + MAX_MOVES as u16 - 2, 3), (_, Body::StepReply(r)) if r.seq == 3));
     }
 
     /// One Equilibrium near 2^64 used to make every later one stale, for good.

@@ -5,7 +5,9 @@
 //!   new state transition (0.3-0.7 ms, against some 5 us for a cached one) costs a token, and so
 //!   does a frame refused after computing (Error 12): an error advances nothing, so such a frame
 //!   could be replayed forever. Once the bucket is empty, a frame that would cost is refused
-//!   before anything is computed ([`OverBudget`], Error 13).
+//!   before anything is computed ([`OverBudget`], Error 13). Only the first refusal of each
+//!   refill interval is answered: a client that resends when the message says needs no more, and
+//!   a flood's refusals would otherwise cost the daemon a reply each (a send per datagram).
 //! - [`FairQueue`]: the receive loop drains the socket into one bounded queue per source address
 //!   and serves the sources in turn, one datagram each, so that a source with a thousand
 //!   datagrams waiting delays another by one datagram, not a thousand.
@@ -41,6 +43,8 @@ pub struct Budget {
     refused: Option<(Kind, u64)>,
     spent: u64,
     denied: u64,
+    /// When the last refusal was answered (an Error 13 sent).
+    answered: Option<Instant>,
 }
 
 /// A frame refused for its session's budget; `wait` is when the next token comes.
@@ -48,12 +52,14 @@ pub struct Budget {
 #[error("compute budget spent: this session computed {BURST} new state transitions or refused frames in a burst, beyond the {PER_SECOND} a second allowed; this frame would compute another (V, rho or dt moved beyond the cache's tolerance, or it repeats a frame refused after computing), so it was refused and nothing advanced: resend it in {} ms, hold V, rho and dt steadier, or restart a diverged session with an Equilibrium", .wait.as_millis().max(1))]
 pub struct OverBudget {
     pub wait: Duration,
+    /// Whether to answer it: false within a refill interval of the last refusal answered.
+    pub answer: bool,
 }
 
 impl Budget {
     /// A full bucket at `now`.
     pub fn new(now: Instant) -> Self {
-        Budget { tokens: BURST, at: now, refused: None, spent: 0, denied: 0 }
+        Budget { tokens: BURST, at: now, refused: None, spent: 0, denied: 0, answered: None }
     }
 
     fn refill(&mut self, now: Instant) {
@@ -71,7 +77,11 @@ impl Budget {
             return Ok(());
         }
         self.denied += 1;
-        Err(OverBudget { wait: Duration::from_secs_f64((1.0 - self.tokens) / PER_SECOND) })
+        let answer = self.answered.is_none_or(|t| now.saturating_duration_since(t).as_secs_f64() >= 1.0 / PER_SECOND);
+        if answer {
+            self.answered = Some(now);
+        }
+        Err(OverBudget { wait: Duration::from_secs_f64((1.0 - self.tokens) / PER_SECOND), answer })
     }
 
     /// After a frame that ran: `computed` whether its stepper computed a transition (its
@@ -243,6 +253,22 @@ mod tests {
         let admitted = (0..100u64).take_while(|&k| b.admit(t1, Kind::Step, 65 + k, true).is_ok() && { b.settle(t1, Kind::Step, 65 + k, true, false); true }).count();
         assert_eq!(admitted, PER_SECOND as usize);
         assert_eq!((b.spent(), b.denied()), (BURST as u64 + PER_SECOND as u64, 2));
+    }
+
+    #[test]
+    fn one_refusal_a_refill_interval_is_answered() {
+        let t0 = Instant::now();
+        let mut b = Budget::new(t0);
+        for seq in 0..BURST as u64 {
+            b.admit(t0, Kind::Step, seq, true).unwrap();
+            b.settle(t0, Kind::Step, seq, true, false);
+        }
+        let interval = Duration::from_secs_f64(1.0 / PER_SECOND);
+        let answers: Vec<bool> = (0..4u32).map(|k| b.admit(t0 + interval * k / 4, Kind::Step, 200, true).unwrap_err().answer).collect();
+        assert_eq!(answers, [true, false, false, false]);
+        // A refill interval on, a token has come: the frame runs.
+        b.admit(t0 + interval, Kind::Step, 200, true).unwrap();
+        assert_eq!(b.denied(), 4);
     }
 
     #[test]

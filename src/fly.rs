@@ -144,7 +144,7 @@ impl BridgeSetup {
     /// Runs `python -m flexbridge --port PORT ARGS...` against a daemon started here, and
     /// returns what the bridge printed on stdout (one JSON line).
     pub fn run(&self, args: &[String]) -> Result<serde_json::Value> {
-        with_daemon(&self.root.join("aircraft"), self.idle.daemon(), self.cache, |port| {
+        with_daemon(&self.root.join("aircraft"), self.idle.daemon(), self.cache, Budget::Own, |port| {
             let mut all = vec!["--port".to_string(), port.to_string()];
             all.extend_from_slice(args);
             self.bridge(&all)
@@ -223,11 +223,11 @@ impl BridgeSetup {
     }
 }
 
-/// A daemon on 127.0.0.1 (a free port) for the duration of `f`.
-pub fn with_daemon<T>(aircraft_dir: &Path, idle: Idle, cache: CacheTolerance, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
-    // Its only client is this run's bridge on loopback: no compute budget (with --cache-tolerance
-    // 0 every frame computes a transition, by the user's choice).
-    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), idle, cache, compute_budget: false, ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
+/// A daemon on 127.0.0.1 (a free port) for the duration of `f`. `Budget::Own` when its only
+/// client is this run's own bridge (no compute budget: with --cache-tolerance 0 every frame
+/// computes a transition, by the user's choice); `Budget::Serve` to measure `flexsim serve`'s.
+pub fn with_daemon<T>(aircraft_dir: &Path, idle: Idle, cache: CacheTolerance, budget: Budget, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
+    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), idle, cache, compute_budget: budget == Budget::Serve, ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
     let socket = runtime.block_on(tokio::net::UdpSocket::bind("127.0.0.1:0")).context("binding a loopback UDP port for the daemon")?;
     let port = socket.local_addr()?.port();
@@ -244,6 +244,13 @@ pub fn with_daemon<T>(aircraft_dir: &Path, idle: Idle, cache: CacheTolerance, f:
         Ok(Err(e)) => result.and(Err(e).context("the in-process daemon failed")),
         Err(_) => result.and(Err(anyhow::anyhow!("the in-process daemon panicked"))),
     }
+}
+
+/// Whether an in-process daemon holds its sessions to `flexsim serve`'s compute budget.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Budget {
+    Own,
+    Serve,
 }
 
 /// The aircraft a JSBSim script flies (its `<use aircraft="...">`).

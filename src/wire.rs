@@ -177,6 +177,10 @@ pub enum ErrorCode {
     /// computing; `fair::Budget`): this frame would cost more, so it is refused before anything is
     /// computed and nothing advances; the message says when to resend.
     OverBudget = 13,
+    /// A frame with a valid token from an address that is not the session's: refused, with a
+    /// reply no larger than the request; a client that moved resends its Hello from the new
+    /// address to move the session there.
+    NotThePeer = 14,
 }
 
 impl ErrorCode {

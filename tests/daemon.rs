@@ -79,8 +79,12 @@ impl Client {
         wire::decode(&reply).expect("a valid reply").body
     }
 
+    /// A Hello with a nonce of its own, as a client opening another session sends (the same bytes
+    /// again would be a resend, or a move of the session to this socket).
     async fn hello(&self, conf: &str, level: u8, damping: Vec<f64>, initial: u8, state: FlightState) -> Body {
-        self.ask(Body::Hello(Hello { nonce: 77, conf: conf.into(), level, damping, initial, state })).await
+        static NONCE: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(77);
+        let nonce = NONCE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.ask(Body::Hello(Hello { nonce, conf: conf.into(), level, damping, initial, state })).await
     }
 
     async fn open(&self, conf: &str, level: u8) -> Welcome {
@@ -268,17 +272,25 @@ async fn two_concurrent_sessions_do_not_cross() {
     let d = Daemon::start().await;
     let (c, other_socket) = (Client::new(&d).await, Client::new(&d).await);
     let a = c.open("conf1", 2).await;
-    let b = c.open("conf3", 2).await;
+    let b_hello = hello_bytes("conf3", 2, vec![], 0, cruise(0.02));
+    let Body::Welcome(b) = wire::decode(&c.raw(&b_hello, WAIT).await.unwrap()).unwrap().body else { panic!("no Welcome") };
     assert_ne!(a.token, b.token);
     assert_eq!(b.n_modes, 9);
     let (mut mine_a, mut mine_b) = (local("conf1", Level::Dynamic), local("conf3", Level::Dynamic));
     let (sa, sb) = (cruise(0.02), cruise(-0.05));
     for seq in 0..30 {
         assert_same(&c.step(a.token, seq, sa).await, a.token, seq, &local_step(&mut mine_a, &sa));
-        // A session belongs to its token: any socket may carry its frames.
-        let carrier = if seq % 2 == 0 { &c } else { &other_socket };
-        assert_same(&carrier.step(b.token, seq, sb).await, b.token, seq, &local_step(&mut mine_b, &sb));
+        // A session serves its own address: from another socket its frame is refused, no larger
+        // than the request, and nothing advances.
+        let request = step_bytes(b.token, seq, sb);
+        let refused = other_socket.raw(&request, WAIT).await.expect("an answer");
+        assert!(refused.len() <= request.len() && error(wire::decode(&refused).unwrap().body).code == 14);
+        assert_same(&c.step(b.token, seq, sb).await, b.token, seq, &local_step(&mut mine_b, &sb));
     }
+    // Its Hello from the other socket moves it there, where it was.
+    assert!(matches!(wire::decode(&other_socket.raw(&b_hello, WAIT).await.unwrap()).unwrap().body, Body::Welcome(w) if w.token == b.token));
+    assert_same(&other_socket.step(b.token, 30, sb).await, b.token, 30, &local_step(&mut mine_b, &sb));
+    assert_eq!(error(c.step(b.token, 31, sb).await).code, 14);
     d.stop().await;
 }
 
@@ -535,11 +547,16 @@ async fn good_frame(c: &Client, token: u64, k: u64, states: &[FlightState], undi
     assert_same(&wire::decode(&reply).unwrap().body, token, k, &local_step(mine, &states[k as usize]));
 }
 
-/// Sends `case` from a socket of its own (so that its log line is its own) and checks the answer.
-/// Sends one bad datagram from a socket of its own and checks the answer; returns the socket, which
-/// the caller keeps open so that no concurrent test can reuse its port (the log is shared).
-async fn send_bad(d: &Daemon, case: &Case) -> Client {
-    let c = Client::new(d).await;
+/// Sends one bad datagram and checks the answer: a sessionless one from a socket of its own (so
+/// that its log line is its own), returned so that the caller keeps it open and no concurrent test
+/// reuses its port (the log is shared); one in a session from `peer`, the session's own socket (a
+/// session serves no other).
+async fn send_bad(d: &Daemon, case: &Case, peer: Option<&Client>) -> Option<Client> {
+    let own = match peer {
+        Some(_) => None,
+        None => Some(Client::new(d).await),
+    };
+    let c = peer.or(own.as_ref()).unwrap();
     let wait = if matches!(case.expect, Expect::Silence) { Duration::from_millis(150) } else { WAIT };
     let reply = c.raw(&case.request, wait).await;
     let name = case.name;
@@ -556,7 +573,7 @@ async fn send_bad(d: &Daemon, case: &Case) -> Client {
         }
         (Expect::Error { .. }, None) => panic!("{name}: no reply"),
     }
-    c
+    own
 }
 
 #[tokio::test]
@@ -589,24 +606,28 @@ async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_r
     let eq = |seq: u64, state: FlightState| encode(Body::Equilibrium(Frame { token: v.token, seq, state }));
     let eq_reply = victim.raw(&eq(100, cruise(0.01)), WAIT).await.unwrap();
 
-    let mut cases = sessionless_cases();
-    cases.extend(in_session_cases(v.token, 3, v_last));
-    cases.push(Case { name: "a repeated Equilibrium", request: eq(100, cruise(0.3)), expect: Expect::Bytes(eq_reply), in_session: true });
-    cases.push(Case { name: "a stale Equilibrium", request: eq(99, cruise(0.01)), expect: Expect::Error { code: 6, token: v.token, seq: 99, says: "stale Equilibrium" }, in_session: true });
+    // Who sends each case: None, a socket of its own; else the session's own socket.
+    let mut cases: Vec<(Case, Option<&Client>)> = sessionless_cases().into_iter().map(|c| (c, None)).collect();
+    cases.extend(in_session_cases(v.token, 3, v_last).into_iter().map(|c| (c, Some(&victim))));
+    cases.push((Case { name: "a repeated Equilibrium", request: eq(100, cruise(0.3)), expect: Expect::Bytes(eq_reply), in_session: true }, Some(&victim)));
+    cases.push((Case { name: "a stale Equilibrium", request: eq(99, cruise(0.01)), expect: Expect::Error { code: 6, token: v.token, seq: 99, says: "stale Equilibrium" }, in_session: true }, Some(&victim)));
+    // A frame with the victim's token from another socket: refused, no larger than itself.
+    cases.push((frame_case("another address", v.token, 3, cruise(0.01), 14, "resend its Hello"), None));
+    cases.last_mut().unwrap().0.in_session = false;
     // Bad frames under the good session's own token change nothing in it either: case i is sent
     // after good frame i, when frame i + 1 is next.
     for name in ["NaN", "V = 0", "dt absurd (10 s)", "a seq gap"] {
         let next = cases.len() as u64 + 1;
-        cases.extend(in_session_cases(w.token, next, None).into_iter().filter(|c| c.name == name));
+        cases.extend(in_session_cases(w.token, next, None).into_iter().filter(|c| c.name == name).map(|c| (c, Some(&good))));
     }
 
     let mut mine = local("conf1", Level::Dynamic);
     let mut senders = Vec::new();
     let mut k = 0;
-    for case in &cases {
+    for (case, peer) in &cases {
         good_frame(&good, w.token, k, &states, &undisturbed, &mut mine).await;
         k += 1;
-        senders.push(send_bad(&d, case).await);
+        senders.push(send_bad(&d, case, *peer).await);
     }
     // The expired token: the good session keeps stepping while the other one idles out.
     while opened.elapsed() < idle_timeout + Duration::from_millis(300) {
@@ -615,8 +636,8 @@ async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_r
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let expired = frame_case("expired token", expiring.token, 0, cruise(0.02), 4, "unknown or expired session token");
-    senders.push(send_bad(&d, &expired).await);
-    cases.push(expired);
+    senders.push(send_bad(&d, &expired, None).await);
+    cases.push((expired, None));
     // One peer repeating itself is logged once, and how many it sent is told afterwards.
     let flood = Client::new(&d).await;
     let garbage = with_magic(&step_bytes(1, 0, cruise(0.0)), b"JUNK");
@@ -626,13 +647,23 @@ async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_r
     good_frame(&good, w.token, k, &states, &undisturbed, &mut mine).await;
     d.stop().await; // closing every session also flushes the rate limiter's counts
 
-    for (case, sender) in cases.iter().zip(&senders) {
+    for ((case, _), sender) in cases.iter().zip(&senders) {
+        let Some(sender) = sender else { continue };
         let lines = log.warnings_about_since(mark, sender.socket.local_addr().unwrap());
         match &case.expect {
             Expect::Bytes(_) => assert!(lines.is_empty(), "{}: {lines:?}", case.name),
             Expect::Silence => assert!(lines.len() == 1 && lines[0].contains("code=1"), "{}: {lines:?}", case.name),
             Expect::Error { code, .. } => assert!(lines.len() == 1 && lines[0].contains(&format!("code={code} ")), "{}: {lines:?}", case.name),
         }
+    }
+    // A session's own socket is one peer: its errors are logged once a second, the rest counted
+    // (on the next line, or in the summary once it is quiet); every one is told.
+    for peer in [&victim, &good] {
+        let sent = cases.iter().filter(|(c, p)| p.is_some_and(|p| std::ptr::eq(p, peer)) && matches!(c.expect, Expect::Error { .. })).count() as u64;
+        let lines = log.warnings_about_since(mark, peer.socket.local_addr().unwrap());
+        let suppressed: u64 = lines.iter().map(|l| l.split("suppressed=").nth(1).and_then(|v| v.split(' ').next()).and_then(|v| v.parse::<u64>().ok()).expect("a count")).sum();
+        let logged = lines.iter().filter(|l| l.contains("code=")).count() as u64;
+        assert_eq!(logged + suppressed, sent, "{lines:?}");
     }
     let flood_lines = log.warnings_about_since(mark, flood.socket.local_addr().unwrap());
     assert_eq!(flood_lines.len(), 2, "{flood_lines:?}");

@@ -33,8 +33,14 @@ fn open(s: &mut Sessions, now: Instant, nonce: u64, damping: Vec<f64>) -> u64 {
 }
 
 fn step(s: &mut Sessions, now: Instant, token: u64, seq: u64, state: FlightState) -> Body {
-    let reply = s.handle(now, peer(), &wire::encode(&Datagram::new(Body::Step(Frame { token, seq, state })))).expect("a reply");
-    wire::decode(&reply).unwrap().body
+    try_step(s, now, token, seq, state).expect("a reply")
+}
+
+/// The reply, if the daemon answers: a refusal for the budget within a refill interval of the
+/// last one answered gets none.
+fn try_step(s: &mut Sessions, now: Instant, token: u64, seq: u64, state: FlightState) -> Option<Body> {
+    let reply = s.handle(now, peer(), &wire::encode(&Datagram::new(Body::Step(Frame { token, seq, state }))))?;
+    Some(wire::decode(&reply).unwrap().body)
 }
 
 fn refused(body: Body) -> ErrorReply {
@@ -62,10 +68,11 @@ fn new_transitions_beyond_the_budget_are_code_13_and_change_nothing() {
     }
     let e = refused(step(&mut s, t0, a, burst + 1, cruise(speed(burst + 1))));
     assert!(e.code == 13 && e.token == a && e.seq == burst + 1 && e.message.contains("budget") && e.message.contains("resend it in"), "{e:?}");
-    // Refused as often as it is replayed, and nothing advanced: a frame the cache serves (the
-    // last speed again) runs, and gives what session b, never refused, gives.
-    for _ in 0..1000 {
-        assert_eq!(refused(step(&mut s, t0, a, burst + 1, cruise(speed(burst + 2)))).code, 13);
+    // Refused as often as it is replayed, answered only the first time within a refill interval
+    // (the next token comes no sooner), and nothing advanced: a frame the cache serves (the last
+    // speed again) runs, and gives what session b, never refused, gives.
+    for k in 1..1000u64 {
+        assert!(try_step(&mut s, t0 + Duration::from_micros(k), a, burst + 1, cruise(speed(burst + 2))).is_none(), "replay {k} answered");
     }
     let strip = |body: Body| match body {
         Body::StepReply(r) => (r.seq, r.loads.map(f64::to_bits), r.eta.iter().map(|v| v.to_bits()).collect::<Vec<_>>()),
@@ -101,13 +108,15 @@ fn replays_of_a_diverged_frame_are_charged_then_refused_before_computing() {
     assert_eq!(first.code, 12);
     // The same frame again computes again (cached transition or not) and is charged each time:
     // BURST frames in all (the transition and the divergence included), then 13.
-    let mut codes = vec![12];
-    for _ in 0..2 * BURST as usize {
-        codes.push(refused(step(&mut s, t0, token, seq, slow)).code);
+    // (Replays a microsecond apart: only the first refusal of a refill interval is answered.)
+    let mut codes = vec![Some(12)];
+    for k in 0..2 * BURST as u32 {
+        codes.push(try_step(&mut s, t0 + Duration::from_nanos(u64::from(k)), token, seq, slow).map(|b| refused(b).code));
     }
-    let diverged = codes.iter().take_while(|&&c| c == 12).count();
+    let diverged = codes.iter().take_while(|&&c| c == Some(12)).count();
     assert_eq!(diverged, BURST as usize - 1, "{codes:?}");
-    assert!(codes[diverged..].iter().all(|&c| c == 13), "{codes:?}");
+    assert_eq!(codes[diverged], Some(13), "{codes:?}");
+    assert!(codes[diverged + 1..].iter().all(Option::is_none), "{codes:?}");
     // An Equilibrium still restarts the session: it computes no transition.
     let eq = s.handle(t0, peer(), &wire::encode(&Datagram::new(Body::Equilibrium(Frame { token, seq: 1, state: cruise(224.6) })))).unwrap();
     assert!(matches!(wire::decode(&eq).unwrap().body, Body::StepReply(_)));

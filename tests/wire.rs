@@ -257,8 +257,8 @@ proptest! {
 enum Between {
     /// Any datagram from another peer.
     Noise(Vec<u8>),
-    /// A bad or out-of-order frame carrying the watched session's token.
-    Spoiled { seq_offset: i8, state: FlightState, equilibrium: bool },
+    /// A bad or out-of-order frame carrying the watched session's token, from its peer or not.
+    Spoiled { seq_offset: i8, state: FlightState, equilibrium: bool, own_peer: bool },
     /// The last good frame again (a resend).
     Repeat,
 }
@@ -266,8 +266,8 @@ enum Between {
 fn between() -> impl Strategy<Value = Between> {
     prop_oneof![
         3 => datagram().prop_map(Between::Noise),
-        2 => (-3i8..3, state(any_bits()), any::<bool>()).prop_map(|(seq_offset, state, equilibrium)| Between::Spoiled { seq_offset, state, equilibrium }),
-        2 => (-3i8..3, physical_state(), any::<bool>()).prop_map(|(seq_offset, state, equilibrium)| Between::Spoiled { seq_offset, state, equilibrium }),
+        2 => (-3i8..3, state(any_bits()), any::<bool>(), any::<bool>()).prop_map(|(seq_offset, state, equilibrium, own_peer)| Between::Spoiled { seq_offset, state, equilibrium, own_peer }),
+        2 => (-3i8..3, physical_state(), any::<bool>(), any::<bool>()).prop_map(|(seq_offset, state, equilibrium, own_peer)| Between::Spoiled { seq_offset, state, equilibrium, own_peer }),
         1 => Just(Between::Repeat),
     ]
 }
@@ -307,7 +307,8 @@ proptest! {
     #![proptest_config(config(128))]
 
     /// A session's frames are exactly those of a local stepper whatever arrives between them:
-    /// noise from other peers, bad values, gaps, stale seqs and resends under its own token, and
+    /// noise from other peers, bad values, gaps, stale seqs and resends under its own token (from
+    /// its peer or another address, which gets no reply larger than its request), and
     /// refused frames at flow conditions far from its own while its own frames keep adding and
     /// evicting cached transitions. An invalid frame (non-finite, out of range, wrong seq)
     /// changes nothing, the cache included.
@@ -339,20 +340,30 @@ proptest! {
                         prop_assert!(reply.len() <= bytes.len());
                     }
                 }
-                Between::Spoiled { seq_offset, state, equilibrium } => {
+                Between::Spoiled { seq_offset, state, equilibrium, own_peer } => {
+                    let peer_of_spoiled = if *own_peer { 1 } else { 2 };
                     let seq = (k + 1).wrapping_add_signed(i64::from(*seq_offset));
-                    // Only what must be refused is sent: a valid next frame or a valid
-                    // Equilibrium would rightly move the session, and seq k is a resend.
-                    let send = if *equilibrium { !in_range(state, false) } else { seq != k && !(seq == k + 1 && in_range(state, true)) };
+                    // Only what must be refused is sent: from the session's peer, a valid next
+                    // frame or a valid Equilibrium would rightly move the session, and seq k is a
+                    // resend; from another address, every frame is refused.
+                    let refused = if *equilibrium { !in_range(state, false) } else { seq != k && !(seq == k + 1 && in_range(state, true)) };
+                    let send = !own_peer || refused;
                     if send {
                         let kind = if *equilibrium { Body::Equilibrium } else { Body::Step };
                         let request = wire::encode(&Datagram::new(kind(Frame { token: w.token, seq, state: *state })));
-                        let reply = s.handle(now, peer(2), &request).expect("an answer");
+                        let reply = s.handle(now, peer(peer_of_spoiled), &request).expect("an answer");
                         prop_assert!(matches!(wire::decode(&reply).expect("valid").body, Body::Error(_)));
+                        // An address that is not the session's gets no more than it sent.
+                        prop_assert!(peer_of_spoiled == 1 || reply.len() <= request.len());
                     }
                 }
                 Between::Repeat => {
-                    prop_assert_eq!(s.handle(now, peer(3), &step(k, cruise(k))), Some(reply));
+                    prop_assert_eq!(s.handle(now, peer(1), &step(k, cruise(k))), Some(reply));
+                    // From elsewhere: refused, no larger than the request, nothing advanced.
+                    let request = step(k, cruise(k));
+                    let refused = s.handle(now, peer(3), &request).expect("an answer");
+                    prop_assert!(refused.len() <= request.len());
+                    prop_assert!(matches!(wire::decode(&refused).expect("valid").body, Body::Error(e) if e.code == 14));
                 }
             }
         }
