@@ -349,7 +349,7 @@ fn fileheader(x: &mut Xml, m: &AircraftModel, native: bool) {
     };
     x.leaf("description", &[], &format!(
         "{}: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama \
-         (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in DESIGN.md). The flexible \
+         (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in docs/thrust.md). The flexible \
          increments dL, dY, dRoll, dM, dN enter through external_reactions, {how}.",
         m.name
     ));
@@ -409,7 +409,7 @@ fn propulsion(x: &mut Xml, m: &AircraftModel) {
     let p = &m.propulsion;
     x.open("propulsion", &[]);
     x.comment(&format!(
-        "Not from the paper (DESIGN.md): T = throttle * {} N * (rho / {} kg/m^3)^{} along body x, on the thrust \
+        "Not from the paper (docs/thrust.md): T = throttle * {} N * (rho / {} kg/m^3)^{} along body x, on the thrust \
          line z = {} m. The electric engine and direct thruster give power-proportional thrust, exactly linear in \
          the throttle position; the Throttle channel below sets that position to throttle-cmd times the density lapse.",
         num(p.max_thrust_n), num(p.rho_ref_kg_m3), num(p.density_exponent), num(p.thrust_line_z_m)

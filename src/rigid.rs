@@ -1,7 +1,7 @@
 //! The paper's rigid-body reference model: the equations of motion in wind-axis form (Eqs
 //! 22-27), the kinematics (Eqs 31-34; x0 and y0 do not feed back and are left out), the rigid
 //! aerodynamics of Eq 65 with its alpha_dot and beta_dot terms, and the thrust model of
-//! DESIGN.md (the paper gives none).
+//! docs/thrust.md (the paper gives none).
 
 use crate::atmosphere::G0_M_S2;
 use crate::flex::{Loads, Surfaces};
@@ -158,7 +158,7 @@ pub fn rigid_aero(model: &AircraftModel, s: &RigidState, alpha_dot: f64, beta_do
     }
 }
 
-/// Thrust along body x and its pitching moment about the cg (DESIGN.md, not the paper):
+/// Thrust along body x and its pitching moment about the cg (docs/thrust.md, not the paper):
 /// `T = throttle * T_max * (rho / rho_ref)^n` on a line below the cg.
 pub fn thrust(model: &AircraftModel, throttle: f64, density_kg_m3: f64) -> (f64, f64) {
     let p = &model.propulsion;

@@ -178,7 +178,7 @@ fn the_aircraft_expose_the_documented_properties_and_no_sockets() {
         let text = aircraft_doc_text(&m);
         let doc = roxmltree::Document::parse(&text).unwrap();
         let root = doc.root_element();
-        // Sockets bind their ports at load: runs side by side would clash (DESIGN.md 7).
+        // Sockets bind their ports at load: runs side by side would clash (docs/conventions.md, The real-time variant).
         assert!(root.children().all(|c| !c.has_tag_name("input") && !c.has_tag_name("output")), "{}", m.name);
         let components: BTreeSet<&str> = doc.descendants().filter_map(|n| n.attribute("name")).collect();
         for s in SURFACES {

@@ -2,7 +2,7 @@
 <fdm_config name="conf2-rt" version="2.0" release="PRODUCTION">
   <fileheader>
     <author>flexsim gen-aircraft</author>
-    <description>conf2: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in DESIGN.md). The flexible increments dL, dY, dRoll, dM, dN enter through external_reactions, set every frame through JSBSim's own sockets by `flexsim serve --jsbsim-native` (the real-time variant).</description>
+    <description>conf2: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in docs/thrust.md). The flexible increments dL, dY, dRoll, dM, dN enter through external_reactions, set every frame through JSBSim's own sockets by `flexsim serve --jsbsim-native` (the real-time variant).</description>
     <reference refID="daSilva" author="A. L. da Silva, P. Paglione, T. Yoneyama" title="Conceptual Flexible Aircraft Model for Modeling, Analysis and Control Studies (AIAA)" date="2010"/>
   </fileheader>
   <!-- The paper's Earth: flat (a sphere of 1e10 m radius), not rotating. GM = (g0 + V0^2 / r0) r0^2 with g0 = 9.80665 m/s^2, V0 = 224.6 m/s and r0 the radius plus the cruise altitude: gravity less the centripetal relief V0^2 / r0 of level flight over the sphere is g0 at the paper's condition, as on the flat Earth. A larger radius would shrink the relief, but the round-off of JSBSim's positions (doubles from the centre) would make the altitude random-walk. -->
@@ -48,7 +48,7 @@
     <!-- None: the paper models the aircraft in flight only. -->
   </ground_reactions>
   <propulsion>
-    <!-- Not from the paper (DESIGN.md): T = throttle * 70000 N * (rho / 0.41271 kg/m^3)^0.75 along body x, on the thrust line z = -2 m. The electric engine and direct thruster give power-proportional thrust, exactly linear in the throttle position; the Throttle channel below sets that position to throttle-cmd times the density lapse. -->
+    <!-- Not from the paper (docs/thrust.md): T = throttle * 70000 N * (rho / 0.41271 kg/m^3)^0.75 along body x, on the thrust line z = -2 m. The electric engine and direct thruster give power-proportional thrust, exactly linear in the throttle position; the Throttle channel below sets that position to throttle-cmd times the density lapse. -->
     <engine file="flexsim_electric">
       <thruster file="flexsim_direct">
         <location unit="M">
