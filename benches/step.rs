@@ -22,10 +22,10 @@ use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
 
-use flexsim::daemon::{DaemonConfig, Sessions};
+use flexsim::serve::daemon::{DaemonConfig, Sessions};
 use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
-use flexsim::wire::{self, Body, Datagram, FlightState, Frame, Hello};
+use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
 const DT_S: f64 = 1.0 / 120.0;
 const CONFS: [&str; 2] = ["conf1", "conf3"];

@@ -8,7 +8,9 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use flexsim::jsbsim_xml::{self, property, AircraftFile, NativeSockets};
+use flexsim::jsbsim::aircraft::{self, AircraftFile};
+use flexsim::jsbsim::property;
+use flexsim::jsbsim::realtime::{self, NativeSockets};
 use flexsim::model::{AircraftModel, RIGID_COLUMNS, RIGID_ROWS, SURFACES};
 
 fn aircraft_dir() -> PathBuf {
@@ -30,11 +32,11 @@ fn files() -> Vec<AircraftFile> {
     models()
         .iter()
         .flat_map(|m| {
-            jsbsim_xml::generate(m)
+            aircraft::generate(m)
                 .into_iter()
-                .chain(flexsim::jsbsim_scripts::scripts(m))
-                .chain(jsbsim_xml::generate_native(m, &NativeSockets::default()))
-                .chain(flexsim::jsbsim_scripts::native_scripts(m).unwrap())
+                .chain(flexsim::jsbsim::scripts::scripts(m))
+                .chain(realtime::generate_native(m, &NativeSockets::default()))
+                .chain(flexsim::jsbsim::scripts::native_scripts(m).unwrap())
         })
         .collect()
 }
@@ -105,7 +107,7 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
     for m in models() {
         let plain = aircraft_doc_text(&m);
         let sockets = NativeSockets { listener_host: "10.0.0.7".into(), state_port: 6001, loads_port: 6002 };
-        let files = jsbsim_xml::generate_native(&m, &sockets);
+        let files = realtime::generate_native(&m, &sockets);
         let rt = &files[0].text;
         assert!(files[0].relative_path.ends_with(format!("{0}-rt/{0}-rt.xml", m.name)));
         // Without its exchange block and under the plain name, only the description differs.
@@ -123,7 +125,7 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
         let input = root.children().find(|c| c.has_tag_name("input")).unwrap();
         assert_eq!((input.attribute("type"), input.attribute("port"), input.attribute("rate")), (Some("QTJSBSIM"), Some("6002"), Some("120")));
         // The engine, the initial condition and the integrator system are the plain aircraft's.
-        let plain_files = jsbsim_xml::generate(&m);
+        let plain_files = aircraft::generate(&m);
         assert_eq!(plain_files.len(), 5);
         for k in 1..5 {
             assert_eq!(files[k].text, plain_files[k].text);
@@ -136,7 +138,7 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
 }
 
 fn aircraft_doc_text(m: &AircraftModel) -> String {
-    jsbsim_xml::generate(m).into_iter().find(|f| f.relative_path.ends_with(format!("{}.xml", m.name))).unwrap().text
+    aircraft::generate(m).into_iter().find(|f| f.relative_path.ends_with(format!("{}.xml", m.name))).unwrap().text
 }
 
 /// Text of the first child element named `tag`.
@@ -281,10 +283,10 @@ fn the_aircraft_carry_the_second_order_fixes() {
         // The integrators: on the system file's element, with the table's values.
         let system = root.children().find(|c| c.has_tag_name("system") && c.attribute("file") == Some("flexsim_integrators")).unwrap();
         let set: Vec<(&str, &str)> = system.children().filter(|c| c.has_tag_name("property")).map(|p| (p.text().unwrap(), p.attribute("value").unwrap())).collect();
-        let table: Vec<(&str, String)> = jsbsim_xml::INTEGRATORS.iter().map(|(p, i)| (*p, (*i as u8).to_string())).collect();
+        let table: Vec<(&str, String)> = aircraft::INTEGRATORS.iter().map(|(p, i)| (*p, (*i as u8).to_string())).collect();
         assert_eq!(set, table.iter().map(|(p, v)| (*p, v.as_str())).collect::<Vec<_>>());
         assert!(table.iter().all(|(_, v)| v == "4"), "Adams-Bashforth 3 everywhere: {table:?}");
-        let file = jsbsim_xml::generate(&m).into_iter().find(|f| f.relative_path.ends_with("Systems/flexsim_integrators.xml")).unwrap();
+        let file = aircraft::generate(&m).into_iter().find(|f| f.relative_path.ends_with("Systems/flexsim_integrators.xml")).unwrap();
         let file_doc = roxmltree::Document::parse(&file.text).unwrap();
         assert_eq!(file_doc.root_element().attribute("name"), Some("flexsim integrators"));
         assert!(file_doc.root_element().children().all(|c| !c.is_element()), "the system file stays empty");

@@ -1,5 +1,5 @@
 //! The daemon over real UDP sockets: in-process on 127.0.0.1:0 with a client speaking
-//! `flexsim::wire`, and the real binary through `flexsim serve --bind 127.0.0.1:0`. The
+//! `flexsim::serve::wire`, and the real binary through `flexsim serve --bind 127.0.0.1:0`. The
 //! bad-input suite sends every kind of bad datagram between the frames of a good session and
 //! checks each answer, each log line (captured in-process) and the good session's replies.
 
@@ -8,11 +8,11 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use flexsim::daemon::{self, DaemonConfig, DaemonError};
-use flexsim::idle::Idle;
+use flexsim::serve::daemon::{self, DaemonConfig, DaemonError};
+use flexsim::serve::idle::Idle;
 use flexsim::flex::{FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
-use flexsim::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome};
+use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome};
 use tokio::net::UdpSocket;
 
 mod common;

@@ -7,10 +7,10 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use flexsim::daemon::{DaemonConfig, Sessions};
-use flexsim::fair::{BURST, PER_SECOND};
+use flexsim::serve::daemon::{DaemonConfig, Sessions};
+use flexsim::serve::fair::{BURST, PER_SECOND};
 use flexsim::model::AircraftModel;
-use flexsim::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello};
+use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello};
 
 fn aircraft_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft")

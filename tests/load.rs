@@ -14,12 +14,12 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use flexsim::abuse::Flood;
-use flexsim::daemon::{self, DaemonConfig};
-use flexsim::fair;
+use flexsim::serve::abuse::Flood;
+use flexsim::serve::daemon::{self, DaemonConfig};
+use flexsim::serve::fair;
 use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
-use flexsim::wire::{self, Body, Datagram, FlightState, Frame, Hello};
+use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
 const SESSIONS: usize = 64;
 const FRAMES: u64 = 10_000;

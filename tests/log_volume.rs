@@ -6,8 +6,8 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use flexsim::daemon::{DaemonConfig, Sessions};
-use flexsim::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello};
+use flexsim::serve::daemon::{DaemonConfig, Sessions};
+use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello};
 
 mod common;
 use common::Log;
@@ -45,7 +45,7 @@ fn a_hundred_thousand_hostile_datagrams_write_a_bounded_log() {
         Box::new(|k| encode(Body::Step(Frame { token: 0xdead_0000 + u64::from(k), seq: 0, state: cruise() }))),
         Box::new(move |k| encode(Body::Step(Frame { token: w.token, seq: 5 + u64::from(k), state: cruise() }))),
         Box::new(move |_| encode(Body::Step(Frame { token: w.token, seq: 0, state: bad }))),
-        Box::new(|_| encode(Body::Welcome(flexsim::wire::Welcome { nonce: 1, token: 2, n_modes: 8, idle_timeout_s: 60.0 }))),
+        Box::new(|_| encode(Body::Welcome(flexsim::serve::wire::Welcome { nonce: 1, token: 2, n_modes: 8, idle_timeout_s: 60.0 }))),
         Box::new(|k| encode(Body::Error(ErrorReply { token: u64::from(k), seq: 0, code: 1, message: "x".repeat(200) }))),
         Box::new(|k| encode(Body::Close { token: 0xbeef_0000 + u64::from(k) })),
     ];

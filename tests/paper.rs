@@ -3,12 +3,12 @@
 
 use std::path::Path;
 
-use flexsim::analysis::{analyse, trim_at_paper_condition, DampingChoice};
-use flexsim::coupled::CoupledModel;
+use flexsim::reference::analysis::{analyse, trim_at_paper_condition, DampingChoice};
+use flexsim::reference::coupled::CoupledModel;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
-use flexsim::poles::compare;
-use flexsim::report;
+use flexsim::reference::poles::compare;
+use flexsim::study::report;
 
 fn conf(name: &str) -> AircraftModel {
     AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), name).unwrap()

@@ -271,7 +271,7 @@ fn real_time_doublet(dir: &Path, lock_csv: &Path) -> Doublet {
         let first = Host::start(root, "conf1-rt_elevator_doublet.xml", DOUBLET_S, listener_dir.join("host1.txt")).finish();
         // The host restarts: a new process, its clock back at 0, against the same listener, which
         // serves a new source address only once the old host has been silent this long.
-        std::thread::sleep(flexsim::native::HOST_SWITCH_SILENCE + Duration::from_millis(200));
+        std::thread::sleep(flexsim::serve::native::HOST_SWITCH_SILENCE + Duration::from_millis(200));
         let second = Host::start(root, "conf1-rt_elevator_doublet.xml", 2.0, listener_dir.join("host2.txt")).finish();
         vec![first, second]
     });

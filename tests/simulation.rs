@@ -2,13 +2,13 @@
 
 use std::path::Path;
 
-use flexsim::analysis::trim_at_paper_condition;
-use flexsim::discretize::zoh;
-use flexsim::coupled::CoupledModel;
+use flexsim::reference::analysis::trim_at_paper_condition;
+use flexsim::flex::discretize::zoh;
+use flexsim::reference::coupled::CoupledModel;
 use flexsim::flex::Level;
-use flexsim::linear::linearize;
+use flexsim::reference::linear::linearize;
 use flexsim::model::AircraftModel;
-use flexsim::rigid::Controls;
+use flexsim::reference::rigid::Controls;
 use nalgebra::DVector;
 
 fn conf(name: &str) -> AircraftModel {
@@ -74,7 +74,7 @@ const FRAME_S: f64 = 1.0 / 120.0;
 fn reference_recording(c: &CoupledModel, modes: bool) -> String {
     let t = {
         let mut body_axis = c.clone();
-        body_axis.thrust = flexsim::rigid::ThrustCoupling::BodyAxis;
+        body_axis.thrust = flexsim::reference::rigid::ThrustCoupling::BodyAxis;
         trim_at_paper_condition(&body_axis).unwrap()
     };
     let nm = c.model.n_modes();
@@ -121,11 +121,11 @@ fn reference_recording(c: &CoupledModel, modes: bool) -> String {
 /// every state moves (the aileron pulse moves the lateral states and the anti-symmetric modes).
 #[test]
 fn a_reference_recording_replays_within_a_millionth() {
-    use flexsim::replay::{replay, worst, Recording};
+    use flexsim::study::replay::{replay, worst, Recording};
     let m = conf("conf1");
     for level in [Level::Dynamic, Level::QuasiStatic, Level::Rigid] {
         let mut c = CoupledModel::new(&m, m.damping_stable.clone(), level).unwrap();
-        c.thrust = flexsim::rigid::ThrustCoupling::BodyAxis;
+        c.thrust = flexsim::reference::rigid::ThrustCoupling::BodyAxis;
         let rec = Recording::parse(&reference_recording(&c, level != Level::Rigid)).unwrap();
         let states = replay(&c, &rec).unwrap();
         let n = match level {
@@ -146,7 +146,7 @@ fn a_reference_recording_replays_within_a_millionth() {
 /// Without eta columns (JSBSim alone) a flexible replay says which column it lacks and what to do.
 #[test]
 fn a_flexible_replay_of_jsbsim_alone_names_the_missing_column() {
-    use flexsim::replay::{replay, Recording};
+    use flexsim::study::replay::{replay, Recording};
     let m = conf("conf1");
     let rigid = CoupledModel::new(&m, m.damping_stable.clone(), Level::Rigid).unwrap();
     let rec = Recording::parse(&reference_recording(&rigid, false)).unwrap();

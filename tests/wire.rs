@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use flexsim::daemon::{DaemonConfig, Sessions};
+use flexsim::serve::daemon::{DaemonConfig, Sessions};
 use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
-use flexsim::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome, WireError, HEADER_LEN, MAX_DATAGRAM};
+use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome, WireError, HEADER_LEN, MAX_DATAGRAM};
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 

@@ -3,7 +3,7 @@
 // session exists (a fresh daemon each input, so none exists).
 use std::{net::SocketAddr, path::Path, time::Instant};
 
-use flexsim::daemon::{DaemonConfig, Sessions};
+use flexsim::serve::daemon::{DaemonConfig, Sessions};
 
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../aircraft");

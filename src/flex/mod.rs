@@ -8,6 +8,7 @@
 //! the linear analyses; the stepper works on its two independent halves ([`part`]), and
 //! evaluates their equations exactly at each frame's flow condition ([`stepper`]).
 
+pub mod discretize;
 mod part;
 mod stepper;
 

@@ -4,10 +4,10 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::coupled::CoupledModel;
+use crate::reference::coupled::CoupledModel;
 use crate::flex::FlexError;
-use crate::rigid::{Controls, RigidState};
-use crate::trim::Trim;
+use crate::reference::rigid::{Controls, RigidState};
+use crate::reference::trim::Trim;
 
 /// A named linear model (names carry units, as `("alpha", "rad")`).
 #[derive(Debug, Clone, serde::Serialize)]

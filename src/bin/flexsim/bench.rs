@@ -15,10 +15,10 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 
-use flexsim::abuse::{Flood, FloodStats};
+use flexsim::serve::abuse::{Flood, FloodStats};
 use flexsim::flex::Level;
-use flexsim::idle::Idle;
-use flexsim::wire::{self, Body, Datagram, FlightState, Frame, Hello};
+use flexsim::serve::idle::Idle;
+use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
 use crate::fly::{bridge_args, with_daemon, BridgeSetup, Budget};
 
@@ -139,7 +139,7 @@ pub enum Pace {
     /// Each session at `rate_hz` for `seconds`, the sessions' phases spread over a period, as
     /// independent real-time hosts would be.
     Rate { rate_hz: f64, seconds: f64 },
-    /// Lockstep, beside a flood (`flexsim::abuse`) of `rate_hz` datagrams a second (None: as fast
+    /// Lockstep, beside a flood (`flexsim::serve::abuse`) of `rate_hz` datagrams a second (None: as fast
     /// as it can) from a session of its own on another socket: what one abusive client costs the others.
     Abused { frames: u64, rate_hz: Option<f64> },
 }

@@ -7,8 +7,8 @@ use anyhow::{Context, Result};
 
 use flexsim::flex::Surfaces;
 use flexsim::model::AircraftModel;
-use flexsim::report;
-use flexsim::rigid::{self, RigidState};
+use flexsim::study::report;
+use flexsim::reference::rigid::{self, RigidState};
 
 /// The `rigid-forces` state: SI units, the paper's signs.
 #[derive(serde::Deserialize)]
@@ -51,15 +51,15 @@ pub struct SurfacesInput {
     dru: f64,
 }
 
-pub fn gen_aircraft(dir: &Path, out: &Path, sockets: &flexsim::jsbsim_xml::NativeSockets) -> Result<()> {
+pub fn gen_aircraft(dir: &Path, out: &Path, sockets: &flexsim::jsbsim::realtime::NativeSockets) -> Result<()> {
     let confs = AircraftModel::available(dir);
     if confs.is_empty() {
         anyhow::bail!("no <conf>/flex-model.toml under {}: run from the repository root or pass --aircraft-dir", dir.display());
     }
     for conf in confs {
         let m = AircraftModel::load_named(dir, &conf).with_context(|| format!("loading {conf}"))?;
-        let native = flexsim::jsbsim_scripts::native_scripts(&m).with_context(|| format!("the coupled trim of {conf} for its real-time scripts"))?;
-        let files = flexsim::jsbsim_xml::generate(&m).into_iter().chain(flexsim::jsbsim_scripts::scripts(&m)).chain(flexsim::jsbsim_xml::generate_native(&m, sockets)).chain(native);
+        let native = flexsim::jsbsim::scripts::native_scripts(&m).with_context(|| format!("the coupled trim of {conf} for its real-time scripts"))?;
+        let files = flexsim::jsbsim::aircraft::generate(&m).into_iter().chain(flexsim::jsbsim::scripts::scripts(&m)).chain(flexsim::jsbsim::realtime::generate_native(&m, sockets)).chain(native);
         for f in files {
             let path = out.join(&f.relative_path);
             if let Some(parent) = path.parent() {

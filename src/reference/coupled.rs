@@ -8,7 +8,7 @@ use nalgebra::DVector;
 use crate::atmosphere::{Air, G0_M_S2};
 use crate::flex::{FlexError, FlexStateSpace, FlowCondition, Level, Loads, RigidInputs};
 use crate::model::AircraftModel;
-use crate::rigid::{self, Controls, RigidState, ThrustCoupling};
+use crate::reference::rigid::{self, Controls, RigidState, ThrustCoupling};
 
 /// One configuration with its dampings, at one modelling level.
 #[derive(Debug, Clone)]
@@ -222,7 +222,7 @@ mod tests {
             for level in [Level::Rigid, Level::QuasiStatic, Level::Dynamic] {
                 let mut c = CoupledModel::new(&m, m.damping_stable.clone(), level).unwrap();
                 c.thrust = ThrustCoupling::BodyAxis;
-                let t = crate::analysis::trim_at_paper_condition(&c).unwrap();
+                let t = crate::reference::analysis::trim_at_paper_condition(&c).unwrap();
                 let e = c.evaluate(&t.state, &t.controls).unwrap();
                 let theta = t.rigid.theta_rad;
                 assert!(theta > 1e-3, "{name} {level:?}: theta {theta} would not tell cos(theta) from 1");

@@ -6,13 +6,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use flexsim::analysis::{analyse, DampingChoice};
-use flexsim::coupled::CoupledModel;
+use flexsim::reference::analysis::{analyse, DampingChoice};
+use flexsim::reference::coupled::CoupledModel;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
-use flexsim::replay::Recording;
-use flexsim::rigid::ThrustCoupling;
-use flexsim::study;
+use flexsim::study::replay::Recording;
+use flexsim::reference::rigid::ThrustCoupling;
+use flexsim::study::summary;
 
 use crate::fly::{default_csv, script_aircraft, BridgeSetup, FlyOptions};
 
@@ -48,7 +48,7 @@ pub fn compare(aircraft_dir: &Path, bridge: &BridgeSetup, script: &Path, out_dir
     let stem = script.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
     let title = format!("{stem}: {conf} rigid, quasi-static and dynamic");
     let runs: Vec<(&str, &Recording)> = levels.iter().map(|l| l.name()).zip(&recordings).collect();
-    let summary = study::summarize(&title, &runs, &poles)?;
+    let summary = summary::summarize(&title, &runs, &poles)?;
     let markdown = summary.markdown();
     let summary_path = out_dir.join(format!("{stem}-summary.md"));
     std::fs::write(&summary_path, &markdown).with_context(|| format!("writing {}", summary_path.display()))?;

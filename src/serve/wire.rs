@@ -7,7 +7,7 @@
 use bincode::Options;
 use serde::{Deserialize, Serialize};
 
-use crate::ranges::Range;
+use crate::serve::ranges::Range;
 
 /// `b"FLXS"` read as a little-endian u32.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"FLXS");
@@ -67,7 +67,7 @@ impl FlightState {
 
     /// The physical range of each field, in the order of [`Self::named_fields`].
     pub fn ranges() -> [Range; FLIGHT_STATE_REALS] {
-        use crate::ranges::*;
+        use crate::serve::ranges::*;
         let s = SURFACE_RAD;
         [SPEED_M_S, DENSITY_KG_M3, FLOW_ANGLE_RAD, FLOW_ANGLE_RAD, BODY_RATE_RAD_S, BODY_RATE_RAD_S, BODY_RATE_RAD_S, FLOW_ANGLE_RATE_RAD_S, FLOW_ANGLE_RATE_RAD_S, s, s, s, s, s, s, s, s, DT_S]
     }

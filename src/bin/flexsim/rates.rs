@@ -1,15 +1,15 @@
 //! `flexsim convergence`: one script per configuration flown at several frame rates and each run
 //! replayed through the reference model; the table of how the difference falls
-//! (`flexsim::convergence`), as Markdown and JSON.
+//! (`flexsim::study::convergence`), as Markdown and JSON.
 
 use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use flexsim::convergence::Convergence;
+use flexsim::study::convergence::Convergence;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
-use flexsim::replay::{jsbsim_reference, replay, Recording, StateComparison};
+use flexsim::study::replay::{jsbsim_reference, replay, Recording, StateComparison};
 
 use crate::fly::{BridgeSetup, FlyOptions};
 

@@ -4,9 +4,9 @@
 
 use nalgebra::{DVector, Matrix3, Vector3};
 
-use crate::coupled::CoupledModel;
+use crate::reference::coupled::CoupledModel;
 use crate::flex::{FlexError, FlexStateSpace, Level, Surfaces};
-use crate::rigid::{Controls, RigidState};
+use crate::reference::rigid::{Controls, RigidState};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrimError {

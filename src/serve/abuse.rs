@@ -19,7 +19,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use crate::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello};
+use crate::serve::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello};
 
 /// What the flood saw of the daemon's replies.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]

@@ -4,7 +4,7 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use crate::linear::LinearModel;
+use crate::reference::linear::LinearModel;
 use crate::model;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -224,7 +224,7 @@ pub fn compare(computed: &[Pole], paper: &[model::Pole]) -> Vec<PoleMatch> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::linear::Signal;
+    use crate::reference::linear::Signal;
 
     fn one_mode(w: f64, zeta: f64) -> LinearModel {
         let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -w * w, -2.0 * zeta * w]);

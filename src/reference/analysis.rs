@@ -3,12 +3,12 @@
 
 use std::str::FromStr;
 
-use crate::coupled::CoupledModel;
+use crate::reference::coupled::CoupledModel;
 use crate::flex::FlexError;
-use crate::linear::{linearize, LinearModel};
+use crate::reference::linear::{linearize, LinearModel};
 use crate::model::{self, AircraftModel};
-use crate::poles::{poles, Pole, PoleError};
-use crate::trim::{trim_level, Trim, TrimError};
+use crate::reference::poles::{poles, Pole, PoleError};
+use crate::reference::trim::{trim_level, Trim, TrimError};
 
 #[derive(Debug, thiserror::Error)]
 pub enum AnalysisError {

@@ -6,9 +6,9 @@ use std::fmt::Write;
 
 use nalgebra::Complex;
 
-use crate::identify::{closest, matrix_pencil};
-use crate::poles::Pole;
-use crate::replay::{Recording, ReplayError};
+use crate::study::identify::{closest, matrix_pencil};
+use crate::reference::poles::Pole;
+use crate::study::replay::{Recording, ReplayError};
 
 /// The signals whose peaks the summary shows: (CSV column, label, factor to the shown unit).
 const PEAK_SIGNALS: [(&str, &str, f64); 6] = [

@@ -7,9 +7,9 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 
-use flexsim::daemon::{self, DaemonConfig};
+use flexsim::serve::daemon::{self, DaemonConfig};
 use flexsim::flex::{CacheTolerance, Level};
-use flexsim::idle::{Idle, DEFAULT_SPIN};
+use flexsim::serve::idle::{Idle, DEFAULT_SPIN};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum IdleArg {

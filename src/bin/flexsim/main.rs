@@ -9,10 +9,10 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use tracing_subscriber::filter::{EnvFilter, LevelFilter};
 
-use flexsim::analysis::{analyse, trim_at_paper_condition, DampingChoice};
-use flexsim::coupled::CoupledModel;
-use flexsim::rigid::ThrustCoupling;
-use flexsim::daemon::{self, DaemonConfig};
+use flexsim::reference::analysis::{analyse, trim_at_paper_condition, DampingChoice};
+use flexsim::reference::coupled::CoupledModel;
+use flexsim::reference::rigid::ThrustCoupling;
+use flexsim::serve::daemon::{self, DaemonConfig};
 
 mod bench;
 mod compare;
@@ -21,8 +21,8 @@ mod fly;
 mod rates;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
-use flexsim::poles::compare;
-use flexsim::report;
+use flexsim::reference::poles::compare;
+use flexsim::study::report;
 
 #[derive(Parser)]
 #[command(name = "flexsim", version, about = "The flexible aircraft of da Silva, Paglione and Yoneyama, for JSBSim and for control design")]
@@ -280,10 +280,10 @@ enum Command {
         #[arg(long, default_value = "127.0.0.1")]
         native_listener_host: String,
         /// The real-time aircraft's <output> port: `serve --jsbsim-native --listen`.
-        #[arg(long, default_value_t = flexsim::native::DEFAULT_STATE_PORT)]
+        #[arg(long, default_value_t = flexsim::jsbsim::exchange::DEFAULT_STATE_PORT)]
         native_state_port: u16,
         /// The real-time aircraft's <input> port: `serve --jsbsim-native --reply`.
-        #[arg(long, default_value_t = flexsim::native::DEFAULT_LOADS_PORT)]
+        #[arg(long, default_value_t = flexsim::jsbsim::exchange::DEFAULT_LOADS_PORT)]
         native_loads_port: u16,
     },
     /// Diagnostic: the reference model's rigid aerodynamics, thrust and state derivative at one
@@ -310,10 +310,10 @@ struct NativeArgs {
     #[arg(long, default_value = "conf1", requires = "jsbsim_native")]
     conf: String,
     /// Where the host's <output> sends its state lines.
-    #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], flexsim::native::DEFAULT_STATE_PORT)), requires = "jsbsim_native")]
+    #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], flexsim::jsbsim::exchange::DEFAULT_STATE_PORT)), requires = "jsbsim_native")]
     listen: SocketAddr,
     /// The host's <input> port, where the loads go.
-    #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], flexsim::native::DEFAULT_LOADS_PORT)), requires = "jsbsim_native")]
+    #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], flexsim::jsbsim::exchange::DEFAULT_LOADS_PORT)), requires = "jsbsim_native")]
     reply: SocketAddr,
     #[arg(long, value_enum, default_value = "dynamic", requires = "jsbsim_native")]
     level: LevelArg,
@@ -449,10 +449,10 @@ fn run(cli: Cli) -> Result<()> {
             let m = load(&dir, &args.conf)?;
             let zeta = args.damping.resolve(&m)?;
             let text = std::fs::read_to_string(&csv).with_context(|| format!("reading the recording {}", csv.display()))?;
-            let rec = flexsim::replay::Recording::parse(&text).with_context(|| format!("reading the recording {}", csv.display()))?;
-            let coupled = flexsim::replay::jsbsim_reference(&m, zeta, level.into())?;
-            let result = flexsim::replay::replay(&coupled, &rec).with_context(|| format!("replaying {}", csv.display()))?;
-            let worst = flexsim::replay::worst(&result);
+            let rec = flexsim::study::replay::Recording::parse(&text).with_context(|| format!("reading the recording {}", csv.display()))?;
+            let coupled = flexsim::study::replay::jsbsim_reference(&m, zeta, level.into())?;
+            let result = flexsim::study::replay::replay(&coupled, &rec).with_context(|| format!("replaying {}", csv.display()))?;
+            let worst = flexsim::study::replay::worst(&result);
             if args.json {
                 let worst = worst.map(|w| serde_json::json!({ "state": w.state, "fraction": w.fraction }));
                 print_json(&serde_json::json!({ "conf": m.name, "level": coupled.level.name(), "frames": rec.rows.len(), "states": result, "worst": worst }))?;
@@ -465,7 +465,7 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 match worst {
                     Some(w) => println!("worst: {} {:.4} %", w.state, 100.0 * w.fraction),
-                    None => println!("worst: none (no state moved by more than {:e}, loads {:e})", flexsim::replay::STILL, flexsim::replay::STILL_LOAD),
+                    None => println!("worst: none (no state moved by more than {:e}, loads {:e})", flexsim::study::replay::STILL, flexsim::study::replay::STILL_LOAD),
                 }
             }
         }
@@ -473,7 +473,7 @@ fn run(cli: Cli) -> Result<()> {
             let m = load(&dir, &args.conf)?;
             let coupled = coupled(&m, &args, level.into())?;
             let trim = trim_at_paper_condition(&coupled)?;
-            let lin = flexsim::linear::linearize(&coupled, &trim)?;
+            let lin = flexsim::reference::linear::linearize(&coupled, &trim)?;
             #[derive(serde::Serialize)]
             struct Out<'a> {
                 conf: &'a str,
@@ -482,7 +482,7 @@ fn run(cli: Cli) -> Result<()> {
                 thrust: &'static str,
                 flight_condition: &'a flexsim::model::FlightCondition,
                 #[serde(flatten)]
-                model: &'a flexsim::linear::LinearModel,
+                model: &'a flexsim::reference::linear::LinearModel,
             }
             let thrust = match coupled.thrust {
                 ThrustCoupling::Paper => "paper",
@@ -502,7 +502,7 @@ fn run(cli: Cli) -> Result<()> {
             if args.json {
                 print_json(&doc)?;
             } else {
-                let names = |s: &[flexsim::linear::Signal]| s.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" ");
+                let names = |s: &[flexsim::reference::linear::Signal]| s.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" ");
                 println!("{}: linear model at trim ({} level)", m.name, coupled.level.name());
                 println!("{} states: {}\n{} inputs: {}\n{} outputs: {}", lin.states.len(), names(&lin.states), lin.inputs.len(), names(&lin.inputs), lin.outputs.len(), names(&lin.outputs));
                 println!("add --json for A, B, C, D with units and the operating point, --out DIR for files python-control and MATLAB load");
@@ -546,7 +546,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::GenAircraft { out, native_listener_host, native_state_port, native_loads_port } => {
             let root = out.unwrap_or_else(|| dir.parent().map(Path::to_path_buf).unwrap_or_default());
-            let sockets = flexsim::jsbsim_xml::NativeSockets { listener_host: native_listener_host, state_port: native_state_port, loads_port: native_loads_port };
+            let sockets = flexsim::jsbsim::realtime::NativeSockets { listener_host: native_listener_host, state_port: native_state_port, loads_port: native_loads_port };
             devtools::gen_aircraft(&dir, &root, &sockets)?
         }
         Command::RigidForces { conf, state_json } => {
@@ -588,8 +588,8 @@ fn serve(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
 fn serve_native(dir: &Path, args: NativeArgs) -> Result<()> {
     let m = load(dir, &args.conf)?;
     let zeta = args.damping.resolve(&m)?;
-    let config = flexsim::native::NativeConfig { model: std::sync::Arc::new(m), zeta, level: args.level.into(), reply_to: args.reply };
-    let exchange = flexsim::native::Exchange::new(config, std::time::Instant::now())?;
+    let config = flexsim::serve::native::NativeConfig { model: std::sync::Arc::new(m), zeta, level: args.level.into(), reply_to: args.reply };
+    let exchange = flexsim::serve::native::Exchange::new(config, std::time::Instant::now())?;
     let record: Option<Box<dyn std::io::Write + Send>> = match &args.record {
         Some(path) => {
             if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -609,7 +609,7 @@ fn serve_native(dir: &Path, args: NativeArgs) -> Result<()> {
             .await
             .with_context(|| format!("cannot listen on UDP {}: is another listener using it? pass --listen 127.0.0.1:PORT with the port of the host's <output>", args.listen))?;
         println!("flexsim serve --jsbsim-native: listening on {}, replying to {}", socket.local_addr()?, args.reply);
-        flexsim::native::run(socket, exchange, record, ctrl_c()).await?;
+        flexsim::serve::native::run(socket, exchange, record, ctrl_c()).await?;
         Ok(())
     })
 }

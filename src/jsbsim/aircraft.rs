@@ -2,69 +2,21 @@
 //! propulsion, the external reactions the bridge drives, the flight controls, the rigid
 //! aerodynamics of Eq 65), its engine and thruster under `confN/Engines/`, the system carrying
 //! the integrator choices under `confN/Systems/`, and the initial condition `confN/cruise.xml` at
-//! the paper's flight condition; and the real-time variant
-//! `confN-rt/` ([`generate_native`]): the same aircraft, plus JSBSim's own sockets for
-//! `flexsim serve --jsbsim-native` and a FlightGear `-set.xml`. Pure: an [`AircraftModel`] in,
-//! file names and contents out; `flexsim gen-aircraft` writes them. The property names other
-//! programs use are in [`property`]; `docs/conventions.md` explains every frame and sign.
+//! the paper's flight condition (the real-time variant, [`super::realtime`], adds JSBSim's own
+//! sockets to the same aircraft). Pure: an [`AircraftModel`] in, file names and contents out;
+//! `flexsim gen-aircraft` writes them. The property names other programs use are in
+//! [`property`]; `docs/conventions.md` explains every frame and sign.
 
 use std::path::PathBuf;
 
 use crate::model::{AircraftModel, Coef, RIGID_COLUMNS, SURFACES};
-use crate::native;
+use super::property;
+use super::xml::{num, Xml};
 
 /// Exact unit conversions (international foot and pound). JSBSim's own `unit=` table is rounded
 /// in places (KG*M2 to SLUG*FT2 by 1.35594, 0.009 % off), so inertias are converted here.
 use crate::units;
 
-/// JSBSim property names, with their units, that the bridge and users read and write.
-pub mod property {
-    /// Lift increment dL (lbf), applied at the cg along minus the wind z axis (up).
-    pub const FLEX_LIFT_LBF: &str = "external_reactions/flex-lift/magnitude";
-    /// Side-force increment dY (lbf), at the cg along the wind y axis (right).
-    pub const FLEX_SIDE_LBF: &str = "external_reactions/flex-side/magnitude";
-    /// Rolling-moment increment (lbf ft) about the body x axis.
-    pub const FLEX_ROLL_LBFFT: &str = "external_reactions/flex-roll/magnitude-lbsft";
-    /// Pitching-moment increment dM (lbf ft) about the body y axis.
-    pub const FLEX_PITCH_LBFFT: &str = "external_reactions/flex-pitch/magnitude-lbsft";
-    /// Yawing-moment increment dN (lbf ft) about the body z axis.
-    pub const FLEX_YAW_LBFFT: &str = "external_reactions/flex-yaw/magnitude-lbsft";
-    /// The thrust density lapse `(rho / rho_ref)^n` (dimensionless).
-    pub const THRUST_LAPSE: &str = "fcs/thrust-lapse";
-    /// alpha_dot (rad/s) of Eq 65's alpha_dot terms: FGAuxiliary's formula at this frame's body
-    /// velocities with the body accelerations extrapolated from the two frames before,
-    /// 2 a(k-1) - a(k-2). JSBSim's own `aero/alphadot-rad_sec` takes the previous frame's
-    /// accelerations as they are (its accelerations are computed last in a frame, its alpha_dot
-    /// before the aerodynamics): one frame stale, which makes a whole run first order in the frame
-    /// rate.
-    pub const ALPHA_DOT_RAD_SEC: &str = "aero/flexsim/alphadot-rad_sec";
-    /// beta_dot (rad/s) of Eq 65's beta_dot terms, extrapolated as [`ALPHA_DOT_RAD_SEC`] is.
-    pub const BETA_DOT_RAD_SEC: &str = "aero/flexsim/betadot-rad_sec";
-
-    /// The body acceleration `accelerations/<axis>dot-ft_sec2` (ft/s^2, axis u, v or w) of
-    /// `frames_back` frames ago (1 or 2), kept by the aircraft's `Acceleration history` channel.
-    pub fn body_accel_history_ft_s2(axis: &str, frames_back: u8) -> String {
-        format!("flexsim/{axis}dot-km{frames_back}-ft_sec2")
-    }
-
-    /// The body acceleration (ft/s^2) extrapolated to this frame, 2 a(k-1) - a(k-2).
-    pub fn body_accel_extrapolated_ft_s2(axis: &str) -> String {
-        format!("aero/flexsim/{axis}dot-ex-ft_sec2")
-    }
-
-    /// The airspeed rate (ft/s^2) from the extrapolated accelerations, for beta_dot.
-    pub const VT_DOT_FT_S2: &str = "aero/flexsim/vtdot-ft_sec2";
-
-    /// The deflection of a surface of Table 5 (rad, the paper's sign): pilot plus direct command.
-    pub fn surface_rad(surface: &str) -> String {
-        format!("fcs/{surface}-rad")
-    }
-
-    /// The direct, additive command of a surface (rad, the paper's sign, default 0).
-    pub fn surface_cmd_rad(surface: &str) -> String {
-        format!("fcs/{surface}-cmd-rad")
-    }
-}
 
 /// Largest pilot deflections (not in the paper, which gives none): full stick or pedal.
 pub const ELEVATOR_MAX_DEG: f64 = 20.0;
@@ -76,10 +28,10 @@ pub const RUDDER_MAX_DEG: f64 = 25.0;
 const JSBSIM_W_PER_HP: f64 = 745.7;
 const JSBSIM_LBF_PER_HP_DIRECT: f64 = 550.0;
 
-const ENGINE_FILE: &str = "flexsim_electric";
-const THRUSTER_FILE: &str = "flexsim_direct";
+pub(super) const ENGINE_FILE: &str = "flexsim_electric";
+pub(super) const THRUSTER_FILE: &str = "flexsim_direct";
 /// The system file (without `.xml`, under `confN/Systems/`) the integrator choices ride on.
-const INTEGRATORS_FILE: &str = "flexsim_integrators";
+pub(super) const INTEGRATORS_FILE: &str = "flexsim_integrators";
 
 /// JSBSim's integration schemes, numbered as its `simulation/integrator/...` properties take them
 /// (FGPropagate's eIntegrateType).
@@ -134,138 +86,24 @@ pub fn generate(model: &AircraftModel) -> Vec<AircraftFile> {
     ]
 }
 
-/// Where the real-time variant's sockets point (docs/protocol.md, "The native JSBSim exchange").
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct NativeSockets {
-    /// The address the host sends its state lines to: the listener's (`--listen`) address.
-    pub listener_host: String,
-    /// The listener's port, the host's `<output>` port.
-    pub state_port: u16,
-    /// The host's `<input>` port, where the listener replies (`--reply`).
-    pub loads_port: u16,
-}
-
-impl Default for NativeSockets {
-    fn default() -> Self {
-        NativeSockets { listener_host: "127.0.0.1".into(), state_port: native::DEFAULT_STATE_PORT, loads_port: native::DEFAULT_LOADS_PORT }
-    }
-}
-
-/// The real-time variant's name, `confN-rt`: JSBSim and FlightGear load it by this name.
-pub fn native_name(model: &AircraftModel) -> String {
-    format!("{}-rt", model.name)
-}
-
-/// The real-time variant `aircraft/confN-rt/`: the aircraft with its sockets, its engine, initial
-/// condition and integrator system (the same as confN's), and `confN-rt-set.xml` for FlightGear.
-pub fn generate_native(model: &AircraftModel, sockets: &NativeSockets) -> Vec<AircraftFile> {
-    let name = native_name(model);
-    let dir = PathBuf::from("aircraft").join(&name);
-    vec![
-        AircraftFile { relative_path: dir.join(format!("{name}.xml")), text: aircraft_xml(model, Some(sockets)) },
-        AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
-        AircraftFile { relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")), text: thruster_xml(model) },
-        AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
-        AircraftFile { relative_path: dir.join("Systems").join(format!("{INTEGRATORS_FILE}.xml")), text: integrators_system_xml(model) },
-        AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) },
-    ]
-}
-
 /// The electric power (W) whose direct thruster gives `thrust_n` at full throttle.
 pub fn engine_power_w(thrust_n: f64) -> f64 {
     thrust_n / units::N_PER_LBF / JSBSIM_LBF_PER_HP_DIRECT * JSBSIM_W_PER_HP
 }
 
-/// A minimal XML writer: indentation, escaping, nothing else.
-struct Xml {
-    text: String,
-    depth: usize,
-}
+/// What the real-time variant changes: its name, and what it writes at the end (the exchange).
+pub(super) type Variant<'a> = (&'a str, &'a dyn Fn(&mut Xml));
 
-impl Xml {
-    fn new(model: &AircraftModel) -> Self {
-        // The header comes first, with no XML declaration before it (optional, and a comment
-        // may not precede one), so that the first thing anyone sees is not to edit the file.
-        let mut x = Xml { text: String::new(), depth: 0 };
-        x.comment(&format!(
-            "Generated by `flexsim gen-aircraft` from aircraft/{}/flex-model.toml: do not edit. Change the data \
-             file (or the generator, src/jsbsim_xml.rs) and run `flexsim gen-aircraft`; a test fails when this \
-             file is stale. Frames, signs, units and property names: docs/conventions.md.",
-            model.name
-        ));
-        x
-    }
-
-    fn line(&mut self, s: &str) {
-        for _ in 0..self.depth {
-            self.text.push_str("  ");
-        }
-        self.text.push_str(s);
-        self.text.push('\n');
-    }
-
-    fn comment(&mut self, s: &str) {
-        // "--" may not appear inside an XML comment.
-        self.line(&format!("<!-- {} -->", s.replace("--", "- -")));
-    }
-
-    fn open(&mut self, tag: &str, attrs: &[(&str, &str)]) {
-        self.line(&format!("<{tag}{}>", attributes(attrs)));
-        self.depth += 1;
-    }
-
-    fn close(&mut self, tag: &str) {
-        self.depth = self.depth.saturating_sub(1);
-        self.line(&format!("</{tag}>"));
-    }
-
-    fn leaf(&mut self, tag: &str, attrs: &[(&str, &str)], text: &str) {
-        self.line(&format!("<{tag}{}>{}</{tag}>", attributes(attrs), escape(text)));
-    }
-
-    fn empty(&mut self, tag: &str, attrs: &[(&str, &str)]) {
-        self.line(&format!("<{tag}{}/>", attributes(attrs)));
-    }
-
-    fn num(&mut self, tag: &str, unit: Option<&str>, v: f64) {
-        match unit {
-            Some(u) => self.leaf(tag, &[("unit", u)], &num(v)),
-            None => self.leaf(tag, &[], &num(v)),
-        }
-    }
-
-    fn triplet(&mut self, tag: &str, attrs: &[(&str, &str)], v: [f64; 3]) {
-        self.open(tag, attrs);
-        for (axis, value) in ["x", "y", "z"].iter().zip(v) {
-            self.num(axis, None, value);
-        }
-        self.close(tag);
-    }
-}
-
-fn attributes(attrs: &[(&str, &str)]) -> String {
-    attrs.iter().map(|(k, v)| format!(" {k}=\"{}\"", escape(v))).collect()
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
-}
-
-/// Shortest text that reads back as the same f64, so the files carry the data exactly.
-fn num(v: f64) -> String {
-    if v == 0.0 { "0".to_string() } else { format!("{v}") }
-}
-
-/// The aircraft; with `sockets`, the real-time variant, identical but for its name, the
+/// The aircraft; with `realtime`, the real-time variant, identical but for its name, the
 /// description and the exchange at the end.
-fn aircraft_xml(m: &AircraftModel, sockets: Option<&NativeSockets>) -> String {
+pub(super) fn aircraft_xml(m: &AircraftModel, realtime: Option<Variant>) -> String {
     let mut x = Xml::new(m);
-    let name = match sockets {
-        Some(_) => native_name(m),
+    let name = match realtime {
+        Some((name, _)) => name.to_string(),
         None => m.name.clone(),
     };
     x.open("fdm_config", &[("name", &name), ("version", "2.0"), ("release", "PRODUCTION")]);
-    fileheader(&mut x, m, sockets.is_some());
+    fileheader(&mut x, m, realtime.is_some());
     planet(&mut x, m);
     metrics(&mut x, m);
     mass_balance(&mut x, m);
@@ -278,64 +116,10 @@ fn aircraft_xml(m: &AircraftModel, sockets: Option<&NativeSockets>) -> String {
     integrators(&mut x);
     flight_control(&mut x, m);
     aerodynamics(&mut x, m);
-    if let Some(s) = sockets {
-        native_exchange(&mut x, m, s);
+    if let Some((_, exchange)) = realtime {
+        exchange(&mut x);
     }
     x.close("fdm_config");
-    x.text
-}
-
-/// JSBSim's own sockets in place of the lockstep bridge: the state out every frame, the five
-/// loads (and eta, for display) in every frame.
-fn native_exchange(x: &mut Xml, m: &AircraftModel, s: &NativeSockets) {
-    x.comment(&format!(
-        "The real-time exchange with the flexsim listener (`flexsim serve` in its JSBSim-native mode, docs/protocol.md): \
-         each frame JSBSim sends \
-         its state to {host}:{state} and reads the loads the listener sends to port {loads}. {echo} carries back the \
-         host time of the state each applied reply answers; {conf} names the configuration.",
-        host = s.listener_host, state = s.state_port, loads = s.loads_port, echo = native::LOADS_TIME, conf = native::CONF_NUMBER
-    ));
-    x.open("system", &[("name", "flexsim native exchange")]);
-    x.leaf("property", &[("value", "-1")], native::LOADS_TIME);
-    let number = native::conf_number(&m.name).unwrap_or(0).to_string();
-    x.leaf("property", &[("value", &number)], native::CONF_NUMBER);
-    for i in 1..=m.n_modes() {
-        x.leaf("property", &[("value", "0")], &native::eta_property(i));
-    }
-    x.close("system");
-    let rate = native::SOCKET_RATE_HZ.to_string();
-    let (state_port, loads_port, precision) = (s.state_port.to_string(), s.loads_port.to_string(), native::STATE_PRECISION.to_string());
-    x.comment("Captions are the property names: JSBSim's own labels keep only the last part of a name.");
-    x.open("output", &[("type", "SOCKET"), ("protocol", "UDP"), ("name", &s.listener_host), ("port", &state_port), ("rate", &rate), ("precision", &precision)]);
-    for p in native::state_properties() {
-        x.leaf("property", &[("caption", p)], p);
-    }
-    x.close("output");
-    x.comment("JSBSim's UDP input (FGUDPInputSocket): one `stamp,value,...` datagram a frame, older stamps dropped.");
-    x.open("input", &[("type", "QTJSBSIM"), ("port", &loads_port), ("rate", &rate)]);
-    for p in native::loads_properties(m.n_modes()) {
-        x.leaf("property", &[], &p);
-    }
-    x.close("input");
-}
-
-/// A minimal FlightGear aircraft: the flight model is JSBSim's, from `confN-rt.xml` beside it.
-/// No 3D model or panel: FlightGear shows the property browser and HUD.
-fn flightgear_set_xml(m: &AircraftModel, s: &NativeSockets) -> String {
-    let mut x = Xml::new(m);
-    let name = native_name(m);
-    x.open("PropertyList", &[]);
-    x.open("sim", &[]);
-    x.leaf("description", &[], &format!(
-        "{}: the flexible aircraft of da Silva, Paglione and Yoneyama; run `flexsim serve --jsbsim-native --conf {}` \
-         (state lines to {}:{}, loads to port {})",
-        name, m.name, s.listener_host, s.state_port, s.loads_port
-    ));
-    x.leaf("author", &[], "flexsim gen-aircraft");
-    x.leaf("flight-model", &[], "jsb");
-    x.leaf("aero", &[], &name);
-    x.close("sim");
-    x.close("PropertyList");
     x.text
 }
 
@@ -580,7 +364,7 @@ fn integrators(x: &mut Xml) {
 }
 
 /// `confN/Systems/flexsim_integrators.xml`: an empty system, the carrier of [`integrators`].
-fn integrators_system_xml(m: &AircraftModel) -> String {
+pub(super) fn integrators_system_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     x.comment("Empty: the aircraft's <system file=\"flexsim_integrators\"> element carries the integrator choices, which JSBSim applies over this file's with override.");
     x.open("system", &[("name", "flexsim integrators")]);
@@ -795,7 +579,7 @@ fn product(x: &mut Xml, properties: &[&str]) {
     x.close("product");
 }
 
-fn engine_xml(m: &AircraftModel) -> String {
+pub(super) fn engine_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     let p = &m.propulsion;
     x.comment(&format!(
@@ -808,7 +592,7 @@ fn engine_xml(m: &AircraftModel) -> String {
     x.text
 }
 
-fn thruster_xml(m: &AircraftModel) -> String {
+pub(super) fn thruster_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     x.comment("A direct thruster: thrust (lbf) is the engine's power (ft lbf/s) as a number.");
     x.empty("direct", &[("name", "flexsim-direct")]);
@@ -851,7 +635,7 @@ pub fn planet_gm_ft3_s2(m: &AircraftModel) -> f64 {
     (g_ft_s2 + v_ft_s * v_ft_s / r0_ft) * r0_ft * r0_ft
 }
 
-fn cruise_xml(m: &AircraftModel) -> String {
+pub(super) fn cruise_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     let f = &m.flight;
     let h_m = crate::atmosphere::geometric_from_geopotential_m(f.altitude_m);
@@ -890,17 +674,5 @@ mod tests {
     fn the_engine_power_gives_the_full_throttle_thrust_back() {
         let lbf = engine_power_w(70_000.0) / JSBSIM_W_PER_HP * JSBSIM_LBF_PER_HP_DIRECT;
         assert!((lbf * units::N_PER_LBF - 70_000.0).abs() < 1e-9);
-    }
-
-    #[test]
-    fn numbers_read_back_exactly_and_text_is_escaped() {
-        for v in [6.29, -0.0465, 1.06e5, 0.3490658503988659, 78181.58782339013] {
-            assert_eq!(num(v).parse::<f64>().unwrap(), v);
-        }
-        assert_eq!(num(-0.0), "0");
-        assert_eq!(escape("a < b & \"c\""), "a &lt; b &amp; &quot;c&quot;");
-        let mut x = Xml { text: String::new(), depth: 0 };
-        x.comment("no -- inside");
-        assert_eq!(x.text, "<!-- no - - inside -->\n");
     }
 }

@@ -9,10 +9,10 @@
 
 use nalgebra::DVector;
 
-use crate::coupled::{CoupledModel, Evaluation};
+use crate::reference::coupled::{CoupledModel, Evaluation};
 use crate::flex::{FlexError, Level};
 use crate::model::{AircraftModel, SURFACES};
-use crate::rigid::{Controls, RigidState};
+use crate::reference::rigid::{Controls, RigidState};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
@@ -77,8 +77,8 @@ impl Recording {
 /// JSBSim flies, the air at its geopotential altitude.
 pub fn jsbsim_reference(model: &AircraftModel, zeta: Vec<f64>, level: Level) -> Result<CoupledModel<'_>, FlexError> {
     let mut coupled = CoupledModel::new(model, zeta, level)?;
-    coupled.thrust = crate::rigid::ThrustCoupling::BodyAxis;
-    coupled.altitude = crate::coupled::Altitude::Geometric;
+    coupled.thrust = crate::reference::rigid::ThrustCoupling::BodyAxis;
+    coupled.altitude = crate::reference::coupled::Altitude::Geometric;
     Ok(coupled)
 }
 

@@ -1,11 +1,11 @@
 //! How a JSBSim run's difference from the reference model falls with the frame rate: one script
-//! flown at several rates, each replayed ([`crate::replay`]); per state, the fraction of its
+//! flown at several rates, each replayed ([`crate::study::replay`]); per state, the fraction of its
 //! excursion at each rate and the order fitted over the rates from [`ORDER_FROM_HZ`] up. Pure:
 //! replay results in, a table out (`flexsim convergence` flies and replays).
 
 use std::fmt::Write;
 
-use crate::replay::StateComparison;
+use crate::study::replay::StateComparison;
 
 /// The order is fitted over these rates and above (the 60-480 Hz; at 30 Hz a conf3
 /// frame is a fifth of the first mode's period, outside the asymptotic range).
@@ -67,7 +67,7 @@ impl Convergence {
                 StateConvergence { state: s.state.clone(), unit: s.unit.clone(), fractions, order, at_floor }
             })
             .collect();
-        let worst = runs.iter().map(|r| crate::replay::worst(r).map_or((String::from("none"), 0.0), |w| (w.state.clone(), w.fraction))).collect();
+        let worst = runs.iter().map(|r| crate::study::replay::worst(r).map_or((String::from("none"), 0.0), |w| (w.state.clone(), w.fraction))).collect();
         let lowest_order = states.iter().filter(|s| !s.at_floor).filter_map(|s| s.order.map(|o| (s.state.clone(), o))).min_by(|a, b| a.1.total_cmp(&b.1));
         Convergence { conf: conf.into(), script: script.into(), level: level.into(), rates_hz: rates_hz.to_vec(), states, worst, lowest_order }
     }
