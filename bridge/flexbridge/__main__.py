@@ -1,19 +1,25 @@
 """`python -m flexbridge run|trim|bench|plot ...`: run and trim are normally started by `flexsim fly`
 and `flexsim trim --jsbsim`; bench times the frame loop (JSBSim alone, or in lockstep with a
-daemon); plot draws the CSVs run writes (plot.py)."""
+daemon); plot draws the CSVs run writes (plot.py). The command line only: it parses, calls
+lockstep.run, trim.trim_only, bench.bench or plot.plot, and prints their JSON."""
 
 import argparse
 import json
 import math
 import os
 import sys
+from typing import Callable, List, Optional, Sequence
 
+from .bench import DEFAULT_BENCH_FRAMES, bench
 from .client import (DEFAULT_IDLE, DEFAULT_RESEND_S, DEFAULT_SPIN_US, DEFAULT_TIMEOUT_S, IDLES,
-                     DaemonError, check_idle)
-from .run import DEFAULT_BENCH_FRAMES, DEFAULT_ETA_BOUND, BridgeError, bench, run, trim_only
+                     ClientOptions, DaemonError)
+from .errors import BridgeError
+from .lockstep import run
+from .trim import trim_only
+from .watch import DEFAULT_ETA_BOUND
 
 
-def damping(text: str):
+def damping(text: str) -> List[float]:
     if not text or text == "stable":
         return []
     try:
@@ -22,7 +28,7 @@ def damping(text: str):
         raise argparse.ArgumentTypeError(f"{text!r}: give stable or a comma-separated list z1,z2,...")
 
 
-def _number(text: str, ok, what: str) -> float:
+def _number(text: str, ok: Callable[[float], bool], what: str) -> float:
     try:
         value = float(text)
     except ValueError:
@@ -50,18 +56,18 @@ def count(text: str) -> int:
     return value
 
 
-def bound(text: str):
+def bound(text: str) -> Optional[float]:
     return None if text == "none" else positive(text)
 
 
-def labels(text: str):
+def labels(text: str) -> List[str]:
     names = [n.strip() for n in text.split(",")]
     if not all(names):
         raise argparse.ArgumentTypeError(f"{text!r}: give comma-separated labels, none empty")
     return names
 
 
-def plot_command(a) -> int:
+def plot_command(a: argparse.Namespace) -> int:
     # matplotlib is imported here only: `run` and `trim` start without it.
     from .plot import PlotError, plot
     try:
@@ -73,7 +79,8 @@ def plot_command(a) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """The command line; its exit status."""
     p = argparse.ArgumentParser(prog="flexbridge", description=__doc__)
     p.add_argument("--root", default=os.getcwd(), help="JSBSim root (holds aircraft/ and scripts/)")
     p.add_argument("--host", default="127.0.0.1")
@@ -95,7 +102,8 @@ def main(argv=None) -> int:
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="fly a JSBSim script (or an aircraft) in lockstep")
     r.add_argument("script", nargs="?", help="a JSBSim script, e.g. scripts/conf1_doublet.xml")
-    r.add_argument("--aircraft", help="fly this aircraft from the paper's condition instead of a script")
+    r.add_argument("--aircraft", help="fly this aircraft from its generated initial condition "
+                                      "(aircraft/NAME/cruise.xml, the paper's) instead of a script")
     r.add_argument("--duration", type=float, help="stop after this many seconds")
     r.add_argument("--trim", action="store_true", help="coupled trim before the first frame")
     r.add_argument("--dt", type=positive, metavar="S",
@@ -112,7 +120,8 @@ def main(argv=None) -> int:
     b.add_argument("--profile", action="store_true",
                    help="with --port: fly as many frames again, timing each part of the frame "
                         "(read and pack, round trip, set loads, fdm.run) into profile_us")
-    t = sub.add_parser("trim", help="coupled trim at the paper's condition, as JSON")
+    t = sub.add_parser("trim", help="coupled trim at the aircraft's generated initial condition "
+                                    "(the paper's), as JSON")
     t.add_argument("--aircraft", required=True)
     f = sub.add_parser("plot", help="overlay CSV time histories (flexsim fly --out) in one figure")
     f.add_argument("csvs", nargs="+", metavar="CSV", help="e.g. RIGID.csv QUASI.csv DYNAMIC.csv")
@@ -124,29 +133,28 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     if a.command == "plot":
         return plot_command(a)
-    spin_s = a.spin_us * 1e-6
     try:
-        check_idle(a.idle, spin_s)
+        options = ClientOptions(resend_s=a.resend_s, timeout_s=a.timeout_s, idle=a.idle,
+                                spin_us=a.spin_us)
     except ValueError as e:
         p.error(str(e))
-    client = dict(resend_s=a.resend_s, timeout_s=a.timeout_s, idle=a.idle, spin_s=spin_s)
     try:
         if a.command == "run":
             if not a.script and not a.aircraft:
                 p.error("give a script or --aircraft")
             result = run(a.root, port=a.port, host=a.host, script=a.script, aircraft=a.aircraft,
                          duration_s=a.duration, level=a.level, damping=a.damping, out_csv=a.out,
-                         trim=a.trim, eta_bound=a.eta_bound, dt_s=a.dt, **client)
+                         trim=a.trim, eta_bound=a.eta_bound, dt_s=a.dt, options=options)
         elif a.command == "bench":
             if a.profile and a.port is None:
                 p.error("bench --profile times the parts of a lockstep frame: give --port")
             result = bench(a.root, port=a.port, host=a.host, script=a.script, frames=a.frames,
-                           level=a.level, damping=a.damping, profile=a.profile, **client)
+                           level=a.level, damping=a.damping, profile=a.profile, options=options)
         else:
             if a.port is None:
                 p.error("trim needs --port")
             result = trim_only(a.root, port=a.port, host=a.host, aircraft=a.aircraft, level=a.level,
-                               damping=a.damping, **client)
+                               damping=a.damping, options=options)
     except (BridgeError, DaemonError) as e:
         print(f"flexbridge: error: {e}", file=sys.stderr)
         partial = getattr(e, "result", None)

@@ -12,7 +12,7 @@ the latency of each frame, never what is sent, accepted or dropped:
   than JSBSim's whole step (about 10 us).
 - "spin": ask the socket again and again until the reply comes, up to the resend time. The reply
   is seen within a microsecond, but one core is busy for the whole run, waiting included.
-- "spin-then-block" (the default): spin for `spin_s` after each send, then block. A lockstep run
+- "spin-then-block" (the default): spin for `spin_us` after each send, then block. A lockstep run
   waits for its own reply only (the bridge has nothing else to do meanwhile), so spinning costs
   CPU and no work; the budget bounds that waste when the daemon is slow (a lost datagram, a
   stopped daemon). Busy only while replies come within the budget.
@@ -23,6 +23,7 @@ import random
 import select
 import socket
 import time
+from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
 
 from . import wire
@@ -48,6 +49,34 @@ DEFAULT_SPIN_US = 1000.0
 _monotonic = time.monotonic
 
 
+@dataclass(frozen=True)
+class ClientOptions:
+    """How a client talks to the daemon (the command line's --resend-s, --timeout-s, --idle,
+    --spin-us): resend a request every `resend_s` without its reply, give up after `timeout_s`,
+    wait for each reply as `idle` says, spinning `spin_us` first with spin-then-block. They change
+    the time and CPU a run takes, never what it sends or accepts. ValueError, naming the fix, for
+    values the client cannot use."""
+
+    resend_s: float = DEFAULT_RESEND_S
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    idle: str = DEFAULT_IDLE
+    spin_us: float = DEFAULT_SPIN_US
+
+    def __post_init__(self) -> None:
+        if not (self.resend_s > 0 and self.timeout_s > 0):
+            raise ValueError(f"resend_s = {self.resend_s} and timeout_s = {self.timeout_s} must be > 0")
+        if self.idle not in IDLES:
+            raise ValueError(f"idle strategy {self.idle!r}: expected one of {', '.join(IDLES)}")
+        if not (math.isfinite(self.spin_us) and self.spin_us >= 0):
+            raise ValueError(f"spin budget {self.spin_us:g} us: give a finite time >= 0 (0 with "
+                             f"spin-then-block is block; spin spins up to each resend)")
+
+    @property
+    def spin_s(self) -> float:
+        """The spin budget in seconds."""
+        return self.spin_us * 1e-6
+
+
 class DaemonError(Exception):
     """The daemon answered with an error, or could not be reached."""
 
@@ -56,27 +85,17 @@ class DaemonGone(DaemonError):
     """No reply within the timeout: the daemon stopped, or the network between is down."""
 
 
-def check_idle(idle: str, spin_s: float):
-    """ValueError, naming the fix, for an idle strategy the client does not know."""
-    if idle not in IDLES:
-        raise ValueError(f"idle strategy {idle!r}: expected one of {', '.join(IDLES)}")
-    if not (math.isfinite(spin_s) and spin_s >= 0):
-        raise ValueError(f"spin budget {spin_s * 1e6:g} us: give a finite time >= 0 (0 with "
-                         f"spin-then-block is block; spin spins up to each resend)")
-
-
 class Client:
-    def __init__(self, host: str, port: int, *, resend_s: float = DEFAULT_RESEND_S,
-                 timeout_s: float = DEFAULT_TIMEOUT_S, idle: str = DEFAULT_IDLE,
-                 spin_s: float = DEFAULT_SPIN_US * 1e-6):
-        if not (resend_s > 0 and timeout_s > 0):
-            raise ValueError(f"resend_s = {resend_s} and timeout_s = {timeout_s} must be > 0")
-        check_idle(idle, spin_s)
+    """One session with the daemon at (host, port): `open` it, then `step` (or `step_datagram`,
+    the per-frame path) and `equilibrium`, then `close`."""
+
+    def __init__(self, host: str, port: int, options: ClientOptions = ClientOptions()) -> None:
         self.address = (host, port)
-        self.resend_s, self.timeout_s = resend_s, max(timeout_s, resend_s)
-        self.idle, self.spin_s = idle, spin_s
+        self.options = options
+        # A timeout shorter than one resend interval would never resend.
+        self.resend_s, self.timeout_s = options.resend_s, max(options.timeout_s, options.resend_s)
         # How long to spin after each send: the three strategies are one loop.
-        self._spin_for = {"block": 0.0, "spin": math.inf, "spin-then-block": spin_s}[idle]
+        self._spin_for = {"block": 0.0, "spin": math.inf, "spin-then-block": options.spin_s}[options.idle]
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # A connected socket reports "port unreachable" instead of waiting out the timeout.
         self.sock.connect(self.address)
@@ -94,9 +113,9 @@ class Client:
         self.next_equilibrium_seq = EQUILIBRIUM_SEQ_BASE
         self.gone = False
 
-    def _request(self, payload: bytes, accept, what: Optional[str],
-                 step_seq: Optional[int] = None, while_waiting: Optional[Callable[[], None]] = None
-                 ) -> object:
+    def _request(self, payload: bytes, accept: Optional[Callable[[wire.Reply], bool]],
+                 what: Optional[str], step_seq: Optional[int] = None,
+                 while_waiting: Optional[Callable[[], None]] = None) -> object:
         """Sends `payload` until a reply that `accept` recognizes arrives (others are dropped);
         `what` names the request in the error when none comes. `while_waiting` is called once,
         after the first send: work that needs no reply, done while the daemon computes it.
@@ -173,6 +192,9 @@ class Client:
 
     def open(self, conf: str, level: str, damping: Sequence[float], initial_equilibrium: bool,
              state: wire.FlightState) -> wire.Welcome:
+        """Opens the session (Hello, Welcome): aircraft `conf` at `level` with the modal dampings
+        `damping` (none: the model's stable ones), its flexible state at zero or, with
+        `initial_equilibrium`, at the static equilibrium of `state`."""
         nonce = random.getrandbits(64)
         msg = wire.hello(nonce, conf, level, damping, initial_equilibrium, state)
         welcome = self._request(msg, lambda r: getattr(r, "nonce", None) == nonce
@@ -181,17 +203,19 @@ class Client:
         self._replies = wire.StepReplyReader(welcome.n_modes)
         return welcome
 
-    def _for_me(self, seq: int):
+    def _for_me(self, seq: int) -> Callable[[wire.Reply], bool]:
         return lambda r: getattr(r, "token", None) == self.token and getattr(r, "seq", None) == seq
 
     def step(self, seq: int, state: wire.FlightState) -> wire.StepReply:
+        """Step `seq` of the session with the rigid state `state`: the loads at its time and those
+        to apply over the coming frame. A seq already answered gets the same reply again."""
         if seq >= EQUILIBRIUM_SEQ_BASE:
             raise ValueError(f"Step seq {seq} is in the Equilibrium range (>= 2^63)")
         return self._request(wire.step(self.token, seq, state), self._for_me(seq), f"Step {seq}")
 
     def step_datagram(self, seq: int, datagram: bytes,
                       while_waiting: Optional[Callable[[], None]] = None) -> tuple:
-        """Step `seq`, already packed by the caller (run.Aircraft.step_datagram: the bytes of
+        """Step `seq`, already packed by the caller (aircraft.Aircraft.step_datagram: the bytes of
         wire.step), with the reply flat, as wire.StepReplyReader.read returns it: the per-frame
         path, one pack and one unpack. `while_waiting` is called once the Step is sent."""
         if seq >= EQUILIBRIUM_SEQ_BASE:
@@ -205,7 +229,7 @@ class Client:
         return self._request(wire.equilibrium(self.token, seq, state), self._for_me(seq),
                              f"Equilibrium {seq - EQUILIBRIUM_SEQ_BASE}")
 
-    def close(self):
+    def close(self) -> None:
         """Best effort, one interval at most: the daemon expires an idle session by itself, and a
         run that lost its daemon must not wait a second timeout to exit."""
         if self.token and not self.gone:

@@ -1,4 +1,4 @@
-"""`python -m flexbridge plot`: the time histories of one or more bridge CSVs (csv_header() in run.py)
+"""`python -m flexbridge plot`: the time histories of one or more bridge CSVs (record.csv_header)
 overlaid in one figure, rigid-body states beside the flexible modal amplitudes.
 
 This file owns reading and checking those CSVs for plotting and the figure's layout. It uses
@@ -14,8 +14,10 @@ from typing import Dict, List, Optional, Sequence
 
 import matplotlib
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 DEFAULT_LABELS = ["rigid", "quasi-static", "dynamic"]
 
@@ -192,13 +194,13 @@ def _build(runs: Sequence[Run], title: Optional[str]) -> Figure:
     fig.get_layout_engine().set(h_pad=0.04, w_pad=0.08, hspace=0.0, wspace=0.04)
     styles = {id(r): STYLES[k % len(STYLES)] for k, r in enumerate(runs)}
 
-    def draw(ax, run, y):
+    def draw(ax: Axes, run: Run, y: np.ndarray) -> Line2D:
         colour, dash = styles[id(run)]
         # Broken lines above solid ones (see STYLES).
         return ax.plot(run.time_s, y, color=colour, linestyle=dash, linewidth=LINE_WIDTH,
                        label=run.label, zorder=2.5 if dash != "-" else 2.0)[0]
 
-    def dress(ax, ylabel, bottom):
+    def dress(ax: Axes, ylabel: str, bottom: bool) -> None:
         ax.set_ylabel(ylabel)
         ax.grid(True, linewidth=0.4, alpha=0.6)
         # Plain numbers: an altitude of 10015.3 m should not read "+1.0015e4".

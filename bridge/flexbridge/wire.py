@@ -3,11 +3,13 @@
 Every message is `magic, version, kind` then the fields of that kind, little-endian, fixed width.
 Every kind can be encoded and decoded (the bridge sends requests and reads replies; tests play
 the daemon's side too); tests/fixtures/wire/ holds the bytes both this and src/wire.rs must make.
+The per-frame path works on flat tuples instead of dataclasses; their layouts are named here
+(STATE_*, REPLY_*), so that no other module indexes them by number.
 """
 
 import struct
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple, Union
 
 MAGIC = 0x53584C46  # b"FLXS"
 VERSION = 2
@@ -18,12 +20,19 @@ HELLO, STEP, EQUILIBRIUM, CLOSE, WELCOME, STEP_REPLY, CLOSED, ERROR = range(8)
 LEVELS = {"rigid": 0, "quasi-static": 1, "dynamic": 2}
 
 _HEADER = struct.Struct("<IHI")
-_STATE = struct.Struct("<18d")
+# The FlightState's 18 reals in wire order (FlightState's fields), and where they sit in its flat
+# tuple (FlightState.unpack, step_state, aircraft.Aircraft.state_values).
+N_STATE = 18
+N_SURFACES = 8
+STATE_V, STATE_RHO, STATE_ALPHA, STATE_BETA = range(4)
+STATE_SURFACES = slice(9, 9 + N_SURFACES)
+STATE_DT = 9 + N_SURFACES
+_STATE = struct.Struct(f"<{N_STATE}d")
 _U64 = struct.Struct("<Q")
-# A whole Step datagram: header, token, seq, the FlightState's 18 reals in order. The bridge packs
-# one per frame from JSBSim's properties in one call (run.Aircraft.step_datagram); the bytes are
-# those of `step`.
-STEP_DATAGRAM = struct.Struct("<IHIQQ18d")
+# A whole Step datagram: header, token, seq, the FlightState's 18 reals in order. The bridge
+# packs one per frame from JSBSim's properties in one call (aircraft.Aircraft.step_datagram); the
+# bytes are those of `step`.
+STEP_DATAGRAM = struct.Struct(f"<IHIQQ{N_STATE}d")
 STEP_STATE_OFFSET = STEP_DATAGRAM.size - _STATE.size
 
 
@@ -54,8 +63,9 @@ class FlightState:
 
     @classmethod
     def unpack(cls, values: Sequence[float]) -> "FlightState":
+        """The FlightState of its 18 values in wire order (STATE_*)."""
         v = list(values)
-        return cls(*v[:9], surfaces_rad=v[9:17], dt_s=v[17])
+        return cls(*v[:STATE_SURFACES.start], surfaces_rad=v[STATE_SURFACES], dt_s=v[STATE_DT])
 
 
 @dataclass
@@ -118,6 +128,11 @@ class Error:
     message: str
 
 
+# Any message, and the daemon's replies among them.
+Message = Union[Hello, Step, Equilibrium, Close, Welcome, StepReply, Closed, Error]
+Reply = Union[Welcome, StepReply, Closed, Error]
+
+
 def _header(kind: int) -> bytes:
     return _HEADER.pack(MAGIC, VERSION, kind)
 
@@ -166,10 +181,14 @@ def step_reply(token: int, seq: int, loads: Sequence[float], loads_next: Sequenc
             + _reals(eta) + _reals(eta_dot))
 
 
-# Where the fields of a StepReply sit in its flat tuple (step_reply_tuple, StepReplyReader.read).
-REPLY_LOADS = slice(5, 10)
-REPLY_LOADS_NEXT = slice(10, 15)
-REPLY_N_ETA = 15
+# Where the fields of a StepReply sit in its flat tuple (step_reply_tuple, StepReplyReader.read):
+# magic, version, kind, token, seq, the 5 loads, the 5 loads_next, len(eta), eta...,
+# len(eta_dot), eta_dot...
+N_LOADS = 5
+REPLY_MAGIC, REPLY_VERSION, REPLY_KIND, REPLY_TOKEN, REPLY_SEQ = range(5)
+REPLY_LOADS = slice(REPLY_SEQ + 1, REPLY_SEQ + 1 + N_LOADS)
+REPLY_LOADS_NEXT = slice(REPLY_LOADS.stop, REPLY_LOADS.stop + N_LOADS)
+REPLY_N_ETA = REPLY_LOADS_NEXT.stop  # len(eta); eta follows, then len(eta_dot) and eta_dot
 
 
 def reply_eta(t: tuple) -> tuple:
@@ -183,10 +202,15 @@ def reply_eta_dot(t: tuple) -> tuple:
 
 
 def step_reply_tuple(msg: StepReply) -> tuple:
-    """A StepReply flat, in wire order, as StepReplyReader.read returns it: magic, version, kind,
-    token, seq, the 5 loads, the 5 loads_next, len(eta), eta..., len(eta_dot), eta_dot..."""
+    """A StepReply flat, in wire order, as StepReplyReader.read returns it (REPLY_*)."""
     return (MAGIC, VERSION, STEP_REPLY, msg.token, msg.seq, *msg.loads, *msg.loads_next,
             len(msg.eta), *msg.eta, len(msg.eta_dot), *msg.eta_dot)
+
+
+def step_reply_from_tuple(t: tuple) -> StepReply:
+    """The StepReply of a flat one: step_reply_tuple's inverse."""
+    return StepReply(t[REPLY_TOKEN], t[REPLY_SEQ], list(t[REPLY_LOADS]), list(t[REPLY_LOADS_NEXT]),
+                     list(reply_eta(t)), list(reply_eta_dot(t)))
 
 
 class StepReplyReader:
@@ -198,23 +222,29 @@ class StepReplyReader:
     reply to another seq, another length, a malformed datagram) is None, for the caller to decode
     the general way, so that what is accepted, dropped or refused is what `decode_reply` says."""
 
-    def __init__(self, n_modes: int):
+    def __init__(self, n_modes: int) -> None:
         self.n_modes = n_modes
-        self.struct = struct.Struct(f"<IHIQQ5d5dQ{n_modes}dQ{n_modes}d")
+        self.struct = struct.Struct(f"<IHIQQ{N_LOADS}d{N_LOADS}dQ{n_modes}dQ{n_modes}d")
         self.size = self.struct.size
-        self._unpack = self.struct.unpack_from
-        self._eta_dot_count = REPLY_N_ETA + 1 + n_modes  # the index of len(eta_dot)
+        # Everything `read` uses is a local of this closure: it runs once a frame.
+        size, unpack, n = self.size, self.struct.unpack_from, n_modes
+        at_seq, at_token, at_magic, at_version, at_kind = (REPLY_SEQ, REPLY_TOKEN, REPLY_MAGIC,
+                                                           REPLY_VERSION, REPLY_KIND)
+        at_n_eta, at_n_eta_dot = REPLY_N_ETA, REPLY_N_ETA + 1 + n_modes
+        magic, version, kind = MAGIC, VERSION, STEP_REPLY
 
-    def read(self, data, length: int, token: int, seq: int) -> Optional[tuple]:
-        """The first `length` bytes of `data` as step_reply_tuple's flat tuple, or None."""
-        if length != self.size:
+        def read(data, length: int, token: int, seq: int) -> Optional[tuple]:
+            """The first `length` bytes of `data` as step_reply_tuple's flat tuple, or None."""
+            if length != size:
+                return None
+            t = unpack(data)
+            if (t[at_seq] == seq and t[at_token] == token and t[at_magic] == magic
+                    and t[at_version] == version and t[at_kind] == kind and t[at_n_eta] == n
+                    and t[at_n_eta_dot] == n):
+                return t
             return None
-        t = self._unpack(data)
-        n = self.n_modes
-        if (t[4] == seq and t[3] == token and t[0] == MAGIC and t[1] == VERSION and t[2] == STEP_REPLY
-                and t[REPLY_N_ETA] == n and t[self._eta_dot_count] == n):
-            return t
-        return None
+
+        self.read = read
 
 
 def closed(token: int) -> bytes:
@@ -226,10 +256,10 @@ def error(token: int, seq: int, code: int, message: str) -> bytes:
 
 
 class _Reader:
-    def __init__(self, data: bytes, offset: int):
+    def __init__(self, data: bytes, offset: int) -> None:
         self.data, self.at = data, offset
 
-    def take(self, fmt: str):
+    def take(self, fmt: str) -> Tuple:
         s = struct.Struct("<" + fmt)
         if self.at + s.size > len(self.data):
             raise WireError("truncated datagram")
@@ -254,12 +284,12 @@ class _Reader:
         self.at += n
         return s
 
-    def done(self):
+    def done(self) -> None:
         if self.at != len(self.data):
             raise WireError(f"{len(self.data) - self.at} trailing bytes")
 
 
-def decode(data: bytes):
+def decode(data: bytes) -> "Message":
     """Any message of protocol version 2, as its dataclass; WireError for anything else."""
     if len(data) > MAX_DATAGRAM:
         raise WireError(f"datagram of {len(data)} bytes is longer than the {MAX_DATAGRAM} allowed")
@@ -277,10 +307,10 @@ def decode(data: bytes):
         (level,) = r.take("B")
         damping = r.reals()
         (initial,) = r.take("B")
-        msg = Hello(nonce, conf, level, damping, initial, FlightState.unpack(r.take("18d")))
+        msg = Hello(nonce, conf, level, damping, initial, FlightState.unpack(r.take(f"{N_STATE}d")))
     elif kind in (STEP, EQUILIBRIUM):
         token, seq = r.take("QQ")
-        msg = (Step if kind == STEP else Equilibrium)(token, seq, FlightState.unpack(r.take("18d")))
+        msg = (Step if kind == STEP else Equilibrium)(token, seq, FlightState.unpack(r.take(f"{N_STATE}d")))
     elif kind == CLOSE:
         msg = Close(*r.take("Q"))
     elif kind == WELCOME:
@@ -300,7 +330,7 @@ def decode(data: bytes):
     return msg
 
 
-def decode_reply(data: bytes):
+def decode_reply(data: bytes) -> "Reply":
     """A daemon reply: Welcome, StepReply, Closed or Error."""
     msg = decode(data)
     if not isinstance(msg, (Welcome, StepReply, Closed, Error)):

@@ -13,6 +13,9 @@ FLEXSIM = os.environ.get("FLEXSIM_BIN", os.path.join(ROOT, "target", "release", 
 # the tests that start `python -m flexbridge` themselves do: a worktree without its own .venv
 # (the default `flexsim fly` looks for) then tests the same way.
 os.environ.setdefault("FLEXSIM_PYTHON", sys.executable)
+# How long a child process (a run, a fly, a daemon stopping) may take before the test calls it
+# hung: a guard against waiting for ever, never a measurement. A busy machine is slow, not wrong.
+HANG_S = 600
 
 
 @pytest.fixture(scope="session")
@@ -34,4 +37,4 @@ def daemon(flexsim_bin):
     port = int(line.rsplit(":", 1)[1])
     yield port
     proc.terminate()
-    proc.wait(timeout=10)
+    proc.wait(timeout=HANG_S)

@@ -18,6 +18,14 @@ from pathlib import Path
 import jsbsim
 import pytest
 
+from conftest import HANG_S
+from flexbridge.fdm import read_initial_condition
+from flexbridge.units import FT_M as FT
+from flexbridge.units import G0_M_S2 as G0
+from flexbridge.units import LBF_FT_N_M as LBF_FT
+from flexbridge.units import LBF_N as LBF
+from flexbridge.units import SLUG_FT3_KG_M3 as KG_M3_PER_SLUG_FT3
+
 ROOT = Path(__file__).resolve().parents[2]
 FLEXSIM = ROOT / "target" / "release" / "flexsim"
 # The jsbsim package's command-line program, beside the interpreter running the tests (.venv/bin).
@@ -25,18 +33,12 @@ JSBSIM_CLI = Path(sys.executable).parent / "jsbsim"
 CONFS = ["conf1", "conf2", "conf3"]
 SURFACES = ["dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"]
 
-# Exact conversions, as in src/jsbsim_xml.rs.
-FT = 0.3048
-LBF = 4.4482216152605
-LBF_FT = LBF * FT
-KG_M3_PER_SLUG_FT3 = LBF / FT / FT**3
-G0 = 9.80665
-
-# The paper's condition: 10000 m geopotential is 32860.09 ft geometric in JSBSim's atmosphere
-# (rho = 0.41271 kg/m^3), V = 224.6 m/s. The aircraft's planet is flat and does not rotate, so
-# the place is arbitrary.
-H_FT = 32860.09
-V_FPS = 224.6 / FT
+# The paper's condition, as the generated initial condition has it (the same for every aircraft):
+# 10000 m geopotential, 32860.09 ft geometric in JSBSim's atmosphere (rho = 0.41271 kg/m^3),
+# V = 224.6 m/s. The aircraft's planet is flat and does not rotate, so the place is arbitrary.
+CRUISE = read_initial_condition(str(ROOT / "aircraft" / "conf1" / "cruise.xml"))
+H_FT = CRUISE.h_sl_ft
+V_FPS = CRUISE.vt_fps
 LATITUDE_DEG = 30.0
 
 # The rates Eq 65's alpha_dot and beta_dot terms use (src/jsbsim_xml.rs, property::ALPHA_DOT_RAD_SEC):
@@ -187,11 +189,11 @@ def test_loads_in_the_python_module_without_warnings(conf, logger, capfd):
 def test_loads_and_trims_in_the_command_line_program(conf, tmp_path):
     assert JSBSIM_CLI.exists(), f"{JSBSIM_CLI} is missing: run `make venv`"
     # With highlighting on, JSBSim colours errors and most warnings red (ESC[31m).
-    # JSBSim's default verbosity: flexbridge.run (imported by other tests) sets JSBSIM_DEBUG=0 in
-    # this process, which would silence the trim report the test reads.
+    # JSBSim's default verbosity: flexbridge.fdm (imported here and by other tests) sets
+    # JSBSIM_DEBUG=0 in this process, which would silence the trim report the test reads.
     env = {k: v for k, v in os.environ.items() if k != "JSBSIM_DEBUG"}
     out = subprocess.run([str(JSBSIM_CLI), f"--root={ROOT}", f"--aircraft={conf}", "--initfile=cruise", "--end=1"],
-                         capture_output=True, cwd=tmp_path, timeout=120, env=env)
+                         capture_output=True, cwd=tmp_path, timeout=HANG_S, env=env)
     text = (out.stdout + out.stderr).replace(b"\0", b"").decode()
     assert out.returncode == 0, text
     assert "Trim successful" in text, text
@@ -201,7 +203,9 @@ def test_loads_and_trims_in_the_command_line_program(conf, tmp_path):
 
 
 def test_the_aircraft_declare_no_sockets():
-    """Sockets bind their ports at load: two runs side by side would clash (DESIGN.md 7)."""
+    """JSBSim binds an <input> or <output> socket's port when it loads the aircraft: two runs of
+    one aircraft side by side would clash on it. (The real-time variants, confN-rt, have them:
+    JSBSim's own sockets are how they talk to `flexsim serve --jsbsim-native`.)"""
     for conf in CONFS:
         root = ET.parse(ROOT / "aircraft" / conf / f"{conf}.xml").getroot()
         assert root.tag == "fdm_config"

@@ -9,14 +9,19 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from conftest import HANG_S, ROOT
 from flexbridge.__main__ import main
-from flexbridge.run import bench, run
+from flexbridge.bench import bench
+from flexbridge.client import ClientOptions
+from flexbridge.lockstep import run
 from test_faults import FakeDaemon
 
 DOUBLET = os.path.join("scripts", "conf1_elevator_doublet.xml")
 KEYS = {"what", "conf", "frames", "seconds", "fps", "idle", "spin_us"}
 ENV = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "bridge"))
+# The fake daemon answers at once; a long timeout, so that a busy machine is never taken for a
+# daemon gone.
+PATIENT = ClientOptions(resend_s=0.05, timeout_s=60)
 
 SHORT = """<?xml version="1.0"?>
 <runscript name="a quarter second of cruise">
@@ -28,7 +33,7 @@ SHORT = """<?xml version="1.0"?>
 
 def bench_cli(*args):
     p = subprocess.run([sys.executable, "-m", "flexbridge", *map(str, args)], cwd=ROOT, env=ENV,
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True, timeout=HANG_S)
     assert p.returncode == 0, p.stderr
     lines = p.stdout.strip().splitlines()
     assert len(lines) == 1, p.stdout
@@ -64,10 +69,10 @@ def test_a_bench_flies_past_the_script_end_where_a_run_stops(tmp_path):
     script.write_text(SHORT)
     fake = FakeDaemon()
     try:
-        done = run(ROOT, port=fake.port, script=str(script), resend_s=0.05, timeout_s=2)
+        done = run(ROOT, port=fake.port, script=str(script), options=PATIENT)
         assert done["frames"] == 31  # 0.25 s at 120 Hz, both ends
         fake.steps.clear()
-        result = bench(ROOT, port=fake.port, script=str(script), frames=100, resend_s=0.05, timeout_s=2)
+        result = bench(ROOT, port=fake.port, script=str(script), frames=100, options=PATIENT)
     finally:
         fake.stop()
     assert result["frames"] == 100
@@ -99,5 +104,5 @@ def test_the_profile_names_each_part_of_a_frame(daemon):
 
 def test_a_profile_needs_a_daemon():
     p = subprocess.run([sys.executable, "-m", "flexbridge", "bench", DOUBLET, "--profile"], cwd=ROOT,
-                       env=ENV, capture_output=True, text=True, timeout=120)
+                       env=ENV, capture_output=True, text=True, timeout=HANG_S)
     assert p.returncode == 2 and "give --port" in p.stderr

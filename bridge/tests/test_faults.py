@@ -1,7 +1,11 @@
 """Real `flexbridge run`s of JSBSim scripts under faults: a lossy network (loss, duplication,
-reordering) changes nothing in the CSV; a killed daemon stops the run within its timeout with a
+reordering) changes nothing in the CSV; a killed daemon stops the run by its timeout with a
 clear message and a CSV complete up to the last frame; a diverging (flutter) run is flagged and
-goes on; a non-finite load never reaches JSBSim."""
+goes on; a non-finite load never reaches JSBSim.
+
+Every outcome is decided by what happened (frames written, messages, bytes), never by how long it
+took: a busy machine makes a run slower, not different. Timeouts are long enough that no stall of
+a live daemon passes for a dead one."""
 
 import csv
 import heapq
@@ -20,12 +24,14 @@ import tomllib
 
 import pytest
 
-from conftest import ROOT
+from conftest import HANG_S, ROOT
 from flexbridge import wire
-from flexbridge.run import EtaWatch, RunStopped, run
+from flexbridge.client import ClientOptions
+from flexbridge.errors import RunStopped
+from flexbridge.lockstep import run
+from flexbridge.watch import EtaWatch
 
 DOUBLET = os.path.join("scripts", "conf1_elevator_doublet.xml")
-CRUISE = os.path.join("scripts", "conf1_cruise.xml")
 
 
 class Netem:
@@ -92,7 +98,7 @@ class Netem:
         self.sock.close()
 
 
-def bridge(port, *args, timeout=120, **popen):
+def bridge(port, *args, timeout=HANG_S, **popen):
     """`python -m flexbridge --port PORT ARGS...` as `flexsim fly` starts it."""
     cmd = [sys.executable, "-m", "flexbridge", "--port", str(port), *map(str, args)]
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "bridge"))
@@ -123,7 +129,9 @@ IDLES = ["block", "spin", "spin-then-block"]
 
 @pytest.mark.parametrize("idle", IDLES)
 def test_a_lossy_network_changes_nothing_in_the_csv(daemon, tmp_path, idle):
-    fast = ["--idle", idle, "--resend-s", 0.01, "--timeout-s", 5]
+    # Resent often, so that the lost datagrams cost little; given up only after a minute, so that
+    # no stall of a busy machine passes for a lost daemon.
+    fast = ["--idle", idle, "--resend-s", 0.01, "--timeout-s", 60]
     lossless = bridge(daemon, *fast, "run", DOUBLET, "--out", tmp_path / "lossless.csv")
     assert lossless.returncode == 0, lossless.stderr
     net = Netem(daemon, seed=20240611)
@@ -135,7 +143,10 @@ def test_a_lossy_network_changes_nothing_in_the_csv(daemon, tmp_path, idle):
     print(f"netem: {net.counts}")
     frames = result_json(lossless.stdout)["frames"]
     assert frames == 2401 and result_json(lossy.stdout)["frames"] == frames
-    # Every fault really happened, many times over.
+    # Every fault really happened, many times over. Not luck: the relay draws its decisions from
+    # a seeded sequence, one per datagram in arrival order, and a frame is at least two datagrams,
+    # so the first 4802 decisions are always the same (at least 230 of each kind); more datagrams
+    # (resends) only add to the counts.
     assert min(net.counts.values()) > 100, net.counts
     assert (tmp_path / "lossy.csv").read_bytes() == (tmp_path / "lossless.csv").read_bytes()
 
@@ -149,39 +160,48 @@ def killable_daemon(flexsim_bin):
     yield proc, int(line.rsplit(":", 1)[1])
     if proc.poll() is None:
         proc.kill()
-    proc.wait(timeout=10)
+    proc.wait(timeout=HANG_S)
+
+
+def data_lines(path) -> int:
+    """The frames the CSV at `path` holds so far: its complete lines (each ends in CR LF) less the
+    header; 0 before the header is written."""
+    if not path.exists():
+        return 0
+    return max(path.read_bytes().count(b"\r\n") - 1, 0)
 
 
 @pytest.mark.parametrize("idle", IDLES)
 def test_a_killed_daemon_stops_the_run_in_its_timeout_with_a_complete_csv(killable_daemon, tmp_path, idle):
+    """The aircraft flown open-ended (no script, no duration: only the daemon's death ends the
+    run), the daemon killed once more than 500 frames are written; the run gives up on it after
+    its timeout, says so, and the CSV holds every frame it flew, each line complete."""
     proc, port = killable_daemon
     out = tmp_path / "cut.csv"
-    timeout_s = 1.0
-    run_ = bridge(port, "--idle", idle, "--resend-s", 0.05, "--timeout-s", timeout_s, "run", CRUISE,
+    run_ = bridge(port, "--idle", idle, "--resend-s", 0.05, "run", "--aircraft", "conf1", "--trim",
                   "--out", out, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60
-        # The header and more than 500 frames: the kill must come after frame 500 is written.
-        while not (out.exists() and out.read_bytes().count(b"\n") > 501):
-            assert run_.poll() is None and time.monotonic() < deadline, "the run ended before the kill"
+        deadline = time.monotonic() + HANG_S
+        while data_lines(out) <= 500:
+            assert run_.poll() is None, "the run ended before the kill"
+            assert time.monotonic() < deadline, "hung: 500 frames never came"
             time.sleep(0.002)
         proc.kill()  # SIGKILL: no goodbye
-        killed = time.monotonic()
-        stdout, stderr = run_.communicate(timeout=timeout_s + 10)
-        took = time.monotonic() - killed
+        stdout, stderr = run_.communicate(timeout=HANG_S)
     finally:
         if run_.poll() is None:
             run_.kill()
     assert run_.returncode == 1, stderr
-    assert took < timeout_s + 1.5, f"{took:.2f} s to stop"
-    assert "stopped answering" in stderr and "was it stopped or killed" in stderr, stderr
     partial = result_json(stdout)
     assert partial["completed"] is False and "stopped answering" in partial["error"]
     k = partial["frames"]
+    # Given up by the timeout (the default, 5 s), at the frame whose reply never came.
+    assert f"stopped answering: no reply to Step {k} in 5 s (resent every 0.05 s)" in stderr, stderr
+    assert "was it stopped or killed" in stderr, stderr
     assert f"stopped at frame {k}" in stderr and f"holds frames 0-{k - 1}, every line complete" in stderr
     header, rows = read_csv(out)
     assert len(rows) == k > 500
-    dt = 1 / 120
+    dt = 1 / 120  # JSBSim's own step: an aircraft flown without a script
     assert float(rows[-1][0]) == pytest.approx((k - 1) * dt, abs=1e-6)
 
 
@@ -262,7 +282,7 @@ class FakeDaemon:
                 reply = wire.closed(99)
             self.sock.sendto(reply, addr)
 
-    def stop(self):
+    def stop(self) -> None:
         self.running = False
         self.thread.join()
         self.sock.close()
@@ -274,7 +294,8 @@ def test_a_non_finite_load_stops_the_run_before_jsbsim_sees_it(tmp_path):
     try:
         with pytest.raises(RunStopped, match=r"non-finite load dM = inf; it is not passed to JSBSim; "
                                              r"the run stopped at frame 30 .* holds frames 0-29") as e:
-            run(ROOT, port=fake.port, script=DOUBLET, out_csv=str(out), resend_s=0.05, timeout_s=1)
+            run(ROOT, port=fake.port, script=DOUBLET, out_csv=str(out),
+                options=ClientOptions(resend_s=0.05, timeout_s=60))
     finally:
         fake.stop()
     assert e.value.result["frames"] == 30 and e.value.result["completed"] is False

@@ -11,7 +11,13 @@ import pytest
 
 from conftest import ROOT
 from flexbridge import wire
-from flexbridge.run import FT_M, G0_FT_S2, NO_REPLY, Aircraft, BridgeError, load_fdm, trim_jsbsim
+from flexbridge.aircraft import Aircraft
+from flexbridge.errors import BridgeError
+from flexbridge.fdm import load_fdm
+from flexbridge.lockstep import NO_REPLY
+from flexbridge.record import row_text
+from flexbridge.trim import trim_jsbsim
+from flexbridge.units import FT_M, G0_FT_S2, LBF_N
 
 DOUBLET = os.path.join("scripts", "conf1_elevator_doublet.xml")
 
@@ -62,10 +68,9 @@ def test_the_csv_line_is_what_csv_writer_wrote(plane):
         sent = plane.step_datagram(7, k)
         state = wire.FlightState.unpack(wire.step_state(sent))
         for flat in (reply, NO_REPLY):
-            general = wire.StepReply(flat[3], flat[4], list(flat[wire.REPLY_LOADS]),
-                                     list(flat[wire.REPLY_LOADS_NEXT]), list(wire.reply_eta(flat)),
-                                     list(wire.reply_eta_dot(flat)))
-            line = plane.row_text(wire.step_state(sent), plane.row_reads(), flat)
+            general = wire.step_reply_from_tuple(flat)
+            assert wire.step_reply_tuple(general) == flat
+            line = row_text(wire.step_state(sent), plane.row_reads(), flat)
             assert line == written_by_csv(old_row(plane, state, general))
         plane.fdm.run()
 
@@ -81,4 +86,4 @@ def test_loads_go_in_all_or_none(plane):
         assert [n.get_double_value() for n, _ in plane.loads] == before
     # Finite loads whose sum overflows are loads like any other.
     plane.set_loads([1e308, 1e308, 0.0, 0.0, 0.0])
-    assert lift.get_double_value() == pytest.approx(1e308 / 4.4482216152605)
+    assert lift.get_double_value() == pytest.approx(1e308 / LBF_N)

@@ -12,10 +12,11 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from conftest import HANG_S, ROOT
 from flexbridge import plot
 from flexbridge.__main__ import main
-from flexbridge.run import _Progress, script_end_s
+from flexbridge.fdm import script_end_s
+from flexbridge.progress import Progress
 
 LEVELS = ["rigid", "quasi-static", "dynamic"]
 SCRIPT = "scripts/conf3_elevator_doublet.xml"  # conf3: nine modes, the most panels
@@ -30,13 +31,13 @@ def flown(flexsim_bin, tmp_path_factory):
     for level in LEVELS:
         out = d / f"conf3_elevator_doublet-{level}.csv"
         p = subprocess.run([flexsim_bin, "fly", SCRIPT, "--level", level, "--out", str(out)],
-                           cwd=ROOT, capture_output=True, text=True, timeout=300)
+                           cwd=ROOT, capture_output=True, text=True, timeout=HANG_S)
         assert p.returncode == 0, p.stderr
         runs[level] = (str(out), p.stderr)
     return runs
 
 
-def bridge(*args, timeout=300):
+def bridge(*args, timeout=HANG_S):
     return subprocess.run([sys.executable, "-m", "flexbridge", *args], cwd=ROOT, env=ENV,
                           capture_output=True, text=True, timeout=timeout)
 
@@ -169,7 +170,7 @@ def test_no_progress_bar_off_a_terminal(flown, tmp_path):
         assert "\r" not in stderr and "frames/s" not in stderr and "%" not in stderr
     p = bridge("run", SCRIPT, "--duration", "1", "--out", str(tmp_path / "a.csv"))
     assert p.returncode == 0 and p.stderr == ""
-    assert _Progress.for_stderr(20.0) is None  # pytest captures stderr: not a terminal
+    assert Progress.for_stderr(20.0) is None  # pytest captures stderr: not a terminal
 
 
 class FakeClock:
@@ -187,7 +188,7 @@ class FakeTerminal(io.StringIO):
 
 def test_the_progress_bar_renders_when_drawn(monkeypatch):
     clock, stream = FakeClock(), io.StringIO()
-    bar = _Progress(20.0, stream, delay_s=0.5, interval_s=0.25, width=80, clock=clock)
+    bar = Progress(20.0, stream, delay_s=0.5, interval_s=0.25, width=80, clock=clock)
     bar.update(16, 0.13)
     assert stream.getvalue() == ""  # within the delay: nothing yet
     clock.now += 1.0
@@ -211,26 +212,26 @@ def test_the_progress_bar_renders_when_drawn(monkeypatch):
 
     # A run shorter than the delay prints nothing at all, not even the newline.
     quiet = io.StringIO()
-    short = _Progress(20.0, quiet, clock=clock)
+    short = Progress(20.0, quiet, clock=clock)
     short.update(100, 1.0)
     short.finish(200, 2.0)
     assert quiet.getvalue() == ""
 
     # No end time (an aircraft flown without --duration): time and rate, no percentage.
     open_ended = io.StringIO()
-    bar = _Progress(None, open_ended, delay_s=0.0, clock=clock)
+    bar = Progress(None, open_ended, delay_s=0.0, clock=clock)
     clock.now += 2.0
     bar.update(4800, 40.0)
     assert open_ended.getvalue() == "\rt = 40.0 s  2400 frames/s"
 
     # A narrow terminal: the bar shrinks, the line still fits.
     narrow = io.StringIO()
-    bar = _Progress(60.0, narrow, delay_s=0.0, width=50, clock=clock)
+    bar = Progress(60.0, narrow, delay_s=0.0, width=50, clock=clock)
     bar.update(10, 30.0)
     assert len(narrow.getvalue()) - 1 < 50 and "50%" in narrow.getvalue()
 
     monkeypatch.setattr(sys, "stderr", FakeTerminal())
-    assert isinstance(_Progress.for_stderr(20.0), _Progress)
+    assert isinstance(Progress.for_stderr(20.0), Progress)
 
 
 def test_the_end_time_comes_from_the_script():

@@ -3,7 +3,7 @@
 import csv
 
 from conftest import ROOT
-from flexbridge.run import run
+from flexbridge.lockstep import run
 
 SCRIPT = """<?xml version="1.0"?>
 <runscript name="an elevator step, then a trim event">

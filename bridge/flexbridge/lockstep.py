@@ -1,0 +1,188 @@
+"""JSBSim in lockstep with the flexsim daemon: the frame loop (Lockstep), one for a run and a
+bench, and `run`, which flies a script (or an aircraft) through it into a CSV.
+
+Each frame k: read the rigid state from JSBSim at t_k, send it as Step k; the daemon advances the
+flexible state to t_k and answers the loads at t_k (for the CSV) and those predicted for t_{k+1};
+the bridge sets the latter as the magnitudes of the aircraft's external reactions, then
+`fdm.run()` advances JSBSim to t_{k+1}, where its force evaluation uses them (JSBSim integrates
+first, then evaluates the forces of the new state: docs/coupling.md). On a terminal, a
+one-line progress bar on stderr (progress.Progress) shows how far the run is.
+
+A long study must not lose what it has: every CSV line is flushed as it is written, so when the
+run stops (the daemon gone, a non-finite load refused, JSBSim leaving the model's range) the file
+holds every frame up to the last one, and the error says which. A diverging run (conf1's flutter
+dampings) goes on; watch.EtaWatch flags the first frame whose |eta_i| passes a bound.
+"""
+
+import math
+from typing import TYPE_CHECKING, Optional, Sequence, TextIO
+
+from . import wire
+from .aircraft import Aircraft
+from .client import Client, ClientOptions, DaemonError
+from .errors import BridgeError, RunStopped
+from .fdm import load_fdm, script_end_s
+from .progress import Progress
+from .record import open_csv, row_text
+from .trim import TRIM_FULL, TRIM_NONE, trim_jsbsim
+from .watch import DEFAULT_ETA_BOUND, EtaWatch
+
+if TYPE_CHECKING:
+    import jsbsim
+
+# The reply of a frame flown without a daemon, flat as wire.StepReplyReader's: zero loads, no modes.
+NO_REPLY = wire.step_reply_tuple(wire.StepReply(0, 0, [0.0] * wire.N_LOADS, [0.0] * wire.N_LOADS, [], []))
+
+
+class Lockstep:
+    """The frame loop, one for `run` and `bench`, so that the benchmark times what a run does.
+
+    Each frame k: the state as Step k (one pack), its reply (one unpack), the loads into JSBSim,
+    the CSV line, `fdm.run()`; a trim the script asked for mid-run becomes a coupled trim.
+    `frames` counts the frames flown, also when one raises (the run's error names the frame).
+
+    With a daemon, frame k's CSV line is formatted and written while the daemon computes frame
+    k+1 (the client calls back once Step k+1 is sent): its reprs cost more than the reply takes
+    to come, and would otherwise add to every frame. The line holds the values read in frame k;
+    a stop writes every line of the frames flown, as before (the last one in `finally`)."""
+
+    def __init__(self, fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Client],
+                 result: dict) -> None:
+        self.fdm, self.plane, self.client, self.result = fdm, plane, client, result
+        self.frames = 0
+
+    def fly(self, *, frames: Optional[int] = None, to_script_end: bool = True,
+            duration_s: Optional[float] = None, out: Optional[TextIO] = None,
+            watch: Optional[EtaWatch] = None, progress: Optional[Progress] = None) -> None:
+        """Flies until the script's end (with `to_script_end`; else JSBSim flies on hands-off,
+        as it does after a script ends), `duration_s` of simulated time or `frames` frames in all,
+        whichever comes first. Everything a frame uses is a local name: at JSBSim's 10 us a
+        frame, each attribute lookup saved is measurable."""
+        fdm, plane, client = self.fdm, self.plane, self.client
+        now_s = plane.time.get_double_value
+        clear_trim = plane.trim_completed.set_double_value
+        trimmed = plane.trim_completed.get_double_value
+        run_jsbsim = fdm.run
+        step_datagram, set_loads = plane.step_datagram, plane.set_loads
+        state_values, row_reads, line_of = plane.state_values, plane.row_reads, row_text
+        step_state = wire.step_state
+        loads_next, eta_of = wire.REPLY_LOADS_NEXT, wire.reply_eta
+        pending = None  # (datagram, row reads, reply) of the frame whose line is not written yet
+
+        def write_pending() -> None:
+            nonlocal pending
+            (sent, reads, reply), pending = pending, None
+            out.write(line_of(step_state(sent), reads, reply))
+
+        step = client.step_datagram if client is not None else None
+        token = client.token if client is not None else 0
+        watch = watch if watch is not None else EtaWatch(None)
+        bound = watch.bound if watch.bound is not None else math.inf
+        stop_at = -1 if frames is None else frames
+        every = Progress.EVERY
+        reply = NO_REPLY
+        seq = self.frames
+        try:
+            while seq != stop_at:
+                if progress is not None and seq % every == 0:
+                    progress.update(seq, now_s())
+                if duration_s is not None and now_s() > duration_s + 1e-9:
+                    break
+                if step is not None:
+                    sent = step_datagram(token, seq)
+                    reply = step(seq, sent, write_pending if pending is not None else None)
+                    set_loads(reply[loads_next])
+                    eta = eta_of(reply)
+                    # Not max |eta_i| <= bound (as check has it, NaN included), without a call
+                    # per frame; check then flags the frame, once.
+                    if eta and not (max(eta) <= bound and min(eta) >= -bound):
+                        watch.check(seq, now_s(), eta)
+                if out is not None:
+                    if step is not None:
+                        pending = (sent, row_reads(), reply)
+                    else:
+                        out.write(line_of(state_values(), row_reads(), reply))
+                clear_trim(0)
+                running = run_jsbsim()
+                if step is not None and trimmed() == 1:
+                    # The script trimmed JSBSim with stale loads: redo it with the flexibility.
+                    self.result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL)
+                seq += 1
+                if not running and to_script_end:
+                    break
+        finally:
+            self.frames = seq
+            if pending is not None:
+                write_pending()
+
+
+def set_up(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Client], result: dict,
+           level: str, damping: Sequence[float], trim: bool) -> int:
+    """Opens the session and trims as asked (`trim`, or the initialization file's <trim>), the
+    same for `run` and `bench`; the number of modes (0 without a daemon)."""
+    n_modes = 0
+    if client:
+        n_modes = client.open(result["conf"], level, damping, True, plane.flight_state()).n_modes
+    requested = fdm.get_ic().trim_requested()  # an initialization file's <trim>
+    if trim or requested != TRIM_NONE:
+        mode = TRIM_FULL if requested == TRIM_NONE else requested
+        result["trim_iterations"] += trim_jsbsim(fdm, plane, client, mode)
+    return n_modes
+
+
+def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Optional[str] = None,
+        aircraft: Optional[str] = None, duration_s: Optional[float] = None, level: str = "dynamic",
+        damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False,
+        eta_bound: Optional[float] = DEFAULT_ETA_BOUND, options: ClientOptions = ClientOptions(),
+        dt_s: Optional[float] = None) -> dict:
+    """Flies the script (or `aircraft` from its generated initial condition, for `duration_s` or
+    until stopped) frame by frame, every `dt_s` instead of the script's step if given, with the
+    daemon at host:port at `level` (modal dampings `damping`, none: the model's stable ones);
+    `trim` trims first, as the initialization file's <trim> does. `port=None` flies JSBSim alone
+    (no daemon, no loads set), the reference for the rigid level. Writes every frame to `out_csv`
+    if given; flags the first |eta_i| past `eta_bound`. The result JSON; raises RunStopped when
+    it cannot finish."""
+    watch = EtaWatch(eta_bound)
+    fdm = load_fdm(root, script, aircraft, dt_s)
+    plane = Aircraft(fdm)
+    client = Client(host, port, options) if port is not None else None
+    progress, out = None, None
+    result = {"frames": 0, "conf": fdm.get_model_name(), "level": level if client else "jsbsim alone",
+              "csv": out_csv, "trim_iterations": 0, "eta_bound": eta_bound, "eta_bound_passed": None}
+    loop = Lockstep(fdm, plane, client, result)
+    try:
+        n_modes = set_up(fdm, plane, client, result, level, damping, trim)
+        out = open_csv(out_csv, n_modes) if out_csv else None
+        end_s = script_end_s(root, script) if script else None
+        if duration_s is not None:
+            end_s = duration_s if end_s is None else min(end_s, duration_s)
+        progress = Progress.for_stderr(end_s)
+        loop.fly(duration_s=duration_s, out=out, watch=watch, progress=progress)
+        if progress is not None:
+            progress.finish(loop.frames, plane.time.get_double_value())
+            progress = None
+        result.update(frames=loop.frames, eta_bound_passed=watch.passed, completed=True)
+        return result
+    except (BridgeError, DaemonError) as e:
+        if progress is not None:  # the message then starts on its own line
+            progress.finish()
+            progress = None
+        result.update(frames=loop.frames, eta_bound_passed=watch.passed, completed=False, error=str(e))
+        where = _stopped_message(e, loop.frames, plane.time.get_double_value(), out_csv if out else None)
+        raise RunStopped(where, result) from e
+    finally:
+        if progress is not None:
+            progress.finish()
+        if out:
+            out.close()
+        if client:
+            client.close()
+
+
+def _stopped_message(e: Exception, frame: int, time_s: float, out_csv: Optional[str]) -> str:
+    """The error of a run stopped at `frame`, with what its CSV (if any) holds."""
+    where = f"the run stopped at frame {frame} (t = {time_s:.3f} s)"
+    if out_csv is None:
+        return f"{e}; {where}"
+    held = f"frames 0-{frame - 1}, every line complete" if frame else "only its header"
+    return f"{e}; {where}: {out_csv} holds {held}"

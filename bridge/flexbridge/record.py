@@ -1,0 +1,50 @@
+"""The CSV time history of a run: its header (csv_header), one line per frame (row_text) and the
+file itself (open_csv), every line reaching the file whole as it is written."""
+
+import csv
+from typing import Callable, List, Sequence, TextIO
+
+from . import wire
+from .aircraft import READ_RATES_TO_NZ, READ_THROTTLE, READ_TIME, SURFACES
+
+LOAD_COLUMNS = ["dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m"]
+
+
+def csv_header(n_modes: int) -> List[str]:
+    """The columns of a run's CSV with `n_modes` flexible modes (none: JSBSim alone)."""
+    return (["time_s", "V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad",
+             "theta_rad", "psi_rad", "h_m", "nz_g"] + [f"{s}_rad" for s in SURFACES] + ["throttle"]
+            + [f"eta{i + 1}" for i in range(n_modes)] + [f"eta_dot{i + 1}_1_s" for i in range(n_modes)]
+            + LOAD_COLUMNS)
+
+
+def open_csv(path: str, n_modes: int) -> TextIO:
+    """The CSV at `path`, its header written. Line-buffered: each row reaches the file whole, as
+    it is written, so a run that stops leaves every line complete."""
+    out = open(path, "w", newline="", buffering=1)
+    csv.writer(out).writerow(csv_header(n_modes))
+    return out
+
+
+def _row_text() -> Callable[[Sequence[float], Sequence[float], tuple], str]:
+    """row_text, with everything it uses a local of the closure: it runs once a frame."""
+    at_time, rates_to_nz, at_throttle = READ_TIME, READ_RATES_TO_NZ, READ_THROTTLE
+    at_v, at_alpha, at_beta, surfaces = wire.STATE_V, wire.STATE_ALPHA, wire.STATE_BETA, wire.STATE_SURFACES
+    loads_now, eta_of, eta_dot_of = wire.REPLY_LOADS, wire.reply_eta, wire.reply_eta_dot
+    text = repr
+
+    def row_text(state: Sequence[float], reads: Sequence[float], reply: tuple) -> str:
+        """The CSV line of a frame (csv_header's columns): `state` as sent (wire order, STATE_*),
+        `reads` from Aircraft.row_reads (aircraft.ROW_READS), `reply` flat (wire.REPLY_*): the
+        modal state and the loads at the frame's time. Exactly the bytes csv.writer wrote for
+        these floats (each is its repr, none needs quoting), without its per-field checks; the
+        reprs still cost some 45 us a line."""
+        return ",".join(map(text, (
+            reads[at_time], state[at_v], state[at_alpha], state[at_beta], *reads[rates_to_nz],
+            *state[surfaces], reads[at_throttle], *eta_of(reply), *eta_dot_of(reply),
+            *reply[loads_now]))) + "\r\n"
+
+    return row_text
+
+
+row_text = _row_text()
