@@ -16,6 +16,9 @@ the latency of each frame, never what is sent, accepted or dropped:
   waits for its own reply only (the bridge has nothing else to do meanwhile), so spinning costs
   CPU and no work; the budget bounds that waste when the daemon is slow (a lost datagram, a
   stopped daemon). Busy only while replies come within the budget.
+
+The four settings (resend_s, timeout_s, idle, spin_us) are one ClientOptions, passed whole from
+the command line to the Client.
 """
 
 import math
