@@ -66,7 +66,7 @@ fn ramps(knots: &[(f64, f64)], t: f64) -> f64 {
 
 const FRAME_S: f64 = 1.0 / 120.0;
 
-/// What the bridge writes at `level` (bridge/flexbridge/run.py `csv_header`, in its column
+/// What the bridge writes at `level` (bridge/flexbridge/record.py `csv_header`, in its column
 /// order), made by the reference model itself at 120 Hz, its RK4 step 36 to a frame (four times
 /// finer than replay's): a 1 deg elevator doublet and a 2 deg anti-symmetric aileron pulse, ramps
 /// of 0.1 s between knots on frames, so that the first-order hold of replay is exact and only the

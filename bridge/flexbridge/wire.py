@@ -2,7 +2,7 @@
 
 Every message is `magic, version, kind` then the fields of that kind, little-endian, fixed width.
 Every kind can be encoded and decoded (the bridge sends requests and reads replies; tests play
-the daemon's side too); tests/fixtures/wire/ holds the bytes both this and src/wire.rs must make.
+the daemon's side too); tests/fixtures/wire/ holds the bytes both this and src/serve/wire.rs must make.
 The per-frame path works on flat tuples instead of dataclasses; their layouts are named here
 (STATE_*, REPLY_*), so that no other module indexes them by number.
 """

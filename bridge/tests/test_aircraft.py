@@ -41,7 +41,7 @@ H_FT = CRUISE.h_sl_ft
 V_FPS = CRUISE.vt_fps
 LATITUDE_DEG = 30.0
 
-# The rates Eq 65's alpha_dot and beta_dot terms use (src/jsbsim_xml.rs, property::ALPHA_DOT_RAD_SEC):
+# The rates Eq 65's alpha_dot and beta_dot terms use (src/jsbsim/aircraft.rs, property::ALPHA_DOT_RAD_SEC):
 # JSBSim's formula with the accelerations extrapolated to this frame; a named function's property
 # reads the value cached when the aerodynamics ran.
 ALPHA_DOT = "aero/flexsim/alphadot-rad_sec"
@@ -371,7 +371,7 @@ def test_rigid_dynamics_equal_the_reference_model(conf, index):
     u, v, w = (fdm[f"velocities/{a}-aero-fps"] * FT for a in "uvw")
     accel = [fdm[f"accelerations/{a}dot-ft_sec2"] * FT for a in "uvw"]
     # The planet's GM carries the centripetal relief of level flight at the paper's speed
-    # (src/jsbsim_xml.rs, planet): JSBSim's gravity here is g0 + V0^2 / r0, 5e-6 m/s^2 more than
+    # (src/jsbsim/aircraft.rs, planet): JSBSim's gravity here is g0 + V0^2 / r0, 5e-6 m/s^2 more than
     # the flat-Earth reference's g0, and its sphere takes the relief back through the turning
     # local vertical, not in the body accelerations of one instant. Take the excess out along
     # the weight.
@@ -445,7 +445,7 @@ def flow_angle_rates(uvw, accel):
 @pytest.mark.parametrize("conf", CONFS)
 def test_the_integrators_are_the_generators_choice_after_load_trim_and_reset(conf):
     # The values the aircraft file's <system file="flexsim_integrators"> element sets
-    # (tests/aircraft_xml.rs ties them to src/jsbsim_xml.rs's INTEGRATORS table).
+    # (tests/aircraft_xml.rs ties them to src/jsbsim/aircraft.rs's INTEGRATORS table).
     root = ET.parse(ROOT / "aircraft" / conf / f"{conf}.xml").getroot()
     system = next(s for s in root.findall("system") if s.get("file") == "flexsim_integrators")
     table = {p.text.strip(): float(p.get("value")) for p in system.findall("property")}
