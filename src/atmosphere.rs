@@ -17,8 +17,6 @@ const TROPOPAUSE_FT: f64 = 36_089.238_8;
 /// Rstar / Mair (8.31432 J/(mol K) over 28.9645 g/mol), JSBSim's Rdry, in J/(kg K).
 const R_AIR_J_KG_K: f64 = 8.31432 / 28.9645e-3;
 const GAMMA_AIR: f64 = 1.4;
-/// Top of the troposphere, where this model stops being valid.
-pub const TROPOPAUSE_M: f64 = TROPOPAUSE_FT * M_PER_FT;
 
 /// The Earth radius of the standard atmosphere's geopotential altitude (JSBSim's EarthRadius in
 /// FGStandardAtmosphere.h, the US 1976 r0).

@@ -231,7 +231,16 @@ fn bench_bad_options_are_named() {
     assert!(failure(&["bench-hosts", "--sessions", "1", "--rate-hz", "0"]).contains("must be finite and > 0"));
     assert!(failure(&["bench-hosts", "--idle", "busy"]).contains("spin-then-block"));
     assert!(failure(&["bench", "--conf", "conf9"]).contains("conf9"));
-    assert!(failure(&["serve", "--jsbsim-native", "--idle", "spin"]).contains("always blocks"));
+    // The listener always blocks: it has no --idle; the daemon's options are not its own.
+    assert!(failure(&["serve-native", "--idle", "spin"]).contains("--idle"));
+    assert!(failure(&["serve-native", "--bind", "127.0.0.1:0"]).contains("--bind"));
+}
+
+/// The spelling of earlier releases still runs the listener, with a deprecation warning.
+#[test]
+fn serve_jsbsim_native_is_serve_native_with_a_warning() {
+    let e = failure(&["serve", "--jsbsim-native", "--conf", "conf9"]);
+    assert!(e.contains("deprecated") && e.contains("flexsim serve-native") && e.contains("conf9"), "{e}");
 }
 
 /// `flexsim replay` of a recording laid out as JSBSim alone writes it (no eta columns, zero

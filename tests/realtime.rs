@@ -1,6 +1,6 @@
 //! The native JSBSim exchange end to end: the PyPI `jsbsim` program in real time (`--realtime`)
 //! flies the generated real-time aircraft (`aircraft/conf1-rt`, regenerated into a scratch root
-//! on free ports) against the `flexsim serve --jsbsim-native` binary. The run must hold real time,
+//! on free ports) against the `flexsim serve-native` binary. The run must hold real time,
 //! match the lockstep run of the same doublet, and survive a restart of either side.
 //!
 //! JSBSim 1.3.3 reports no overruns: its real-time loop (`jsbsim/script.py`, as `JSBSim.cpp`)
@@ -67,7 +67,7 @@ fn wait_until(child: &mut Child, deadline: Duration) -> Option<ExitStatus> {
     None
 }
 
-/// `flexsim serve --jsbsim-native` as a child process, its log in a file, its frames recorded.
+/// `flexsim serve-native` as a child process, its log in a file, its frames recorded.
 struct Listener {
     child: Child,
     addr: SocketAddr,
@@ -79,7 +79,7 @@ impl Listener {
     fn start(dir: &Path, name: &str, listen_port: u16, reply_port: u16) -> Listener {
         let (log, record) = (dir.join(format!("{name}.log")), dir.join(format!("{name}.csv")));
         let mut child = Command::new(env!("CARGO_BIN_EXE_flexsim"))
-            .args(["serve", "--jsbsim-native", "--conf", "conf1", "--listen", &format!("127.0.0.1:{listen_port}"), "--reply", &format!("127.0.0.1:{reply_port}"), "--record"])
+            .args(["serve-native", "--conf", "conf1", "--listen", &format!("127.0.0.1:{listen_port}"), "--reply", &format!("127.0.0.1:{reply_port}"), "--record"])
             .arg(&record)
             .current_dir(root())
             .stdout(Stdio::piped())
@@ -88,7 +88,7 @@ impl Listener {
             .unwrap();
         let mut line = String::new();
         BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        let rest = line.trim().strip_prefix("flexsim serve --jsbsim-native: listening on ").unwrap_or_else(|| panic!("unexpected first line {line:?}"));
+        let rest = line.trim().strip_prefix("flexsim serve-native: listening on ").unwrap_or_else(|| panic!("unexpected first line {line:?}"));
         let addr = rest.split(',').next().unwrap().parse().unwrap();
         Listener { child, addr, log, record }
     }

@@ -2,7 +2,7 @@
 <fdm_config name="conf2-rt" version="2.0" release="PRODUCTION">
   <fileheader>
     <author>flexsim gen-aircraft</author>
-    <description>conf2: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in docs/thrust.md). The flexible increments dL, dY, dRoll, dM, dN enter through external_reactions, set every frame through JSBSim's own sockets by `flexsim serve --jsbsim-native` (the real-time variant).</description>
+    <description>conf2: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in docs/thrust.md). The flexible increments dL, dY, dRoll, dM, dN enter through external_reactions, set every frame through JSBSim's own sockets by `flexsim serve-native` (the real-time variant).</description>
     <reference refID="daSilva" author="A. L. da Silva, P. Paglione, T. Yoneyama" title="Conceptual Flexible Aircraft Model for Modeling, Analysis and Control Studies (AIAA)" date="2010"/>
   </fileheader>
   <!-- The paper's Earth: flat (a sphere of 1e10 m radius), not rotating. GM = (g0 + V0^2 / r0) r0^2 with g0 = 9.80665 m/s^2, V0 = 224.6 m/s and r0 the radius plus the cruise altitude: gravity less the centripetal relief V0^2 / r0 of level flight over the sphere is g0 at the paper's condition, as on the flat Earth. A larger radius would shrink the relief, but the round-off of JSBSim's positions (doubles from the centre) would make the altitude random-walk. -->
@@ -823,7 +823,7 @@
       </function>
     </axis>
   </aerodynamics>
-  <!-- The real-time exchange with the flexsim listener (`flexsim serve` in its JSBSim-native mode, docs/protocol.md): each frame JSBSim sends its state to 127.0.0.1:5491 and reads the loads the listener sends to port 5492. flexsim/loads-time-sec carries back the host time of the state each applied reply answers; flexsim/conf-number names the configuration. -->
+  <!-- The real-time exchange with the flexsim listener (`flexsim serve-native`, docs/protocol.md): each frame JSBSim sends its state to 127.0.0.1:5491 and reads the loads the listener sends to port 5492. flexsim/loads-time-sec carries back the host time of the state each applied reply answers; flexsim/conf-number names the configuration. -->
   <system name="flexsim native exchange">
     <property value="-1">flexsim/loads-time-sec</property>
     <property value="2">flexsim/conf-number</property>

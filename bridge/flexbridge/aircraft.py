@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any, Callable, List, Sequence, Tuple
 
 from . import wire
 from .errors import BridgeError
-from .units import FT_M, G0_FT_S2, LBF_FT_N_M, LBF_N, SLUG_FT3_KG_M3
+from .conversions import FT_M, G0_FT_S2, LBF_FT_N_M, LBF_N, SLUG_FT3_KG_M3
 
 if TYPE_CHECKING:  # only fdm.py imports jsbsim: it must set JSBSIM_DEBUG first
     import jsbsim

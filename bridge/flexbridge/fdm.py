@@ -13,7 +13,7 @@ os.environ.setdefault("JSBSIM_DEBUG", "0")
 import jsbsim  # noqa: E402
 
 from .errors import BridgeError  # noqa: E402
-from .units import FT_M, NMI_M  # noqa: E402
+from .conversions import FT_M, NMI_M  # noqa: E402
 
 # The initial condition `flexsim gen-aircraft` writes beside each aircraft (src/jsbsim/aircraft.rs).
 CRUISE_IC = "cruise"

@@ -10,7 +10,7 @@ from .aircraft import Aircraft
 from .client import Client, ClientOptions
 from .errors import BridgeError
 from .fdm import load_fdm
-from .units import FT_M
+from .conversions import FT_M
 
 if TYPE_CHECKING:
     import jsbsim

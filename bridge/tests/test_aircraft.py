@@ -20,11 +20,11 @@ import pytest
 
 from conftest import HANG_S
 from flexbridge.fdm import read_initial_condition
-from flexbridge.units import FT_M as FT
-from flexbridge.units import G0_M_S2 as G0
-from flexbridge.units import LBF_FT_N_M as LBF_FT
-from flexbridge.units import LBF_N as LBF
-from flexbridge.units import SLUG_FT3_KG_M3 as KG_M3_PER_SLUG_FT3
+from flexbridge.conversions import FT_M as FT
+from flexbridge.conversions import G0_M_S2 as G0
+from flexbridge.conversions import LBF_FT_N_M as LBF_FT
+from flexbridge.conversions import LBF_N as LBF
+from flexbridge.conversions import SLUG_FT3_KG_M3 as KG_M3_PER_SLUG_FT3
 
 ROOT = Path(__file__).resolve().parents[2]
 FLEXSIM = ROOT / "target" / "release" / "flexsim"
@@ -205,7 +205,7 @@ def test_loads_and_trims_in_the_command_line_program(conf, tmp_path):
 def test_the_aircraft_declare_no_sockets():
     """JSBSim binds an <input> or <output> socket's port when it loads the aircraft: two runs of
     one aircraft side by side would clash on it. (The real-time variants, confN-rt, have them:
-    JSBSim's own sockets are how they talk to `flexsim serve --jsbsim-native`.)"""
+    JSBSim's own sockets are how they talk to `flexsim serve-native`.)"""
     for conf in CONFS:
         root = ET.parse(ROOT / "aircraft" / conf / f"{conf}.xml").getroot()
         assert root.tag == "fdm_config"

@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT
 from flexbridge.errors import BridgeError
 from flexbridge.fdm import InitialCondition, load_fdm, read_initial_condition
-from flexbridge.units import FT_M, NMI_M
+from flexbridge.conversions import FT_M, NMI_M
 
 
 def write_ic(tmp_path, body):

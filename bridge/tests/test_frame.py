@@ -17,7 +17,7 @@ from flexbridge.fdm import load_fdm
 from flexbridge.lockstep import NO_REPLY
 from flexbridge.record import row_text
 from flexbridge.trim import trim_jsbsim
-from flexbridge.units import FT_M, G0_FT_S2, LBF_N
+from flexbridge.conversions import FT_M, G0_FT_S2, LBF_N
 
 DOUBLET = os.path.join("scripts", "conf1_elevator_doublet.xml")
 

@@ -36,6 +36,8 @@ pub enum FlexError {
     BadDamping { mode: usize, zeta: f64 },
     #[error("the aerodynamic mass matrix is singular at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3")]
     SingularMass { speed_m_s: f64, density_kg_m3: f64 },
+    #[error("the equations of alpha_dot and beta_dot (whose aerodynamics depend on them) are singular at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3")]
+    SingularFlowAngleRates { speed_m_s: f64, density_kg_m3: f64 },
     #[error("no static aeroelastic equilibrium at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3 (divergence: the aerodynamic stiffness cancels the structural one)")]
     NoEquilibrium { speed_m_s: f64, density_kg_m3: f64 },
     #[error("the Schur decomposition of a half of the flexible model did not converge")]

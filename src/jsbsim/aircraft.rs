@@ -127,7 +127,7 @@ fn fileheader(x: &mut Xml, m: &AircraftModel, native: bool) {
     x.open("fileheader", &[]);
     x.leaf("author", &[], "flexsim gen-aircraft");
     let how = if native {
-        "set every frame through JSBSim's own sockets by `flexsim serve --jsbsim-native` (the real-time variant)"
+        "set every frame through JSBSim's own sockets by `flexsim serve-native` (the real-time variant)"
     } else {
         "set every frame by the flexsim bridge"
     };

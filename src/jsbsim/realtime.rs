@@ -50,7 +50,7 @@ pub fn generate_native(model: &AircraftModel, sockets: &NativeSockets) -> Vec<Ai
 /// loads (and eta, for display) in every frame.
 fn native_exchange(x: &mut Xml, m: &AircraftModel, s: &NativeSockets) {
     x.comment(&format!(
-        "The real-time exchange with the flexsim listener (`flexsim serve` in its JSBSim-native mode, docs/protocol.md): \
+        "The real-time exchange with the flexsim listener (`flexsim serve-native`, docs/protocol.md): \
          each frame JSBSim sends \
          its state to {host}:{state} and reads the loads the listener sends to port {loads}. {echo} carries back the \
          host time of the state each applied reply answers; {conf} names the configuration.",
@@ -88,7 +88,7 @@ fn flightgear_set_xml(m: &AircraftModel, s: &NativeSockets) -> String {
     x.open("PropertyList", &[]);
     x.open("sim", &[]);
     x.leaf("description", &[], &format!(
-        "{}: the flexible aircraft of da Silva, Paglione and Yoneyama; run `flexsim serve --jsbsim-native --conf {}` \
+        "{}: the flexible aircraft of da Silva, Paglione and Yoneyama; run `flexsim serve-native --conf {}` \
          (state lines to {}:{}, loads to port {})",
         name, m.name, s.listener_host, s.state_port, s.loads_port
     ));

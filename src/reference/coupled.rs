@@ -143,7 +143,7 @@ impl<'a> CoupledModel<'a> {
             1.0 - (fb.beta_rad - f0.beta_rad),
         );
         let rhs = nalgebra::Vector2::new(f0.alpha_rad, f0.beta_rad);
-        let sol = m.lu().solve(&rhs).ok_or(FlexError::SingularMass { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 })?;
+        let sol = m.lu().solve(&rhs).ok_or(FlexError::SingularFlowAngleRates { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 })?;
         let (alpha_dot, beta_dot) = (sol[0], sol[1]);
         let aero = aero_at(alpha_dot, beta_dot);
         let rd = rigid::derivatives(self.model, &rigid, &aero, t, mt, self.thrust);

@@ -131,7 +131,7 @@ pub fn worst(states: &[StateComparison]) -> Option<&StateComparison> {
 }
 
 /// The recorded rigid states, in [`RigidState::NAMES`] order, by their CSV column.
-const RIGID_COLUMNS: [&str; 10] = ["V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m"];
+const RECORDED_RIGID_STATES: [&str; 10] = ["V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m"];
 const PSI: usize = 8;
 /// The incremental loads: compared name, unit, CSV column, in [`crate::flex::Loads::to_array`] order.
 const LOADS: [(&str, &str, &str); 5] = [("dL", "N", "dL_N"), ("dY", "N", "dY_N"), ("dRoll", "N m", "dRoll_N_m"), ("dM", "N m", "dM_N_m"), ("dN", "N m", "dN_N_m")];
@@ -157,7 +157,7 @@ pub fn replay_with_substep(coupled: &CoupledModel, rec: &Recording, max_substep_
         return Err(ReplayError::ModeCount { found, expected: nm });
     }
     let time = rec.column("time_s")?;
-    let rigid: Vec<Vec<f64>> = RIGID_COLUMNS.iter().map(|c| rec.column(c)).collect::<Result<_, _>>()?;
+    let rigid: Vec<Vec<f64>> = RECORDED_RIGID_STATES.iter().map(|c| rec.column(c)).collect::<Result<_, _>>()?;
     let nz = rec.column("nz_g")?;
     let surfaces: Vec<Vec<f64>> = SURFACES.iter().map(|s| rec.column(&format!("{s}_rad"))).collect::<Result<_, _>>()?;
     let throttle = rec.column("throttle")?;

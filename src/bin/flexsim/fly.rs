@@ -32,10 +32,6 @@ pub struct IdleArgs {
 }
 
 impl IdleArgs {
-    pub fn is_default(&self) -> bool {
-        self.idle.is_none() && self.spin_us.is_none()
-    }
-
     fn name(&self) -> &'static str {
         self.daemon().name()
     }

@@ -378,7 +378,7 @@ fn flex_fault(e: FlexError) -> Fault {
     match e {
         FlexError::BadSpeed(_) | FlexError::BadDensity(_) | FlexError::BadTimeStep(_) | FlexError::BadInput { .. } => Fault::new(ErrorCode::BadValue, e.to_string()),
         FlexError::DampingCount { .. } | FlexError::BadDamping { .. } => Fault::new(ErrorCode::BadDamping, format!("{e}: send one zeta per mode, or none for the paper's stable set")),
-        FlexError::SingularMass { .. } | FlexError::NoEquilibrium { .. } | FlexError::TooManyModes { .. } | FlexError::NoSchurForm => Fault::new(ErrorCode::Internal, e.to_string()),
+        FlexError::SingularMass { .. } | FlexError::SingularFlowAngleRates { .. } | FlexError::NoEquilibrium { .. } | FlexError::TooManyModes { .. } | FlexError::NoSchurForm => Fault::new(ErrorCode::Internal, e.to_string()),
         FlexError::Diverged { .. } => Fault::new(ErrorCode::Diverged, format!("{e}: send an Equilibrium to restart from the static equilibrium, or open a session with stable dampings")),
     }
 }

@@ -1,5 +1,5 @@
 //! JSBSim's own sockets as the bridge, for real-time hosts (`jsbsim --realtime`, FlightGear):
-//! `flexsim serve --jsbsim-native` (docs/protocol.md, "The native JSBSim exchange").
+//! `flexsim serve-native` (docs/protocol.md, "The native JSBSim exchange").
 //!
 //! The host's `<output type="SOCKET" protocol="UDP">` sends one text line per frame, after a
 //! `<LABELS>` line sent once when it initializes; its `<input type="QTJSBSIM">` reads one

@@ -1,0 +1,366 @@
+//! The command line: every subcommand's arguments (clap). The handlers are in `commands/`.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use flexsim::flex::Level;
+use flexsim::reference::analysis::DampingChoice;
+use flexsim::reference::rigid::ThrustCoupling;
+use flexsim::serve::daemon;
+
+use crate::fly;
+
+#[derive(Parser)]
+#[command(name = "flexsim", version, about = "The flexible aircraft of da Silva, Paglione and Yoneyama, for JSBSim and for control design")]
+pub struct Cli {
+    /// Folder holding <conf>/flex-model.toml (default: ./aircraft, else the one this binary was built from).
+    #[arg(long, global = true, env = "FLEXSIM_AIRCRAFT_DIR")]
+    pub aircraft_dir: Option<PathBuf>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum LevelArg {
+    Rigid,
+    QuasiStatic,
+    Dynamic,
+}
+
+impl From<LevelArg> for Level {
+    fn from(l: LevelArg) -> Level {
+        match l {
+            LevelArg::Rigid => Level::Rigid,
+            LevelArg::QuasiStatic => Level::QuasiStatic,
+            LevelArg::Dynamic => Level::Dynamic,
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct ConfArgs {
+    /// Configuration: conf1, conf2 or conf3.
+    #[arg(long)]
+    pub conf: String,
+    /// Generalized dampings: stable (section IV), flutter (conf1's Table 12 case) or z1,z2,...
+    #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
+    pub damping: DampingChoice,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Thrust in the translational equations: as in the paper's Eqs 22-24 (no thrust term in the
+    /// alpha equation), or along body x in all of them as in JSBSim.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub thrust: ThrustArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ThrustArg {
+    Paper,
+    BodyAxis,
+}
+
+impl From<ThrustArg> for ThrustCoupling {
+    fn from(t: ThrustArg) -> ThrustCoupling {
+        match t {
+            ThrustArg::Paper => ThrustCoupling::Paper,
+            ThrustArg::BodyAxis => ThrustCoupling::BodyAxis,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// The loaded data of a configuration.
+    Model(ModelArgs),
+    /// Straight level trim at the paper's condition, beside Table 10.
+    Trim(TrimArgs),
+    /// Flies a JSBSim script in lockstep with the flexible model and writes its time history.
+    Fly(FlyArgs),
+    /// Poles of the linearized coupled model at trim, beside Table 11 (or 12).
+    Modes(ModesArgs),
+    /// The README's results: trim and poles of every configuration beside Tables 10-12 (Markdown).
+    Results,
+    /// Flies a script rigid, quasi-static and dynamic: three CSVs, a figure and a summary.
+    Compare(CompareArgs),
+    /// Flies one script per configuration at several frame rates and replays each: how the
+    /// difference from the reference model falls (README, Fidelity).
+    Convergence(ConvergenceArgs),
+    /// Replays a recorded run's surfaces and throttle through the standalone reference model.
+    Replay(ReplayArgs),
+    /// A, B, C, D at trim with named, unit-carrying states, inputs and outputs.
+    Linearize(LinearizeArgs),
+    /// The UDP daemon JSBSim's bridge talks to (docs/protocol.md); Ctrl-C stops it. (`serve
+    /// --jsbsim-native ...`, the spelling of earlier releases, still runs `serve-native ...` in
+    /// this one, with a deprecation warning.)
+    Serve(ServeArgs),
+    /// The listener for a real-time host (`jsbsim --realtime`, FlightGear) flying
+    /// aircraft/<conf>-rt through JSBSim's own UDP sockets (docs/protocol.md, "The native JSBSim
+    /// exchange"); Ctrl-C stops it.
+    ServeNative(ServeNativeArgs),
+    /// Frames per second of one script flown by JSBSim alone, and through the bridge at the rigid
+    /// and the dynamic level (README, Performance).
+    Bench(BenchArgs),
+    /// Aggregate frames per second and reply latency of many sessions on one daemon: lockstep
+    /// for each --sessions count, then --paced-sessions at --rate-hz (README, Performance).
+    BenchHosts(BenchHostsArgs),
+    /// Write the JSBSim files of every configuration: aircraft/<conf>/<conf>.xml, its Engines/,
+    /// the initial condition aircraft/<conf>/cruise.xml and the scripts scripts/<conf>_*.xml;
+    /// the real-time variants aircraft/<conf>-rt/ and scripts/<conf>-rt_*.xml.
+    GenAircraft(GenAircraftArgs),
+    /// Diagnostic: the reference model's rigid aerodynamics, thrust and state derivative at one
+    /// state, as JSON in SI units (the JSBSim aircraft tests compare against it).
+    RigidForces(RigidForcesArgs),
+}
+
+/// The arguments of `flexsim model`.
+#[derive(clap::Args)]
+pub struct ModelArgs {
+    #[arg(long)]
+    pub conf: String,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The arguments of `flexsim trim`.
+#[derive(clap::Args)]
+pub struct TrimArgs {
+    #[command(flatten)]
+    pub args: ConfArgs,
+    #[arg(long, value_enum, default_value = "dynamic")]
+    pub level: LevelArg,
+    /// The coupled trim of JSBSim and the daemon (through the bridge) instead of the reference model.
+    #[arg(long)]
+    pub jsbsim: bool,
+    #[command(flatten)]
+    pub bridge: fly::BridgeArgs,
+}
+
+/// The arguments of `flexsim fly`.
+#[derive(clap::Args)]
+pub struct FlyArgs {
+    /// A JSBSim script, e.g. scripts/conf1_elevator_doublet.xml.
+    pub script: PathBuf,
+    #[arg(long, value_enum, default_value = "dynamic")]
+    pub level: LevelArg,
+    /// Generalized dampings: stable, flutter (conf1) or z1,z2,...
+    #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
+    pub damping: DampingChoice,
+    /// The CSV to write (default: runs/<script>-<level>.csv).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Trim (the coupled trim) before the first frame even if the script does not ask.
+    #[arg(long)]
+    pub trim: bool,
+    /// Warn, and record in the result, when a modal amplitude |eta_i| first passes this
+    /// (the bridge's default: 10); the run goes on.
+    #[arg(long, value_parser = positive_f64)]
+    pub eta_bound: Option<f64>,
+    /// Frames per second instead of the script's (JSBSim's 120 Hz by default); the script's
+    /// events keep their times.
+    #[arg(long, value_parser = positive_f64)]
+    pub rate_hz: Option<f64>,
+    #[command(flatten)]
+    pub bridge: fly::BridgeArgs,
+}
+
+/// The arguments of `flexsim modes`.
+#[derive(clap::Args)]
+pub struct ModesArgs {
+    #[command(flatten)]
+    pub args: ConfArgs,
+}
+
+/// The arguments of `flexsim compare`.
+#[derive(clap::Args)]
+pub struct CompareArgs {
+    /// A JSBSim script, e.g. scripts/conf1_elevator_doublet.xml.
+    pub script: PathBuf,
+    /// Folder for the CSVs, the PNG and the summary (default: runs/).
+    #[arg(long, default_value = "runs")]
+    pub out: PathBuf,
+    #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
+    pub damping: DampingChoice,
+    #[command(flatten)]
+    pub bridge: fly::BridgeArgs,
+}
+
+/// The arguments of `flexsim convergence`.
+#[derive(clap::Args)]
+pub struct ConvergenceArgs {
+    /// Configurations to fly.
+    #[arg(long, value_delimiter = ',', default_value = "conf1,conf3")]
+    pub confs: Vec<String>,
+    /// The script of each: scripts/<conf>_<SCRIPT>.xml.
+    #[arg(long, default_value = "elevator_doublet")]
+    pub script: String,
+    /// Frame rates.
+    #[arg(long, value_delimiter = ',', default_value = "30,60,120,240,480")]
+    pub rates_hz: Vec<f64>,
+    #[arg(long, value_enum, default_value = "dynamic")]
+    pub level: LevelArg,
+    /// Folder for the CSVs, convergence.md and convergence.json.
+    #[arg(long, default_value = "runs/convergence")]
+    pub out: PathBuf,
+    /// Print the JSON instead of the Markdown.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub bridge: fly::BridgeArgs,
+}
+
+/// The arguments of `flexsim replay`.
+#[derive(clap::Args)]
+pub struct ReplayArgs {
+    /// A CSV written by the bridge (flexsim fly --out).
+    pub csv: PathBuf,
+    #[command(flatten)]
+    pub args: ConfArgs,
+    /// The level the run was flown at.
+    #[arg(long, value_enum, default_value = "dynamic")]
+    pub level: LevelArg,
+}
+
+/// The arguments of `flexsim linearize`.
+#[derive(clap::Args)]
+pub struct LinearizeArgs {
+    #[command(flatten)]
+    pub args: ConfArgs,
+    #[arg(long, value_enum, default_value = "dynamic")]
+    pub level: LevelArg,
+    /// Also write DIR/<conf>_linear.json (python-control, numpy) and DIR/<conf>_linear.m (MATLAB, Octave).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// The arguments of `flexsim serve`.
+#[derive(clap::Args)]
+pub struct ServeArgs {
+    /// Address to listen on; anything but loopback lets other machines drive the daemon.
+    #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], daemon::DEFAULT_PORT)))]
+    pub bind: SocketAddr,
+    #[arg(long, default_value_t = daemon::DEFAULT_MAX_SESSIONS)]
+    pub max_sessions: usize,
+    /// Sessions without a message for this long are closed.
+    #[arg(long, default_value_t = daemon::DEFAULT_IDLE_TIMEOUT.as_secs_f64())]
+    pub idle_timeout_s: f64,
+    #[command(flatten)]
+    pub idle: fly::IdleArgs,
+    #[command(flatten)]
+    pub cache: fly::CacheArgs,
+}
+
+/// The arguments of `flexsim bench`.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// Configuration: conf1, conf2 or conf3.
+    #[arg(long)]
+    pub conf: String,
+    /// The script to fly (default: scripts/<conf>_elevator_doublet.xml under the JSBSim root).
+    #[arg(long)]
+    pub script: Option<PathBuf>,
+    /// Frames per run; past the script's end JSBSim flies on hands-off.
+    #[arg(long, default_value_t = 20_000)]
+    pub frames: u64,
+    /// Runs of each kind; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    /// Also time each part of a dynamic-level frame (read and pack, round trip, set loads,
+    /// fdm.run) over as many frames again.
+    #[arg(long)]
+    pub profile: bool,
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub bridge: fly::BridgeArgs,
+}
+
+/// The arguments of `flexsim bench-hosts`.
+#[derive(clap::Args)]
+pub struct BenchHostsArgs {
+    /// Session counts for the lockstep loads.
+    #[arg(long, value_delimiter = ',', default_value = "1,16,64")]
+    pub sessions: Vec<usize>,
+    /// Frames per session of each lockstep load.
+    #[arg(long, default_value_t = 5_000)]
+    pub frames: u64,
+    /// Sessions of the paced load (0: none).
+    #[arg(long, default_value_t = 100)]
+    pub paced_sessions: usize,
+    #[arg(long, default_value_t = 120.0)]
+    pub rate_hz: f64,
+    /// How long the paced load runs.
+    #[arg(long, default_value_t = 10.0)]
+    pub paced_seconds: f64,
+    /// Also one lockstep session of --frames frames beside a session flooding the daemon
+    /// with frames that each compute a new transition or are refused after computing, at
+    /// this many datagrams a second (0: as fast as it can); prints the lockstep session's
+    /// latency and what the flood was refused.
+    #[arg(long)]
+    pub abuse: Option<f64>,
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub idle: fly::IdleArgs,
+}
+
+/// The arguments of `flexsim gen-aircraft`.
+#[derive(clap::Args)]
+pub struct GenAircraftArgs {
+    /// The JSBSim root to write into (default: the one holding the aircraft folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The address the real-time aircraft send their state lines to (the listener's).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub native_listener_host: String,
+    /// The real-time aircraft's <output> port: `serve-native --listen`.
+    #[arg(long, default_value_t = flexsim::jsbsim::exchange::DEFAULT_STATE_PORT)]
+    pub native_state_port: u16,
+    /// The real-time aircraft's <input> port: `serve-native --reply`.
+    #[arg(long, default_value_t = flexsim::jsbsim::exchange::DEFAULT_LOADS_PORT)]
+    pub native_loads_port: u16,
+}
+
+/// The arguments of `flexsim rigid-forces`.
+#[derive(clap::Args)]
+pub struct RigidForcesArgs {
+    #[arg(long)]
+    pub conf: String,
+    /// {"v_m_s", "alpha_rad", "beta_rad", "density_kg_m3" (required), "p_rad_s", "q_rad_s",
+    /// "r_rad_s", "phi_rad", "theta_rad", "alpha_dot_rad_s", "beta_dot_rad_s", "throttle",
+    /// "surfaces_rad": {"dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"}} (default 0)
+    #[arg(long)]
+    pub state_json: String,
+}
+
+/// The arguments of `flexsim serve-native`.
+#[derive(clap::Args)]
+pub struct ServeNativeArgs {
+    /// The configuration the host flies (its aircraft is <conf>-rt).
+    #[arg(long, default_value = "conf1")]
+    pub conf: String,
+    /// Where the host's <output> sends its state lines.
+    #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], flexsim::jsbsim::exchange::DEFAULT_STATE_PORT)))]
+    pub listen: SocketAddr,
+    /// The host's <input> port, where the loads go.
+    #[arg(long, default_value_t = SocketAddr::from(([127, 0, 0, 1], flexsim::jsbsim::exchange::DEFAULT_LOADS_PORT)))]
+    pub reply: SocketAddr,
+    #[arg(long, value_enum, default_value = "dynamic")]
+    pub level: LevelArg,
+    /// Generalized dampings: stable, flutter (conf1) or z1,z2,...
+    #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
+    pub damping: DampingChoice,
+    /// Write every frame (host time, wall time, state, loads, eta) to this CSV.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+}
+
+/// A number > 0, for clap.
+pub fn positive_f64(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("{text:?}: give a number > 0")),
+    }
+}

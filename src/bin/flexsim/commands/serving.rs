@@ -1,0 +1,85 @@
+//! The network services: `serve` (the lockstep daemon) and `serve-native` (the listener for a
+//! real-time host), each on a tokio runtime of its own.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+
+use flexsim::model::AircraftModel;
+use flexsim::serve::daemon::{self, DaemonConfig};
+
+use super::load;
+use crate::args::*;
+
+pub fn serve(dir: PathBuf, a: ServeArgs) -> Result<()> {
+    let ServeArgs { bind, max_sessions, idle_timeout_s, idle, cache, .. } = a;
+    let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
+    run_daemon(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout, idle: idle.daemon(), cache: cache.tolerance()?, compute_budget: true })?;
+    Ok(())
+}
+
+pub fn serve_native(dir: PathBuf, a: ServeNativeArgs) -> Result<()> {
+    run_native(&dir, a)
+}
+
+/// The daemon on its own tokio runtime: only this subcommand needs one.
+fn run_daemon(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
+    config.check()?;
+    if AircraftModel::available(&config.aircraft_dir).is_empty() {
+        anyhow::bail!("no configurations under {}: run from the repository root or pass --aircraft-dir", config.aircraft_dir.display());
+    }
+    if !bind.ip().is_loopback() {
+        tracing::warn!(%bind, "listening beyond loopback: anyone who can reach this address can open sessions");
+    }
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    runtime.block_on(async {
+        let socket = tokio::net::UdpSocket::bind(bind)
+            .await
+            .with_context(|| format!("cannot listen on UDP {bind}: is another `flexsim serve` using it? pass --bind 127.0.0.1:PORT with a free port (0 picks one)"))?;
+        println!("flexsim serve: listening on {}", socket.local_addr()?);
+        daemon::run(socket, config, ctrl_c()).await?;
+        Ok(())
+    })
+}
+
+/// The native listener on its own tokio runtime.
+fn run_native(dir: &Path, args: ServeNativeArgs) -> Result<()> {
+    let m = load(dir, &args.conf)?;
+    let zeta = args.damping.resolve(&m)?;
+    let config = flexsim::serve::native::NativeConfig { model: std::sync::Arc::new(m), zeta, level: args.level.into(), reply_to: args.reply };
+    let exchange = flexsim::serve::native::Exchange::new(config, std::time::Instant::now())?;
+    let record: Option<Box<dyn std::io::Write + Send>> = match &args.record {
+        Some(path) => {
+            if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+                std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+            }
+            let file = std::fs::File::create(path).with_context(|| format!("creating the record {}", path.display()))?;
+            Some(Box::new(std::io::BufWriter::new(file)))
+        }
+        None => None,
+    };
+    if !args.listen.ip().is_loopback() {
+        tracing::warn!(listen = %args.listen, "listening beyond loopback: anyone who can reach this address can feed the flexible model");
+    }
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    runtime.block_on(async {
+        let socket = tokio::net::UdpSocket::bind(args.listen)
+            .await
+            .with_context(|| format!("cannot listen on UDP {}: is another listener using it? pass --listen 127.0.0.1:PORT with the port of the host's <output>", args.listen))?;
+        println!("flexsim serve-native: listening on {}, replying to {}", socket.local_addr()?, args.reply);
+        flexsim::serve::native::run(socket, exchange, record, ctrl_c()).await?;
+        Ok(())
+    })
+}
+
+/// Resolves on Ctrl-C. If the handler cannot be installed the daemon runs on (until killed)
+/// rather than stopping at once.
+async fn ctrl_c() {
+    if let Err(e) = tokio::signal::ctrl_c().await {
+        tracing::warn!(error = %e, "no Ctrl-C handler; stop the daemon with a signal");
+        std::future::pending::<()>().await;
+    }
+    tracing::info!("Ctrl-C: shutting down");
+}
