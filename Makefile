@@ -5,7 +5,7 @@ PYTHON ?= python3
 FLEXSIM := target/release/flexsim
 VENV := .venv
 
-.PHONY: all build venv test demo gen-aircraft fuzz clean
+.PHONY: all build venv lint test demo gen-aircraft fuzz clean
 
 all: build
 
@@ -18,9 +18,14 @@ $(VENV)/.installed: bridge/requirements.txt
 	$(PYTHON) -m venv $(VENV) && $(VENV)/bin/pip install -r bridge/requirements.txt
 	touch $@
 
-# Every test: unit tests, the paper's Tables 10-12, the command line end to end, the committed
+# The code's habits: rustfmt's layout (rustfmt.toml) and no clippy warning, tests included.
+lint:
+	$(CARGO) fmt --check
+	$(CARGO) clippy --release --all-targets --locked -- -D warnings
+
+# Every test (after lint): unit tests, the paper's Tables 10-12, the command line end to end, the committed
 # JSBSim aircraft not stale; then the aircraft in the real JSBSim against the reference model.
-test: venv build
+test: venv build lint
 	$(CARGO) test --release --locked
 	$(VENV)/bin/pytest -q bridge/tests
 

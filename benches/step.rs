@@ -20,11 +20,11 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, criterion_group, criterion_main};
 
-use flexsim::serve::daemon::{DaemonConfig, Sessions};
 use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
+use flexsim::serve::daemon::{DaemonConfig, Sessions};
 use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
 const DT_S: f64 = 1.0 / 120.0;
@@ -51,7 +51,12 @@ fn flow(k: u64) -> FlowCondition {
 /// Frame k of an elevator doublet-like input, small enough to stay in the linear range.
 fn inputs(k: u64) -> RigidInputs {
     let s = (k as f64 * DT_S * 3.0).sin();
-    RigidInputs { alpha_rad: 0.02 + 0.002 * s, q_rad_s: 0.01 * s, surfaces: Surfaces::elevators(0.01 + 0.01 * s), ..Default::default() }
+    RigidInputs {
+        alpha_rad: 0.02 + 0.002 * s,
+        q_rad_s: 0.01 * s,
+        surfaces: Surfaces::elevators(0.01 + 0.01 * s),
+        ..Default::default()
+    }
 }
 
 /// `iters` calls of `frame(run, k)` timed, in runs of [`RUN_FRAMES`] each set up by `start` untimed.
@@ -85,14 +90,26 @@ fn step(c: &mut Criterion) {
     for conf in CONFS {
         let fresh = stepper(conf);
         c.bench_function(&format!("step/{conf}"), |b| {
-            b.iter_custom(|iters| in_runs(iters, || fresh.clone(), |s, k| {
-                black_box(s.step(flow(k), &inputs(k), DT_S).unwrap());
-            }))
+            b.iter_custom(|iters| {
+                in_runs(
+                    iters,
+                    || fresh.clone(),
+                    |s, k| {
+                        black_box(s.step(flow(k), &inputs(k), DT_S).unwrap());
+                    },
+                )
+            })
         });
         c.bench_function(&format!("step-fixed-flow/{conf}"), |b| {
-            b.iter_custom(|iters| in_runs(iters, || fresh.clone(), |s, k| {
-                black_box(s.step(CRUISE, &inputs(k), DT_S).unwrap());
-            }))
+            b.iter_custom(|iters| {
+                in_runs(
+                    iters,
+                    || fresh.clone(),
+                    |s, k| {
+                        black_box(s.step(CRUISE, &inputs(k), DT_S).unwrap());
+                    },
+                )
+            })
         });
     }
 }
@@ -100,7 +117,15 @@ fn step(c: &mut Criterion) {
 fn state(k: u64) -> FlightState {
     let u = inputs(k);
     let f = flow(k);
-    FlightState { v_m_s: f.speed_m_s, rho_kg_m3: f.density_kg_m3, alpha_rad: u.alpha_rad, q_rad_s: u.q_rad_s, surfaces_rad: u.surfaces.to_array(), dt_s: DT_S, ..Default::default() }
+    FlightState {
+        v_m_s: f.speed_m_s,
+        rho_kg_m3: f.density_kg_m3,
+        alpha_rad: u.alpha_rad,
+        q_rad_s: u.q_rad_s,
+        surfaces_rad: u.surfaces.to_array(),
+        dt_s: DT_S,
+        ..Default::default()
+    }
 }
 
 /// A new session, its frames encoded beforehand (only the daemon's work is timed); its first two
@@ -109,7 +134,9 @@ fn open(sessions: &mut Sessions, peer: SocketAddr, conf: &str, nonce: u64) -> (u
     let hello = Hello { nonce, conf: conf.into(), level: 2, damping: vec![], initial: 1, state: state(0) };
     let welcome = sessions.handle(Instant::now(), peer, &wire::encode(&Datagram::new(Body::Hello(hello)))).unwrap();
     let Body::Welcome(w) = wire::decode(&welcome).unwrap().body else { panic!("no Welcome") };
-    let frames: Vec<Vec<u8>> = (0..=RUN_FRAMES + 1).map(|seq| wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq, state: state(seq) })))).collect();
+    let frames: Vec<Vec<u8>> = (0..=RUN_FRAMES + 1)
+        .map(|seq| wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq, state: state(seq) }))))
+        .collect();
     sessions.handle(Instant::now(), peer, &frames[0]).unwrap();
     sessions.handle(Instant::now(), peer, &frames[1]).unwrap();
     (w.token, frames)
@@ -147,12 +174,19 @@ fn rediscretize(c: &mut Criterion) {
     for conf in CONFS {
         let fresh = stepper(conf);
         c.bench_function(&format!("rediscretize/{conf}"), |b| {
-            b.iter_custom(|iters| in_runs(iters, || fresh.clone(), |s, k| {
-                // 20 airspeeds 0.7 % apart in turn, within 10 % of cruise: each mid-frame flow
-                // beyond the 0.3 % tolerance of every other, and more than the stepper keeps.
-                let flow = FlowCondition { speed_m_s: CRUISE.speed_m_s * (0.93 + 0.007 * (k % 20) as f64), ..CRUISE };
-                black_box(s.step(flow, &inputs(k), DT_S).unwrap());
-            }))
+            b.iter_custom(|iters| {
+                in_runs(
+                    iters,
+                    || fresh.clone(),
+                    |s, k| {
+                        // 20 airspeeds 0.7 % apart in turn, within 10 % of cruise: each mid-frame flow
+                        // beyond the 0.3 % tolerance of every other, and more than the stepper keeps.
+                        let flow =
+                            FlowCondition { speed_m_s: CRUISE.speed_m_s * (0.93 + 0.007 * (k % 20) as f64), ..CRUISE };
+                        black_box(s.step(flow, &inputs(k), DT_S).unwrap());
+                    },
+                )
+            })
         });
     }
 }

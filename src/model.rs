@@ -11,15 +11,28 @@ use serde::Deserialize;
 /// Columns of the rigid derivatives: Table 4 `[0, alpha, alpha_dot, beta, beta_dot, p, q, r]`
 /// followed by Table 5 `[dei, deo, dasi, daso, daai, daao, drl, dru]`.
 pub const RIGID_COLUMNS: [&str; 16] = [
-    "0", "alpha", "alpha_dot", "beta", "beta_dot", "p", "q", "r", "dei", "deo", "dasi", "daso",
-    "daai", "daao", "drl", "dru",
+    "0",
+    "alpha",
+    "alpha_dot",
+    "beta",
+    "beta_dot",
+    "p",
+    "q",
+    "r",
+    "dei",
+    "deo",
+    "dasi",
+    "daso",
+    "daai",
+    "daao",
+    "drl",
+    "dru",
 ];
 /// Rows of the rigid derivatives (Tables 4 and 5).
 pub const RIGID_ROWS: [&str; 6] = ["CL", "CD", "CY", "Cl", "Cm", "Cn"];
 /// Columns of the generalized forces versus rigid variables (Tables 14, 17, 20).
-pub const GENFORCE_COLUMNS: [&str; 14] = [
-    "0", "alpha", "beta", "p", "q", "r", "daai", "daao", "dei", "deo", "drl", "dru", "dasi", "daso",
-];
+pub const GENFORCE_COLUMNS: [&str; 14] =
+    ["0", "alpha", "beta", "p", "q", "r", "daai", "daao", "dei", "deo", "drl", "dru", "dasi", "daso"];
 /// The five flexible variables of Tables 13-21, in the printed sub-table order.
 pub const FLEX_VARIABLES: [&str; 5] = ["eta", "eta_dot", "eta_ddot", "lag1", "lag2"];
 /// Rows of the incremental-load tables (13, 16, 19): lift, side force, rolling, pitching and
@@ -266,11 +279,14 @@ impl AircraftModel {
         if !aircraft_dir.is_dir() {
             return Err(ModelError::NoAircraftDir { dir: aircraft_dir.to_path_buf() });
         }
-        let valid = !name.is_empty()
-            && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        let valid = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
         let path = aircraft_dir.join(name).join("flex-model.toml");
         if !valid || !path.exists() {
-            return Err(ModelError::UnknownConfiguration { name: name.to_string(), dir: aircraft_dir.to_path_buf(), known: Self::available(aircraft_dir) });
+            return Err(ModelError::UnknownConfiguration {
+                name: name.to_string(),
+                dir: aircraft_dir.to_path_buf(),
+                known: Self::available(aircraft_dir),
+            });
         }
         Self::load(&path)
     }
@@ -289,15 +305,15 @@ impl AircraftModel {
     }
 
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
         Self::parse(&text, path)
     }
 
     /// Parses and validates the text of a data file; `path` only names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ModelError> {
-        let file: raw::File = toml::from_str(text)
-            .map_err(|e| ModelError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+        let file: raw::File =
+            toml::from_str(text).map_err(|e| ModelError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
         Validator { path }.model(file)
     }
 }
@@ -330,13 +346,27 @@ impl Validator<'_> {
         if fc.lag_roots.len() != 2 || fc.lag_roots.iter().any(|b| *b <= 0.0) {
             return Err(self.err("flight_condition", "lag_roots", "must be two positive numbers"));
         }
-        self.positive("geometry", &[("sw_m2", f.geometry.sw_m2), ("bw_m", f.geometry.bw_m), ("cw_m", f.geometry.cw_m)])?;
+        self.positive(
+            "geometry",
+            &[("sw_m2", f.geometry.sw_m2), ("bw_m", f.geometry.bw_m), ("cw_m", f.geometry.cw_m)],
+        )?;
         let m = &f.mass;
-        self.positive("mass", &[("mass_kg", m.mass_kg), ("ixx_kg_m2", m.ixx_kg_m2), ("iyy_kg_m2", m.iyy_kg_m2), ("izz_kg_m2", m.izz_kg_m2)])?;
+        self.positive(
+            "mass",
+            &[
+                ("mass_kg", m.mass_kg),
+                ("ixx_kg_m2", m.ixx_kg_m2),
+                ("iyy_kg_m2", m.iyy_kg_m2),
+                ("izz_kg_m2", m.izz_kg_m2),
+            ],
+        )?;
         if m.ixx_kg_m2 * m.izz_kg_m2 <= m.ixz_kg_m2 * m.ixz_kg_m2 {
             return Err(self.err("mass", "ixz_kg_m2", "Ixx Izz - Ixz^2 must be > 0"));
         }
-        self.positive("propulsion", &[("max_thrust_n", f.propulsion.max_thrust_n), ("rho_ref_kg_m3", f.propulsion.rho_ref_kg_m3)])?;
+        self.positive(
+            "propulsion",
+            &[("max_thrust_n", f.propulsion.max_thrust_n), ("rho_ref_kg_m3", f.propulsion.rho_ref_kg_m3)],
+        )?;
 
         let rigid = self.table("rigid", &f.rigid, &RIGID_COLUMNS, &RIGID_ROWS.map(String::from))?;
         let rows: Vec<String> = (1..=nm).map(|i| format!("Q{i}")).collect();
@@ -378,7 +408,11 @@ impl Validator<'_> {
             for (sub, rows) in t {
                 for (row, vals) in rows {
                     if let Some(i) = vals.iter().position(|v| !v.is_finite()) {
-                        return Err(self.err(&format!("{name}.{sub}"), format!("{row}[{}]", i + 1), "not a finite number"));
+                        return Err(self.err(
+                            &format!("{name}.{sub}"),
+                            format!("{row}[{}]", i + 1),
+                            "not a finite number",
+                        ));
                     }
                 }
             }
@@ -396,7 +430,8 @@ impl Validator<'_> {
     }
 
     fn modes(&self, m: &raw::Modes, nm: usize) -> Result<Vec<Mode>, ModelError> {
-        for (key, len) in [("omega_rad_s", m.omega_rad_s.len()), ("mu_kg_m2", m.mu_kg_m2.len()), ("type", m.kind.len())] {
+        for (key, len) in [("omega_rad_s", m.omega_rad_s.len()), ("mu_kg_m2", m.mu_kg_m2.len()), ("type", m.kind.len())]
+        {
             if len != nm {
                 return Err(self.err("modes", key, format!("{len} values for {nm} modes")));
             }
@@ -405,15 +440,29 @@ impl Validator<'_> {
             .map(|i| {
                 let (omega, mu) = (m.omega_rad_s[i], m.mu_kg_m2[i]);
                 if !(omega.is_finite() && omega > 0.0) {
-                    return Err(self.err("modes", format!("mode {}: omega_rad_s", i + 1), format!("{omega} rad/s must be > 0")));
+                    return Err(self.err(
+                        "modes",
+                        format!("mode {}: omega_rad_s", i + 1),
+                        format!("{omega} rad/s must be > 0"),
+                    ));
                 }
                 if !(mu.is_finite() && mu > 0.0) {
-                    return Err(self.err("modes", format!("mode {}: mu_kg_m2", i + 1), format!("{mu} kg m^2 must be > 0")));
+                    return Err(self.err(
+                        "modes",
+                        format!("mode {}: mu_kg_m2", i + 1),
+                        format!("{mu} kg m^2 must be > 0"),
+                    ));
                 }
                 let symmetric = match m.kind[i].as_str() {
                     "S" => true,
                     "A" => false,
-                    other => return Err(self.err("modes", format!("mode {}: type", i + 1), format!("{other:?} must be \"S\" or \"A\""))),
+                    other => {
+                        return Err(self.err(
+                            "modes",
+                            format!("mode {}: type", i + 1),
+                            format!("{other:?} must be \"S\" or \"A\""),
+                        ));
+                    }
                 };
                 Ok(Mode { omega_rad_s: omega, mu_kg_m2: mu, symmetric })
             })
@@ -438,7 +487,13 @@ impl Validator<'_> {
         self.rows(name, &t.rows, rows, columns.len())
     }
 
-    fn rows(&self, name: &str, t: &BTreeMap<String, Vec<f64>>, rows: &[String], ncol: usize) -> Result<DMatrix<f64>, ModelError> {
+    fn rows(
+        &self,
+        name: &str,
+        t: &BTreeMap<String, Vec<f64>>,
+        rows: &[String],
+        ncol: usize,
+    ) -> Result<DMatrix<f64>, ModelError> {
         if let Some(extra) = t.keys().find(|k| !rows.contains(k)) {
             return Err(self.err(name, extra.clone(), format!("unexpected row; rows are {rows:?}")));
         }
@@ -458,7 +513,13 @@ impl Validator<'_> {
         Ok(m)
     }
 
-    fn subtables(&self, name: &str, t: &BTreeMap<String, BTreeMap<String, Vec<f64>>>, rows: &[String], nm: usize) -> Result<[DMatrix<f64>; 5], ModelError> {
+    fn subtables(
+        &self,
+        name: &str,
+        t: &BTreeMap<String, BTreeMap<String, Vec<f64>>>,
+        rows: &[String],
+        nm: usize,
+    ) -> Result<[DMatrix<f64>; 5], ModelError> {
         if let Some(extra) = t.keys().find(|k| !FLEX_VARIABLES.contains(&k.as_str())) {
             return Err(self.err(name, extra.clone(), format!("unexpected sub-table; expected {FLEX_VARIABLES:?}")));
         }
@@ -471,13 +532,24 @@ impl Validator<'_> {
 
     /// Symmetric modes couple only with longitudinal variables and loads, anti-symmetric ones
     /// only with lateral ones (Table 9 types); a misplaced entry is a transcription error.
-    fn check_patterns(&self, modes: &[Mode], rigid: &DMatrix<f64>, loads: &[DMatrix<f64>; 5], gr: &DMatrix<f64>, gf: &[DMatrix<f64>; 5]) -> Result<(), ModelError> {
+    fn check_patterns(
+        &self,
+        modes: &[Mode],
+        rigid: &DMatrix<f64>,
+        loads: &[DMatrix<f64>; 5],
+        gr: &DMatrix<f64>,
+        gf: &[DMatrix<f64>; 5],
+    ) -> Result<(), ModelError> {
         let longitudinal_rows = [Coef::CL as usize, Coef::CD as usize, Coef::Cm as usize];
         let longitudinal_cols = ["0", "alpha", "alpha_dot", "q", "dei", "deo", "dasi", "daso"];
         for (i, row) in RIGID_ROWS.iter().enumerate() {
             for (j, col) in RIGID_COLUMNS.iter().enumerate() {
                 if longitudinal_rows.contains(&i) != longitudinal_cols.contains(col) && rigid[(i, j)] != 0.0 {
-                    return Err(self.err("rigid", format!("{row}.{col}"), format!("{} couples longitudinal with lateral; must be 0", rigid[(i, j)])));
+                    return Err(self.err(
+                        "rigid",
+                        format!("{row}.{col}"),
+                        format!("{} couples longitudinal with lateral; must be 0", rigid[(i, j)]),
+                    ));
                 }
             }
         }
@@ -488,13 +560,21 @@ impl Validator<'_> {
                 for (r, row) in LOAD_ROWS.iter().enumerate() {
                     let x = loads[v][(r, j)];
                     if sym_loads.contains(&r) != mode.symmetric && x != 0.0 {
-                        return Err(self.err(&format!("loads.{var}"), format!("{row}[{}]", j + 1), pattern_problem(x, mode)));
+                        return Err(self.err(
+                            &format!("loads.{var}"),
+                            format!("{row}[{}]", j + 1),
+                            pattern_problem(x, mode),
+                        ));
                     }
                 }
                 for (i, other) in modes.iter().enumerate() {
                     let x = gf[v][(i, j)];
                     if other.symmetric != mode.symmetric && x != 0.0 {
-                        return Err(self.err(&format!("genforce_flex.{var}"), format!("Q{}[{}]", i + 1, j + 1), pattern_problem(x, mode)));
+                        return Err(self.err(
+                            &format!("genforce_flex.{var}"),
+                            format!("Q{}[{}]", i + 1, j + 1),
+                            pattern_problem(x, mode),
+                        ));
                     }
                 }
             }
@@ -550,11 +630,7 @@ mod tests {
 
     #[test]
     fn a_wrong_sign_pattern_names_the_entry() {
-        let text = conf1_text().replacen(
-            "dY    = [       0,  -0.0002,",
-            "dY    = [  0.5000,  -0.0002,",
-            1,
-        );
+        let text = conf1_text().replacen("dY    = [       0,  -0.0002,", "dY    = [  0.5000,  -0.0002,", 1);
         let err = parse(&text).unwrap_err().to_string();
         assert!(err.contains("loads.eta") && err.contains("dY[1]") && err.contains("symmetric"), "{err}");
     }
@@ -570,7 +646,10 @@ mod tests {
     fn a_short_row_names_the_row() {
         let text = conf1_text().replacen("Q3 = [       0,        0,  -0.0579,", "Q3 = [       0,  -0.0579,", 1);
         let err = parse(&text).unwrap_err().to_string();
-        assert!(err.contains("genforce_rigid") && err.contains("Q3") && err.contains("13 values, expected 14"), "{err}");
+        assert!(
+            err.contains("genforce_rigid") && err.contains("Q3") && err.contains("13 values, expected 14"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -113,7 +113,11 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
         // Without its exchange block and under the plain name, only the description differs.
         let start = rt.find("  <!-- The real-time exchange").unwrap();
         let end = rt.find("  </input>\n").unwrap() + "  </input>\n".len();
-        let stripped = format!("{}{}", &rt[..start], &rt[end..]).replacen(&format!("name=\"{}-rt\"", m.name), &format!("name=\"{}\"", m.name), 1);
+        let stripped = format!("{}{}", &rt[..start], &rt[end..]).replacen(
+            &format!("name=\"{}-rt\"", m.name),
+            &format!("name=\"{}\"", m.name),
+            1,
+        );
         assert_eq!(stripped.lines().count(), plain.lines().count(), "{}", m.name);
         let differing: Vec<(&str, &str)> = stripped.lines().zip(plain.lines()).filter(|(a, b)| a != b).collect();
         assert!(differing.len() == 1 && differing[0].0.contains("<description>"), "{}: {differing:#?}", m.name);
@@ -121,15 +125,29 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
         let root = doc.root_element();
         assert_eq!(root.attribute("name"), Some(format!("{}-rt", m.name).as_str()));
         let output = root.children().find(|c| c.has_tag_name("output")).unwrap();
-        assert_eq!((output.attribute("name"), output.attribute("port"), output.attribute("rate"), output.attribute("precision")), (Some("10.0.0.7"), Some("6001"), Some("120"), Some("12")));
+        assert_eq!(
+            (
+                output.attribute("name"),
+                output.attribute("port"),
+                output.attribute("rate"),
+                output.attribute("precision")
+            ),
+            (Some("10.0.0.7"), Some("6001"), Some("120"), Some("12"))
+        );
         let input = root.children().find(|c| c.has_tag_name("input")).unwrap();
-        assert_eq!((input.attribute("type"), input.attribute("port"), input.attribute("rate")), (Some("QTJSBSIM"), Some("6002"), Some("120")));
+        assert_eq!(
+            (input.attribute("type"), input.attribute("port"), input.attribute("rate")),
+            (Some("QTJSBSIM"), Some("6002"), Some("120"))
+        );
         // The engine, the initial condition and the integrator system are the plain aircraft's.
         let plain_files = aircraft::generate(&m);
         assert_eq!(plain_files.len(), 5);
         for k in 1..5 {
             assert_eq!(files[k].text, plain_files[k].text);
-            assert_eq!(files[k].relative_path.strip_prefix(format!("aircraft/{}-rt", m.name)).ok(), plain_files[k].relative_path.strip_prefix(format!("aircraft/{}", m.name)).ok());
+            assert_eq!(
+                files[k].relative_path.strip_prefix(format!("aircraft/{}-rt", m.name)).ok(),
+                plain_files[k].relative_path.strip_prefix(format!("aircraft/{}", m.name)).ok()
+            );
         }
         let set = roxmltree::Document::parse(&files[5].text).unwrap();
         let aero = set.descendants().find(|n| n.has_tag_name("aero")).and_then(|n| n.text());
@@ -184,8 +202,17 @@ fn the_aircraft_expose_the_documented_properties_and_no_sockets() {
         assert!(root.children().all(|c| !c.has_tag_name("input") && !c.has_tag_name("output")), "{}", m.name);
         let components: BTreeSet<&str> = doc.descendants().filter_map(|n| n.attribute("name")).collect();
         for s in SURFACES {
-            assert!(components.contains(property::surface_rad(s).as_str()), "{}: no {}", m.name, property::surface_rad(s));
-            let declared = doc.descendants().any(|n| n.has_tag_name("property") && n.text() == Some(&property::surface_cmd_rad(s)) && n.attribute("value") == Some("0"));
+            assert!(
+                components.contains(property::surface_rad(s).as_str()),
+                "{}: no {}",
+                m.name,
+                property::surface_rad(s)
+            );
+            let declared = doc.descendants().any(|n| {
+                n.has_tag_name("property")
+                    && n.text() == Some(&property::surface_cmd_rad(s))
+                    && n.attribute("value") == Some("0")
+            });
             assert!(declared, "{}: {} not declared with default 0", m.name, property::surface_cmd_rad(s));
         }
         for (p, tag, frame) in [
@@ -228,14 +255,21 @@ fn the_aircraft_carry_the_second_order_fixes() {
         let aero = child(root, "aerodynamics");
         let coefficient_properties: Vec<&str> = aero
             .descendants()
-            .filter(|n| n.has_tag_name("function") && n.attribute("name").is_some_and(|a| a.starts_with("aero/coefficient/")))
+            .filter(|n| {
+                n.has_tag_name("function") && n.attribute("name").is_some_and(|a| a.starts_with("aero/coefficient/"))
+            })
             .flat_map(|f| f.descendants().filter(|n| n.has_tag_name("property")).filter_map(|n| n.text()))
             .collect();
         for (column, rate) in [("alpha_dot", property::ALPHA_DOT_RAD_SEC), ("beta_dot", property::BETA_DOT_RAD_SEC)] {
             let uses = aero
                 .descendants()
-                .filter(|n| n.has_tag_name("function") && n.attribute("name").is_some_and(|a| a.ends_with(&format!("_{column}"))))
-                .map(|f| f.descendants().filter(|n| n.has_tag_name("property")).filter_map(|n| n.text()).collect::<Vec<_>>())
+                .filter(|n| {
+                    n.has_tag_name("function")
+                        && n.attribute("name").is_some_and(|a| a.ends_with(&format!("_{column}")))
+                })
+                .map(|f| {
+                    f.descendants().filter(|n| n.has_tag_name("property")).filter_map(|n| n.text()).collect::<Vec<_>>()
+                })
                 .collect::<Vec<_>>();
             assert!(!uses.is_empty(), "{}: no {column} term", m.name);
             assert!(uses.iter().all(|props| props.contains(&rate)), "{}: {column} terms {uses:?}", m.name);
@@ -246,14 +280,27 @@ fn the_aircraft_carry_the_second_order_fixes() {
         // The rates are top-level functions, before the first axis, each defined before it is read.
         let top: Vec<roxmltree::Node> = aero.children().filter(|n| n.is_element()).collect();
         let first_axis = top.iter().position(|n| n.has_tag_name("axis")).unwrap();
-        let defined: Vec<&str> = top[..first_axis].iter().filter(|n| n.has_tag_name("function")).filter_map(|n| n.attribute("name")).collect();
-        let position = |name: &str| defined.iter().position(|d| *d == name).unwrap_or_else(|| panic!("{}: {name} not before the axes", m.name));
-        let (alpha_dot, beta_dot, vt_dot) = (position(property::ALPHA_DOT_RAD_SEC), position(property::BETA_DOT_RAD_SEC), position(property::VT_DOT_FT_S2));
+        let defined: Vec<&str> = top[..first_axis]
+            .iter()
+            .filter(|n| n.has_tag_name("function"))
+            .filter_map(|n| n.attribute("name"))
+            .collect();
+        let position = |name: &str| {
+            defined.iter().position(|d| *d == name).unwrap_or_else(|| panic!("{}: {name} not before the axes", m.name))
+        };
+        let (alpha_dot, beta_dot, vt_dot) = (
+            position(property::ALPHA_DOT_RAD_SEC),
+            position(property::BETA_DOT_RAD_SEC),
+            position(property::VT_DOT_FT_S2),
+        );
         for a in ["u", "v", "w"] {
             let ex = position(&property::body_accel_extrapolated_ft_s2(a));
             assert!(ex < alpha_dot && ex < vt_dot && vt_dot < beta_dot, "{}: {defined:?}", m.name);
             // 2 a(k-1) - a(k-2).
-            let f = top[..first_axis].iter().find(|n| n.attribute("name") == Some(property::body_accel_extrapolated_ft_s2(a).as_str())).unwrap();
+            let f = top[..first_axis]
+                .iter()
+                .find(|n| n.attribute("name") == Some(property::body_accel_extrapolated_ft_s2(a).as_str()))
+                .unwrap();
             let difference = child(*f, "difference");
             let parts: Vec<roxmltree::Node> = difference.children().filter(|n| n.is_element()).collect();
             assert_eq!(parts.len(), 2);
@@ -281,12 +328,23 @@ fn the_aircraft_carry_the_second_order_fixes() {
         assert_eq!(gains, want.iter().map(|(n, i)| (n.as_str(), i.as_str())).collect::<Vec<_>>(), "{}", m.name);
 
         // The integrators: on the system file's element, with the table's values.
-        let system = root.children().find(|c| c.has_tag_name("system") && c.attribute("file") == Some("flexsim_integrators")).unwrap();
-        let set: Vec<(&str, &str)> = system.children().filter(|c| c.has_tag_name("property")).map(|p| (p.text().unwrap(), p.attribute("value").unwrap())).collect();
-        let table: Vec<(&str, String)> = aircraft::INTEGRATORS.iter().map(|(p, i)| (*p, (*i as u8).to_string())).collect();
+        let system = root
+            .children()
+            .find(|c| c.has_tag_name("system") && c.attribute("file") == Some("flexsim_integrators"))
+            .unwrap();
+        let set: Vec<(&str, &str)> = system
+            .children()
+            .filter(|c| c.has_tag_name("property"))
+            .map(|p| (p.text().unwrap(), p.attribute("value").unwrap()))
+            .collect();
+        let table: Vec<(&str, String)> =
+            aircraft::INTEGRATORS.iter().map(|(p, i)| (*p, (*i as u8).to_string())).collect();
         assert_eq!(set, table.iter().map(|(p, v)| (*p, v.as_str())).collect::<Vec<_>>());
         assert!(table.iter().all(|(_, v)| v == "4"), "Adams-Bashforth 3 everywhere: {table:?}");
-        let file = aircraft::generate(&m).into_iter().find(|f| f.relative_path.ends_with("Systems/flexsim_integrators.xml")).unwrap();
+        let file = aircraft::generate(&m)
+            .into_iter()
+            .find(|f| f.relative_path.ends_with("Systems/flexsim_integrators.xml"))
+            .unwrap();
         let file_doc = roxmltree::Document::parse(&file.text).unwrap();
         assert_eq!(file_doc.root_element().attribute("name"), Some("flexsim integrators"));
         assert!(file_doc.root_element().children().all(|c| !c.is_element()), "the system file stays empty");

@@ -74,7 +74,11 @@ fn model_json_reproduces_every_table_exactly() {
             }
             for i in 0..nm {
                 let row = format!("Q{}", i + 1);
-                assert_eq!(jnums(&j["genforce_flex"][var][i]), nums(&t["genforce_flex"][var][&row]), "{conf} genforce_flex {var} {row}");
+                assert_eq!(
+                    jnums(&j["genforce_flex"][var][i]),
+                    nums(&t["genforce_flex"][var][&row]),
+                    "{conf} genforce_flex {var} {row}"
+                );
             }
         }
         for i in 0..nm {
@@ -98,7 +102,17 @@ fn modes_json_lists_every_pole() {
     let j = json(&["modes", "--conf", "conf1", "--json"]);
     let poles = j["poles"].as_array().unwrap();
     assert_eq!(poles.len(), 9 + 4 * 8);
-    for label in ["short period", "phugoid", "height", "dutch roll", "roll", "spiral", "flexible mode 1", "flexible mode 8", "lag"] {
+    for label in [
+        "short period",
+        "phugoid",
+        "height",
+        "dutch roll",
+        "roll",
+        "spiral",
+        "flexible mode 1",
+        "flexible mode 8",
+        "lag",
+    ] {
         assert!(poles.iter().any(|p| p["label"] == label), "no {label}");
     }
     // Conjugate pairs come together.
@@ -157,8 +171,13 @@ fn a_missing_data_folder_is_a_clear_error() {
 fn a_corrupted_data_file_names_the_entry() {
     let dir = std::env::temp_dir().join(format!("flexsim-cli-{}", std::process::id()));
     std::fs::create_dir_all(dir.join("conf1")).unwrap();
-    let text = std::fs::read_to_string(format!("{}/aircraft/conf1/flex-model.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
-    std::fs::write(dir.join("conf1/flex-model.toml"), text.replacen("omega_rad_s = [ 10.45,", "omega_rad_s = [ -10.45,", 1)).unwrap();
+    let text =
+        std::fs::read_to_string(format!("{}/aircraft/conf1/flex-model.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    std::fs::write(
+        dir.join("conf1/flex-model.toml"),
+        text.replacen("omega_rad_s = [ 10.45,", "omega_rad_s = [ -10.45,", 1),
+    )
+    .unwrap();
     let err = failure(&["trim", "--conf", "conf1", "--aircraft-dir", dir.to_str().unwrap()]);
     std::fs::remove_dir_all(&dir).unwrap();
     assert!(err.contains("mode 1: omega_rad_s") && err.contains("-10.45"), "{err}");
@@ -176,7 +195,13 @@ fn rigid_forces_prints_eq_65_at_one_state() {
     for k in ["v_dot_m_s2", "alpha_dot_rad_s", "beta_dot_rad_s", "p_dot_rad_s2", "q_dot_rad_s2", "r_dot_rad_s2"] {
         assert!(j["derivatives"][k].is_f64(), "{k}");
     }
-    let err = failure(&["rigid-forces", "--conf", "conf1", "--state-json", r#"{"v_m_s": 0, "alpha_rad": 0, "beta_rad": 0, "density_kg_m3": 0.4}"#]);
+    let err = failure(&[
+        "rigid-forces",
+        "--conf",
+        "conf1",
+        "--state-json",
+        r#"{"v_m_s": 0, "alpha_rad": 0, "beta_rad": 0, "density_kg_m3": 0.4}"#,
+    ]);
     assert!(err.contains("v_m_s and density_kg_m3 > 0"), "{err}");
     let err = failure(&["rigid-forces", "--conf", "conf1", "--state-json", r#"{"v_m_s": 200, "alpha": 0}"#]);
     assert!(err.contains("unknown field `alpha`"), "{err}");
@@ -190,7 +215,11 @@ fn the_readme_results_are_what_flexsim_results_prints() {
     let begin = "<!-- results:begin -->\n";
     let start = readme.find(begin).expect("README has a results block") + begin.len();
     let end = readme.find("<!-- results:end -->").expect("README's results block ends");
-    assert_eq!(&readme[start..end], String::from_utf8(out.stdout).unwrap(), "README.md's results are stale: paste the output of `flexsim results` between the markers");
+    assert_eq!(
+        &readme[start..end],
+        String::from_utf8(out.stdout).unwrap(),
+        "README.md's results are stale: paste the output of `flexsim results` between the markers"
+    );
 }
 
 /// `flexsim bench-hosts` on loads small enough for CI: every load reported with its frames
@@ -198,15 +227,32 @@ fn the_readme_results_are_what_flexsim_results_prints() {
 #[test]
 fn bench_hosts_reports_every_load_under_every_idle_strategy() {
     for idle in [&["--idle", "block"][..], &["--idle", "spin"], &["--idle", "spin-then-block", "--spin-us", "50"]] {
-        let mut args = vec!["bench-hosts", "--sessions", "1,3", "--frames", "40", "--paced-sessions", "4", "--rate-hz", "200", "--paced-seconds", "0.1", "--json"];
+        let mut args = vec![
+            "bench-hosts",
+            "--sessions",
+            "1,3",
+            "--frames",
+            "40",
+            "--paced-sessions",
+            "4",
+            "--rate-hz",
+            "200",
+            "--paced-seconds",
+            "0.1",
+            "--json",
+        ];
         args.extend_from_slice(idle);
         let j = json(&args);
         assert_eq!(j["idle"], if idle[1] == "spin-then-block" { "spin-then-block 50 us" } else { idle[1] });
         let loads = j["loads"].as_array().unwrap();
-        let shape: Vec<(u64, Option<f64>, u64)> = loads.iter().map(|l| (l["sessions"].as_u64().unwrap(), l["rate_hz"].as_f64(), l["frames"].as_u64().unwrap())).collect();
+        let shape: Vec<(u64, Option<f64>, u64)> = loads
+            .iter()
+            .map(|l| (l["sessions"].as_u64().unwrap(), l["rate_hz"].as_f64(), l["frames"].as_u64().unwrap()))
+            .collect();
         assert_eq!(shape, [(1, None, 40), (3, None, 120), (4, Some(200.0), 80)], "{idle:?}");
         for l in loads {
-            let (p50, p99, max) = (l["p50_us"].as_f64().unwrap(), l["p99_us"].as_f64().unwrap(), l["max_us"].as_f64().unwrap());
+            let (p50, p99, max) =
+                (l["p50_us"].as_f64().unwrap(), l["p99_us"].as_f64().unwrap(), l["max_us"].as_f64().unwrap());
             assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{l}");
             assert!(l["fps"].as_f64().unwrap() > 0.0, "{l}");
         }
@@ -216,12 +262,28 @@ fn bench_hosts_reports_every_load_under_every_idle_strategy() {
 /// `--abuse`: one more lockstep load, beside a flood whose counts are reported.
 #[test]
 fn bench_hosts_abuse_adds_a_load_beside_a_flood() {
-    let j = json(&["bench-hosts", "--sessions", "1", "--frames", "40", "--paced-sessions", "0", "--abuse", "2000", "--json"]);
+    let j = json(&[
+        "bench-hosts",
+        "--sessions",
+        "1",
+        "--frames",
+        "40",
+        "--paced-sessions",
+        "0",
+        "--abuse",
+        "2000",
+        "--json",
+    ]);
     let loads = j["loads"].as_array().unwrap();
     assert_eq!(loads.len(), 2, "{j}");
     assert!(loads[0].get("flood").is_none() && loads[1]["frames"] == 40, "{j}");
     let flood = &loads[1]["flood"];
-    assert!(flood["sent"].as_u64().unwrap() > 0 && flood["computed"].as_u64().is_some() && flood["over_budget"].as_u64().is_some(), "{j}");
+    assert!(
+        flood["sent"].as_u64().unwrap() > 0
+            && flood["computed"].as_u64().is_some()
+            && flood["over_budget"].as_u64().is_some(),
+        "{j}"
+    );
 }
 
 #[test]
@@ -249,17 +311,31 @@ fn serve_jsbsim_native_is_serve_native_with_a_warning() {
 #[test]
 fn replay_json_has_the_documented_fields_and_its_errors_name_the_column() {
     let header = "time_s,V_m_s,alpha_rad,beta_rad,p_rad_s,q_rad_s,r_rad_s,phi_rad,theta_rad,psi_rad,h_m,nz_g,dei_rad,deo_rad,dasi_rad,daso_rad,daai_rad,daao_rad,drl_rad,dru_rad,throttle,dL_N,dY_N,dRoll_N_m,dM_N_m,dN_N_m";
-    let row = |k: usize| format!("{},224.6,0.01,0,0,0,0,0,{},0,10015.7,1,0,0,0,0,0,0,0,0,0.35,0,0,0,0,0", k as f64 / 120.0, 0.01 + 1e-3 * k as f64);
+    let row = |k: usize| {
+        format!(
+            "{},224.6,0.01,0,0,0,0,0,{},0,10015.7,1,0,0,0,0,0,0,0,0,0.35,0,0,0,0,0",
+            k as f64 / 120.0,
+            0.01 + 1e-3 * k as f64
+        )
+    };
     let dir = std::env::temp_dir().join(format!("flexsim-cli-replay-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("alone.csv");
     std::fs::write(&csv, format!("{header}\n{}\n{}\n{}\n", row(0), row(1), row(2))).unwrap();
     let path = csv.to_str().unwrap();
     let j = json(&["replay", path, "--conf", "conf1", "--level", "rigid", "--json"]);
-    assert_eq!((j["conf"].as_str(), j["level"].as_str(), j["frames"].as_u64()), (Some("conf1"), Some("rigid"), Some(3)), "{j}");
+    assert_eq!(
+        (j["conf"].as_str(), j["level"].as_str(), j["frames"].as_u64()),
+        (Some("conf1"), Some("rigid"), Some(3)),
+        "{j}"
+    );
     let states = j["states"].as_array().unwrap();
     let names: Vec<&str> = states.iter().map(|s| s["state"].as_str().unwrap()).collect();
-    assert_eq!(names, ["V", "alpha", "beta", "p", "q", "r", "phi", "theta", "psi", "h", "nz"], "zero loads are not compared");
+    assert_eq!(
+        names,
+        ["V", "alpha", "beta", "p", "q", "r", "phi", "theta", "psi", "h", "nz"],
+        "zero loads are not compared"
+    );
     for s in states {
         for k in ["unit", "rms_difference", "peak_excursion", "fraction"] {
             assert!(!s[k].is_null(), "{k} missing in {s}");

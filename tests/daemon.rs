@@ -8,10 +8,10 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use flexsim::serve::daemon::{self, DaemonConfig, DaemonError};
-use flexsim::serve::idle::Idle;
 use flexsim::flex::{FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
+use flexsim::serve::daemon::{self, DaemonConfig, DaemonError};
+use flexsim::serve::idle::Idle;
 use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome};
 use tokio::net::UdpSocket;
 
@@ -114,7 +114,14 @@ fn cruise(elevator_rad: f64) -> FlightState {
 /// The same state in the core's types, converted here independently of the daemon.
 fn core(s: &FlightState) -> (FlowCondition, RigidInputs) {
     let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
-    let inputs = RigidInputs { alpha_rad: s.alpha_rad, beta_rad: s.beta_rad, p_rad_s: s.p_rad_s, q_rad_s: s.q_rad_s, r_rad_s: s.r_rad_s, surfaces: Surfaces::from_array(s.surfaces_rad) };
+    let inputs = RigidInputs {
+        alpha_rad: s.alpha_rad,
+        beta_rad: s.beta_rad,
+        p_rad_s: s.p_rad_s,
+        q_rad_s: s.q_rad_s,
+        r_rad_s: s.r_rad_s,
+        surfaces: Surfaces::from_array(s.surfaces_rad),
+    };
     (flow, inputs)
 }
 
@@ -134,7 +141,9 @@ fn bits(v: &[f64]) -> Vec<u64> {
 
 /// Bit for bit: the daemon must compute exactly what the library computes.
 fn assert_same(reply: &Body, token: u64, seq: u64, expected: &FrameOutput) {
-    let Body::StepReply(StepReply { token: t, seq: s, loads, loads_next, eta, eta_dot }) = reply else { panic!("not a StepReply: {reply:?}") };
+    let Body::StepReply(StepReply { token: t, seq: s, loads, loads_next, eta, eta_dot }) = reply else {
+        panic!("not a StepReply: {reply:?}")
+    };
     assert_eq!((*t, *s), (token, seq));
     assert_eq!(bits(loads), bits(&expected.loads.to_array()), "loads of frame {seq}");
     assert_eq!(bits(loads_next), bits(&expected.loads_next.to_array()), "loads to apply after frame {seq}");
@@ -273,7 +282,9 @@ async fn two_concurrent_sessions_do_not_cross() {
     let (c, other_socket) = (Client::new(&d).await, Client::new(&d).await);
     let a = c.open("conf1", 2).await;
     let b_hello = hello_bytes("conf3", 2, vec![], 0, cruise(0.02));
-    let Body::Welcome(b) = wire::decode(&c.raw(&b_hello, WAIT).await.unwrap()).unwrap().body else { panic!("no Welcome") };
+    let Body::Welcome(b) = wire::decode(&c.raw(&b_hello, WAIT).await.unwrap()).unwrap().body else {
+        panic!("no Welcome")
+    };
     assert_ne!(a.token, b.token);
     assert_eq!(b.n_modes, 9);
     let (mut mine_a, mut mine_b) = (local("conf1", Level::Dynamic), local("conf3", Level::Dynamic));
@@ -288,7 +299,9 @@ async fn two_concurrent_sessions_do_not_cross() {
         assert_same(&c.step(b.token, seq, sb).await, b.token, seq, &local_step(&mut mine_b, &sb));
     }
     // Its Hello from the other socket moves it there, where it was.
-    assert!(matches!(wire::decode(&other_socket.raw(&b_hello, WAIT).await.unwrap()).unwrap().body, Body::Welcome(w) if w.token == b.token));
+    assert!(
+        matches!(wire::decode(&other_socket.raw(&b_hello, WAIT).await.unwrap()).unwrap().body, Body::Welcome(w) if w.token == b.token)
+    );
     assert_same(&other_socket.step(b.token, 30, sb).await, b.token, 30, &local_step(&mut mine_b, &sb));
     assert_eq!(error(c.step(b.token, 31, sb).await).code, 14);
     d.stop().await;
@@ -324,7 +337,10 @@ async fn equilibrium_is_zero_at_the_rigid_level_and_leaves_the_sequence_alone() 
     let d = Daemon::start().await;
     let c = Client::new(&d).await;
     let rigid = c.open("conf1", 0).await;
-    let Body::StepReply(r) = c.ask(Body::Equilibrium(Frame { token: rigid.token, seq: 41, state: cruise(0.02) })).await else { panic!("not a StepReply") };
+    let Body::StepReply(r) = c.ask(Body::Equilibrium(Frame { token: rigid.token, seq: 41, state: cruise(0.02) })).await
+    else {
+        panic!("not a StepReply")
+    };
     assert_eq!((r.token, r.seq, r.loads), (rigid.token, 41, [0.0; 5]));
     assert_eq!((r.eta, r.eta_dot), (vec![0.0; 8], vec![0.0; 8]));
 
@@ -371,7 +387,12 @@ fn the_binary_serves_on_a_free_port() {
         .unwrap();
     let mut line = String::new();
     BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    let addr: SocketAddr = line.trim().strip_prefix("flexsim serve: listening on ").unwrap_or_else(|| panic!("unexpected first line {line:?}")).parse().unwrap();
+    let addr: SocketAddr = line
+        .trim()
+        .strip_prefix("flexsim serve: listening on ")
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .parse()
+        .unwrap();
 
     let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     socket.set_read_timeout(Some(WAIT)).unwrap();
@@ -384,9 +405,15 @@ fn the_binary_serves_on_a_free_port() {
     let hello = Hello { nonce: 3, conf: "conf1".into(), level: 2, damping: vec![], initial: 0, state: cruise(0.02) };
     let Body::Welcome(w) = ask(Body::Hello(hello)) else { panic!("not a Welcome") };
     let mut mine = local("conf1", Level::Dynamic);
-    assert_same(&ask(Body::Step(Frame { token: w.token, seq: 0, state: cruise(0.02) })), w.token, 0, &local_step(&mut mine, &cruise(0.02)));
+    assert_same(
+        &ask(Body::Step(Frame { token: w.token, seq: 0, state: cruise(0.02) })),
+        w.token,
+        0,
+        &local_step(&mut mine, &cruise(0.02)),
+    );
 
-    let interrupted = Command::new("kill").args(["-INT", &child.id().to_string()]).status().map(|s| s.success()).unwrap_or(false);
+    let interrupted =
+        Command::new("kill").args(["-INT", &child.id().to_string()]).status().map(|s| s.success()).unwrap_or(false);
     let deadline = std::time::Instant::now() + WAIT;
     while interrupted && std::time::Instant::now() < deadline {
         if let Some(status) = child.try_wait().unwrap() {
@@ -470,7 +497,12 @@ fn case(name: &'static str, request: Vec<u8>, code: u16, says: &'static str) -> 
 }
 
 fn frame_case(name: &'static str, token: u64, seq: u64, state: FlightState, code: u16, says: &'static str) -> Case {
-    Case { name, request: step_bytes(token, seq, state), expect: Expect::Error { code, token, seq, says }, in_session: true }
+    Case {
+        name,
+        request: step_bytes(token, seq, state),
+        expect: Expect::Error { code, token, seq, says },
+        in_session: true,
+    }
 }
 
 /// Every bad datagram that needs no session, with its answer.
@@ -486,7 +518,14 @@ fn sessionless_cases() -> Vec<Case> {
     let mut oversized = step.clone();
     oversized.resize(1070, 0);
     let welcome = encode(Body::Welcome(Welcome { nonce: 1, token: 2, n_modes: 8, idle_timeout_s: 1.0 }));
-    let reply = encode(Body::StepReply(StepReply { token: 2, seq: 0, loads: [0.0; 5], loads_next: [0.0; 5], eta: vec![0.0; 8], eta_dot: vec![0.0; 8] }));
+    let reply = encode(Body::StepReply(StepReply {
+        token: 2,
+        seq: 0,
+        loads: [0.0; 5],
+        loads_next: [0.0; 5],
+        eta: vec![0.0; 8],
+        eta_dot: vec![0.0; 8],
+    }));
     let nan_hello = hello_bytes("conf1", 2, vec![], 1, spoiled(|s| s.alpha_rad = f64::NAN));
     vec![
         Case { name: "empty datagram", request: vec![], expect: Expect::Silence, in_session: false },
@@ -502,8 +541,18 @@ fn sessionless_cases() -> Vec<Case> {
         // 38 bytes: room for 2 bytes of message, no more.
         case("a short reply kind sent to the daemon", welcome, 10, "We"),
         frame_case("unknown token", 0x1234, 0, cruise(0.02), 4, "unknown or expired session token"),
-        case("Hello: unknown configuration", hello_bytes("conf9", 2, vec![], 0, cruise(0.02)), 7, "unknown configuration \"conf9\""),
-        case("Hello: wrong damping count", hello_bytes("conf1", 2, vec![0.02; 3], 0, cruise(0.02)), 8, "3 dampings given for 8 modes"),
+        case(
+            "Hello: unknown configuration",
+            hello_bytes("conf9", 2, vec![], 0, cruise(0.02)),
+            7,
+            "unknown configuration \"conf9\"",
+        ),
+        case(
+            "Hello: wrong damping count",
+            hello_bytes("conf1", 2, vec![0.02; 3], 0, cruise(0.02)),
+            8,
+            "3 dampings given for 8 modes",
+        ),
         case("Hello: negative damping", hello_bytes("conf1", 2, vec![-0.1; 8], 0, cruise(0.02)), 8, "damping of mode"),
         case("Hello: unknown level", hello_bytes("conf1", 7, vec![], 0, cruise(0.02)), 8, "level 7"),
         case("Hello: unknown initial state", hello_bytes("conf1", 2, vec![], 4, cruise(0.02)), 8, "initial 4"),
@@ -517,15 +566,50 @@ fn in_session_cases(token: u64, next: u64, last: Option<Vec<u8>>) -> Vec<Case> {
     let mut cases = vec![
         frame_case("NaN", token, next, spoiled(|s| s.q_rad_s = f64::NAN), 5, "q_rad_s = NaN"),
         frame_case("Inf", token, next, spoiled(|s| s.surfaces_rad[3] = f64::NEG_INFINITY), 5, "(daso) = -inf"),
-        frame_case("V = 0", token, next, spoiled(|s| s.v_m_s = 0.0), 5, "v_m_s = 0 m/s is outside its physical range [1, 1000] m/s"),
+        frame_case(
+            "V = 0",
+            token,
+            next,
+            spoiled(|s| s.v_m_s = 0.0),
+            5,
+            "v_m_s = 0 m/s is outside its physical range [1, 1000] m/s",
+        ),
         frame_case("V = 1e-300", token, next, spoiled(|s| s.v_m_s = 1e-300), 5, "v_m_s = 1e-300 m/s is outside"),
         frame_case("V = 1e200", token, next, spoiled(|s| s.v_m_s = 1e200), 5, "v_m_s = 1e200 m/s is outside"),
-        frame_case("rho = 1e300", token, next, spoiled(|s| s.rho_kg_m3 = 1e300), 5, "rho_kg_m3 = 1e300 kg/m^3 is outside its physical range [0.001, 2.5] kg/m^3"),
-        frame_case("p = 1e300", token, next, spoiled(|s| s.p_rad_s = 1e300), 5, "p_rad_s = 1e300 rad/s is outside its physical range [-20, 20] rad/s"),
-        frame_case("a surface of 1e300", token, next, spoiled(|s| s.surfaces_rad[7] = 1e300), 5, "(dru) = 1e300 rad is outside its physical range [-1, 1] rad"),
+        frame_case(
+            "rho = 1e300",
+            token,
+            next,
+            spoiled(|s| s.rho_kg_m3 = 1e300),
+            5,
+            "rho_kg_m3 = 1e300 kg/m^3 is outside its physical range [0.001, 2.5] kg/m^3",
+        ),
+        frame_case(
+            "p = 1e300",
+            token,
+            next,
+            spoiled(|s| s.p_rad_s = 1e300),
+            5,
+            "p_rad_s = 1e300 rad/s is outside its physical range [-20, 20] rad/s",
+        ),
+        frame_case(
+            "a surface of 1e300",
+            token,
+            next,
+            spoiled(|s| s.surfaces_rad[7] = 1e300),
+            5,
+            "(dru) = 1e300 rad is outside its physical range [-1, 1] rad",
+        ),
         frame_case("V < 0", token, next, spoiled(|s| s.v_m_s = -224.6), 5, "v_m_s = -224.6"),
         frame_case("rho <= 0", token, next, spoiled(|s| s.rho_kg_m3 = 0.0), 5, "rho_kg_m3 = 0"),
-        frame_case("alpha > 90 deg", token, next, spoiled(|s| s.alpha_rad = 1.6), 5, "alpha_rad = 1.6 rad is outside its physical range [-pi/2, pi/2] rad (+-90 deg)"),
+        frame_case(
+            "alpha > 90 deg",
+            token,
+            next,
+            spoiled(|s| s.alpha_rad = 1.6),
+            5,
+            "alpha_rad = 1.6 rad is outside its physical range [-pi/2, pi/2] rad (+-90 deg)",
+        ),
         frame_case("beta < -90 deg", token, next, spoiled(|s| s.beta_rad = -2.0), 5, "beta_rad = -2"),
         frame_case("dt = 0", token, next, spoiled(|s| s.dt_s = 0.0), 5, "dt_s = 0 s"),
         frame_case("dt < 0", token, next, spoiled(|s| s.dt_s = -0.01), 5, "dt_s = -0.01 s"),
@@ -534,13 +618,25 @@ fn in_session_cases(token: u64, next: u64, last: Option<Vec<u8>>) -> Vec<Case> {
         frame_case("a seq gap", token, next + 5, cruise(0.02), 6, "expected"),
     ];
     if let Some(last) = last {
-        cases.push(Case { name: "a repeated seq", request: step_bytes(token, next - 1, cruise(0.5)), expect: Expect::Bytes(last), in_session: true });
+        cases.push(Case {
+            name: "a repeated seq",
+            request: step_bytes(token, next - 1, cruise(0.5)),
+            expect: Expect::Bytes(last),
+            in_session: true,
+        });
         cases.push(frame_case("an old seq", token, next.saturating_sub(2), cruise(0.02), 6, "sequence gap"));
     }
     cases
 }
 
-async fn good_frame(c: &Client, token: u64, k: u64, states: &[FlightState], undisturbed: &[Vec<u8>], mine: &mut FlexStepper) {
+async fn good_frame(
+    c: &Client,
+    token: u64,
+    k: u64,
+    states: &[FlightState],
+    undisturbed: &[Vec<u8>],
+    mine: &mut FlexStepper,
+) {
     let reply = c.raw(&step_bytes(token, k, states[k as usize]), WAIT).await.expect("the good session is answered");
     // After the 18 bytes of header and token, the undisturbed run's reply, byte for byte.
     assert_eq!(reply[18..], undisturbed[k as usize][18..], "frame {k} differs from the undisturbed run");
@@ -565,7 +661,12 @@ async fn send_bad(d: &Daemon, case: &Case, peer: Option<&Client>) -> Option<Clie
         (Expect::Bytes(expected), reply) => assert_eq!(reply.as_ref(), Some(expected), "{name}"),
         (Expect::Error { code, token, seq, says }, Some(reply)) => {
             if !case.in_session {
-                assert!(reply.len() <= case.request.len(), "{name}: {} bytes answered with {}", case.request.len(), reply.len());
+                assert!(
+                    reply.len() <= case.request.len(),
+                    "{name}: {} bytes answered with {}",
+                    case.request.len(),
+                    reply.len()
+                );
             }
             let e = error(wire::decode(&reply).unwrap_or_else(|e| panic!("{name}: {e}")).body);
             assert_eq!((e.code, e.token, e.seq), (*code, *token, *seq), "{name}: {}", e.message);
@@ -609,8 +710,24 @@ async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_r
     // Who sends each case: None, a socket of its own; else the session's own socket.
     let mut cases: Vec<(Case, Option<&Client>)> = sessionless_cases().into_iter().map(|c| (c, None)).collect();
     cases.extend(in_session_cases(v.token, 3, v_last).into_iter().map(|c| (c, Some(&victim))));
-    cases.push((Case { name: "a repeated Equilibrium", request: eq(100, cruise(0.3)), expect: Expect::Bytes(eq_reply), in_session: true }, Some(&victim)));
-    cases.push((Case { name: "a stale Equilibrium", request: eq(99, cruise(0.01)), expect: Expect::Error { code: 6, token: v.token, seq: 99, says: "stale Equilibrium" }, in_session: true }, Some(&victim)));
+    cases.push((
+        Case {
+            name: "a repeated Equilibrium",
+            request: eq(100, cruise(0.3)),
+            expect: Expect::Bytes(eq_reply),
+            in_session: true,
+        },
+        Some(&victim),
+    ));
+    cases.push((
+        Case {
+            name: "a stale Equilibrium",
+            request: eq(99, cruise(0.01)),
+            expect: Expect::Error { code: 6, token: v.token, seq: 99, says: "stale Equilibrium" },
+            in_session: true,
+        },
+        Some(&victim),
+    ));
     // A frame with the victim's token from another socket: refused, no larger than itself.
     cases.push((frame_case("another address", v.token, 3, cruise(0.01), 14, "resend its Hello"), None));
     cases.last_mut().unwrap().0.in_session = false;
@@ -618,7 +735,9 @@ async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_r
     // after good frame i, when frame i + 1 is next.
     for name in ["NaN", "V = 0", "dt absurd (10 s)", "a seq gap"] {
         let next = cases.len() as u64 + 1;
-        cases.extend(in_session_cases(w.token, next, None).into_iter().filter(|c| c.name == name).map(|c| (c, Some(&good))));
+        cases.extend(
+            in_session_cases(w.token, next, None).into_iter().filter(|c| c.name == name).map(|c| (c, Some(&good))),
+        );
     }
 
     let mut mine = local("conf1", Level::Dynamic);
@@ -653,23 +772,47 @@ async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_r
         match &case.expect {
             Expect::Bytes(_) => assert!(lines.is_empty(), "{}: {lines:?}", case.name),
             Expect::Silence => assert!(lines.len() == 1 && lines[0].contains("code=1"), "{}: {lines:?}", case.name),
-            Expect::Error { code, .. } => assert!(lines.len() == 1 && lines[0].contains(&format!("code={code} ")), "{}: {lines:?}", case.name),
+            Expect::Error { code, .. } => {
+                assert!(lines.len() == 1 && lines[0].contains(&format!("code={code} ")), "{}: {lines:?}", case.name)
+            }
         }
     }
     // A session's own socket is one peer: its errors are logged once a second, the rest counted
     // (on the next line, or in the summary once it is quiet); every one is told.
     for peer in [&victim, &good] {
-        let sent = cases.iter().filter(|(c, p)| p.is_some_and(|p| std::ptr::eq(p, peer)) && matches!(c.expect, Expect::Error { .. })).count() as u64;
+        let sent = cases
+            .iter()
+            .filter(|(c, p)| p.is_some_and(|p| std::ptr::eq(p, peer)) && matches!(c.expect, Expect::Error { .. }))
+            .count() as u64;
         let lines = log.warnings_about_since(mark, peer.socket.local_addr().unwrap());
-        let suppressed: u64 = lines.iter().map(|l| l.split("suppressed=").nth(1).and_then(|v| v.split(' ').next()).and_then(|v| v.parse::<u64>().ok()).expect("a count")).sum();
+        let suppressed: u64 = lines
+            .iter()
+            .map(|l| {
+                l.split("suppressed=")
+                    .nth(1)
+                    .and_then(|v| v.split(' ').next())
+                    .and_then(|v| v.parse::<u64>().ok())
+                    .expect("a count")
+            })
+            .sum();
         let logged = lines.iter().filter(|l| l.contains("code=")).count() as u64;
         assert_eq!(logged + suppressed, sent, "{lines:?}");
     }
     let flood_lines = log.warnings_about_since(mark, flood.socket.local_addr().unwrap());
     assert_eq!(flood_lines.len(), 2, "{flood_lines:?}");
-    assert!(flood_lines[0].contains("wrong magic") && flood_lines[1].contains("not logged") && flood_lines[1].contains("suppressed=199"), "{flood_lines:?}");
+    assert!(
+        flood_lines[0].contains("wrong magic")
+            && flood_lines[1].contains("not logged")
+            && flood_lines[1].contains("suppressed=199"),
+        "{flood_lines:?}"
+    );
     let expiry = format!("token={:016x}", expiring.token);
-    assert!(log.lines().iter().any(|l| l.contains("session closed") && l.contains(&expiry) && l.contains("reason=\"idle timeout\"")), "no expiry logged");
+    assert!(
+        log.lines()
+            .iter()
+            .any(|l| l.contains("session closed") && l.contains(&expiry) && l.contains("reason=\"idle timeout\"")),
+        "no expiry logged"
+    );
     eprintln!("{} bad datagrams between {} good frames", cases.len() + 200, k + 1);
 }
 
@@ -681,7 +824,8 @@ fn with_magic(bytes: &[u8], magic: &[u8; 4]) -> Vec<u8> {
 
 #[tokio::test]
 async fn the_session_cap_refuses_without_amplification_and_idle_expiry_frees_a_place() {
-    let config = DaemonConfig { max_sessions: 3, idle_timeout: Duration::from_millis(300), ..DaemonConfig::new(aircraft_dir()) };
+    let config =
+        DaemonConfig { max_sessions: 3, idle_timeout: Duration::from_millis(300), ..DaemonConfig::new(aircraft_dir()) };
     let d = Daemon::start_with(config).await;
     let c = Client::new(&d).await;
     let mut tokens = Vec::new();
@@ -692,7 +836,10 @@ async fn the_session_cap_refuses_without_amplification_and_idle_expiry_frees_a_p
     let reply = c.raw(&hello, WAIT).await.expect("an answer");
     assert!(reply.len() <= hello.len());
     let e = error(wire::decode(&reply).unwrap().body);
-    assert!(e.code == 9 && e.message.contains("all 3 sessions in use") && e.message.contains("--max-sessions"), "{e:?}");
+    assert!(
+        e.code == 9 && e.message.contains("all 3 sessions in use") && e.message.contains("--max-sessions"),
+        "{e:?}"
+    );
     // The first session stays busy, the other two idle out; their places are free again.
     let start = std::time::Instant::now();
     let mut seq = 0;
@@ -777,17 +924,36 @@ fn serving_beyond_loopback_warns() {
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(stderr.contains("WARN") && stderr.contains("listening beyond loopback: anyone who can reach this address can open sessions"), "{stderr}");
+    assert!(
+        stderr.contains("WARN")
+            && stderr.contains("listening beyond loopback: anyone who can reach this address can open sessions"),
+        "{stderr}"
+    );
     assert!(stderr.contains("cannot listen on UDP 192.0.2.1:0"), "{stderr}");
 }
 
 #[test]
 fn serve_refuses_limits_that_would_refuse_everyone() {
-    for (args, says) in [(["--max-sessions", "0"], "session limit of 0"), (["--idle-timeout-s", "0"], "idle timeout of 0 s")] {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_flexsim")).arg("serve").args(["--bind", "127.0.0.1:0"]).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
-        assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains(says), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    for (args, says) in
+        [(["--max-sessions", "0"], "session limit of 0"), (["--idle-timeout-s", "0"], "idle timeout of 0 s")]
+    {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_flexsim"))
+            .arg("serve")
+            .args(["--bind", "127.0.0.1:0"])
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(
+            !out.status.success() && String::from_utf8_lossy(&out.stderr).contains(says),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let help = std::process::Command::new(env!("CARGO_BIN_EXE_flexsim")).args(["serve", "--help"]).output().unwrap();
     let help = String::from_utf8_lossy(&help.stdout);
-    assert!(help.contains("[default: 127.0.0.1:5490]") && help.contains("[default: 256]") && help.contains("[default: 60]"), "{help}");
+    assert!(
+        help.contains("[default: 127.0.0.1:5490]") && help.contains("[default: 256]") && help.contains("[default: 60]"),
+        "{help}"
+    );
 }

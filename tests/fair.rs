@@ -7,9 +7,9 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use flexsim::model::AircraftModel;
 use flexsim::serve::daemon::{DaemonConfig, Sessions};
 use flexsim::serve::fair::{BURST, PER_SECOND};
-use flexsim::model::AircraftModel;
 use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello};
 
 fn aircraft_dir() -> PathBuf {
@@ -21,12 +21,22 @@ fn peer() -> SocketAddr {
 }
 
 fn cruise(v_m_s: f64) -> FlightState {
-    FlightState { v_m_s, rho_kg_m3: 0.41271, alpha_rad: 0.02, surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt_s: 1.0 / 120.0, ..Default::default() }
+    FlightState {
+        v_m_s,
+        rho_kg_m3: 0.41271,
+        alpha_rad: 0.02,
+        surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        dt_s: 1.0 / 120.0,
+        ..Default::default()
+    }
 }
 
 fn open(s: &mut Sessions, now: Instant, nonce: u64, damping: Vec<f64>) -> u64 {
     let hello = Hello { nonce, conf: "conf1".into(), level: 2, damping, initial: 0, state: cruise(224.6) };
-    match s.handle(now, peer(), &wire::encode(&Datagram::new(Body::Hello(hello)))).map(|r| wire::decode(&r).unwrap().body) {
+    match s
+        .handle(now, peer(), &wire::encode(&Datagram::new(Body::Hello(hello))))
+        .map(|r| wire::decode(&r).unwrap().body)
+    {
         Some(Body::Welcome(w)) => w.token,
         other => panic!("no Welcome: {other:?}"),
     }
@@ -67,12 +77,22 @@ fn new_transitions_beyond_the_budget_are_code_13_and_change_nothing() {
         assert!(matches!(step(&mut s, t0, b, seq, cruise(speed(seq))), Body::StepReply(_)), "frame {seq}");
     }
     let e = refused(step(&mut s, t0, a, burst + 1, cruise(speed(burst + 1))));
-    assert!(e.code == 13 && e.token == a && e.seq == burst + 1 && e.message.contains("budget") && e.message.contains("resend it in"), "{e:?}");
+    assert!(
+        e.code == 13
+            && e.token == a
+            && e.seq == burst + 1
+            && e.message.contains("budget")
+            && e.message.contains("resend it in"),
+        "{e:?}"
+    );
     // Refused as often as it is replayed, answered only the first time within a refill interval
     // (the next token comes no sooner), and nothing advanced: a frame the cache serves (the last
     // speed again) runs, and gives what session b, never refused, gives.
     for k in 1..1000u64 {
-        assert!(try_step(&mut s, t0 + Duration::from_micros(k), a, burst + 1, cruise(speed(burst + 2))).is_none(), "replay {k} answered");
+        assert!(
+            try_step(&mut s, t0 + Duration::from_micros(k), a, burst + 1, cruise(speed(burst + 2))).is_none(),
+            "replay {k} answered"
+        );
     }
     let strip = |body: Body| match body {
         Body::StepReply(r) => (r.seq, r.loads.map(f64::to_bits), r.eta.iter().map(|v| v.to_bits()).collect::<Vec<_>>()),
@@ -83,7 +103,9 @@ fn new_transitions_beyond_the_budget_are_code_13_and_change_nothing() {
     assert_eq!(strip(step(&mut s, t0, a, burst + 1, last)), strip(step(&mut s, t0, b, burst + 1, last)));
     // The bucket refills in the time passed in: a second later, PER_SECOND more.
     let t1 = t0 + Duration::from_secs(1);
-    let more = (burst + 2..burst + 200).take_while(|&seq| matches!(step(&mut s, t1, a, seq, cruise(speed(seq))), Body::StepReply(_))).count();
+    let more = (burst + 2..burst + 200)
+        .take_while(|&seq| matches!(step(&mut s, t1, a, seq, cruise(speed(seq))), Body::StepReply(_)))
+        .count();
     assert_eq!(more, PER_SECOND as usize);
 }
 
@@ -111,14 +133,21 @@ fn replays_of_a_diverged_frame_are_charged_then_refused_before_computing() {
     // (Replays a microsecond apart: only the first refusal of a refill interval is answered.)
     let mut codes = vec![Some(12)];
     for k in 0..2 * BURST as u32 {
-        codes.push(try_step(&mut s, t0 + Duration::from_nanos(u64::from(k)), token, seq, slow).map(|b| refused(b).code));
+        codes
+            .push(try_step(&mut s, t0 + Duration::from_nanos(u64::from(k)), token, seq, slow).map(|b| refused(b).code));
     }
     let diverged = codes.iter().take_while(|&&c| c == Some(12)).count();
     assert_eq!(diverged, BURST as usize - 1, "{codes:?}");
     assert_eq!(codes[diverged], Some(13), "{codes:?}");
     assert!(codes[diverged + 1..].iter().all(Option::is_none), "{codes:?}");
     // An Equilibrium still restarts the session: it computes no transition.
-    let eq = s.handle(t0, peer(), &wire::encode(&Datagram::new(Body::Equilibrium(Frame { token, seq: 1, state: cruise(224.6) })))).unwrap();
+    let eq = s
+        .handle(
+            t0,
+            peer(),
+            &wire::encode(&Datagram::new(Body::Equilibrium(Frame { token, seq: 1, state: cruise(224.6) }))),
+        )
+        .unwrap();
     assert!(matches!(wire::decode(&eq).unwrap().body, Body::StepReply(_)));
     assert!(matches!(step(&mut s, t0, token, seq, cruise(224.6)), Body::StepReply(r) if r.seq == seq));
 }

@@ -18,7 +18,12 @@ fn python() -> PathBuf {
 }
 
 fn flexsim(args: &[&str]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_flexsim")).args(args).env("FLEXSIM_PYTHON", python()).current_dir(root()).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+        .args(args)
+        .env("FLEXSIM_PYTHON", python())
+        .current_dir(root())
+        .output()
+        .unwrap();
     assert!(out.status.success(), "flexsim {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8(out.stdout).unwrap()
 }
@@ -95,7 +100,11 @@ fn after_the_coupled_trim_60_s_hands_off_stay_trimmed() {
         for (level, c) in ["rigid", "dynamic"].iter().zip(&runs) {
             assert!(c["time_s"].last().unwrap() >= &59.99, "{conf} {level}: the run stopped early");
             let drift = |k: &str| c[k].iter().map(|v| (v - c[k][0]).abs()).fold(0.0, f64::max);
-            assert!(drift("alpha_rad").to_degrees() < 1e-4, "{conf} {level}: alpha drifted {} deg", drift("alpha_rad").to_degrees());
+            assert!(
+                drift("alpha_rad").to_degrees() < 1e-4,
+                "{conf} {level}: alpha drifted {} deg",
+                drift("alpha_rad").to_degrees()
+            );
             assert!(drift("h_m") < 0.01, "{conf} {level}: h drifted {} m", drift("h_m"));
             assert!(drift("V_m_s") < 1e-3, "{conf} {level}: V drifted {} m/s", drift("V_m_s"));
             if *level == "dynamic" {
@@ -108,13 +117,17 @@ fn after_the_coupled_trim_60_s_hands_off_stay_trimmed() {
             c["h_m"][k] - c["h_m"][0]
         };
         let (rigid, dynamic) = (at_20_s(&runs[0]), at_20_s(&runs[1]));
-        assert!((dynamic - rigid).abs() < 1e-4 && rigid.abs() < 2e-3, "{conf}: h after 20 s: rigid {rigid} m, dynamic {dynamic} m");
+        assert!(
+            (dynamic - rigid).abs() < 1e-4 && rigid.abs() < 2e-3,
+            "{conf}: h after 20 s: rigid {rigid} m, dynamic {dynamic} m"
+        );
     }
 }
 
 /// `flexsim replay --json` of a recording.
 fn replay(csv: &Path, conf: &str, level: &str) -> Value {
-    serde_json::from_str(&flexsim(&["replay", csv.to_str().unwrap(), "--conf", conf, "--level", level, "--json"])).unwrap()
+    serde_json::from_str(&flexsim(&["replay", csv.to_str().unwrap(), "--conf", conf, "--level", level, "--json"]))
+        .unwrap()
 }
 
 /// Every configuration, manoeuvre and level at 120 Hz: every state and load of the run (V, h and
@@ -122,10 +135,18 @@ fn replay(csv: &Path, conf: &str, level: &str) -> Value {
 /// standalone reference model. What each manoeuvre must move, moved.
 #[test]
 fn every_state_of_every_manoeuvre_matches_the_reference_model() {
-    let moves: [(&str, &[&str]); 3] = [("elevator_doublet", &["V", "alpha", "q", "theta", "h", "nz"]), ("aileron_pulse", &["beta", "p", "r", "phi", "psi"]), ("rudder_doublet", &["beta", "p", "r", "phi", "psi"])];
+    let moves: [(&str, &[&str]); 3] = [
+        ("elevator_doublet", &["V", "alpha", "q", "theta", "h", "nz"]),
+        ("aileron_pulse", &["beta", "p", "r", "phi", "psi"]),
+        ("rudder_doublet", &["beta", "p", "r", "phi", "psi"]),
+    ];
     let runs: Vec<(String, &str, &str, &[&str])> = ["conf1", "conf2", "conf3"]
         .iter()
-        .flat_map(|conf| moves.iter().flat_map(move |(script, moved)| ["rigid", "quasi-static", "dynamic"].map(|level| (conf.to_string(), *script, level, *moved))))
+        .flat_map(|conf| {
+            moves.iter().flat_map(move |(script, moved)| {
+                ["rigid", "quasi-static", "dynamic"].map(|level| (conf.to_string(), *script, level, *moved))
+            })
+        })
         .collect();
     let mut results = Vec::new();
     for (conf, script, level, moved) in &runs {
@@ -136,7 +157,10 @@ fn every_state_of_every_manoeuvre_matches_the_reference_model() {
         for s in states {
             let (state, fraction) = (s["state"].as_str().unwrap(), s["fraction"].as_f64().unwrap());
             if fraction > 0.01 {
-                results.push(format!("{conf} {script} {level}: {state} differs by {:.3} % of its excursion", 100.0 * fraction));
+                results.push(format!(
+                    "{conf} {script} {level}: {state} differs by {:.3} % of its excursion",
+                    100.0 * fraction
+                ));
             }
             if moved.contains(&state) && s["peak_excursion"].as_f64().unwrap() <= 1e-6 {
                 results.push(format!("{conf} {script} {level}: {state} never moved"));
@@ -185,8 +209,17 @@ fn the_doublets_converge_at_second_order_and_the_readme_has_the_table() {
     }
     let markdown = std::fs::read_to_string(dir.join("convergence.md")).unwrap();
     let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
-    let block = readme.split("<!-- convergence:begin -->\n").nth(1).and_then(|r| r.split("<!-- convergence:end -->").next()).expect("README.md has the convergence markers");
-    assert_eq!(block, markdown, "README.md's convergence table is stale: paste {}", dir.join("convergence.md").display());
+    let block = readme
+        .split("<!-- convergence:begin -->\n")
+        .nth(1)
+        .and_then(|r| r.split("<!-- convergence:end -->").next())
+        .expect("README.md has the convergence markers");
+    assert_eq!(
+        block,
+        markdown,
+        "README.md's convergence table is stale: paste {}",
+        dir.join("convergence.md").display()
+    );
 }
 
 /// The only approximation the daemon makes: a state transition reused within 0.3 % of its flow
@@ -209,9 +242,19 @@ fn the_cache_changes_no_state_in_turbulence() {
         }
         let y = &a[name];
         // psi is in [0, 2 pi): a difference across north is a small one.
-        let wrap = |d: f64| if name == "psi_rad" { (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI } else { d };
+        let wrap = |d: f64| {
+            if name == "psi_rad" {
+                (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+            } else {
+                d
+            }
+        };
         let rms = (x.iter().zip(y).map(|(p, q)| wrap(p - q).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
-        assert!(rms <= 1e-3 * excursion, "{name}: the cache moves it by {:.4} % of its excursion", 100.0 * rms / excursion);
+        assert!(
+            rms <= 1e-3 * excursion,
+            "{name}: the cache moves it by {:.4} % of its excursion",
+            100.0 * rms / excursion
+        );
         checked += 1;
     }
     assert!(checked > 30, "only {checked} columns moved");
@@ -239,12 +282,20 @@ fn the_rigid_level_is_jsbsim_alone() {
         assert_eq!(&b[name], col, "{name} differs between the bridged rigid run and JSBSim alone");
         compared += 1;
     }
-    assert!(compared > 20 && a["alpha_rad"].iter().any(|v| (v - a["alpha_rad"][0]).abs() > 1e-3), "the doublet did not fly");
+    assert!(
+        compared > 20 && a["alpha_rad"].iter().any(|v| (v - a["alpha_rad"][0]).abs() > 1e-3),
+        "the doublet did not fly"
+    );
 }
 
 #[test]
 fn flying_a_missing_script_is_a_clear_error() {
-    let out = Command::new(env!("CARGO_BIN_EXE_flexsim")).args(["fly", "scripts/nonexistent.xml"]).env("FLEXSIM_PYTHON", python()).current_dir(root()).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+        .args(["fly", "scripts/nonexistent.xml"])
+        .env("FLEXSIM_PYTHON", python())
+        .current_dir(root())
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("scripts/nonexistent.xml"), "{err}");
@@ -257,7 +308,16 @@ fn flying_a_missing_script_is_a_clear_error() {
 fn the_flutter_case_is_flagged_flies_on_and_stops_cleanly() {
     let csv = temp_csv("flutter.csv");
     let out = Command::new(env!("CARGO_BIN_EXE_flexsim"))
-        .args(["fly", "scripts/conf1_elevator_doublet.xml", "--damping", "flutter", "--eta-bound", "20", "--out", csv.to_str().unwrap()])
+        .args([
+            "fly",
+            "scripts/conf1_elevator_doublet.xml",
+            "--damping",
+            "flutter",
+            "--eta-bound",
+            "20",
+            "--out",
+            csv.to_str().unwrap(),
+        ])
         .env("FLEXSIM_PYTHON", python())
         .current_dir(root())
         .output()
@@ -283,12 +343,14 @@ fn compare_flies_a_modified_script_at_three_levels() {
     let script = dir.join("my_doublet.xml");
     std::fs::write(&script, bigger).unwrap();
     flexsim(&["compare", script.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
-    for f in ["my_doublet-rigid.csv", "my_doublet-quasi-static.csv", "my_doublet-dynamic.csv", "my_doublet-summary.md"] {
+    for f in ["my_doublet-rigid.csv", "my_doublet-quasi-static.csv", "my_doublet-dynamic.csv", "my_doublet-summary.md"]
+    {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
     let png = std::fs::read(dir.join("my_doublet.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG") && png.len() > 50_000, "not a figure");
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("my_doublet-summary.json")).unwrap()).unwrap();
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("my_doublet-summary.json")).unwrap()).unwrap();
     // The flexible aircraft answers a 3 deg doublet less in alpha than the rigid one, and its
     // modes, identified in JSBSim's free response, are the linear model's.
     let alpha = &s["peaks"][0][1];
@@ -309,11 +371,27 @@ fn compare_flies_a_modified_script_at_three_levels() {
 #[test]
 fn bench_flies_the_script_three_ways_and_reports_the_ratios() {
     for (idle, profile) in [("block", None), ("spin-then-block", Some("--profile"))] {
-        let mut args = vec!["bench", "--conf", "conf3", "--script", "scripts/conf3_aileron_pulse.xml", "--frames", "3000", "--repeat", "1", "--idle", idle, "--json"];
+        let mut args = vec![
+            "bench",
+            "--conf",
+            "conf3",
+            "--script",
+            "scripts/conf3_aileron_pulse.xml",
+            "--frames",
+            "3000",
+            "--repeat",
+            "1",
+            "--idle",
+            idle,
+            "--json",
+        ];
         args.extend(profile);
         let out = flexsim(&args);
         let b: Value = serde_json::from_str(&out).unwrap();
-        assert_eq!((b["conf"].as_str(), b["frames"].as_u64(), b["idle"].as_str()), (Some("conf3"), Some(3000), Some(idle)));
+        assert_eq!(
+            (b["conf"].as_str(), b["frames"].as_u64(), b["idle"].as_str()),
+            (Some("conf3"), Some(3000), Some(idle))
+        );
         let f = |k: &str| b[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {b}"));
         for k in ["jsbsim_fps", "rigid_bridge_fps", "flex_fps"] {
             assert!(f(k) > 0.0, "{k}: {b}");
@@ -321,7 +399,8 @@ fn bench_flies_the_script_three_ways_and_reports_the_ratios() {
         assert!((f("flex_over_jsbsim") - f("flex_fps") / f("jsbsim_fps")).abs() < 1e-12, "{b}");
         assert!((f("rigid_over_jsbsim") - f("rigid_bridge_fps") / f("jsbsim_fps")).abs() < 1e-12, "{b}");
         let parts = b.get("flex_profile_us").and_then(Value::as_object).map(|p| p.keys().cloned().collect::<Vec<_>>());
-        let expected = profile.map(|_| ["read_and_pack", "round_trip", "set_loads", "jsbsim_run"].map(String::from).to_vec());
+        let expected =
+            profile.map(|_| ["read_and_pack", "round_trip", "set_loads", "jsbsim_run"].map(String::from).to_vec());
         assert_eq!(parts, expected, "{b}");
     }
 }

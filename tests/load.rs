@@ -14,11 +14,11 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
+use flexsim::model::AircraftModel;
 use flexsim::serve::abuse::Flood;
 use flexsim::serve::daemon::{self, DaemonConfig};
 use flexsim::serve::fair;
-use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
-use flexsim::model::AircraftModel;
 use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
 const SESSIONS: usize = 64;
@@ -44,7 +44,13 @@ struct Plan {
 impl Plan {
     fn of(i: usize) -> Plan {
         let level = if i % 8 == 7 { Level::QuasiStatic } else { Level::Dynamic };
-        Plan { conf: ["conf1", "conf2", "conf3"][i % 3], level, speed_m_s: 200.0 + i as f64, amplitude_rad: 0.002 * (1 + i % 5) as f64, omega_rad_s: 1.0 + 0.37 * i as f64 }
+        Plan {
+            conf: ["conf1", "conf2", "conf3"][i % 3],
+            level,
+            speed_m_s: 200.0 + i as f64,
+            amplitude_rad: 0.002 * (1 + i % 5) as f64,
+            omega_rad_s: 1.0 + 0.37 * i as f64,
+        }
     }
 
     fn state(&self, k: u64) -> FlightState {
@@ -110,20 +116,27 @@ fn fly(daemon: SocketAddr, i: usize, model: Arc<AircraftModel>) -> Outcome {
     };
     let nonce = i as u64 + 1;
     let hello = Hello { nonce, conf: plan.conf.into(), level, damping: vec![], initial: 1, state: plan.state(0) };
-    let (welcome, _) = ask(&socket, &wire::encode(&Datagram::new(Body::Hello(hello))), |b| matches!(b, Body::Welcome(w) if w.nonce == nonce));
+    let (welcome, _) = ask(
+        &socket,
+        &wire::encode(&Datagram::new(Body::Hello(hello))),
+        |b| matches!(b, Body::Welcome(w) if w.nonce == nonce),
+    );
     let Body::Welcome(w) = welcome else { unreachable!() };
 
     let mut mine = FlexStepper::new(model.clone(), model.damping_stable.clone(), plan.level).unwrap();
     let s0 = plan.state(0);
     let (flow, inputs) = core(&s0);
     mine.set_equilibrium(flow, &inputs).unwrap();
-    let mut out = Outcome { latencies_us: Vec::with_capacity(FRAMES as usize), resends: 0, checksum: 0xcbf2_9ce4_8422_2325 };
+    let mut out =
+        Outcome { latencies_us: Vec::with_capacity(FRAMES as usize), resends: 0, checksum: 0xcbf2_9ce4_8422_2325 };
     let mut expected = out.checksum;
     for k in 0..FRAMES {
         let state = plan.state(k);
         let request = wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq: k, state })));
         let t0 = Instant::now();
-        let (reply, resends) = ask(&socket, &request, |b| matches!(b, Body::StepReply(r) if r.seq == k) || matches!(b, Body::Error(e) if e.seq == k));
+        let (reply, resends) = ask(&socket, &request, |b| {
+            matches!(b, Body::StepReply(r) if r.seq == k) || matches!(b, Body::Error(e) if e.seq == k)
+        });
         out.latencies_us.push(t0.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
         out.resends += resends;
         let Body::StepReply(r) = reply else { panic!("session {i} frame {k}: {reply:?}") };
@@ -132,7 +145,11 @@ fn fly(daemon: SocketAddr, i: usize, model: Arc<AircraftModel>) -> Outcome {
         let local = mine.step(flow, &inputs, state.dt_s).unwrap();
         out.checksum = fold(out.checksum, r.loads.iter().chain(&r.eta).chain(&r.eta_dot).copied());
         expected = fold(expected, local.loads.to_array().iter().chain(&local.eta).chain(&local.eta_dot).copied());
-        assert_eq!(out.checksum, expected, "session {i} ({} at {} m/s) departs from its local stepper at frame {k}", plan.conf, plan.speed_m_s);
+        assert_eq!(
+            out.checksum, expected,
+            "session {i} ({} at {} m/s) departs from its local stepper at frame {k}",
+            plan.conf, plan.speed_m_s
+        );
     }
     let close = wire::encode(&Datagram::new(Body::Close { token: w.token }));
     ask(&socket, &close, |b| matches!(b, Body::Closed { token } if *token == w.token));
@@ -141,7 +158,14 @@ fn fly(daemon: SocketAddr, i: usize, model: Arc<AircraftModel>) -> Outcome {
 
 fn core(s: &FlightState) -> (FlowCondition, RigidInputs) {
     let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
-    let inputs = RigidInputs { alpha_rad: s.alpha_rad, beta_rad: s.beta_rad, p_rad_s: s.p_rad_s, q_rad_s: s.q_rad_s, r_rad_s: s.r_rad_s, surfaces: Surfaces::from_array(s.surfaces_rad) };
+    let inputs = RigidInputs {
+        alpha_rad: s.alpha_rad,
+        beta_rad: s.beta_rad,
+        p_rad_s: s.p_rad_s,
+        q_rad_s: s.q_rad_s,
+        r_rad_s: s.r_rad_s,
+        surfaces: Surfaces::from_array(s.surfaces_rad),
+    };
     (flow, inputs)
 }
 
@@ -152,7 +176,10 @@ fn percentile(sorted: &[u32], p: f64) -> u32 {
 #[test]
 fn sixty_four_sessions_of_ten_thousand_frames_never_cross() {
     let (addr, stop) = spawn_daemon();
-    let models: Vec<Arc<AircraftModel>> = ["conf1", "conf2", "conf3"].iter().map(|c| Arc::new(AircraftModel::load_named(&aircraft_dir(), c).unwrap())).collect();
+    let models: Vec<Arc<AircraftModel>> = ["conf1", "conf2", "conf3"]
+        .iter()
+        .map(|c| Arc::new(AircraftModel::load_named(&aircraft_dir(), c).unwrap()))
+        .collect();
 
     let start = Instant::now();
     let clients: Vec<_> = (0..SESSIONS)
@@ -211,20 +238,30 @@ fn lockstep(daemon: SocketAddr, nonce: u64) -> (Vec<Vec<u8>>, Vec<u32>) {
     socket.connect(daemon).unwrap();
     socket.set_read_timeout(Some(RESEND)).unwrap();
     let hello = Hello { nonce, conf: plan.conf.into(), level: 2, damping: vec![], initial: 1, state: plan.state(0) };
-    let (welcome, _) = ask(&socket, &wire::encode(&Datagram::new(Body::Hello(hello))), |b| matches!(b, Body::Welcome(w) if w.nonce == nonce));
+    let (welcome, _) = ask(
+        &socket,
+        &wire::encode(&Datagram::new(Body::Hello(hello))),
+        |b| matches!(b, Body::Welcome(w) if w.nonce == nonce),
+    );
     let Body::Welcome(w) = welcome else { unreachable!() };
     let (mut replies, mut latencies) = (Vec::new(), Vec::new());
     for k in 0..GOOD_FRAMES {
         let request = wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq: k, state: plan.state(k) })));
         let t0 = Instant::now();
-        let (reply, _) = ask(&socket, &request, |b| matches!(b, Body::StepReply(r) if r.seq == k) || matches!(b, Body::Error(e) if e.seq == k));
+        let (reply, _) = ask(&socket, &request, |b| {
+            matches!(b, Body::StepReply(r) if r.seq == k) || matches!(b, Body::Error(e) if e.seq == k)
+        });
         latencies.push(t0.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
         let Body::StepReply(r) = reply else { panic!("the good client's frame {k}: {reply:?}") };
         let bytes = wire::encode(&Datagram::new(Body::StepReply(r)));
         // magic, version, kind, token: 18 bytes, the token the only thing a session's own.
         replies.push(bytes[18..].to_vec());
     }
-    ask(&socket, &wire::encode(&Datagram::new(Body::Close { token: w.token })), |b| matches!(b, Body::Closed { token } if *token == w.token));
+    ask(
+        &socket,
+        &wire::encode(&Datagram::new(Body::Close { token: w.token })),
+        |b| matches!(b, Body::Closed { token } if *token == w.token),
+    );
     (replies, latencies)
 }
 
@@ -233,7 +270,8 @@ fn a_flooding_session_changes_nothing_for_a_lockstep_client_and_stays_within_its
     let (addr, stop) = spawn_daemon();
     let (undisturbed, _) = lockstep(addr, 1);
     let model = AircraftModel::load_named(&aircraft_dir(), "conf1").unwrap();
-    let flood = Flood::start(addr, "conf1", model.damping_flutter.clone().expect("conf1 has a flutter set"), None).unwrap();
+    let flood =
+        Flood::start(addr, "conf1", model.damping_flutter.clone().expect("conf1 has a flutter set"), None).unwrap();
     let (disturbed, mut latencies) = lockstep(addr, 2);
     // However the machine's load split the time, the flood runs until the budget has refused it.
     let waited = Instant::now();
@@ -249,7 +287,12 @@ fn a_flooding_session_changes_nothing_for_a_lockstep_client_and_stays_within_its
     }
     assert!(stats.over_budget > 0, "the flood was never refused for its budget: {stats:?}");
     let allowed = fair::BURST + fair::PER_SECOND * stats.seconds;
-    assert!(stats.computed as f64 <= allowed + 1.0, "the flood had {} frames computed in {:.2} s, beyond its budget of {allowed:.0}: {stats:?}", stats.computed, stats.seconds);
+    assert!(
+        stats.computed as f64 <= allowed + 1.0,
+        "the flood had {} frames computed in {:.2} s, beyond its budget of {allowed:.0}: {stats:?}",
+        stats.computed,
+        stats.seconds
+    );
     latencies.sort_unstable();
     let _ = writeln!(
         std::io::stderr(),

@@ -13,7 +13,14 @@ mod common;
 use common::Log;
 
 fn cruise() -> FlightState {
-    FlightState { v_m_s: 224.6, rho_kg_m3: 0.41271, alpha_rad: 0.02, surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt_s: 1.0 / 120.0, ..Default::default() }
+    FlightState {
+        v_m_s: 224.6,
+        rho_kg_m3: 0.41271,
+        alpha_rad: 0.02,
+        surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        dt_s: 1.0 / 120.0,
+        ..Default::default()
+    }
 }
 
 fn encode(body: Body) -> Vec<u8> {
@@ -32,7 +39,9 @@ fn a_hundred_thousand_hostile_datagrams_write_a_bounded_log() {
     let mut s = Sessions::new(DaemonConfig { max_sessions: 2, ..DaemonConfig::new(dir) });
     let t0 = Instant::now();
     let from = |k: u32| SocketAddr::from(([127, 0, 0, 1], 20_000 + (k % 200) as u16));
-    let Body::Welcome(w) = wire::decode(&s.handle(t0, from(0), &hello(1, "conf1")).unwrap()).unwrap().body else { panic!("no Welcome") };
+    let Body::Welcome(w) = wire::decode(&s.handle(t0, from(0), &hello(1, "conf1")).unwrap()).unwrap().body else {
+        panic!("no Welcome")
+    };
     let opened = log.0.lock().unwrap().len();
 
     let mut bad = cruise();
@@ -45,8 +54,17 @@ fn a_hundred_thousand_hostile_datagrams_write_a_bounded_log() {
         Box::new(|k| encode(Body::Step(Frame { token: 0xdead_0000 + u64::from(k), seq: 0, state: cruise() }))),
         Box::new(move |k| encode(Body::Step(Frame { token: w.token, seq: 5 + u64::from(k), state: cruise() }))),
         Box::new(move |_| encode(Body::Step(Frame { token: w.token, seq: 0, state: bad }))),
-        Box::new(|_| encode(Body::Welcome(flexsim::serve::wire::Welcome { nonce: 1, token: 2, n_modes: 8, idle_timeout_s: 60.0 }))),
-        Box::new(|k| encode(Body::Error(ErrorReply { token: u64::from(k), seq: 0, code: 1, message: "x".repeat(200) }))),
+        Box::new(|_| {
+            encode(Body::Welcome(flexsim::serve::wire::Welcome {
+                nonce: 1,
+                token: 2,
+                n_modes: 8,
+                idle_timeout_s: 60.0,
+            }))
+        }),
+        Box::new(|k| {
+            encode(Body::Error(ErrorReply { token: u64::from(k), seq: 0, code: 1, message: "x".repeat(200) }))
+        }),
         Box::new(|k| encode(Body::Close { token: 0xbeef_0000 + u64::from(k) })),
     ];
     // 100,000 datagrams over 0.2 s: one window of the limiter and the start of the next.

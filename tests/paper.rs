@@ -3,10 +3,10 @@
 
 use std::path::Path;
 
-use flexsim::reference::analysis::{analyse, trim_at_paper_condition, DampingChoice};
-use flexsim::reference::coupled::CoupledModel;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
+use flexsim::reference::analysis::{DampingChoice, analyse, trim_at_paper_condition};
+use flexsim::reference::coupled::CoupledModel;
 use flexsim::reference::poles::compare;
 use flexsim::study::report;
 
@@ -67,7 +67,13 @@ fn check_poles(name: &str, choice: DampingChoice) {
     let shown = report::poles_table(table, &matches, &a.poles);
     assert_eq!(matches.len(), paper.len());
     for mm in &matches {
-        assert!(mm.relative_error < tolerance(&mm.label), "{name}: {} pole {} off by {:.3} %\n{shown}", mm.label, mm.paper, 100.0 * mm.relative_error);
+        assert!(
+            mm.relative_error < tolerance(&mm.label),
+            "{name}: {} pole {} off by {:.3} %\n{shown}",
+            mm.label,
+            mm.paper,
+            100.0 * mm.relative_error
+        );
     }
     // Every pole is there: 4 nm flexible and lag states, 9 rigid ones (psi left out).
     assert_eq!(a.poles.len(), 9 + 4 * m.n_modes());
@@ -97,8 +103,10 @@ fn conf1_flutter_poles_match_table_12() {
 fn the_rigid_level_trims_without_flexible_loads() {
     // The rigid aircraft needs a different elevator: the elastic increments of Table 10 matter.
     let m = conf("conf1");
-    let rigid = trim_at_paper_condition(&CoupledModel::new(&m, m.damping_stable.clone(), Level::Rigid).unwrap()).unwrap();
-    let flex = trim_at_paper_condition(&CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap()).unwrap();
+    let rigid =
+        trim_at_paper_condition(&CoupledModel::new(&m, m.damping_stable.clone(), Level::Rigid).unwrap()).unwrap();
+    let flex =
+        trim_at_paper_condition(&CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap()).unwrap();
     assert!(rigid.eta.iter().all(|e| *e == 0.0));
     assert!((rigid.elevator_rad() - flex.elevator_rad()).abs().to_degrees() > 0.1);
 }

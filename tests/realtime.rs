@@ -79,7 +79,16 @@ impl Listener {
     fn start(dir: &Path, name: &str, listen_port: u16, reply_port: u16) -> Listener {
         let (log, record) = (dir.join(format!("{name}.log")), dir.join(format!("{name}.csv")));
         let mut child = Command::new(env!("CARGO_BIN_EXE_flexsim"))
-            .args(["serve-native", "--conf", "conf1", "--listen", &format!("127.0.0.1:{listen_port}"), "--reply", &format!("127.0.0.1:{reply_port}"), "--record"])
+            .args([
+                "serve-native",
+                "--conf",
+                "conf1",
+                "--listen",
+                &format!("127.0.0.1:{listen_port}"),
+                "--reply",
+                &format!("127.0.0.1:{reply_port}"),
+                "--record",
+            ])
             .arg(&record)
             .current_dir(root())
             .stdout(Stdio::piped())
@@ -88,7 +97,10 @@ impl Listener {
             .unwrap();
         let mut line = String::new();
         BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        let rest = line.trim().strip_prefix("flexsim serve-native: listening on ").unwrap_or_else(|| panic!("unexpected first line {line:?}"));
+        let rest = line
+            .trim()
+            .strip_prefix("flexsim serve-native: listening on ")
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"));
         let addr = rest.split(',').next().unwrap().parse().unwrap();
         Listener { child, addr, log, record }
     }
@@ -98,7 +110,10 @@ impl Listener {
         let interrupted = interrupt(&self.child);
         let status = wait_until(&mut self.child, Duration::from_secs(10));
         let log = std::fs::read_to_string(&self.log).unwrap_or_default();
-        assert!(interrupted && status.is_some_and(|s| s.success()), "the listener did not stop cleanly on SIGINT ({status:?}):\n{log}");
+        assert!(
+            interrupted && status.is_some_and(|s| s.success()),
+            "the listener did not stop cleanly on SIGINT ({status:?}):\n{log}"
+        );
         log
     }
 }
@@ -116,7 +131,14 @@ impl Drop for Listener {
 fn real_time_root(dir: &Path, state_port: u16, loads_port: u16) -> PathBuf {
     let out = dir.join("root");
     let status = Command::new(env!("CARGO_BIN_EXE_flexsim"))
-        .args(["gen-aircraft", "--native-state-port", &state_port.to_string(), "--native-loads-port", &loads_port.to_string(), "--out"])
+        .args([
+            "gen-aircraft",
+            "--native-state-port",
+            &state_port.to_string(),
+            "--native-loads-port",
+            &loads_port.to_string(),
+            "--out",
+        ])
         .arg(&out)
         .current_dir(root())
         .output()
@@ -168,7 +190,13 @@ impl Drop for Host {
 
 /// JSBSim's complaints that would mean the exchange is broken.
 fn assert_no_socket_trouble(console: &str, allow_refused: bool) {
-    for bad in ["Could not bind", "Mismatch between UDP input", "No property by the name", "Could not connect", "Expecting a numeric"] {
+    for bad in [
+        "Could not bind",
+        "Mismatch between UDP input",
+        "No property by the name",
+        "Could not connect",
+        "Expecting a numeric",
+    ] {
         assert!(!console.contains(bad), "jsbsim said {bad:?}:\n{console}");
     }
     if !allow_refused {
@@ -182,11 +210,17 @@ fn rows(path: &Path) -> Vec<HashMap<String, String>> {
     let mut lines = text.lines();
     let names: Vec<String> = lines.next().unwrap_or_default().split(',').map(String::from).collect();
     // A record still being written may end in part of a line.
-    lines.filter(|l| l.split(',').count() == names.len()).map(|l| names.iter().cloned().zip(l.split(',').map(String::from)).collect()).collect()
+    lines
+        .filter(|l| l.split(',').count() == names.len())
+        .map(|l| names.iter().cloned().zip(l.split(',').map(String::from)).collect())
+        .collect()
 }
 
 fn num(row: &HashMap<String, String>, name: &str) -> f64 {
-    row.get(name).unwrap_or_else(|| panic!("no column {name}")).parse().unwrap_or_else(|_| panic!("{name} = {:?}", row[name]))
+    row.get(name)
+        .unwrap_or_else(|| panic!("no column {name}"))
+        .parse()
+        .unwrap_or_else(|_| panic!("{name} = {:?}", row[name]))
 }
 
 fn frame(row: &HashMap<String, String>) -> i64 {
@@ -194,8 +228,14 @@ fn frame(row: &HashMap<String, String>) -> i64 {
 }
 
 /// RMS of the difference as a fraction of the reference's peak excursion from its first value.
-fn rms_of_peak(lockstep: &HashMap<i64, HashMap<String, String>>, rt: &[&HashMap<String, String>], lock_col: &str, rt_col: &str) -> f64 {
-    let pairs: Vec<(f64, f64)> = rt.iter().filter_map(|r| lockstep.get(&frame(r)).map(|l| (num(l, lock_col), num(r, rt_col)))).collect();
+fn rms_of_peak(
+    lockstep: &HashMap<i64, HashMap<String, String>>,
+    rt: &[&HashMap<String, String>],
+    lock_col: &str,
+    rt_col: &str,
+) -> f64 {
+    let pairs: Vec<(f64, f64)> =
+        rt.iter().filter_map(|r| lockstep.get(&frame(r)).map(|l| (num(l, lock_col), num(r, rt_col)))).collect();
     assert!(pairs.len() as f64 > 0.99 * DOUBLET_S / FRAME_S, "only {} frames in common", pairs.len());
     let start = num(&lockstep[&0], lock_col);
     let peak = pairs.iter().map(|(l, _)| (l - start).abs()).fold(0.0, f64::max);
@@ -245,7 +285,11 @@ impl Doublet {
         format!(
             "real time vs lockstep, RMS of difference / peak excursion: {}; {} frames, {} replied, worst lateness {:.1} ms, {} frames more than 2 frames late, wall - host drift {:.1} ms",
             self.figures.iter().map(|(n, f)| format!("{n} {:.4} %", 100.0 * f)).collect::<Vec<_>>().join(", "),
-            self.frames, self.replied, 1e3 * self.worst_lateness_s, self.late_frames, 1e3 * self.drift_s
+            self.frames,
+            self.replied,
+            1e3 * self.worst_lateness_s,
+            self.late_frames,
+            1e3 * self.drift_s
         )
     }
 }
@@ -253,8 +297,10 @@ impl Doublet {
 /// How many of the listener's replies the host applied (the echoes that are times it answered),
 /// of how many it sent. Whether the host keeps real time or catches up in bursts, it reads them all.
 fn applied_replies(rows: &[&HashMap<String, String>]) -> (usize, usize) {
-    let sent: std::collections::HashSet<u64> = rows.iter().filter(|r| num(r, "replied") == 1.0).map(|r| num(r, "time_s").to_bits()).collect();
-    let applied: std::collections::HashSet<u64> = rows.iter().map(|r| num(r, "loads_time_s").to_bits()).filter(|e| sent.contains(e)).collect();
+    let sent: std::collections::HashSet<u64> =
+        rows.iter().filter(|r| num(r, "replied") == 1.0).map(|r| num(r, "time_s").to_bits()).collect();
+    let applied: std::collections::HashSet<u64> =
+        rows.iter().map(|r| num(r, "loads_time_s").to_bits()).filter(|e| sent.contains(e)).collect();
     (applied.len(), sent.len())
 }
 
@@ -268,7 +314,8 @@ fn assert_applied(rows: &[&HashMap<String, String>], what: &str) {
 fn real_time_doublet(dir: &Path, lock_csv: &Path) -> Doublet {
     std::fs::create_dir_all(dir).unwrap();
     let (listener, consoles) = fly_with_free_ports(dir, |root, listener_dir| {
-        let first = Host::start(root, "conf1-rt_elevator_doublet.xml", DOUBLET_S, listener_dir.join("host1.txt")).finish();
+        let first =
+            Host::start(root, "conf1-rt_elevator_doublet.xml", DOUBLET_S, listener_dir.join("host1.txt")).finish();
         // The host restarts: a new process, its clock back at 0, against the same listener, which
         // serves a new source address only once the old host has been silent this long.
         std::thread::sleep(flexsim::serve::native::HOST_SWITCH_SILENCE + Duration::from_millis(200));
@@ -287,10 +334,14 @@ fn real_time_doublet(dir: &Path, lock_csv: &Path) -> Doublet {
     let second: Vec<&HashMap<String, String>> = all.iter().filter(|r| num(r, "flight") == 2.0).collect();
     assert!(second[0]["event"] == "start" || second[0]["event"] == "new-host", "{:?}", second[0]);
     assert!(num(second[0], "time_s") < 0.1, "the second flight starts at its host's first frame");
-    assert!(log.contains("flight=2") && log.contains("initial condition"), "the listener did not say a new flight began:\n{log}");
+    assert!(
+        log.contains("flight=2") && log.contains("initial condition"),
+        "the listener did not say a new flight began:\n{log}"
+    );
     assert_applied(&second, "the restarted host");
 
-    let rt: Vec<&HashMap<String, String>> = all.iter().filter(|r| num(r, "flight") == 1.0 && num(r, "time_s") <= DOUBLET_S + 1e-9).collect();
+    let rt: Vec<&HashMap<String, String>> =
+        all.iter().filter(|r| num(r, "flight") == 1.0 && num(r, "time_s") <= DOUBLET_S + 1e-9).collect();
     assert!(rt.len() as f64 >= 0.99 * DOUBLET_S / FRAME_S, "the listener saw only {} frames", rt.len());
     assert_applied(&rt, "the host");
     let lockstep: HashMap<i64, HashMap<String, String>> = rows(lock_csv).into_iter().map(|r| (frame(&r), r)).collect();
@@ -334,7 +385,12 @@ fn a_real_time_doublet_holds_real_time_matches_lockstep_and_survives_a_host_rest
         eprintln!("{}", doublet.summary());
     }
     for (name, f) in &doublet.figures {
-        assert!(*f < 0.05, "{name} differs from the lockstep run by {:.2} % of its peak\n{}", 100.0 * f, doublet.summary());
+        assert!(
+            *f < 0.05,
+            "{name} differs from the lockstep run by {:.2} % of its peak\n{}",
+            100.0 * f,
+            doublet.summary()
+        );
     }
     if let Some(problem) = doublet.real_time_problem() {
         panic!("twice the host did not hold real time ({problem}): the machine is too busy\n{}", doublet.summary());
@@ -347,10 +403,13 @@ fn the_host_flies_on_through_a_listener_restart_and_takes_the_new_replies() {
     let _one = ONE_HOST_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("restart");
     let end_s = 7.0;
-    let (first, host) = fly_with_free_ports(&dir, |root, d| Host::start(root, "conf1-rt_elevator_doublet.xml", end_s, d.join("host.txt")));
+    let (first, host) = fly_with_free_ports(&dir, |root, d| {
+        Host::start(root, "conf1-rt_elevator_doublet.xml", end_s, d.join("host.txt"))
+    });
     // Stop the listener mid-doublet, while the loads change, as a user would (Ctrl-C).
     let first_record = first.record.clone();
-    let reached = poll(Duration::from_secs(30), || rows(&first_record).iter().rev().skip(1).any(|r| num(r, "time_s") >= 1.6));
+    let reached =
+        poll(Duration::from_secs(30), || rows(&first_record).iter().rev().skip(1).any(|r| num(r, "time_s") >= 1.6));
     assert!(reached, "the host never flew 1.6 s with the first listener");
     let (listen_port, reply_port) = (first.addr.port(), reply_port_of(&first.log));
     first.stop();
@@ -378,14 +437,18 @@ fn the_host_flies_on_through_a_listener_restart_and_takes_the_new_replies() {
     assert_eq!(num(first, "loads_time_s"), num(last_reply, "time_s"), "the host's last applied reply");
     for (host_col, sent_col) in [("host_dL_N", "next_dL_N"), ("host_dM_N_m", "next_dM_N_m")] {
         let (held, sent) = (num(first, host_col), num(last_reply, sent_col));
-        assert!((held - sent).abs() <= 1e-9 * sent.abs().max(1.0), "{host_col}: the host applies {held}, the last reply was {sent}");
+        assert!(
+            (held - sent).abs() <= 1e-9 * sent.abs().max(1.0),
+            "{host_col}: the host applies {held}, the last reply was {sent}"
+        );
     }
     // Then it takes the new listener's replies.
     let after_refs: Vec<&HashMap<String, String>> = after.iter().collect();
     let (applied, sent) = applied_replies(&after_refs);
     eprintln!(
         "listener stopped at host time {stop_s:.3} s; the next listener's first frame {:.3} s, the host still applying the reply to {:.3} s; then it applied {applied} of the {sent} new replies",
-        num(first, "time_s"), num(first, "loads_time_s")
+        num(first, "time_s"),
+        num(first, "loads_time_s")
     );
     assert_applied(&after_refs, "after the listener restart");
     let _ = std::fs::remove_dir_all(&dir);
@@ -394,7 +457,10 @@ fn the_host_flies_on_through_a_listener_restart_and_takes_the_new_replies() {
 /// The port the listener replies to, from its log line.
 fn reply_port_of(log: &Path) -> u16 {
     let text = std::fs::read_to_string(log).unwrap();
-    let at = text.find("reply_to=127.0.0.1:").map(|i| i + "reply_to=127.0.0.1:".len()).unwrap_or_else(|| panic!("no reply_to in\n{text}"));
+    let at = text
+        .find("reply_to=127.0.0.1:")
+        .map(|i| i + "reply_to=127.0.0.1:".len())
+        .unwrap_or_else(|| panic!("no reply_to in\n{text}"));
     text[at..].chars().take_while(char::is_ascii_digit).collect::<String>().parse().unwrap()
 }
 

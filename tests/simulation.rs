@@ -2,12 +2,12 @@
 
 use std::path::Path;
 
-use flexsim::reference::analysis::trim_at_paper_condition;
-use flexsim::flex::discretize::zoh;
-use flexsim::reference::coupled::CoupledModel;
 use flexsim::flex::Level;
-use flexsim::reference::linear::linearize;
+use flexsim::flex::discretize::zoh;
 use flexsim::model::AircraftModel;
+use flexsim::reference::analysis::trim_at_paper_condition;
+use flexsim::reference::coupled::CoupledModel;
+use flexsim::reference::linear::linearize;
 use flexsim::reference::rigid::Controls;
 use nalgebra::DVector;
 
@@ -78,7 +78,23 @@ fn reference_recording(c: &CoupledModel, modes: bool) -> String {
         trim_at_paper_condition(&body_axis).unwrap()
     };
     let nm = c.model.n_modes();
-    let mut header: Vec<String> = ["time_s", "V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m", "nz_g"].iter().map(|s| s.to_string()).collect();
+    let mut header: Vec<String> = [
+        "time_s",
+        "V_m_s",
+        "alpha_rad",
+        "beta_rad",
+        "p_rad_s",
+        "q_rad_s",
+        "r_rad_s",
+        "phi_rad",
+        "theta_rad",
+        "psi_rad",
+        "h_m",
+        "nz_g",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     header.extend(flexsim::model::SURFACES.iter().map(|s| format!("{s}_rad")));
     header.push("throttle".into());
     if modes {
@@ -86,7 +102,8 @@ fn reference_recording(c: &CoupledModel, modes: bool) -> String {
         header.extend((1..=nm).map(|i| format!("eta_dot{i}_1_s")));
     }
     header.extend(["dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m"].iter().map(|s| s.to_string()));
-    let elevator = [(0.5, 0.0), (0.6, 1.0), (1.0, 1.0), (1.2, -1.0), (1.6, -1.0), (1.7, 0.0)].map(|(t, d): (f64, f64)| (t, d.to_radians()));
+    let elevator = [(0.5, 0.0), (0.6, 1.0), (1.0, 1.0), (1.2, -1.0), (1.6, -1.0), (1.7, 0.0)]
+        .map(|(t, d): (f64, f64)| (t, d.to_radians()));
     let aileron = [(0.3, 0.0), (0.4, 2.0), (0.8, 2.0), (0.9, 0.0)].map(|(t, d): (f64, f64)| (t, d.to_radians()));
     let controls = |time: f64| {
         let mut u = t.controls;
@@ -121,7 +138,7 @@ fn reference_recording(c: &CoupledModel, modes: bool) -> String {
 /// every state moves (the aileron pulse moves the lateral states and the anti-symmetric modes).
 #[test]
 fn a_reference_recording_replays_within_a_millionth() {
-    use flexsim::study::replay::{replay, worst, Recording};
+    use flexsim::study::replay::{Recording, replay, worst};
     let m = conf("conf1");
     for level in [Level::Dynamic, Level::QuasiStatic, Level::Rigid] {
         let mut c = CoupledModel::new(&m, m.damping_stable.clone(), level).unwrap();
@@ -146,7 +163,7 @@ fn a_reference_recording_replays_within_a_millionth() {
 /// Without eta columns (JSBSim alone) a flexible replay says which column it lacks and what to do.
 #[test]
 fn a_flexible_replay_of_jsbsim_alone_names_the_missing_column() {
-    use flexsim::study::replay::{replay, Recording};
+    use flexsim::study::replay::{Recording, replay};
     let m = conf("conf1");
     let rigid = CoupledModel::new(&m, m.damping_stable.clone(), Level::Rigid).unwrap();
     let rec = Recording::parse(&reference_recording(&rigid, false)).unwrap();

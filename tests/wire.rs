@@ -11,10 +11,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use flexsim::serve::daemon::{DaemonConfig, Sessions};
 use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
-use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome, WireError, HEADER_LEN, MAX_DATAGRAM};
+use flexsim::serve::daemon::{DaemonConfig, Sessions};
+use flexsim::serve::wire::{
+    self, Body, Datagram, ErrorReply, FlightState, Frame, HEADER_LEN, Hello, MAX_DATAGRAM, StepReply, Welcome,
+    WireError,
+};
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 
@@ -65,7 +68,9 @@ fn state(r: BoxedStrategy<f64>) -> BoxedStrategy<FlightState> {
 
 /// Any Unicode, up to about 1200 bytes: long enough to push a Hello or an Error past the limit.
 fn text() -> BoxedStrategy<String> {
-    prop_oneof![prop::collection::vec(any::<char>(), 0..40), prop::collection::vec(any::<char>(), 0..300)].prop_map(String::from_iter).boxed()
+    prop_oneof![prop::collection::vec(any::<char>(), 0..40), prop::collection::vec(any::<char>(), 0..300)]
+        .prop_map(String::from_iter)
+        .boxed()
 }
 
 /// A message of every kind, its reals drawn from `r`.
@@ -73,16 +78,41 @@ fn body(r: BoxedStrategy<f64>) -> BoxedStrategy<Body> {
     let st = state(r.clone());
     let frame = (any::<u64>(), any::<u64>(), st.clone()).prop_map(|(token, seq, state)| Frame { token, seq, state });
     prop_oneof![
-        (any::<u64>(), text(), any::<u8>(), prop::collection::vec(r.clone(), 0..140), any::<u8>(), st)
-            .prop_map(|(nonce, conf, level, damping, initial, state)| Body::Hello(Hello { nonce, conf, level, damping, initial, state })),
+        (any::<u64>(), text(), any::<u8>(), prop::collection::vec(r.clone(), 0..140), any::<u8>(), st).prop_map(
+            |(nonce, conf, level, damping, initial, state)| Body::Hello(Hello {
+                nonce,
+                conf,
+                level,
+                damping,
+                initial,
+                state
+            })
+        ),
         frame.clone().prop_map(Body::Step),
         frame.prop_map(Body::Equilibrium),
         any::<u64>().prop_map(|token| Body::Close { token }),
-        (any::<u64>(), any::<u64>(), any::<u32>(), r.clone()).prop_map(|(nonce, token, n_modes, idle_timeout_s)| Body::Welcome(Welcome { nonce, token, n_modes, idle_timeout_s })),
-        (any::<u64>(), any::<u64>(), prop::array::uniform5(r.clone()), prop::array::uniform5(r.clone()), prop::collection::vec(r.clone(), 0..70), prop::collection::vec(r, 0..70))
-            .prop_map(|(token, seq, loads, loads_next, eta, eta_dot)| Body::StepReply(StepReply { token, seq, loads, loads_next, eta, eta_dot })),
+        (any::<u64>(), any::<u64>(), any::<u32>(), r.clone()).prop_map(|(nonce, token, n_modes, idle_timeout_s)| {
+            Body::Welcome(Welcome { nonce, token, n_modes, idle_timeout_s })
+        }),
+        (
+            any::<u64>(),
+            any::<u64>(),
+            prop::array::uniform5(r.clone()),
+            prop::array::uniform5(r.clone()),
+            prop::collection::vec(r.clone(), 0..70),
+            prop::collection::vec(r, 0..70)
+        )
+            .prop_map(|(token, seq, loads, loads_next, eta, eta_dot)| Body::StepReply(StepReply {
+                token,
+                seq,
+                loads,
+                loads_next,
+                eta,
+                eta_dot
+            })),
         any::<u64>().prop_map(|token| Body::Closed { token }),
-        (any::<u64>(), any::<u64>(), any::<u16>(), text()).prop_map(|(token, seq, code, message)| Body::Error(ErrorReply { token, seq, code, message })),
+        (any::<u64>(), any::<u64>(), any::<u16>(), text())
+            .prop_map(|(token, seq, code, message)| Body::Error(ErrorReply { token, seq, code, message })),
     ]
     .boxed()
 }
@@ -139,7 +169,8 @@ fn datagram() -> BoxedStrategy<Vec<u8>> {
             h.extend(tail);
             h
         }),
-        (body(any_bits()), prop::collection::vec(spoil(), 1..4)).prop_map(|(b, s)| apply(wire::encode(&Datagram::new(b)), &s)),
+        (body(any_bits()), prop::collection::vec(spoil(), 1..4))
+            .prop_map(|(b, s)| apply(wire::encode(&Datagram::new(b)), &s)),
         request().prop_map(|b| wire::encode(&Datagram::new(b))),
     ]
     .boxed()
@@ -147,7 +178,15 @@ fn datagram() -> BoxedStrategy<Vec<u8>> {
 
 /// A state near the paper's cruise, often past one of the spec's limits.
 fn plausible_state() -> BoxedStrategy<FlightState> {
-    (-10.0..400.0f64, -0.1..1.5f64, -1.7..1.7f64, -1.7..1.7f64, -0.2..0.2f64, -0.2..2.0f64, prop_oneof![Just(1.0 / 120.0), -0.1..2.0f64])
+    (
+        -10.0..400.0f64,
+        -0.1..1.5f64,
+        -1.7..1.7f64,
+        -1.7..1.7f64,
+        -0.2..0.2f64,
+        -0.2..2.0f64,
+        prop_oneof![Just(1.0 / 120.0), -0.1..2.0f64],
+    )
         .prop_map(|(v, rho, alpha, beta, q, de, dt)| FlightState {
             v_m_s: v,
             rho_kg_m3: rho,
@@ -163,7 +202,8 @@ fn plausible_state() -> BoxedStrategy<FlightState> {
 
 fn request() -> BoxedStrategy<Body> {
     // Weighted towards what a daemon accepts, so that the session-opening paths are exercised.
-    let conf = prop_oneof![3 => prop::sample::select(vec!["conf1", "conf2", "conf3"]).prop_map(String::from), 1 => text()];
+    let conf =
+        prop_oneof![3 => prop::sample::select(vec!["conf1", "conf2", "conf3"]).prop_map(String::from), 1 => text()];
     let st = prop_oneof![3 => plausible_state(), 1 => state(real())];
     let damping = prop_oneof![3 => Just(vec![]), 1 => prop::collection::vec(0.0..0.5f64, 8..=9), 1 => prop::collection::vec(-0.1..0.5f64, 0..12), 1 => prop::collection::vec(any_bits(), 0..12)];
     let frame = (any::<u64>(), 0u64..4, st.clone()).prop_map(|(token, seq, state)| Frame { token, seq, state });
@@ -276,7 +316,18 @@ fn between() -> impl Strategy<Value = Between> {
 /// a refused frame to touch the session's discretization cache, it would evict or add entries.
 fn physical_state() -> BoxedStrategy<FlightState> {
     (150.0..300.0f64, 0.3..1.2f64, -0.1..0.1f64, -0.1..0.1f64, 1e-3..0.05f64)
-        .prop_map(|(v, rho, angle, rate, dt)| FlightState { v_m_s: v, rho_kg_m3: rho, alpha_rad: angle, beta_rad: -angle, p_rad_s: rate, q_rad_s: -rate, r_rad_s: rate, surfaces_rad: [angle; 8], dt_s: dt, ..Default::default() })
+        .prop_map(|(v, rho, angle, rate, dt)| FlightState {
+            v_m_s: v,
+            rho_kg_m3: rho,
+            alpha_rad: angle,
+            beta_rad: -angle,
+            p_rad_s: rate,
+            q_rad_s: -rate,
+            r_rad_s: rate,
+            surfaces_rad: [angle; 8],
+            dt_s: dt,
+            ..Default::default()
+        })
         .boxed()
 }
 
@@ -290,13 +341,25 @@ fn local_stepper() -> FlexStepper {
 /// adding and evicting cached transitions.
 fn cruise(k: u64) -> FlightState {
     let de = 0.02 + 0.01 * ((k as f64) * 0.3).sin();
-    FlightState { v_m_s: 224.6 * (0.93 + 0.007 * (k % 20) as f64), rho_kg_m3: 0.41271, alpha_rad: 0.02, q_rad_s: 0.001, surfaces_rad: [de, de, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt_s: 1.0 / 120.0, ..Default::default() }
+    FlightState {
+        v_m_s: 224.6 * (0.93 + 0.007 * (k % 20) as f64),
+        rho_kg_m3: 0.41271,
+        alpha_rad: 0.02,
+        q_rad_s: 0.001,
+        surfaces_rad: [de, de, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        dt_s: 1.0 / 120.0,
+        ..Default::default()
+    }
 }
 
 /// The spec's value limits (docs/protocol.md, code 5: every field finite and within its
 /// physical range); `dt_s` only counts for a Step.
 fn in_range(s: &FlightState, uses_dt: bool) -> bool {
-    s.named_fields().iter().zip(FlightState::ranges()).all(|((name, v), range)| v.is_finite() && (*name == "dt_s" && !uses_dt || range.check(name, *v).is_ok())) && (!uses_dt || s.dt_s > 0.0)
+    s.named_fields()
+        .iter()
+        .zip(FlightState::ranges())
+        .all(|((name, v), range)| v.is_finite() && (*name == "dt_s" && !uses_dt || range.check(name, *v).is_ok()))
+        && (!uses_dt || s.dt_s > 0.0)
 }
 
 fn bits(v: &[f64]) -> Vec<u64> {
@@ -398,7 +461,17 @@ fn fixtures() -> Vec<(&'static str, Body)> {
     let token = 0xFEDC_BA98_7654_3210;
     let frame = Frame { token, seq: 41, state: fixture_state() };
     vec![
-        ("hello", Body::Hello(Hello { nonce: 0x0123_4567_89AB_CDEF, conf: "conf1".into(), level: 2, damping: vec![0.02; 8], initial: 1, state: fixture_state() })),
+        (
+            "hello",
+            Body::Hello(Hello {
+                nonce: 0x0123_4567_89AB_CDEF,
+                conf: "conf1".into(),
+                level: 2,
+                damping: vec![0.02; 8],
+                initial: 1,
+                state: fixture_state(),
+            }),
+        ),
         ("step", Body::Step(frame)),
         ("equilibrium", Body::Equilibrium(Frame { seq: (1 << 63) + 3, ..frame })),
         ("close", Body::Close { token }),
@@ -415,7 +488,15 @@ fn fixtures() -> Vec<(&'static str, Body)> {
             }),
         ),
         ("closed", Body::Closed { token }),
-        ("error", Body::Error(ErrorReply { token, seq: 42, code: 6, message: "sequence gap: got seq 42, expected 41 — resend 41".into() })),
+        (
+            "error",
+            Body::Error(ErrorReply {
+                token,
+                seq: 42,
+                code: 6,
+                message: "sequence gap: got seq 42, expected 41 — resend 41".into(),
+            }),
+        ),
     ]
 }
 
@@ -425,8 +506,14 @@ fn check_or_bless(path: &Path, expected: &[u8], bless: bool) {
         std::fs::write(path, expected).expect("a fixture written");
         return;
     }
-    let found = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}; write it with FLEXSIM_BLESS=1 cargo test --release --test wire", path.display()));
-    assert!(found == expected, "{} differs from what the code makes: a protocol change? then FLEXSIM_BLESS=1 cargo test --release --test wire and update docs/protocol.md", path.display());
+    let found = std::fs::read(path).unwrap_or_else(|e| {
+        panic!("{}: {e}; write it with FLEXSIM_BLESS=1 cargo test --release --test wire", path.display())
+    });
+    assert!(
+        found == expected,
+        "{} differs from what the code makes: a protocol change? then FLEXSIM_BLESS=1 cargo test --release --test wire and update docs/protocol.md",
+        path.display()
+    );
 }
 
 /// `NAME.bin` is the datagram, `NAME.json` its fields (serde's layout of `Datagram`), for the

@@ -92,11 +92,15 @@ mod tests {
         for conf in ["conf1", "conf2", "conf3"] {
             let m = crate::model::AircraftModel::load_named(&dir, conf).unwrap();
             for speed_m_s in [150.0, 224.6, 300.0] {
-                let s = FlexStateSpace::new(&m, &m.damping_stable, FlowCondition { speed_m_s, density_kg_m3: 0.41271 }).unwrap();
+                let s = FlexStateSpace::new(&m, &m.damping_stable, FlowCondition { speed_m_s, density_kg_m3: 0.41271 })
+                    .unwrap();
                 for hz in [30.0, 120.0, 1000.0] {
                     let (fast, reference) = (zoh(&s.a, &s.b, 1.0 / hz), van_loan(&s.a, &s.b, 1.0 / hz));
                     let close = |x: &DMatrix<f64>, r: &DMatrix<f64>| (x - r).amax() <= 1e-12 * r.amax();
-                    assert!(close(&fast.ad, &reference.ad) && close(&fast.bd, &reference.bd), "{conf} at {speed_m_s} m/s, {hz} Hz");
+                    assert!(
+                        close(&fast.ad, &reference.ad) && close(&fast.bd, &reference.bd),
+                        "{conf} at {speed_m_s} m/s, {hz} Hz"
+                    );
                 }
             }
         }

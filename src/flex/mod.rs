@@ -36,9 +36,13 @@ pub enum FlexError {
     BadDamping { mode: usize, zeta: f64 },
     #[error("the aerodynamic mass matrix is singular at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3")]
     SingularMass { speed_m_s: f64, density_kg_m3: f64 },
-    #[error("the equations of alpha_dot and beta_dot (whose aerodynamics depend on them) are singular at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3")]
+    #[error(
+        "the equations of alpha_dot and beta_dot (whose aerodynamics depend on them) are singular at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3"
+    )]
     SingularFlowAngleRates { speed_m_s: f64, density_kg_m3: f64 },
-    #[error("no static aeroelastic equilibrium at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3 (divergence: the aerodynamic stiffness cancels the structural one)")]
+    #[error(
+        "no static aeroelastic equilibrium at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3 (divergence: the aerodynamic stiffness cancels the structural one)"
+    )]
     NoEquilibrium { speed_m_s: f64, density_kg_m3: f64 },
     #[error("the Schur decomposition of a half of the flexible model did not converge")]
     NoSchurForm,
@@ -48,7 +52,9 @@ pub enum FlexError {
     BadInput { name: &'static str, value: f64 },
     /// Only a diverging damping set (conf1's flutter set) gets here, after many seconds of
     /// exponential growth; the stepper keeps its last finite state, so an equilibrium restarts it.
-    #[error("the flexible model diverged: {what} would overflow to a non-finite value (a damping set that flutters?); the state stays at the last finite frame")]
+    #[error(
+        "the flexible model diverged: {what} would overflow to a non-finite value (a damping set that flutters?); the state stays at the last finite frame"
+    )]
     Diverged { what: &'static str },
 }
 
@@ -91,7 +97,16 @@ pub struct Surfaces {
 impl Surfaces {
     /// In the order of [`SURFACES`] (Table 5).
     pub fn to_array(self) -> [f64; 8] {
-        [self.dei_rad, self.deo_rad, self.dasi_rad, self.daso_rad, self.daai_rad, self.daao_rad, self.drl_rad, self.dru_rad]
+        [
+            self.dei_rad,
+            self.deo_rad,
+            self.dasi_rad,
+            self.daso_rad,
+            self.daai_rad,
+            self.daao_rad,
+            self.drl_rad,
+            self.dru_rad,
+        ]
     }
 
     pub fn from_array(a: [f64; 8]) -> Self {
@@ -234,8 +249,14 @@ impl FlexStateSpace {
         let c2 = c1 * c1;
         let gf = |var: FlexVar| &model.genforce_flex[var as usize];
         let mu = DVector::from_iterator(nm, model.modes.iter().map(|m| m.mu_kg_m2));
-        let stiffness = DMatrix::from_diagonal(&DVector::from_iterator(nm, model.modes.iter().map(|m| m.mu_kg_m2 * m.omega_rad_s.powi(2))));
-        let damping = DMatrix::from_diagonal(&DVector::from_iterator(nm, model.modes.iter().zip(zeta).map(|(m, z)| 2.0 * m.mu_kg_m2 * z * m.omega_rad_s)));
+        let stiffness = DMatrix::from_diagonal(&DVector::from_iterator(
+            nm,
+            model.modes.iter().map(|m| m.mu_kg_m2 * m.omega_rad_s.powi(2)),
+        ));
+        let damping = DMatrix::from_diagonal(&DVector::from_iterator(
+            nm,
+            model.modes.iter().zip(zeta).map(|(m, z)| 2.0 * m.mu_kg_m2 * z * m.omega_rad_s),
+        ));
 
         let singular = FlexError::SingularMass { speed_m_s: v, density_kg_m3: flow.density_kg_m3 };
         let m_eff = DMatrix::from_diagonal(&mu) - gf(FlexVar::EtaDdot) * (f * c2);
@@ -347,7 +368,8 @@ pub const DEFAULT_CACHED_FLOWS: usize = 16;
 
 impl CacheTolerance {
     /// Reuse only for the very same flow condition and time step: no approximation at all.
-    pub const EXACT: CacheTolerance = CacheTolerance { relative_flow: 0.0, relative_dt: 0.0, flows: DEFAULT_CACHED_FLOWS };
+    pub const EXACT: CacheTolerance =
+        CacheTolerance { relative_flow: 0.0, relative_dt: 0.0, flows: DEFAULT_CACHED_FLOWS };
 }
 
 impl Default for CacheTolerance {
@@ -386,7 +408,13 @@ mod tests {
     }
 
     fn inputs() -> RigidInputs {
-        RigidInputs { alpha_rad: 0.01, q_rad_s: 0.02, p_rad_s: 0.01, surfaces: Surfaces::elevators(0.02), ..Default::default() }
+        RigidInputs {
+            alpha_rad: 0.01,
+            q_rad_s: 0.02,
+            p_rad_s: 0.01,
+            surfaces: Surfaces::elevators(0.02),
+            ..Default::default()
+        }
     }
 
     #[test]

@@ -54,7 +54,13 @@ impl Scalars {
     pub(super) fn new(model: &AircraftModel, speed_m_s: f64, density_kg_m3: f64) -> Scalars {
         let g = &model.geometry;
         let qd = 0.5 * density_kg_m3 * speed_m_s * speed_m_s;
-        Scalars { qd, force: qd * g.sw_m2 * g.cw_m, chord: g.cw_m / (2.0 * speed_m_s), span: g.bw_m / (2.0 * speed_m_s), lag: speed_m_s / (g.cw_m / 2.0) }
+        Scalars {
+            qd,
+            force: qd * g.sw_m2 * g.cw_m,
+            chord: g.cw_m / (2.0 * speed_m_s),
+            span: g.bw_m / (2.0 * speed_m_s),
+            lag: speed_m_s / (g.cw_m / 2.0),
+        }
     }
 
     fn rate(&self, r: Rate) -> f64 {
@@ -86,7 +92,9 @@ impl Shifted {
         let d_inv: Vec<f64> = diag.iter().map(|d| 1.0 / d).collect();
         let x = DMatrix::from_fn(n, n, |i, j| d_inv[i] * m[(i, j)]);
         let (q, t) = nalgebra::Schur::try_new(x, f64::EPSILON, 10_000)?.unpack();
-        let rows = |a: &DMatrix<f64>| (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).map(|(i, j)| a[(i, j)]).collect::<Vec<f64>>();
+        let rows = |a: &DMatrix<f64>| {
+            (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).map(|(i, j)| a[(i, j)]).collect::<Vec<f64>>()
+        };
         Some(Shifted { n, q: rows(&q), t: rows(&t), d_inv })
     }
 
@@ -118,14 +126,16 @@ impl Shifted {
         }
         // (I - s T) w = w, from the bottom, a 2 x 2 block at a time where T has one; what is
         // solved already moves to the right.
-        let tail = |row: usize, from: usize, w: &[f64; N]| -> f64 { (from..n).map(|j| t[row * n + j] * w[j]).sum::<f64>() };
+        let tail =
+            |row: usize, from: usize, w: &[f64; N]| -> f64 { (from..n).map(|j| t[row * n + j] * w[j]).sum::<f64>() };
         let mut i = n;
         while i > 0 {
             let r = i - 1;
             if r > 0 && t[r * n + r - 1] != 0.0 {
                 let p = r - 1;
                 let (cp, cr) = (w[p] + s * tail(p, r + 1, &w), w[r] + s * tail(r, r + 1, &w));
-                let (a, b12, c21, d) = (1.0 - s * t[p * n + p], -s * t[p * n + r], -s * t[r * n + p], 1.0 - s * t[r * n + r]);
+                let (a, b12, c21, d) =
+                    (1.0 - s * t[p * n + p], -s * t[p * n + r], -s * t[r * n + p], 1.0 - s * t[r * n + r]);
                 let det = a * d - b12 * c21;
                 if det == 0.0 || !det.is_finite() {
                     return false;
@@ -184,13 +194,20 @@ impl Part {
     /// The symmetric and the anti-symmetric half (a half without modes is left out). None when
     /// a half's matrices have no Schur form (they always do; the iteration could fail to converge).
     pub(super) fn split(model: &AircraftModel, zeta: &[f64]) -> Option<Vec<Part>> {
-        [true, false].into_iter().filter(|symmetric| model.modes.iter().any(|m| m.symmetric == *symmetric)).map(|symmetric| Part::new(model, zeta, symmetric)).collect()
+        [true, false]
+            .into_iter()
+            .filter(|symmetric| model.modes.iter().any(|m| m.symmetric == *symmetric))
+            .map(|symmetric| Part::new(model, zeta, symmetric))
+            .collect()
     }
 
     fn new(model: &AircraftModel, zeta: &[f64], symmetric: bool) -> Option<Part> {
         let modes: Vec<usize> = (0..model.n_modes()).filter(|&i| model.modes[i].symmetric == symmetric).collect();
-        let inputs: Vec<usize> = (0..GENFORCE_COLUMNS.len()).filter(|&j| SYMMETRIC_INPUTS.contains(&GENFORCE_COLUMNS[j]) == symmetric).collect();
-        let loads: Vec<usize> = (0..LOAD_ROWS.len()).filter(|&r| SYMMETRIC_LOADS.contains(&LOAD_ROWS[r]) == symmetric).collect();
+        let inputs: Vec<usize> = (0..GENFORCE_COLUMNS.len())
+            .filter(|&j| SYMMETRIC_INPUTS.contains(&GENFORCE_COLUMNS[j]) == symmetric)
+            .collect();
+        let loads: Vec<usize> =
+            (0..LOAD_ROWS.len()).filter(|&r| SYMMETRIC_LOADS.contains(&LOAD_ROWS[r]) == symmetric).collect();
         let rates = inputs
             .iter()
             .map(|&j| match GENFORCE_COLUMNS[j] {
@@ -200,21 +217,47 @@ impl Part {
             })
             .collect();
         // Rows `rows` of the tables side by side, the columns `cols` of each.
-        let beside = |tables: &[(&DMatrix<f64>, &[usize])], rows: &[usize]| -> Vec<f64> { rows.iter().flat_map(|&i| tables.iter().flat_map(move |(t, cols)| cols.iter().map(move |&j| t[(i, j)]))).collect() };
+        let beside = |tables: &[(&DMatrix<f64>, &[usize])], rows: &[usize]| -> Vec<f64> {
+            rows.iter()
+                .flat_map(|&i| tables.iter().flat_map(move |(t, cols)| cols.iter().map(move |&j| t[(i, j)])))
+                .collect()
+        };
         let (gf, l) = (&model.genforce_flex, &model.loads);
         let var = |v: FlexVar| v as usize;
         let m = &modes[..];
         let g = &model.geometry;
         let reference = [1.0, 1.0, g.bw_m, g.cw_m, g.bw_m];
         let mu: Vec<f64> = modes.iter().map(|&i| model.modes[i].mu_kg_m2).collect();
-        let stiffness: Vec<f64> = modes.iter().map(|&i| model.modes[i].mu_kg_m2 * model.modes[i].omega_rad_s.powi(2)).collect();
+        let stiffness: Vec<f64> =
+            modes.iter().map(|&i| model.modes[i].mu_kg_m2 * model.modes[i].omega_rad_s.powi(2)).collect();
         let pick = |t: &DMatrix<f64>| DMatrix::from_fn(m.len(), m.len(), |i, j| t[(m[i], m[j])]);
         Some(Part {
             rates,
-            damping: modes.iter().map(|&i| 2.0 * model.modes[i].mu_kg_m2 * zeta[i] * model.modes[i].omega_rad_s).collect(),
-            forces: beside(&[(&gf[var(FlexVar::Eta)], m), (&gf[var(FlexVar::EtaDot)], m), (&gf[var(FlexVar::Lag1)], m), (&gf[var(FlexVar::Lag2)], m), (&model.genforce_rigid, &inputs)], m),
+            damping: modes
+                .iter()
+                .map(|&i| 2.0 * model.modes[i].mu_kg_m2 * zeta[i] * model.modes[i].omega_rad_s)
+                .collect(),
+            forces: beside(
+                &[
+                    (&gf[var(FlexVar::Eta)], m),
+                    (&gf[var(FlexVar::EtaDot)], m),
+                    (&gf[var(FlexVar::Lag1)], m),
+                    (&gf[var(FlexVar::Lag2)], m),
+                    (&model.genforce_rigid, &inputs),
+                ],
+                m,
+            ),
             accel_forces: beside(&[(&gf[var(FlexVar::EtaDdot)], m)], m),
-            load_rows: beside(&[(&l[var(FlexVar::Eta)], m), (&l[var(FlexVar::EtaDot)], m), (&l[var(FlexVar::Lag1)], m), (&l[var(FlexVar::Lag2)], m), (&l[var(FlexVar::EtaDdot)], m)], &loads),
+            load_rows: beside(
+                &[
+                    (&l[var(FlexVar::Eta)], m),
+                    (&l[var(FlexVar::EtaDot)], m),
+                    (&l[var(FlexVar::Lag1)], m),
+                    (&l[var(FlexVar::Lag2)], m),
+                    (&l[var(FlexVar::EtaDdot)], m),
+                ],
+                &loads,
+            ),
             eta_loads: beside(&[(&l[var(FlexVar::Eta)], m)], &loads),
             load_area: loads.iter().map(|&r| g.sw_m2 * reference[r]).collect(),
             lag_roots: model.flight.lag_roots.clone(),
@@ -287,7 +330,8 @@ impl Part {
         z[nm..2 * nm].iter_mut().for_each(|v| *v *= s.chord);
         let mut eta = [0.0; MAX_HALF_MODES];
         for (i, e) in eta[..nm].iter_mut().enumerate() {
-            *e = s.force * dot(&self.forces[i * (4 * nm + m)..i * (4 * nm + m) + 4 * nm], &z[..4 * nm]) - self.damping[i] * rate[i];
+            *e = s.force * dot(&self.forces[i * (4 * nm + m)..i * (4 * nm + m) + 4 * nm], &z[..4 * nm])
+                - self.damping[i] * rate[i];
         }
         if !self.statics.solve(s.force, &mut eta[..nm]) {
             return false;
@@ -305,7 +349,9 @@ impl Part {
         // (diag(mu) - qd Sw cw (cw/2V)^2 C_eta_ddot) eta_ddot = Q(eta, eta_dot, lags, u).
         let mut rhs = [0.0; MAX_HALF_MODES];
         for (i, r) in rhs[..nm].iter_mut().enumerate() {
-            *r = s.force * dot(&self.forces[i * (4 * nm + m)..(i + 1) * (4 * nm + m)], z) - self.stiffness[i] * x[i] - self.damping[i] * x[nm + i];
+            *r = s.force * dot(&self.forces[i * (4 * nm + m)..(i + 1) * (4 * nm + m)], z)
+                - self.stiffness[i] * x[i]
+                - self.damping[i] * x[nm + i];
         }
         if !self.mass.solve(s.force * s.chord * s.chord, &mut rhs[..nm]) {
             return false;
@@ -405,7 +451,14 @@ mod tests {
                 let flow = FlowCondition { speed_m_s: v, density_kg_m3: rho };
                 let whole = FlexStateSpace::new(&m, &zeta, flow).unwrap();
                 let s = Scalars::new(&m, v, rho);
-                let inputs = RigidInputs { alpha_rad: 0.03, beta_rad: -0.02, p_rad_s: 0.05, q_rad_s: -0.04, r_rad_s: 0.03, surfaces: Surfaces::from_array([0.01, -0.02, 0.03, -0.01, 0.02, 0.015, -0.03, 0.01]) };
+                let inputs = RigidInputs {
+                    alpha_rad: 0.03,
+                    beta_rad: -0.02,
+                    p_rad_s: 0.05,
+                    q_rad_s: -0.04,
+                    r_rad_s: 0.03,
+                    surfaces: Surfaces::from_array([0.01, -0.02, 0.03, -0.01, 0.02, 0.015, -0.03, 0.01]),
+                };
                 let u = inputs.to_vector().unwrap();
                 let x = DVector::from_fn(4 * nm, |i, _| 0.1 * ((i as f64) * 0.7).sin());
                 let y = &whole.c * &x + &whole.d * &u;
@@ -419,7 +472,12 @@ mod tests {
                     let mut yp = vec![0.0; p.loads.len()];
                     assert!(p.loads(&s, &xp, &up, &mut yp, &mut scratch));
                     for (k, &r) in p.loads.iter().enumerate() {
-                        assert!((yp[k] - y[r]).abs() <= 1e-10 * y.amax(), "{name} {v} {rho}: load {r}: {} vs {}", yp[k], y[r]);
+                        assert!(
+                            (yp[k] - y[r]).abs() <= 1e-10 * y.amax(),
+                            "{name} {v} {rho}: load {r}: {} vs {}",
+                            yp[k],
+                            y[r]
+                        );
                     }
                     let mut eta = vec![0.0; pm];
                     assert!(p.static_eta(&s, &up, &mut eta, &mut scratch));
@@ -438,7 +496,10 @@ mod tests {
                     let a = p.state_matrix(&s).unwrap();
                     for r in 0..p.n_states() {
                         for c in 0..p.n_states() {
-                            assert!((a[(r, c)] - whole.a[(global(r), global(c))]).abs() <= 1e-12 * whole.a.amax(), "{name}: A[{r}, {c}]");
+                            assert!(
+                                (a[(r, c)] - whole.a[(global(r), global(c))]).abs() <= 1e-12 * whole.a.amax(),
+                                "{name}: A[{r}, {c}]"
+                            );
                         }
                     }
                 }

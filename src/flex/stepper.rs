@@ -20,8 +20,10 @@ use std::sync::Arc;
 
 use nalgebra::DVector;
 
-use super::part::{Part, Scalars, MAX_HALF_MODES};
-use super::{check_damping, CacheTolerance, FlexError, FlowCondition, FrameOutput, Level, Loads, RigidInputs, N_FLEX_INPUTS};
+use super::part::{MAX_HALF_MODES, Part, Scalars};
+use super::{
+    CacheTolerance, FlexError, FlowCondition, FrameOutput, Level, Loads, N_FLEX_INPUTS, RigidInputs, check_damping,
+};
 use crate::model::AircraftModel;
 
 /// Advances one aircraft's flexible states frame by frame (one per session or run).
@@ -132,7 +134,20 @@ impl FlexStepper {
         let scratch = vec![0.0; parts.iter().map(Part::scratch_len).max().unwrap_or(0)];
         let n = parts.iter().map(Part::n_states).max().unwrap_or(0);
         let z = vec![0.0; 3 * n];
-        Ok(FlexStepper { model, level, tolerance: CacheTolerance::default(), parts, next: snapshot.clone(), now: snapshot, stepped: false, cache: Vec::new(), discretizations: 0, scratch, x1: vec![0.0; n], z })
+        Ok(FlexStepper {
+            model,
+            level,
+            tolerance: CacheTolerance::default(),
+            parts,
+            next: snapshot.clone(),
+            now: snapshot,
+            stepped: false,
+            cache: Vec::new(),
+            discretizations: 0,
+            scratch,
+            x1: vec![0.0; n],
+            z,
+        })
     }
 
     /// The same stepper with another cache tolerance (`CacheTolerance::EXACT`: a transition is
@@ -159,7 +174,8 @@ impl FlexStepper {
     /// dAd/drho] per half): what a session's size is made of (conf3 at 16 flows: 252 kB; the
     /// rest of a stepper is some 10 kB).
     pub fn max_cache_bytes(&self) -> usize {
-        let entry: usize = self.parts.iter().map(|p| 3 * p.n_states() * p.n_states() * std::mem::size_of::<f64>()).sum();
+        let entry: usize =
+            self.parts.iter().map(|p| 3 * p.n_states() * p.n_states() * std::mem::size_of::<f64>()).sum();
         entry * self.tolerance.flows
     }
 
@@ -183,13 +199,20 @@ impl FlexStepper {
 
     /// The flow condition halfway from the last frame to one at `flow`, where a frame's transition is taken.
     fn mid_flow(&self, flow: FlowCondition) -> FlowCondition {
-        FlowCondition { speed_m_s: 0.5 * (self.now.flow.speed_m_s + flow.speed_m_s), density_kg_m3: 0.5 * (self.now.flow.density_kg_m3 + flow.density_kg_m3) }
+        FlowCondition {
+            speed_m_s: 0.5 * (self.now.flow.speed_m_s + flow.speed_m_s),
+            density_kg_m3: 0.5 * (self.now.flow.density_kg_m3 + flow.density_kg_m3),
+        }
     }
 
     /// The cached transition that serves a frame at `mid` over `elapsed`, the newest first.
     fn cached(&self, mid: FlowCondition, elapsed: f64) -> Option<usize> {
         let t = self.tolerance;
-        self.cache.iter().rposition(|c| near(mid.speed_m_s, c.flow.speed_m_s, t.relative_flow) && near(mid.density_kg_m3, c.flow.density_kg_m3, t.relative_flow) && near(elapsed, c.dt_s, t.relative_dt))
+        self.cache.iter().rposition(|c| {
+            near(mid.speed_m_s, c.flow.speed_m_s, t.relative_flow)
+                && near(mid.density_kg_m3, c.flow.density_kg_m3, t.relative_flow)
+                && near(elapsed, c.dt_s, t.relative_dt)
+        })
     }
 
     /// Starts from the static aeroelastic equilibrium of a rigid state (zero at the rigid level).
@@ -239,7 +262,13 @@ impl FlexStepper {
 
     /// A frame `elapsed_s` after the last one, the next expected `dt_next_s` later (a real-time
     /// host's time stamps).
-    pub fn step_after(&mut self, flow: FlowCondition, inputs: &RigidInputs, elapsed_s: f64, dt_next_s: f64) -> Result<FrameOutput, FlexError> {
+    pub fn step_after(
+        &mut self,
+        flow: FlowCondition,
+        inputs: &RigidInputs,
+        elapsed_s: f64,
+        dt_next_s: f64,
+    ) -> Result<FrameOutput, FlexError> {
         check_time_step(elapsed_s)?;
         self.frame(flow, inputs, Some(elapsed_s), dt_next_s)
     }
@@ -277,14 +306,25 @@ impl FlexStepper {
     /// input at a constant flow condition. Only Ad comes from the cache (at the mid-frame flow
     /// condition, corrected to first order for its distance from the cached one), and it acts
     /// only on what is left once the equilibrium and its quasi-steady lag are taken out.
-    fn frame(&mut self, flow: FlowCondition, inputs: &RigidInputs, elapsed_s: Option<f64>, dt_next_s: f64) -> Result<FrameOutput, FlexError> {
+    fn frame(
+        &mut self,
+        flow: FlowCondition,
+        inputs: &RigidInputs,
+        elapsed_s: Option<f64>,
+        dt_next_s: f64,
+    ) -> Result<FrameOutput, FlexError> {
         // Checked before anything changes, so that an error leaves the stepper as it was.
         flow.check()?;
         check_time_step(dt_next_s)?;
         let u = inputs.checked()?;
         let elapsed = elapsed_s.unwrap_or(self.now.dt_next_s);
         if self.level == Level::Rigid {
-            return Ok(FrameOutput { loads: Loads::default(), loads_next: Loads::default(), eta: vec![0.0; self.model.n_modes()], eta_dot: vec![0.0; self.model.n_modes()] });
+            return Ok(FrameOutput {
+                loads: Loads::default(),
+                loads_next: Loads::default(),
+                eta: vec![0.0; self.model.n_modes()],
+                eta_dot: vec![0.0; self.model.n_modes()],
+            });
         }
         let s = Scalars::new(&self.model, flow.speed_m_s, flow.density_kg_m3);
         self.statics(&s, flow, &u)?;
@@ -312,11 +352,15 @@ impl FlexStepper {
                 // A^-1 at the mid-frame flow condition.
                 let x1 = &mut self.x1[..n];
                 if !p.rate_response(&mid_scalars, &self.z[..nm], x1, &mut self.scratch) {
-                    return Err(FlexError::NoEquilibrium { speed_m_s: mid.speed_m_s, density_kg_m3: mid.density_kg_m3 });
+                    return Err(FlexError::NoEquilibrium {
+                        speed_m_s: mid.speed_m_s,
+                        density_kg_m3: mid.density_kg_m3,
+                    });
                 }
                 // The corrected transition [Ad | dAd/dV | dAd/drho] applied to
                 // [e; (V - V0) e; (rho - rho0) e].
-                let (dv, drho) = (mid.speed_m_s - transition.flow.speed_m_s, mid.density_kg_m3 - transition.flow.density_kg_m3);
+                let (dv, drho) =
+                    (mid.speed_m_s - transition.flow.speed_m_s, mid.density_kg_m3 - transition.flow.density_kg_m3);
                 let (e, by_flow) = self.z[..3 * n].split_at_mut(n);
                 for ((e, x), x1) in e.iter_mut().zip(&now.x[h]).zip(x1.iter()) {
                     *e = x - x1;
@@ -423,7 +467,9 @@ fn discretize(model: &AircraftModel, parts: &[Part], flow: FlowCondition, dt_s: 
     let halves = parts
         .iter()
         .map(|p| {
-            let ad = |v: f64, rho: f64| p.state_matrix(&Scalars::new(model, v, rho)).map(|a| (a * dt_s).exp()).ok_or(singular.clone());
+            let ad = |v: f64, rho: f64| {
+                p.state_matrix(&Scalars::new(model, v, rho)).map(|a| (a * dt_s).exp()).ok_or(singular.clone())
+            };
             // Central differences: off by (FD_STEP)^2 of the third derivative, 1e-8 relative,
             // and by rounding of 1e-16 / FD_STEP.
             let (hv, hr) = (FD_STEP * v, FD_STEP * rho);
@@ -457,7 +503,7 @@ fn check_time_step(dt_s: f64) -> Result<(), FlexError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::flex::{FlexStateSpace, Surfaces, DEFAULT_CACHED_FLOWS};
+    use crate::flex::{DEFAULT_CACHED_FLOWS, FlexStateSpace, Surfaces};
     use std::path::Path;
 
     fn conf(name: &str) -> Arc<AircraftModel> {
@@ -483,7 +529,13 @@ mod tests {
     }
 
     fn inputs() -> RigidInputs {
-        RigidInputs { alpha_rad: 0.01, q_rad_s: 0.02, p_rad_s: 0.01, surfaces: Surfaces::elevators(0.02), ..Default::default() }
+        RigidInputs {
+            alpha_rad: 0.01,
+            q_rad_s: 0.02,
+            p_rad_s: 0.01,
+            surfaces: Surfaces::elevators(0.02),
+            ..Default::default()
+        }
     }
 
     /// A smooth manoeuvre of every input, symmetric and anti-symmetric, at time t.
@@ -495,7 +547,16 @@ mod tests {
             p_rad_s: 0.02 * c,
             q_rad_s: 0.03 * (3.0 * t).cos(),
             r_rad_s: -0.01 * s,
-            surfaces: Surfaces::from_array([0.01 * s, 0.012 * s, 0.004 * c, -0.003 * s, 0.01 * c, 0.008 * c, -0.006 * s, 0.005 * s]),
+            surfaces: Surfaces::from_array([
+                0.01 * s,
+                0.012 * s,
+                0.004 * c,
+                -0.003 * s,
+                0.01 * c,
+                0.008 * c,
+                -0.006 * s,
+                0.005 * s,
+            ]),
         }
     }
 
@@ -513,11 +574,16 @@ mod tests {
     fn fly(s: &mut FlexStepper, hz: f64, t_end: f64, flow: impl Fn(f64) -> FlowCondition) -> Vec<(f64, FrameOutput)> {
         let dt = 1.0 / hz;
         s.set_equilibrium(flow(0.0), &smooth(0.0)).unwrap();
-        (0..=(t_end * hz).round() as usize).map(|k| (k as f64 * dt, s.step(flow(k as f64 * dt), &smooth(k as f64 * dt), dt).unwrap())).collect()
+        (0..=(t_end * hz).round() as usize)
+            .map(|k| (k as f64 * dt, s.step(flow(k as f64 * dt), &smooth(k as f64 * dt), dt).unwrap()))
+            .collect()
     }
 
     fn moving(t: f64) -> FlowCondition {
-        FlowCondition { speed_m_s: 224.6 + 2.0 * (0.7 * t).sin(), density_kg_m3: 0.41271 * (1.0 + 0.003 * (0.5 * t).cos()) }
+        FlowCondition {
+            speed_m_s: 224.6 + 2.0 * (0.7 * t).sin(),
+            density_kg_m3: 0.41271 * (1.0 + 0.003 * (0.5 * t).cos()),
+        }
     }
 
     #[test]
@@ -539,7 +605,10 @@ mod tests {
             assert!((a - b).abs() < 1e-6 * (1.0 + b.abs()), "{a} vs {b}");
         }
         assert!((d.loads.pitch_n_m - q.loads.pitch_n_m).abs() < 1e-3 * q.loads.pitch_n_m.abs());
-        assert!((d.loads_next.pitch_n_m - d.loads.pitch_n_m).abs() < 1e-9 * q.loads.pitch_n_m.abs(), "steady: nothing to extrapolate");
+        assert!(
+            (d.loads_next.pitch_n_m - d.loads.pitch_n_m).abs() < 1e-9 * q.loads.pitch_n_m.abs(),
+            "steady: nothing to extrapolate"
+        );
     }
 
     #[test]
@@ -552,7 +621,13 @@ mod tests {
         // The first frame starts there; at the same inputs nothing moves.
         for _ in 0..100 {
             let f = dynamic.step(cruise(), &inputs(), 0.01).unwrap();
-            for (a, b) in f.loads.to_array().iter().zip(e.loads.to_array()).chain(f.loads_next.to_array().iter().zip(e.loads.to_array())) {
+            for (a, b) in f
+                .loads
+                .to_array()
+                .iter()
+                .zip(e.loads.to_array())
+                .chain(f.loads_next.to_array().iter().zip(e.loads.to_array()))
+            {
                 assert!((a - b).abs() <= 1e-9 * e.loads.pitch_n_m.abs(), "{a} vs {b}");
             }
         }
@@ -637,7 +712,10 @@ mod tests {
     fn a_run_through_a_moving_flow_converges() {
         for name in ["conf1", "conf3"] {
             let e = errors(name, moving);
-            let scale = fly(&mut exact(name, Level::Dynamic), 120.0, 2.0, moving).iter().map(|(_, f)| f.loads.pitch_n_m.abs()).fold(0.0, f64::max);
+            let scale = fly(&mut exact(name, Level::Dynamic), 120.0, 2.0, moving)
+                .iter()
+                .map(|(_, f)| f.loads.pitch_n_m.abs())
+                .fold(0.0, f64::max);
             for w in e.windows(2) {
                 assert!(w[0][0] / w[1][0] > 3.6, "{name}: eta1: {e:?}");
                 assert!(w[0][1] / w[1][1] > 2.5 && w[0][2] / w[1][2] > 2.5, "{name}: dM: {e:?}");
@@ -649,7 +727,12 @@ mod tests {
     /// A ramp at a constant flow condition is what the first-order hold holds exactly.
     #[test]
     fn a_ramp_is_exact_at_every_frame_rate() {
-        let ramp = |t: f64| RigidInputs { alpha_rad: 0.01 + 0.02 * t, surfaces: Surfaces::elevators(-0.01 * t), p_rad_s: 0.01 * t, ..Default::default() };
+        let ramp = |t: f64| RigidInputs {
+            alpha_rad: 0.01 + 0.02 * t,
+            surfaces: Surfaces::elevators(-0.01 * t),
+            p_rad_s: 0.01 * t,
+            ..Default::default()
+        };
         let run = |hz: f64| {
             let mut s = stepper("conf3", Level::Dynamic);
             s.set_equilibrium(cruise(), &ramp(0.0)).unwrap();
@@ -702,7 +785,8 @@ mod tests {
         // frames through four airspeeds and back, each transition kept with 16, some computed
         // again with 2.
         let fly = |flows: usize| {
-            let mut s = stepper("conf1", Level::Dynamic).with_cache_tolerance(CacheTolerance { flows, ..CacheTolerance::default() });
+            let mut s = stepper("conf1", Level::Dynamic)
+                .with_cache_tolerance(CacheTolerance { flows, ..CacheTolerance::default() });
             let start = s.discretizations();
             for v in [200.0, 210.0, 220.0, 230.0, 200.0, 210.0, 220.0, 230.0] {
                 s.step(FlowCondition { speed_m_s: v, ..cruise() }, &inputs(), 0.01).unwrap();
@@ -729,7 +813,10 @@ mod tests {
             let mut s = stepper("conf1", level);
             for k in 0..400u32 {
                 let t = f64::from(k) * 0.01;
-                let flow = FlowCondition { speed_m_s: 224.6 * (1.0 + 0.05 * (0.7 * t).sin()), density_kg_m3: 0.41271 * (1.0 + 0.01 * (3.0 * t).sin()) };
+                let flow = FlowCondition {
+                    speed_m_s: 224.6 * (1.0 + 0.05 * (0.7 * t).sin()),
+                    density_kg_m3: 0.41271 * (1.0 + 0.01 * (3.0 * t).sin()),
+                };
                 let dt = if k % 97 < 50 { 0.01 } else { 0.02 };
                 let (predicted, before) = (s.would_discretize(flow, None), s.discretizations());
                 s.step(flow, &smooth(t), dt).unwrap();
@@ -756,7 +843,10 @@ mod tests {
             let flow = FlowCondition { speed_m_s: 224.6 + 0.5 * k as f64, ..cruise() };
             if k % 7 == 3 {
                 assert!(matches!(s.step(cruise(), &nan, dt), Err(FlexError::BadInput { name: "alpha", .. })));
-                assert_eq!(s.step(FlowCondition { speed_m_s: 0.0, ..cruise() }, &smooth(t), dt), Err(FlexError::BadSpeed(0.0)));
+                assert_eq!(
+                    s.step(FlowCondition { speed_m_s: 0.0, ..cruise() }, &smooth(t), dt),
+                    Err(FlexError::BadSpeed(0.0))
+                );
                 assert_eq!(s.step(cruise(), &smooth(t), -1.0), Err(FlexError::BadTimeStep(-1.0)));
                 assert!(s.step_after(far, &smooth(t), f64::INFINITY, dt).is_err());
             }
@@ -777,7 +867,15 @@ mod tests {
         let error = loop {
             match s.step(cruise(), &inputs(), 1.0) {
                 Ok(out) => {
-                    assert!(out.loads.to_array().iter().chain(&out.loads_next.to_array()).chain(&out.eta).chain(&out.eta_dot).all(|v| v.is_finite()));
+                    assert!(
+                        out.loads
+                            .to_array()
+                            .iter()
+                            .chain(&out.loads_next.to_array())
+                            .chain(&out.eta)
+                            .chain(&out.eta_dot)
+                            .all(|v| v.is_finite())
+                    );
                     frames += 1;
                     assert!(frames < 5000, "no divergence");
                 }

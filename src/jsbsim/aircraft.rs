@@ -9,14 +9,13 @@
 
 use std::path::PathBuf;
 
-use crate::model::{AircraftModel, Coef, RIGID_COLUMNS, SURFACES};
 use super::property;
-use super::xml::{num, Xml};
+use super::xml::{Xml, num};
+use crate::model::{AircraftModel, Coef, RIGID_COLUMNS, SURFACES};
 
 /// Exact unit conversions (international foot and pound). JSBSim's own `unit=` table is rounded
 /// in places (KG*M2 to SLUG*FT2 by 1.35594, 0.009 % off), so inertias are converted here.
 use crate::units;
-
 
 /// Largest pilot deflections (not in the paper, which gives none): full stick or pedal.
 pub const ELEVATOR_MAX_DEG: f64 = 20.0;
@@ -80,9 +79,15 @@ pub fn generate(model: &AircraftModel) -> Vec<AircraftFile> {
     vec![
         AircraftFile { relative_path: dir.join(format!("{}.xml", model.name)), text: aircraft_xml(model, None) },
         AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
-        AircraftFile { relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")), text: thruster_xml(model) },
+        AircraftFile {
+            relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")),
+            text: thruster_xml(model),
+        },
         AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
-        AircraftFile { relative_path: dir.join("Systems").join(format!("{INTEGRATORS_FILE}.xml")), text: integrators_system_xml(model) },
+        AircraftFile {
+            relative_path: dir.join("Systems").join(format!("{INTEGRATORS_FILE}.xml")),
+            text: integrators_system_xml(model),
+        },
     ]
 }
 
@@ -131,18 +136,25 @@ fn fileheader(x: &mut Xml, m: &AircraftModel, native: bool) {
     } else {
         "set every frame by the flexsim bridge"
     };
-    x.leaf("description", &[], &format!(
-        "{}: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama \
+    x.leaf(
+        "description",
+        &[],
+        &format!(
+            "{}: the rigid part of the conceptual flexible medium civil jet of da Silva, Paglione and Yoneyama \
          (rigid aerodynamics of Eq 65, Tables 1, 4, 5, 6, 8; thrust as derived in docs/thrust.md). The flexible \
          increments dL, dY, dRoll, dM, dN enter through external_reactions, {how}.",
-        m.name
-    ));
-    x.empty("reference", &[
-        ("refID", "daSilva"),
-        ("author", "A. L. da Silva, P. Paglione, T. Yoneyama"),
-        ("title", "Conceptual Flexible Aircraft Model for Modeling, Analysis and Control Studies (AIAA)"),
-        ("date", "2010"),
-    ]);
+            m.name
+        ),
+    );
+    x.empty(
+        "reference",
+        &[
+            ("refID", "daSilva"),
+            ("author", "A. L. da Silva, P. Paglione, T. Yoneyama"),
+            ("title", "Conceptual Flexible Aircraft Model for Modeling, Analysis and Control Studies (AIAA)"),
+            ("date", "2010"),
+        ],
+    );
     x.close("fileheader");
 }
 
@@ -175,7 +187,10 @@ fn mass_balance(x: &mut Xml, m: &AircraftModel) {
     x.comment(&format!(
         "Table 8 in kg m^2: Ixx {}, Iyy {}, Izz {}, Ixz {} (integral of x z dm); written in SLUG*FT2, converted \
          exactly, because JSBSim's KG*M2 factor is rounded. Constant mass: no fuel, no point masses.",
-        num(k.ixx_kg_m2), num(k.iyy_kg_m2), num(k.izz_kg_m2), num(k.ixz_kg_m2)
+        num(k.ixx_kg_m2),
+        num(k.iyy_kg_m2),
+        num(k.izz_kg_m2),
+        num(k.ixz_kg_m2)
     ));
     x.num("ixx", Some("SLUG*FT2"), slug_ft2(k.ixx_kg_m2));
     x.num("iyy", Some("SLUG*FT2"), slug_ft2(k.iyy_kg_m2));
@@ -196,7 +211,10 @@ fn propulsion(x: &mut Xml, m: &AircraftModel) {
         "Not from the paper (docs/thrust.md): T = throttle * {} N * (rho / {} kg/m^3)^{} along body x, on the thrust \
          line z = {} m. The electric engine and direct thruster give power-proportional thrust, exactly linear in \
          the throttle position; the Throttle channel below sets that position to throttle-cmd times the density lapse.",
-        num(p.max_thrust_n), num(p.rho_ref_kg_m3), num(p.density_exponent), num(p.thrust_line_z_m)
+        num(p.max_thrust_n),
+        num(p.rho_ref_kg_m3),
+        num(p.density_exponent),
+        num(p.thrust_line_z_m)
     ));
     x.open("engine", &[("file", ENGINE_FILE)]);
     x.open("thruster", &[("file", THRUSTER_FILE)]);
@@ -388,7 +406,8 @@ fn throttle_channel(x: &mut Xml, m: &AircraftModel) {
         "Thrust lapse (rho / rho_ref)^{} with rho_ref = {} kg/m^3 in slug/ft^3; the engine's throttle position is \
          the command times the lapse, so thrust-lbs = throttle-cmd * Tmax * lapse and JSBSim's trim still moves \
          fcs/throttle-cmd-norm.",
-        num(p.density_exponent), num(p.rho_ref_kg_m3)
+        num(p.density_exponent),
+        num(p.rho_ref_kg_m3)
     ));
     x.open("fcs_function", &[("name", property::THRUST_LAPSE)]);
     x.open("function", &[]);
@@ -456,9 +475,17 @@ fn aerodynamics(x: &mut Xml, m: &AircraftModel) {
             if value == 0.0 {
                 continue;
             }
-            let name = if *column == "0" { format!("aero/coefficient/{coef}0") } else { format!("aero/coefficient/{coef}_{column}") };
+            let name = if *column == "0" {
+                format!("aero/coefficient/{coef}0")
+            } else {
+                format!("aero/coefficient/{coef}_{column}")
+            };
             x.open("function", &[("name", &name)]);
-            x.leaf("description", &[], &format!("{coef} {column} = {} (Table {})", num(value), if j < 8 { 4 } else { 5 }));
+            x.leaf(
+                "description",
+                &[],
+                &format!("{coef} {column} = {} (Table {})", num(value), if j < 8 { 4 } else { 5 }),
+            );
             x.open("product", &[]);
             x.leaf("property", &[], "aero/qbar-area");
             if let Some(l) = length {
@@ -481,7 +508,8 @@ fn aerodynamics(x: &mut Xml, m: &AircraftModel) {
 /// with the accelerations extrapolated from the two frames before. Functions at the
 /// aerodynamics' top level run before its axes, in the order written.
 fn flow_angle_rates(x: &mut Xml) {
-    let (u, v, w, vt) = ("velocities/u-aero-fps", "velocities/v-aero-fps", "velocities/w-aero-fps", "velocities/vt-fps");
+    let (u, v, w, vt) =
+        ("velocities/u-aero-fps", "velocities/v-aero-fps", "velocities/w-aero-fps", "velocities/vt-fps");
     let ex = property::body_accel_extrapolated_ft_s2;
     x.comment(
         "alpha_dot and beta_dot for Eq 65 from this frame's velocities and the body accelerations extrapolated to \
@@ -584,7 +612,8 @@ pub(super) fn engine_xml(m: &AircraftModel) -> String {
     let p = &m.propulsion;
     x.comment(&format!(
         "Full-throttle thrust {} N ({} lbf): power = thrust_lbf / 550 * 745.7 W, JSBSim's direct-thruster conversion.",
-        num(p.max_thrust_n), num(p.max_thrust_n / units::N_PER_LBF)
+        num(p.max_thrust_n),
+        num(p.max_thrust_n / units::N_PER_LBF)
     ));
     x.open("electric_engine", &[("name", "flexsim-thrust")]);
     x.num("power", Some("WATTS"), engine_power_w(p.max_thrust_n));
@@ -643,7 +672,9 @@ pub(super) fn cruise_xml(m: &AircraftModel) -> String {
         "The paper's flight condition: V = {} m/s at geopotential altitude {} m, i.e. {} m geometric in JSBSim's \
          atmosphere; straight and level, heading north, full trim requested (the bridge makes it the coupled \
          trim). On the aircraft's flat, non-rotating planet the place does not matter.",
-        num(f.speed_m_s), num(f.altitude_m), num(h_m)
+        num(f.speed_m_s),
+        num(f.altitude_m),
+        num(h_m)
     ));
     x.open("initialize", &[("name", CRUISE_IC)]);
     x.num("latitude", Some("DEG"), 0.0);

@@ -80,12 +80,20 @@ pub fn state_properties() -> Vec<&'static str> {
 /// The properties of the generated aircraft's `<input>`, in the order of a reply's values
 /// (after its stamp): the host time answered, the five loads (lbf, lbf ft), eta_1..eta_n.
 pub fn loads_properties(n_modes: usize) -> Vec<String> {
-    let loads = [property::FLEX_LIFT_LBF, property::FLEX_SIDE_LBF, property::FLEX_ROLL_LBFFT, property::FLEX_PITCH_LBFFT, property::FLEX_YAW_LBFFT];
-    std::iter::once(LOADS_TIME.to_string()).chain(loads.iter().map(|s| s.to_string())).chain((1..=n_modes).map(eta_property)).collect()
+    let loads = [
+        property::FLEX_LIFT_LBF,
+        property::FLEX_SIDE_LBF,
+        property::FLEX_ROLL_LBFFT,
+        property::FLEX_PITCH_LBFFT,
+        property::FLEX_YAW_LBFFT,
+    ];
+    std::iter::once(LOADS_TIME.to_string())
+        .chain(loads.iter().map(|s| s.to_string()))
+        .chain((1..=n_modes).map(eta_property))
+        .collect()
 }
 
 /// N of a configuration named confN.
 pub fn conf_number(name: &str) -> Option<u32> {
     name.strip_prefix("conf")?.parse().ok()
 }
-

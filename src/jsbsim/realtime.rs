@@ -4,7 +4,10 @@
 
 use std::path::PathBuf;
 
-use super::aircraft::{aircraft_xml, cruise_xml, engine_xml, integrators_system_xml, thruster_xml, AircraftFile, CRUISE_IC, ENGINE_FILE, INTEGRATORS_FILE, THRUSTER_FILE};
+use super::aircraft::{
+    AircraftFile, CRUISE_IC, ENGINE_FILE, INTEGRATORS_FILE, THRUSTER_FILE, aircraft_xml, cruise_xml, engine_xml,
+    integrators_system_xml, thruster_xml,
+};
 use super::exchange;
 use super::xml::Xml;
 use crate::model::AircraftModel;
@@ -22,7 +25,11 @@ pub struct NativeSockets {
 
 impl Default for NativeSockets {
     fn default() -> Self {
-        NativeSockets { listener_host: "127.0.0.1".into(), state_port: exchange::DEFAULT_STATE_PORT, loads_port: exchange::DEFAULT_LOADS_PORT }
+        NativeSockets {
+            listener_host: "127.0.0.1".into(),
+            state_port: exchange::DEFAULT_STATE_PORT,
+            loads_port: exchange::DEFAULT_LOADS_PORT,
+        }
     }
 }
 
@@ -37,11 +44,20 @@ pub fn generate_native(model: &AircraftModel, sockets: &NativeSockets) -> Vec<Ai
     let name = native_name(model);
     let dir = PathBuf::from("aircraft").join(&name);
     vec![
-        AircraftFile { relative_path: dir.join(format!("{name}.xml")), text: aircraft_xml(model, Some((&name, &|x: &mut Xml| native_exchange(x, model, sockets)))) },
+        AircraftFile {
+            relative_path: dir.join(format!("{name}.xml")),
+            text: aircraft_xml(model, Some((&name, &|x: &mut Xml| native_exchange(x, model, sockets)))),
+        },
         AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
-        AircraftFile { relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")), text: thruster_xml(model) },
+        AircraftFile {
+            relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")),
+            text: thruster_xml(model),
+        },
         AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
-        AircraftFile { relative_path: dir.join("Systems").join(format!("{INTEGRATORS_FILE}.xml")), text: integrators_system_xml(model) },
+        AircraftFile {
+            relative_path: dir.join("Systems").join(format!("{INTEGRATORS_FILE}.xml")),
+            text: integrators_system_xml(model),
+        },
         AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) },
     ]
 }
@@ -54,7 +70,11 @@ fn native_exchange(x: &mut Xml, m: &AircraftModel, s: &NativeSockets) {
          each frame JSBSim sends \
          its state to {host}:{state} and reads the loads the listener sends to port {loads}. {echo} carries back the \
          host time of the state each applied reply answers; {conf} names the configuration.",
-        host = s.listener_host, state = s.state_port, loads = s.loads_port, echo = exchange::LOADS_TIME, conf = exchange::CONF_NUMBER
+        host = s.listener_host,
+        state = s.state_port,
+        loads = s.loads_port,
+        echo = exchange::LOADS_TIME,
+        conf = exchange::CONF_NUMBER
     ));
     x.open("system", &[("name", "flexsim native exchange")]);
     x.leaf("property", &[("value", "-1")], exchange::LOADS_TIME);
@@ -65,9 +85,20 @@ fn native_exchange(x: &mut Xml, m: &AircraftModel, s: &NativeSockets) {
     }
     x.close("system");
     let rate = exchange::SOCKET_RATE_HZ.to_string();
-    let (state_port, loads_port, precision) = (s.state_port.to_string(), s.loads_port.to_string(), exchange::STATE_PRECISION.to_string());
+    let (state_port, loads_port, precision) =
+        (s.state_port.to_string(), s.loads_port.to_string(), exchange::STATE_PRECISION.to_string());
     x.comment("Captions are the property names: JSBSim's own labels keep only the last part of a name.");
-    x.open("output", &[("type", "SOCKET"), ("protocol", "UDP"), ("name", &s.listener_host), ("port", &state_port), ("rate", &rate), ("precision", &precision)]);
+    x.open(
+        "output",
+        &[
+            ("type", "SOCKET"),
+            ("protocol", "UDP"),
+            ("name", &s.listener_host),
+            ("port", &state_port),
+            ("rate", &rate),
+            ("precision", &precision),
+        ],
+    );
     for p in exchange::state_properties() {
         x.leaf("property", &[("caption", p)], p);
     }
@@ -87,11 +118,15 @@ fn flightgear_set_xml(m: &AircraftModel, s: &NativeSockets) -> String {
     let name = native_name(m);
     x.open("PropertyList", &[]);
     x.open("sim", &[]);
-    x.leaf("description", &[], &format!(
-        "{}: the flexible aircraft of da Silva, Paglione and Yoneyama; run `flexsim serve-native --conf {}` \
+    x.leaf(
+        "description",
+        &[],
+        &format!(
+            "{}: the flexible aircraft of da Silva, Paglione and Yoneyama; run `flexsim serve-native --conf {}` \
          (state lines to {}:{}, loads to port {})",
-        name, m.name, s.listener_host, s.state_port, s.loads_port
-    ));
+            name, m.name, s.listener_host, s.state_port, s.loads_port
+        ),
+    );
     x.leaf("author", &[], "flexsim gen-aircraft");
     x.leaf("flight-model", &[], "jsb");
     x.leaf("aero", &[], &name);
@@ -99,4 +134,3 @@ fn flightgear_set_xml(m: &AircraftModel, s: &NativeSockets) -> String {
     x.close("PropertyList");
     x.text
 }
-

@@ -8,15 +8,15 @@
 use std::fmt::Write;
 use std::path::PathBuf;
 
-use crate::reference::analysis::{trim_at_paper_condition, AnalysisError};
-use crate::reference::coupled::CoupledModel;
 use crate::flex::{FlexStateSpace, Level, Loads};
 use crate::jsbsim::aircraft::AircraftFile;
 use crate::jsbsim::property;
 use crate::jsbsim::realtime::native_name;
-use crate::units;
 use crate::model::AircraftModel;
+use crate::reference::analysis::{AnalysisError, trim_at_paper_condition};
+use crate::reference::coupled::CoupledModel;
 use crate::reference::rigid::ThrustCoupling;
+use crate::units;
 
 /// JSBSim's default rate, and the frame rate of every script.
 const FRAME_HZ: f64 = 120.0;
@@ -54,12 +54,22 @@ struct Manoeuvre {
 }
 
 const MANOEUVRES: [Manoeuvre; 5] = [
-    Manoeuvre { file: "cruise", title: "cruise at the paper's condition, 60 s hands-off", duration_s: 60.0, changes: &[], setup: &[] },
+    Manoeuvre {
+        file: "cruise",
+        title: "cruise at the paper's condition, 60 s hands-off",
+        duration_s: 60.0,
+        changes: &[],
+        setup: &[],
+    },
     Manoeuvre {
         file: "elevator_doublet",
         title: "elevator doublet of 1 deg (nose up first), 1 s each way",
         duration_s: 20.0,
-        changes: &[(1.0, "fcs/elevator-cmd-norm", -0.05), (2.0, "fcs/elevator-cmd-norm", 0.05), (3.0, "fcs/elevator-cmd-norm", 0.0)],
+        changes: &[
+            (1.0, "fcs/elevator-cmd-norm", -0.05),
+            (2.0, "fcs/elevator-cmd-norm", 0.05),
+            (3.0, "fcs/elevator-cmd-norm", 0.0),
+        ],
         setup: &[],
     },
     Manoeuvre {
@@ -73,7 +83,11 @@ const MANOEUVRES: [Manoeuvre; 5] = [
         file: "rudder_doublet",
         title: "rudder doublet of 2.5 deg (nose right first), 1 s each way",
         duration_s: 20.0,
-        changes: &[(1.0, "fcs/rudder-cmd-norm", -0.1), (2.0, "fcs/rudder-cmd-norm", 0.1), (3.0, "fcs/rudder-cmd-norm", 0.0)],
+        changes: &[
+            (1.0, "fcs/rudder-cmd-norm", -0.1),
+            (2.0, "fcs/rudder-cmd-norm", 0.1),
+            (3.0, "fcs/rudder-cmd-norm", 0.0),
+        ],
         setup: &[],
     },
     Manoeuvre {
@@ -188,10 +202,12 @@ mod tests {
         let m = AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), "conf3").unwrap();
         let s = scripts(&m);
         assert_eq!(s.len(), 5);
-        assert!(s.iter().all(|f| f.relative_path.to_string_lossy().starts_with("scripts/conf3_") && f.text.contains("<use aircraft=\"conf3\"")));
+        assert!(s.iter().all(|f| f.relative_path.to_string_lossy().starts_with("scripts/conf3_")
+            && f.text.contains("<use aircraft=\"conf3\"")));
         let rt = native_scripts(&m).unwrap();
         assert_eq!(rt.len(), 5);
-        assert!(rt.iter().all(|f| f.relative_path.to_string_lossy().starts_with("scripts/conf3-rt_") && f.text.contains("<use aircraft=\"conf3-rt\"")));
+        assert!(rt.iter().all(|f| f.relative_path.to_string_lossy().starts_with("scripts/conf3-rt_")
+            && f.text.contains("<use aircraft=\"conf3-rt\"")));
     }
 
     #[test]
@@ -206,17 +222,29 @@ mod tests {
         for file in scripts(&m).iter().chain(native_scripts(&m).unwrap().iter()) {
             let doc = roxmltree::Document::parse(&file.text).unwrap();
             for set in doc.descendants().filter(|n| n.has_tag_name("set")) {
-                assert_eq!((set.attribute("action"), set.attribute("tc")), (Some("FG_RAMP"), Some("0.1")), "{}", file.relative_path.display());
+                assert_eq!(
+                    (set.attribute("action"), set.attribute("tc")),
+                    (Some("FG_RAMP"), Some("0.1")),
+                    "{}",
+                    file.relative_path.display()
+                );
             }
             for condition in doc.descendants().filter(|n| n.has_tag_name("condition")) {
                 let threshold: f64 = condition.text().unwrap().split_whitespace().last().unwrap().parse().unwrap();
                 let whole = threshold.round();
-                assert!((threshold - (whole - EVENT_EARLY_S)).abs() < 1e-12, "{}: {threshold}", file.relative_path.display());
+                assert!(
+                    (threshold - (whole - EVENT_EARLY_S)).abs() < 1e-12,
+                    "{}: {threshold}",
+                    file.relative_path.display()
+                );
             }
         }
         let doublet = &scripts(&m)[1].text;
         assert!(doublet.contains("elevator doublet of 1 deg (nose up first), 1 s each way, 0.1 s ramps"), "{doublet}");
-        assert!(doublet.contains("simulation/sim-time-sec ge 0.999999 <") && doublet.contains("ge 2.999999 <"), "{doublet}");
+        assert!(
+            doublet.contains("simulation/sim-time-sec ge 0.999999 <") && doublet.contains("ge 2.999999 <"),
+            "{doublet}"
+        );
     }
 
     #[test]
@@ -227,7 +255,11 @@ mod tests {
         let weight_n = m.mass.mass_kg * 9.80665;
         assert!(l.lift_n.abs() > 1e-3 * weight_n && l.lift_n.abs() < weight_n, "{l:?}");
         let text = &native_scripts(&m).unwrap()[1].text;
-        let lift = format!("<property value=\"{}\"> {} </property>", preset(l.lift_n / units::N_PER_LBF), property::FLEX_LIFT_LBF);
+        let lift = format!(
+            "<property value=\"{}\"> {} </property>",
+            preset(l.lift_n / units::N_PER_LBF),
+            property::FLEX_LIFT_LBF
+        );
         assert!(text.contains(&lift), "{text}");
         assert_eq!((preset(-0.00001), preset(12.345678)), ("0".to_string(), "12.3457".to_string()));
     }

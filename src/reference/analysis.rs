@@ -3,16 +3,18 @@
 
 use std::str::FromStr;
 
-use crate::reference::coupled::CoupledModel;
 use crate::flex::FlexError;
-use crate::reference::linear::{linearize, LinearModel};
 use crate::model::{self, AircraftModel};
-use crate::reference::poles::{poles, Pole, PoleError};
-use crate::reference::trim::{trim_level, Trim, TrimError};
+use crate::reference::coupled::CoupledModel;
+use crate::reference::linear::{LinearModel, linearize};
+use crate::reference::poles::{Pole, PoleError, poles};
+use crate::reference::trim::{Trim, TrimError, trim_level};
 
 #[derive(Debug, thiserror::Error)]
 pub enum AnalysisError {
-    #[error("{conf} has no flutter dampings in the paper (only conf1 does); give --damping z1,z2,... with {n_modes} values")]
+    #[error(
+        "{conf} has no flutter dampings in the paper (only conf1 does); give --damping z1,z2,... with {n_modes} values"
+    )]
     NoFlutterSet { conf: String, n_modes: usize },
     #[error(transparent)]
     Flex(#[from] FlexError),
@@ -41,7 +43,11 @@ impl FromStr for DampingChoice {
             "flutter" => Ok(DampingChoice::Flutter),
             list => list
                 .split(',')
-                .map(|z| z.trim().parse::<f64>().map_err(|_| format!("{z:?} is not a number: give stable, flutter or a comma-separated list z1,z2,...")))
+                .map(|z| {
+                    z.trim().parse::<f64>().map_err(|_| {
+                        format!("{z:?} is not a number: give stable, flutter or a comma-separated list z1,z2,...")
+                    })
+                })
                 .collect::<Result<Vec<f64>, String>>()
                 .map(DampingChoice::Custom),
         }
@@ -52,7 +58,10 @@ impl DampingChoice {
     pub fn resolve(&self, m: &AircraftModel) -> Result<Vec<f64>, AnalysisError> {
         let zeta = match self {
             DampingChoice::Stable => m.damping_stable.clone(),
-            DampingChoice::Flutter => m.damping_flutter.clone().ok_or_else(|| AnalysisError::NoFlutterSet { conf: m.name.clone(), n_modes: m.n_modes() })?,
+            DampingChoice::Flutter => m
+                .damping_flutter
+                .clone()
+                .ok_or_else(|| AnalysisError::NoFlutterSet { conf: m.name.clone(), n_modes: m.n_modes() })?,
             DampingChoice::Custom(z) => z.clone(),
         };
         crate::flex::check_damping(m, &zeta)?;

@@ -66,7 +66,8 @@ impl<'a> CoupledModel<'a> {
 
     /// State names with units: the rigid states, then eta_i, eta_dot_i, lag1_i, lag2_i.
     pub fn state_names(&self) -> Vec<(String, String)> {
-        let mut names: Vec<(String, String)> = RigidState::NAMES.iter().map(|(n, u)| (n.to_string(), u.to_string())).collect();
+        let mut names: Vec<(String, String)> =
+            RigidState::NAMES.iter().map(|(n, u)| (n.to_string(), u.to_string())).collect();
         if self.level == Level::Dynamic {
             for (prefix, unit) in [("eta", "1"), ("eta_dot", "1/s"), ("lag1_", "1"), ("lag2_", "1")] {
                 names.extend((1..=self.model.n_modes()).map(|i| (format!("{prefix}{i}"), unit.to_string())));
@@ -129,7 +130,8 @@ impl<'a> CoupledModel<'a> {
         };
         let (t, mt) = rigid::thrust(self.model, controls.throttle, flow.density_kg_m3);
         let qd = flow.dynamic_pressure_pa();
-        let aero_at = |ad: f64, bd: f64| rigid::rigid_aero(self.model, &rigid, ad, bd, &controls.surfaces, qd).plus(&loads);
+        let aero_at =
+            |ad: f64, bd: f64| rigid::rigid_aero(self.model, &rigid, ad, bd, &controls.surfaces, qd).plus(&loads);
         let rigid_dot = |ad: f64, bd: f64| rigid::derivatives(self.model, &rigid, &aero_at(ad, bd), t, mt, self.thrust);
         // The forces are affine in (alpha_dot, beta_dot), so three evaluations give the
         // fixed point alpha_dot = f_alpha(alpha_dot, beta_dot), beta_dot = f_beta(...) exactly.
@@ -143,7 +145,10 @@ impl<'a> CoupledModel<'a> {
             1.0 - (fb.beta_rad - f0.beta_rad),
         );
         let rhs = nalgebra::Vector2::new(f0.alpha_rad, f0.beta_rad);
-        let sol = m.lu().solve(&rhs).ok_or(FlexError::SingularFlowAngleRates { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 })?;
+        let sol = m.lu().solve(&rhs).ok_or(FlexError::SingularFlowAngleRates {
+            speed_m_s: flow.speed_m_s,
+            density_kg_m3: flow.density_kg_m3,
+        })?;
         let (alpha_dot, beta_dot) = (sol[0], sol[1]);
         let aero = aero_at(alpha_dot, beta_dot);
         let rd = rigid::derivatives(self.model, &rigid, &aero, t, mt, self.thrust);
@@ -163,7 +168,14 @@ impl<'a> CoupledModel<'a> {
 
     /// A standalone time simulation by classical RK4 with a fixed step (1 ms resolves the
     /// fastest lag root of every configuration); `controls(t)` is sampled at each stage.
-    pub fn simulate(&self, x0: &DVector<f64>, controls: impl Fn(f64) -> Controls, dt_s: f64, duration_s: f64, mut record: impl FnMut(f64, &DVector<f64>, &Evaluation)) -> Result<DVector<f64>, FlexError> {
+    pub fn simulate(
+        &self,
+        x0: &DVector<f64>,
+        controls: impl Fn(f64) -> Controls,
+        dt_s: f64,
+        duration_s: f64,
+        mut record: impl FnMut(f64, &DVector<f64>, &Evaluation),
+    ) -> Result<DVector<f64>, FlexError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(FlexError::BadTimeStep(dt_s));
         }
@@ -201,7 +213,14 @@ mod tests {
         for l in m.loads.iter_mut() {
             l.fill(0.0);
         }
-        let rigid = RigidState { v_m_s: 224.6, alpha_rad: 0.02, q_rad_s: 0.01, p_rad_s: 0.02, h_m: 10_000.0, ..Default::default() };
+        let rigid = RigidState {
+            v_m_s: 224.6,
+            alpha_rad: 0.02,
+            q_rad_s: 0.01,
+            p_rad_s: 0.02,
+            h_m: 10_000.0,
+            ..Default::default()
+        };
         let controls = Controls { throttle: 0.3, surfaces: crate::flex::Surfaces::elevators(0.01) };
         let r = CoupledModel::new(&m, m.damping_stable.clone(), Level::Rigid).unwrap();
         let d = CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
@@ -226,11 +245,20 @@ mod tests {
                 let e = c.evaluate(&t.state, &t.controls).unwrap();
                 let theta = t.rigid.theta_rad;
                 assert!(theta > 1e-3, "{name} {level:?}: theta {theta} would not tell cos(theta) from 1");
-                assert!((e.nz - theta.cos()).abs() < 1e-9, "{name} {level:?}: nz {} against cos(theta) {}", e.nz, theta.cos());
+                assert!(
+                    (e.nz - theta.cos()).abs() < 1e-9,
+                    "{name} {level:?}: nz {} against cos(theta) {}",
+                    e.nz,
+                    theta.cos()
+                );
                 let w = m.mass.mass_kg * G0_M_S2;
                 let weight = [w * theta.sin(), 0.0, -w * theta.cos()];
                 for (f, g) in e.body_force_n.iter().zip(weight) {
-                    assert!((f - g).abs() < 1e-9 * w, "{name} {level:?}: body force {:?} against the weight's {weight:?}", e.body_force_n);
+                    assert!(
+                        (f - g).abs() < 1e-9 * w,
+                        "{name} {level:?}: body force {:?} against the weight's {weight:?}",
+                        e.body_force_n
+                    );
                 }
             }
         }
@@ -240,8 +268,23 @@ mod tests {
     fn alpha_dot_is_consistent_with_the_state_derivative() {
         let m = conf("conf2");
         let c = CoupledModel::new(&m, m.damping_stable.clone(), Level::Dynamic).unwrap();
-        let rigid = RigidState { v_m_s: 220.0, alpha_rad: 0.05, beta_rad: 0.02, p_rad_s: 0.1, q_rad_s: 0.03, r_rad_s: -0.02, theta_rad: 0.03, h_m: 10_000.0, ..Default::default() };
-        let e = c.evaluate(&c.state(&rigid, &DVector::from_element(36, 0.01)), &Controls { throttle: 0.4, ..Default::default() }).unwrap();
+        let rigid = RigidState {
+            v_m_s: 220.0,
+            alpha_rad: 0.05,
+            beta_rad: 0.02,
+            p_rad_s: 0.1,
+            q_rad_s: 0.03,
+            r_rad_s: -0.02,
+            theta_rad: 0.03,
+            h_m: 10_000.0,
+            ..Default::default()
+        };
+        let e = c
+            .evaluate(
+                &c.state(&rigid, &DVector::from_element(36, 0.01)),
+                &Controls { throttle: 0.4, ..Default::default() },
+            )
+            .unwrap();
         assert!((e.alpha_dot - e.x_dot[1]).abs() < 1e-12 && (e.beta_dot - e.x_dot[2]).abs() < 1e-12);
     }
 }

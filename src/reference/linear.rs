@@ -4,8 +4,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::reference::coupled::CoupledModel;
 use crate::flex::FlexError;
+use crate::reference::coupled::CoupledModel;
 use crate::reference::rigid::{Controls, RigidState};
 use crate::reference::trim::Trim;
 
@@ -111,7 +111,8 @@ impl LinearModel {
     /// The model with some states removed (rows and columns of A, columns of C, rows of B).
     /// Used to drop psi, whose only pole is the trivial zero.
     pub fn without_states(&self, names: &[&str]) -> LinearModel {
-        let keep: Vec<usize> = (0..self.states.len()).filter(|i| !names.contains(&self.states[*i].name.as_str())).collect();
+        let keep: Vec<usize> =
+            (0..self.states.len()).filter(|i| !names.contains(&self.states[*i].name.as_str())).collect();
         let pick = |m: &DMatrix<f64>, rows: bool, cols: bool| {
             let r: Vec<usize> = if rows { keep.clone() } else { (0..m.nrows()).collect() };
             let c: Vec<usize> = if cols { keep.clone() } else { (0..m.ncols()).collect() };

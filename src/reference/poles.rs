@@ -4,8 +4,8 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use crate::reference::linear::LinearModel;
 use crate::model;
+use crate::reference::linear::LinearModel;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PoleError {
@@ -51,7 +51,11 @@ fn group_of(state: &str) -> Option<Group> {
         "V" | "alpha" | "q" | "theta" | "h" => Some(Group::Longitudinal),
         "beta" | "p" | "r" | "phi" | "psi" => Some(Group::Lateral),
         s if s.starts_with("lag") => Some(Group::Lag),
-        s => s.strip_prefix("eta_dot").or_else(|| s.strip_prefix("eta")).and_then(|i| i.parse().ok()).map(Group::Flexible),
+        s => s
+            .strip_prefix("eta_dot")
+            .or_else(|| s.strip_prefix("eta"))
+            .and_then(|i| i.parse().ok())
+            .map(Group::Flexible),
     }
 }
 
@@ -66,11 +70,8 @@ pub fn poles(lin: &LinearModel) -> Result<Vec<Pole>, PoleError> {
     let groups: Vec<Option<Group>> = lin.states.iter().map(|s| group_of(&s.name)).collect();
 
     // One of each conjugate pair is classified; its twin takes the same label.
-    let upper: Vec<(Complex<f64>, Group)> = values
-        .iter()
-        .filter(|v| v.im >= 0.0)
-        .map(|v| (*v, dominant_group(a, *v, &groups)))
-        .collect();
+    let upper: Vec<(Complex<f64>, Group)> =
+        values.iter().filter(|v| v.im >= 0.0).map(|v| (*v, dominant_group(a, *v, &groups))).collect();
     let labels = name_rigid_modes(&upper);
     let mut out = Vec::with_capacity(n);
     for (v, label) in upper.iter().map(|(v, _)| v).zip(labels) {
@@ -141,7 +142,9 @@ fn dominant_group(a: &DMatrix<f64>, lambda: Complex<f64>, groups: &[Option<Group
 fn inverse_iteration(a: &DMatrix<f64>, lambda: Complex<f64>) -> DVector<Complex<f64>> {
     let n = a.nrows();
     let shift = lambda + Complex::new(1e-9 * lambda.norm().max(1e-6), 0.0);
-    let m = DMatrix::from_fn(n, n, |i, j| Complex::new(a[(i, j)], 0.0) - if i == j { shift } else { Complex::new(0.0, 0.0) });
+    let m = DMatrix::from_fn(n, n, |i, j| {
+        Complex::new(a[(i, j)], 0.0) - if i == j { shift } else { Complex::new(0.0, 0.0) }
+    });
     let lu = m.lu();
     let mut v = DVector::from_fn(n, |i, _| Complex::new(1.0 + 0.1 * i as f64, 0.3));
     for _ in 0..3 {
@@ -180,7 +183,12 @@ pub fn compare(computed: &[Pole], paper: &[model::Pole]) -> Vec<PoleMatch> {
         let pv = Complex::new(p.re, p.im);
         let cv = c.map(|c| c.value());
         let label = c.filter(|_| p.label == "flexible").map_or_else(|| p.label.clone(), |c| c.label.clone());
-        PoleMatch { label, paper: pv, computed: cv, relative_error: cv.map_or(f64::INFINITY, |c| (c - pv).norm() / pv.norm()) }
+        PoleMatch {
+            label,
+            paper: pv,
+            computed: cv,
+            relative_error: cv.map_or(f64::INFINITY, |c| (c - pv).norm() / pv.norm()),
+        }
     };
     for (i, p) in paper.iter().enumerate().filter(|(_, p)| p.label != "flexible") {
         let found = upper.iter().position(|c| c.label == p.label);

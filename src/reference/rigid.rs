@@ -39,7 +39,18 @@ impl RigidState {
     ];
 
     pub fn to_array(self) -> [f64; 10] {
-        [self.v_m_s, self.alpha_rad, self.beta_rad, self.p_rad_s, self.q_rad_s, self.r_rad_s, self.phi_rad, self.theta_rad, self.psi_rad, self.h_m]
+        [
+            self.v_m_s,
+            self.alpha_rad,
+            self.beta_rad,
+            self.p_rad_s,
+            self.q_rad_s,
+            self.r_rad_s,
+            self.phi_rad,
+            self.theta_rad,
+            self.psi_rad,
+            self.h_m,
+        ]
     }
 
     pub fn from_slice(x: &[f64]) -> Self {
@@ -129,7 +140,14 @@ impl AeroForces {
 }
 
 /// The rigid aerodynamics of Eq 65 at dynamic pressure `qd_pa`.
-pub fn rigid_aero(model: &AircraftModel, s: &RigidState, alpha_dot: f64, beta_dot: f64, surfaces: &Surfaces, qd_pa: f64) -> AeroForces {
+pub fn rigid_aero(
+    model: &AircraftModel,
+    s: &RigidState,
+    alpha_dot: f64,
+    beta_dot: f64,
+    surfaces: &Surfaces,
+    qd_pa: f64,
+) -> AeroForces {
     let g = &model.geometry;
     let (lon, lat) = (g.cw_m / (2.0 * s.v_m_s), g.bw_m / (2.0 * s.v_m_s));
     let d = surfaces.to_array();
@@ -143,7 +161,14 @@ pub fn rigid_aero(model: &AircraftModel, s: &RigidState, alpha_dot: f64, beta_do
         lat * s.p_rad_s,
         lon * s.q_rad_s,
         lat * s.r_rad_s,
-        d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7],
+        d[0],
+        d[1],
+        d[2],
+        d[3],
+        d[4],
+        d[5],
+        d[6],
+        d[7],
     ];
     debug_assert_eq!(x.len(), RIGID_COLUMNS.len());
     let coef = |row: Coef| (0..16).map(|j| model.rigid[(row as usize, j)] * x[j]).sum::<f64>();
@@ -179,7 +204,14 @@ pub enum ThrustCoupling {
 }
 
 /// Eqs 22-27 and 31-34: the rigid state derivative under the given total forces.
-pub fn derivatives(model: &AircraftModel, s: &RigidState, aero: &AeroForces, thrust_n: f64, thrust_pitch_n_m: f64, coupling: ThrustCoupling) -> RigidState {
+pub fn derivatives(
+    model: &AircraftModel,
+    s: &RigidState,
+    aero: &AeroForces,
+    thrust_n: f64,
+    thrust_pitch_n_m: f64,
+    coupling: ThrustCoupling,
+) -> RigidState {
     let m = &model.mass;
     let (mass, g) = (m.mass_kg, G0_M_S2);
     let (ixx, iyy, izz, ixz) = (m.ixx_kg_m2, m.iyy_kg_m2, m.izz_kg_m2, m.ixz_kg_m2);
@@ -195,15 +227,20 @@ pub fn derivatives(model: &AircraftModel, s: &RigidState, aero: &AeroForces, thr
         ThrustCoupling::Paper => 0.0,
         ThrustCoupling::BodyAxis => t * sa,
     };
-    let alpha_dot = q - p * ca * sb / cb - r * sa * sb / cb - (a.lift_n + thrust_lift) / (mass * v * cb) + g / (v * cb) * (cf * ct * ca + sa * st);
+    let alpha_dot = q - p * ca * sb / cb - r * sa * sb / cb - (a.lift_n + thrust_lift) / (mass * v * cb)
+        + g / (v * cb) * (cf * ct * ca + sa * st);
     let beta_dot = p * sa - r * ca + a.side_n / (mass * v) - t / (mass * v) * sb * ca
         + g / v * (sf * ct * cb + sb * (st * ca - cf * ct * sa));
 
     let gamma = ixx * izz - ixz * ixz;
     let (l, mm, n) = (a.roll_n_m, a.pitch_n_m + thrust_pitch_n_m, a.yaw_n_m);
-    let p_dot = ((iyy * izz - izz * izz - ixz * ixz) * q * r + (ixz * izz - ixz * iyy + ixx * ixz) * p * q + izz * l + ixz * n) / gamma;
+    let p_dot =
+        ((iyy * izz - izz * izz - ixz * ixz) * q * r + (ixz * izz - ixz * iyy + ixx * ixz) * p * q + izz * l + ixz * n)
+            / gamma;
     let q_dot = (ixz * r * r + (izz - ixx) * p * r - ixz * p * p + mm) / iyy;
-    let r_dot = ((ixz * iyy - ixz * izz - ixx * ixz) * q * r + (ixz * ixz + ixx * ixx - ixx * iyy) * p * q + ixz * l + ixx * n) / gamma;
+    let r_dot =
+        ((ixz * iyy - ixz * izz - ixx * ixz) * q * r + (ixz * ixz + ixx * ixx - ixx * iyy) * p * q + ixz * l + ixx * n)
+            / gamma;
 
     RigidState {
         v_m_s: v_dot,
@@ -245,7 +282,14 @@ mod tests {
         let m = conf1();
         let s = RigidState { v_m_s: 224.6, ..Default::default() };
         let w = m.mass.mass_kg * G0_M_S2;
-        let d = derivatives(&m, &s, &AeroForces { lift_n: w, drag_n: 1000.0, ..Default::default() }, 1000.0, 0.0, ThrustCoupling::Paper);
+        let d = derivatives(
+            &m,
+            &s,
+            &AeroForces { lift_n: w, drag_n: 1000.0, ..Default::default() },
+            1000.0,
+            0.0,
+            ThrustCoupling::Paper,
+        );
         assert!(d.alpha_rad.abs() < 1e-12 && d.v_m_s.abs() < 1e-12 && d.h_m.abs() < 1e-12);
     }
 

@@ -4,15 +4,19 @@
 
 use nalgebra::{DVector, Matrix3, Vector3};
 
-use crate::reference::coupled::CoupledModel;
 use crate::flex::{FlexError, FlexStateSpace, Level, Surfaces};
+use crate::reference::coupled::CoupledModel;
 use crate::reference::rigid::{Controls, RigidState};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrimError {
-    #[error("trim did not converge after {iterations} iterations: residual |(V_dot, alpha_dot, q_dot)| = {residual:.3e} at alpha = {alpha_deg:.4} deg, throttle = {throttle:.4}, elevator = {elevator_deg:.4} deg")]
+    #[error(
+        "trim did not converge after {iterations} iterations: residual |(V_dot, alpha_dot, q_dot)| = {residual:.3e} at alpha = {alpha_deg:.4} deg, throttle = {throttle:.4}, elevator = {elevator_deg:.4} deg"
+    )]
     NotConverged { iterations: usize, residual: f64, alpha_deg: f64, throttle: f64, elevator_deg: f64 },
-    #[error("trim did not converge to a level flight: the iteration settled at alpha = {alpha_deg:.4} deg, beyond +-90 deg (throttle {throttle:.4}, elevator {elevator_deg:.4} deg): is V far below what the aircraft can fly?")]
+    #[error(
+        "trim did not converge to a level flight: the iteration settled at alpha = {alpha_deg:.4} deg, beyond +-90 deg (throttle {throttle:.4}, elevator {elevator_deg:.4} deg): is V far below what the aircraft can fly?"
+    )]
     Unphysical { alpha_deg: f64, throttle: f64, elevator_deg: f64 },
     #[error("trim failed: {0}")]
     Model(#[from] FlexError),
@@ -47,7 +51,8 @@ pub fn trim_level(coupled: &CoupledModel, speed_m_s: f64, altitude_m: f64) -> Re
     let level = if coupled.level == Level::Rigid { Level::Rigid } else { Level::QuasiStatic };
     let statics = CoupledModel { level, ..coupled.clone() };
     let setup = |z: &Vector3<f64>| {
-        let rigid = RigidState { v_m_s: speed_m_s, alpha_rad: z[0], theta_rad: z[0], h_m: altitude_m, ..Default::default() };
+        let rigid =
+            RigidState { v_m_s: speed_m_s, alpha_rad: z[0], theta_rad: z[0], h_m: altitude_m, ..Default::default() };
         let controls = Controls { surfaces: Surfaces::elevators(z[2]), throttle: z[1] };
         (rigid, controls)
     };
@@ -81,7 +86,11 @@ pub fn trim_level(coupled: &CoupledModel, speed_m_s: f64, altitude_m: f64) -> Re
     // Angles repeat: far from any level flight Newton can land on an alpha of thousands of
     // radians whose sine and cosine balance the forces.
     if z[0].abs() >= std::f64::consts::FRAC_PI_2 {
-        return Err(TrimError::Unphysical { alpha_deg: z[0].to_degrees(), throttle: z[1], elevator_deg: z[2].to_degrees() });
+        return Err(TrimError::Unphysical {
+            alpha_deg: z[0].to_degrees(),
+            throttle: z[1],
+            elevator_deg: z[2].to_degrees(),
+        });
     }
     let (rigid, controls) = setup(&z);
     let flow = coupled.flow(&rigid);
@@ -98,7 +107,13 @@ pub fn trim_level(coupled: &CoupledModel, speed_m_s: f64, altitude_m: f64) -> Re
 }
 
 fn not_converged(iterations: usize, residual: f64, z: &Vector3<f64>) -> TrimError {
-    TrimError::NotConverged { iterations, residual, alpha_deg: z[0].to_degrees(), throttle: z[1], elevator_deg: z[2].to_degrees() }
+    TrimError::NotConverged {
+        iterations,
+        residual,
+        alpha_deg: z[0].to_degrees(),
+        throttle: z[1],
+        elevator_deg: z[2].to_degrees(),
+    }
 }
 
 #[cfg(test)]

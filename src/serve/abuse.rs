@@ -14,8 +14,8 @@
 use std::collections::HashSet;
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -69,7 +69,14 @@ pub struct Flood {
 fn state(n: u64) -> FlightState {
     let frac = |x: f64| x - x.floor();
     let (a, b) = (frac(n as f64 * 0.618_033_988_749_895), frac(n as f64 * 0.414_213_562_373_095 + 0.5));
-    FlightState { v_m_s: 200.0 + 50.0 * a, rho_kg_m3: 0.41271, alpha_rad: 0.02, surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt_s: 0.3 + 0.6 * b, ..Default::default() }
+    FlightState {
+        v_m_s: 200.0 + 50.0 * a,
+        rho_kg_m3: 0.41271,
+        alpha_rad: 0.02,
+        surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        dt_s: 0.3 + 0.6 * b,
+        ..Default::default()
+    }
 }
 
 impl Flood {
@@ -82,7 +89,14 @@ impl Flood {
         socket.connect(daemon)?;
         socket.set_read_timeout(Some(Duration::from_millis(200)))?;
         let began = Instant::now();
-        let hello = wire::encode(&Datagram::new(Body::Hello(Hello { nonce: 0xab05e, conf: conf.into(), level: 2, damping, initial: 0, state: state(0) })));
+        let hello = wire::encode(&Datagram::new(Body::Hello(Hello {
+            nonce: 0xab05e,
+            conf: conf.into(),
+            level: 2,
+            damping,
+            initial: 0,
+            state: state(0),
+        })));
         let mut buf = [0u8; wire::MAX_DATAGRAM + 1];
         let token = loop {
             if began.elapsed() > Duration::from_secs(10) {
@@ -91,7 +105,12 @@ impl Flood {
             socket.send(&hello)?;
             match socket.recv(&mut buf).ok().and_then(|n| wire::decode(&buf[..n]).ok()).map(|d| d.body) {
                 Some(Body::Welcome(w)) => break w.token,
-                Some(Body::Error(e)) => return Err(io::Error::other(format!("the daemon refused the flood's session: {} (error {})", e.message, e.code))),
+                Some(Body::Error(e)) => {
+                    return Err(io::Error::other(format!(
+                        "the daemon refused the flood's session: {} (error {})",
+                        e.message, e.code
+                    )));
+                }
                 _ => {}
             }
         };
@@ -129,7 +148,15 @@ impl Flood {
     }
 }
 
-fn run(socket: &UdpSocket, token: u64, mut seq: u64, rate_hz: Option<f64>, stop: &AtomicBool, over_budget: &AtomicU64, began: Instant) -> io::Result<FloodStats> {
+fn run(
+    socket: &UdpSocket,
+    token: u64,
+    mut seq: u64,
+    rate_hz: Option<f64>,
+    stop: &AtomicBool,
+    over_budget: &AtomicU64,
+    began: Instant,
+) -> io::Result<FloodStats> {
     let mut stats = FloodStats::default();
     let mut answered: HashSet<u64> = HashSet::new();
     let mut buf = [0u8; wire::MAX_DATAGRAM + 1];

@@ -124,7 +124,15 @@ pub struct FairQueue {
 
 impl FairQueue {
     pub fn new(per_source: usize, capacity: usize) -> Self {
-        FairQueue { queues: HashMap::new(), turn: VecDeque::new(), per_source: per_source.max(1), capacity: capacity.max(1), len: 0, dropped: 0, spare: Vec::new() }
+        FairQueue {
+            queues: HashMap::new(),
+            turn: VecDeque::new(),
+            per_source: per_source.max(1),
+            capacity: capacity.max(1),
+            len: 0,
+            dropped: 0,
+            spare: Vec::new(),
+        }
     }
 
     /// Queues a copy of `datagram` from `from`; false (and counted) if it was dropped.
@@ -245,12 +253,24 @@ mod tests {
             b.settle(t0, Kind::Step, seq, true, false);
         }
         let e = b.admit(t0, Kind::Step, 64, true).unwrap_err();
-        assert!(e.wait > Duration::ZERO && e.wait <= Duration::from_secs_f64(1.0 / PER_SECOND) && e.to_string().contains("Equilibrium"), "{e}");
+        assert!(
+            e.wait > Duration::ZERO
+                && e.wait <= Duration::from_secs_f64(1.0 / PER_SECOND)
+                && e.to_string().contains("Equilibrium"),
+            "{e}"
+        );
         b.admit(t0, Kind::Step, 64, false).unwrap();
         b.settle(t0, Kind::Step, 64, false, false);
         // One second later: PER_SECOND more, then refused again.
         let t1 = t0 + Duration::from_secs(1);
-        let admitted = (0..100u64).take_while(|&k| b.admit(t1, Kind::Step, 65 + k, true).is_ok() && { b.settle(t1, Kind::Step, 65 + k, true, false); true }).count();
+        let admitted = (0..100u64)
+            .take_while(|&k| {
+                b.admit(t1, Kind::Step, 65 + k, true).is_ok() && {
+                    b.settle(t1, Kind::Step, 65 + k, true, false);
+                    true
+                }
+            })
+            .count();
         assert_eq!(admitted, PER_SECOND as usize);
         assert_eq!((b.spent(), b.denied()), (BURST as u64 + PER_SECOND as u64, 2));
     }
@@ -264,7 +284,8 @@ mod tests {
             b.settle(t0, Kind::Step, seq, true, false);
         }
         let interval = Duration::from_secs_f64(1.0 / PER_SECOND);
-        let answers: Vec<bool> = (0..4u32).map(|k| b.admit(t0 + interval * k / 4, Kind::Step, 200, true).unwrap_err().answer).collect();
+        let answers: Vec<bool> =
+            (0..4u32).map(|k| b.admit(t0 + interval * k / 4, Kind::Step, 200, true).unwrap_err().answer).collect();
         assert_eq!(answers, [true, false, false, false]);
         // A refill interval on, a token has come: the frame runs.
         b.admit(t0 + interval, Kind::Step, 200, true).unwrap();

@@ -139,7 +139,12 @@ mod tests {
             assert_eq!(r.try_recv_from(&mut buf).unwrap(), None, "{idle:?}");
             tx.send_to(b"de", rx.local_addr().unwrap()).unwrap();
             // Loopback delivers at once, but give a loaded machine a moment.
-            let got = (0..1000).find_map(|_| r.try_recv_from(&mut buf).unwrap().or_else(|| { std::thread::sleep(Duration::from_millis(1)); None }));
+            let got = (0..1000).find_map(|_| {
+                r.try_recv_from(&mut buf).unwrap().or_else(|| {
+                    std::thread::sleep(Duration::from_millis(1));
+                    None
+                })
+            });
             assert_eq!(got.map(|(n, _)| n), Some(2), "{idle:?}");
         }
     }

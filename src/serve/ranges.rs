@@ -21,7 +21,12 @@ pub const SPEED_M_S: Range = Range { lo: 1.0, hi: 1000.0, unit: "m/s", text: "[1
 /// Air density: from some 50 km up (1e-3) to twice sea level.
 pub const DENSITY_KG_M3: Range = Range { lo: 1e-3, hi: 2.5, unit: "kg/m^3", text: "[0.001, 2.5] kg/m^3" };
 /// Angle of attack and sideslip: +-90 deg.
-pub const FLOW_ANGLE_RAD: Range = Range { lo: -std::f64::consts::FRAC_PI_2, hi: std::f64::consts::FRAC_PI_2, unit: "rad", text: "[-pi/2, pi/2] rad (+-90 deg)" };
+pub const FLOW_ANGLE_RAD: Range = Range {
+    lo: -std::f64::consts::FRAC_PI_2,
+    hi: std::f64::consts::FRAC_PI_2,
+    unit: "rad",
+    text: "[-pi/2, pi/2] rad (+-90 deg)",
+};
 /// Body rates: +-20 rad/s (over 1,100 deg/s, beyond any airframe's).
 pub const BODY_RATE_RAD_S: Range = Range { lo: -20.0, hi: 20.0, unit: "rad/s", text: "[-20, 20] rad/s" };
 /// alpha_dot and beta_dot: +-20 rad/s.
@@ -43,7 +48,11 @@ pub struct OutOfRange {
 impl Range {
     /// `Err` naming `field` unless `value` is finite and within the range.
     pub fn check(&self, field: &str, value: f64) -> Result<(), OutOfRange> {
-        if value.is_finite() && (self.lo..=self.hi).contains(&value) { Ok(()) } else { Err(OutOfRange { field: field.to_string(), value, range: *self }) }
+        if value.is_finite() && (self.lo..=self.hi).contains(&value) {
+            Ok(())
+        } else {
+            Err(OutOfRange { field: field.to_string(), value, range: *self })
+        }
     }
 }
 

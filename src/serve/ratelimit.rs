@@ -87,7 +87,9 @@ impl<K: Hash + Eq + Copy + Display> Warnings<K> {
 
     fn within_budget(&self, now: Instant) -> bool {
         match self.window {
-            Some((start, logged)) => now.saturating_duration_since(start) >= WARN_INTERVAL || logged < MAX_WARNINGS_PER_INTERVAL,
+            Some((start, logged)) => {
+                now.saturating_duration_since(start) >= WARN_INTERVAL || logged < MAX_WARNINGS_PER_INTERVAL
+            }
             None => true,
         }
     }
@@ -124,7 +126,10 @@ impl<K: Hash + Eq + Copy + Display> Warnings<K> {
         let due = self.summarized.is_none_or(|t| now.saturating_duration_since(t) >= WARN_INTERVAL);
         if self.unlisted > 0 && due {
             self.lines += 1;
-            warn!(suppressed = self.unlisted, "log lines beyond the rate limit (too many peers or too many lines) were not logged");
+            warn!(
+                suppressed = self.unlisted,
+                "log lines beyond the rate limit (too many peers or too many lines) were not logged"
+            );
             self.unlisted = 0;
             self.summarized = Some(now);
         }

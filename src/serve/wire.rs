@@ -69,7 +69,26 @@ impl FlightState {
     pub fn ranges() -> [Range; FLIGHT_STATE_REALS] {
         use crate::serve::ranges::*;
         let s = SURFACE_RAD;
-        [SPEED_M_S, DENSITY_KG_M3, FLOW_ANGLE_RAD, FLOW_ANGLE_RAD, BODY_RATE_RAD_S, BODY_RATE_RAD_S, BODY_RATE_RAD_S, FLOW_ANGLE_RATE_RAD_S, FLOW_ANGLE_RATE_RAD_S, s, s, s, s, s, s, s, s, DT_S]
+        [
+            SPEED_M_S,
+            DENSITY_KG_M3,
+            FLOW_ANGLE_RAD,
+            FLOW_ANGLE_RAD,
+            BODY_RATE_RAD_S,
+            BODY_RATE_RAD_S,
+            BODY_RATE_RAD_S,
+            FLOW_ANGLE_RATE_RAD_S,
+            FLOW_ANGLE_RATE_RAD_S,
+            s,
+            s,
+            s,
+            s,
+            s,
+            s,
+            s,
+            s,
+            DT_S,
+        ]
     }
 }
 
@@ -260,7 +279,8 @@ pub fn decode(bytes: &[u8]) -> Result<Datagram, WireError> {
 /// An Error datagram no longer than `max_len` bytes, its message cut (at a character boundary)
 /// to fit; `None` when even an empty message does not fit (the no-amplification rule).
 pub fn encode_error(token: u64, seq: u64, code: ErrorCode, message: &str, max_len: usize) -> Option<Vec<u8>> {
-    let bare = |m: String| encode(&Datagram::new(Body::Error(ErrorReply { token, seq, code: code.as_u16(), message: m })));
+    let bare =
+        |m: String| encode(&Datagram::new(Body::Error(ErrorReply { token, seq, code: code.as_u16(), message: m })));
     let overhead = bare(String::new()).len();
     let room = max_len.min(MAX_DATAGRAM).checked_sub(overhead)?;
     let mut cut = message.len().min(room);
@@ -293,12 +313,26 @@ mod tests {
     fn every_kind() -> Vec<Body> {
         let frame = Frame { token: 0xDEAD_BEEF_0123_4567, seq: 42, state: state() };
         vec![
-            Body::Hello(Hello { nonce: 7, conf: "conf1".into(), level: 2, damping: vec![0.01, 0.02], initial: 1, state: state() }),
+            Body::Hello(Hello {
+                nonce: 7,
+                conf: "conf1".into(),
+                level: 2,
+                damping: vec![0.01, 0.02],
+                initial: 1,
+                state: state(),
+            }),
             Body::Step(frame),
             Body::Equilibrium(frame),
             Body::Close { token: 9 },
             Body::Welcome(Welcome { nonce: 7, token: 9, n_modes: 8, idle_timeout_s: 60.0 }),
-            Body::StepReply(StepReply { token: 9, seq: 3, loads: [1.0, -2.0, 3.5, -4.25, 5e6], loads_next: [1.5, -2.5, 3.0, -4.0, 4e6], eta: vec![0.1; 8], eta_dot: vec![-0.2; 8] }),
+            Body::StepReply(StepReply {
+                token: 9,
+                seq: 3,
+                loads: [1.0, -2.0, 3.5, -4.25, 5e6],
+                loads_next: [1.5, -2.5, 3.0, -4.0, 4e6],
+                eta: vec![0.1; 8],
+                eta_dot: vec![-0.2; 8],
+            }),
             Body::Closed { token: 9 },
             Body::Error(ErrorReply { token: 9, seq: 3, code: 6, message: "sequence gap: expected seq 4".into() }),
         ]
@@ -320,7 +354,20 @@ mod tests {
 
     fn state_bytes(b: &mut Vec<u8>) {
         let s = state();
-        reals(b, &[s.v_m_s, s.rho_kg_m3, s.alpha_rad, s.beta_rad, s.p_rad_s, s.q_rad_s, s.r_rad_s, s.alpha_dot_rad_s, s.beta_dot_rad_s]);
+        reals(
+            b,
+            &[
+                s.v_m_s,
+                s.rho_kg_m3,
+                s.alpha_rad,
+                s.beta_rad,
+                s.p_rad_s,
+                s.q_rad_s,
+                s.r_rad_s,
+                s.alpha_dot_rad_s,
+                s.beta_dot_rad_s,
+            ],
+        );
         reals(b, &s.surfaces_rad);
         reals(b, &[s.dt_s]);
     }
@@ -348,7 +395,14 @@ mod tests {
 
     #[test]
     fn a_step_reply_has_the_documented_layout() {
-        let d = Datagram::new(Body::StepReply(StepReply { token: 3, seq: 4, loads: [1.0, 2.0, 3.0, 4.0, 5.0], loads_next: [6.0, 7.0, 8.0, 9.0, 10.0], eta: vec![0.5], eta_dot: vec![-0.5, 0.25] }));
+        let d = Datagram::new(Body::StepReply(StepReply {
+            token: 3,
+            seq: 4,
+            loads: [1.0, 2.0, 3.0, 4.0, 5.0],
+            loads_next: [6.0, 7.0, 8.0, 9.0, 10.0],
+            eta: vec![0.5],
+            eta_dot: vec![-0.5, 0.25],
+        }));
         let mut expected = header(5);
         expected.extend(3u64.to_le_bytes());
         expected.extend(4u64.to_le_bytes());
@@ -364,7 +418,14 @@ mod tests {
 
     #[test]
     fn a_hello_has_the_documented_layout() {
-        let d = Datagram::new(Body::Hello(Hello { nonce: 7, conf: "conf1".into(), level: 2, damping: vec![0.01, 0.02], initial: 1, state: state() }));
+        let d = Datagram::new(Body::Hello(Hello {
+            nonce: 7,
+            conf: "conf1".into(),
+            level: 2,
+            damping: vec![0.01, 0.02],
+            initial: 1,
+            state: state(),
+        }));
         let mut expected = header(0);
         expected.extend(7u64.to_le_bytes());
         expected.extend(5u64.to_le_bytes());
@@ -403,7 +464,14 @@ mod tests {
             longer.push(0);
             assert_eq!(decode(&longer).map_err(|e| e.code()), Err(ErrorCode::Malformed));
         }
-        let huge = Datagram::new(Body::Hello(Hello { nonce: 1, conf: "c".repeat(2000), level: 0, damping: vec![], initial: 0, state: state() }));
+        let huge = Datagram::new(Body::Hello(Hello {
+            nonce: 1,
+            conf: "c".repeat(2000),
+            level: 0,
+            damping: vec![],
+            initial: 0,
+            state: state(),
+        }));
         let bytes = encode(&huge);
         assert!(bytes.len() > MAX_DATAGRAM);
         assert_eq!(decode(&bytes), Err(WireError::TooLong { len: bytes.len() }));

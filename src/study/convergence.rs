@@ -58,7 +58,12 @@ impl Convergence {
             .enumerate()
             .map(|(j, s)| {
                 let fractions: Vec<f64> = runs.iter().map(|r| r[j].fraction).collect();
-                let points: Vec<(f64, f64)> = fitted.iter().map(|&i| ((1.0 / rates_hz[i]).ln(), fractions[i])).filter(|(_, f)| *f > 0.0).map(|(x, f)| (x, f.ln())).collect();
+                let points: Vec<(f64, f64)> = fitted
+                    .iter()
+                    .map(|&i| ((1.0 / rates_hz[i]).ln(), fractions[i]))
+                    .filter(|(_, f)| *f > 0.0)
+                    .map(|(x, f)| (x, f.ln()))
+                    .collect();
                 let order = (points.len() == fitted.len() && points.len() >= 2).then(|| slope(&points));
                 let at_floor = match fractions.as_slice() {
                     [.., before, last] => *last < FLOOR && *before < 2.0 * *last,
@@ -67,34 +72,77 @@ impl Convergence {
                 StateConvergence { state: s.state.clone(), unit: s.unit.clone(), fractions, order, at_floor }
             })
             .collect();
-        let worst = runs.iter().map(|r| crate::study::replay::worst(r).map_or((String::from("none"), 0.0), |w| (w.state.clone(), w.fraction))).collect();
-        let lowest_order = states.iter().filter(|s| !s.at_floor).filter_map(|s| s.order.map(|o| (s.state.clone(), o))).min_by(|a, b| a.1.total_cmp(&b.1));
-        Convergence { conf: conf.into(), script: script.into(), level: level.into(), rates_hz: rates_hz.to_vec(), states, worst, lowest_order }
+        let worst = runs
+            .iter()
+            .map(|r| {
+                crate::study::replay::worst(r).map_or((String::from("none"), 0.0), |w| (w.state.clone(), w.fraction))
+            })
+            .collect();
+        let lowest_order = states
+            .iter()
+            .filter(|s| !s.at_floor)
+            .filter_map(|s| s.order.map(|o| (s.state.clone(), o)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        Convergence {
+            conf: conf.into(),
+            script: script.into(),
+            level: level.into(),
+            rates_hz: rates_hz.to_vec(),
+            states,
+            worst,
+            lowest_order,
+        }
     }
 
     /// The table: rates down, [`SHOWN`] across, in % of each state's excursion; the fitted
     /// orders last; then which states sit at the floor.
     pub fn markdown(&self) -> String {
-        let shown: Vec<&StateConvergence> = SHOWN.iter().filter_map(|n| self.states.iter().find(|s| s.state == *n)).collect();
-        let mut t = format!("{} {}, {} level: RMS difference from the reference model, % of each state's excursion\n\n", self.conf, self.script, self.level);
-        let _ = writeln!(t, "| rate | {} | worst state |", shown.iter().map(|s| s.state.as_str()).collect::<Vec<_>>().join(" | "));
+        let shown: Vec<&StateConvergence> =
+            SHOWN.iter().filter_map(|n| self.states.iter().find(|s| s.state == *n)).collect();
+        let mut t = format!(
+            "{} {}, {} level: RMS difference from the reference model, % of each state's excursion\n\n",
+            self.conf, self.script, self.level
+        );
+        let _ = writeln!(
+            t,
+            "| rate | {} | worst state |",
+            shown.iter().map(|s| s.state.as_str()).collect::<Vec<_>>().join(" | ")
+        );
         let _ = writeln!(t, "| --- |{} --- |", " ---: |".repeat(shown.len()));
         for (i, hz) in self.rates_hz.iter().enumerate() {
             let cells: Vec<String> = shown.iter().map(|s| percent(s.fractions[i])).collect();
             let (w, f) = &self.worst[i];
             let _ = writeln!(t, "| {hz} Hz | {} | {w} {} |", cells.join(" | "), percent(*f));
         }
-        let orders: Vec<String> = shown.iter().map(|s| s.order.map_or("-".into(), |o| if s.at_floor { format!("({o:.2})") } else { format!("{o:.2}") })).collect();
-        let _ = writeln!(t, "| order, {ORDER_FROM_HZ}-{} Hz | {} | |", self.rates_hz.last().copied().unwrap_or(0.0), orders.join(" | "));
-        let floor: Vec<&str> = self.states.iter().filter(|s| s.at_floor && s.order.is_some()).map(|s| s.state.as_str()).collect();
+        let orders: Vec<String> = shown
+            .iter()
+            .map(|s| s.order.map_or("-".into(), |o| if s.at_floor { format!("({o:.2})") } else { format!("{o:.2}") }))
+            .collect();
+        let _ = writeln!(
+            t,
+            "| order, {ORDER_FROM_HZ}-{} Hz | {} | |",
+            self.rates_hz.last().copied().unwrap_or(0.0),
+            orders.join(" | ")
+        );
+        let floor: Vec<&str> =
+            self.states.iter().filter(|s| s.at_floor && s.order.is_some()).map(|s| s.state.as_str()).collect();
         match &self.lowest_order {
             Some((state, order)) => {
-                let _ = write!(t, "\nLowest order over the {} states that moved and stay above {} of their excursion: {order:.2} ({state}).", self.states.iter().filter(|s| s.order.is_some() && !s.at_floor).count(), FLOOR);
+                let _ = write!(
+                    t,
+                    "\nLowest order over the {} states that moved and stay above {} of their excursion: {order:.2} ({state}).",
+                    self.states.iter().filter(|s| s.order.is_some() && !s.at_floor).count(),
+                    FLOOR
+                );
             }
             None => t.push_str("\nNo state stays above the floor."),
         }
         if !floor.is_empty() {
-            let _ = write!(t, " Stopped falling below {FLOOR} of their excursion, at the floor of JSBSim's arithmetic on its planet (order in brackets): {}.", floor.join(", "));
+            let _ = write!(
+                t,
+                " Stopped falling below {FLOOR} of their excursion, at the floor of JSBSim's arithmetic on its planet (order in brackets): {}.",
+                floor.join(", ")
+            );
         }
         t.push('\n');
         t
@@ -119,13 +167,22 @@ mod tests {
     use super::*;
 
     fn state(name: &str, fraction: f64) -> StateComparison {
-        StateComparison { state: name.into(), unit: "rad".into(), rms_difference: fraction, peak_excursion: 1.0, fraction }
+        StateComparison {
+            state: name.into(),
+            unit: "rad".into(),
+            rms_difference: fraction,
+            peak_excursion: 1.0,
+            fraction,
+        }
     }
 
     #[test]
     fn a_second_order_error_has_order_two_and_a_floor_is_named() {
         let rates = [30.0, 60.0, 120.0, 240.0, 480.0];
-        let runs: Vec<Vec<StateComparison>> = rates.iter().map(|hz| vec![state("alpha", 3.6 / (hz * hz)), state("h", 5e-5 + 1e-6 * 30.0 / hz), state("beta", 0.0)]).collect();
+        let runs: Vec<Vec<StateComparison>> = rates
+            .iter()
+            .map(|hz| vec![state("alpha", 3.6 / (hz * hz)), state("h", 5e-5 + 1e-6 * 30.0 / hz), state("beta", 0.0)])
+            .collect();
         let c = Convergence::new("conf1", "x", "dynamic", &rates, &runs);
         let alpha = &c.states[0];
         assert!((alpha.order.unwrap() - 2.0).abs() < 1e-9 && !alpha.at_floor);
@@ -133,6 +190,12 @@ mod tests {
         assert_eq!(c.lowest_order.as_ref().map(|(s, _)| s.as_str()), Some("alpha"));
         assert_eq!(c.worst[0].0, "alpha");
         let md = c.markdown();
-        assert!(md.contains("| 120 Hz |") && md.contains("order, 60-480 Hz") && md.contains("Stopped falling") && md.contains(": h."), "{md}");
+        assert!(
+            md.contains("| 120 Hz |")
+                && md.contains("order, 60-480 Hz")
+                && md.contains("Stopped falling")
+                && md.contains(": h."),
+            "{md}"
+        );
     }
 }

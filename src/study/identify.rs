@@ -55,11 +55,7 @@ pub fn matrix_pencil(y: &[f64], dt_s: f64, order: usize) -> Result<Vec<Complex<f
 /// Of `poles`, the one of positive frequency closest to `near`.
 pub fn closest(poles: &[Complex<f64>], near: Complex<f64>) -> Option<Complex<f64>> {
     let near = Complex::new(near.re, near.im.abs());
-    poles
-        .iter()
-        .filter(|p| p.im > 0.0)
-        .min_by(|a, b| (*a - near).norm().total_cmp(&(*b - near).norm()))
-        .copied()
+    poles.iter().filter(|p| p.im > 0.0).min_by(|a, b| (*a - near).norm().total_cmp(&(*b - near).norm())).copied()
 }
 
 #[cfg(test)]
@@ -85,7 +81,10 @@ mod tests {
 
     #[test]
     fn bad_signals_are_errors() {
-        assert_eq!(matrix_pencil(&[1.0; 5], 0.1, 4), Err(IdentifyError::TooFewSamples { samples: 5, order: 4, needed: 14 }));
+        assert_eq!(
+            matrix_pencil(&[1.0; 5], 0.1, 4),
+            Err(IdentifyError::TooFewSamples { samples: 5, order: 4, needed: 14 })
+        );
         assert_eq!(matrix_pencil(&[0.0; 50], 0.1, 4), Err(IdentifyError::Flat));
         assert_eq!(matrix_pencil(&[f64::NAN; 50], 0.1, 4), Err(IdentifyError::NotFinite(0)));
         assert_eq!(matrix_pencil(&[1.0; 50], 0.0, 4), Err(IdentifyError::BadInterval(0.0)));

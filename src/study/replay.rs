@@ -9,9 +9,9 @@
 
 use nalgebra::DVector;
 
-use crate::reference::coupled::{CoupledModel, Evaluation};
 use crate::flex::{FlexError, Level};
 use crate::model::{AircraftModel, SURFACES};
+use crate::reference::coupled::{CoupledModel, Evaluation};
 use crate::reference::rigid::{Controls, RigidState};
 
 #[derive(Debug, thiserror::Error)]
@@ -20,7 +20,9 @@ pub enum ReplayError {
     Empty,
     #[error("the recording lacks the column {0:?}: is it a CSV written by the bridge (flexsim fly --out)?")]
     MissingColumn(String),
-    #[error("the recording lacks the column {column:?} that a {level} replay compares: it was flown without the daemon (JSBSim alone); replay it with --level rigid, or fly it with `flexsim fly --level {level} --out FILE.csv`")]
+    #[error(
+        "the recording lacks the column {column:?} that a {level} replay compares: it was flown without the daemon (JSBSim alone); replay it with --level rigid, or fly it with `flexsim fly --level {level} --out FILE.csv`"
+    )]
     NoModes { column: String, level: &'static str },
     #[error("line {line}: {problem}")]
     BadRow { line: usize, problem: String },
@@ -48,10 +50,17 @@ impl Recording {
         for (i, line) in lines {
             let row = line
                 .split(',')
-                .map(|v| v.trim().parse::<f64>().map_err(|_| ReplayError::BadRow { line: i + 1, problem: format!("{v:?} is not a number") }))
+                .map(|v| {
+                    v.trim()
+                        .parse::<f64>()
+                        .map_err(|_| ReplayError::BadRow { line: i + 1, problem: format!("{v:?} is not a number") })
+                })
                 .collect::<Result<Vec<f64>, _>>()?;
             if row.len() != columns.len() {
-                return Err(ReplayError::BadRow { line: i + 1, problem: format!("{} values for {} columns", row.len(), columns.len()) });
+                return Err(ReplayError::BadRow {
+                    line: i + 1,
+                    problem: format!("{} values for {} columns", row.len(), columns.len()),
+                });
             }
             rows.push(row);
         }
@@ -63,7 +72,8 @@ impl Recording {
     }
 
     pub fn column(&self, name: &str) -> Result<Vec<f64>, ReplayError> {
-        let j = self.columns.iter().position(|c| c == name).ok_or_else(|| ReplayError::MissingColumn(name.to_string()))?;
+        let j =
+            self.columns.iter().position(|c| c == name).ok_or_else(|| ReplayError::MissingColumn(name.to_string()))?;
         Ok(self.rows.iter().map(|r| r[j]).collect())
     }
 
@@ -131,10 +141,17 @@ pub fn worst(states: &[StateComparison]) -> Option<&StateComparison> {
 }
 
 /// The recorded rigid states, in [`RigidState::NAMES`] order, by their CSV column.
-const RECORDED_RIGID_STATES: [&str; 10] = ["V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m"];
+const RECORDED_RIGID_STATES: [&str; 10] =
+    ["V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m"];
 const PSI: usize = 8;
 /// The incremental loads: compared name, unit, CSV column, in [`crate::flex::Loads::to_array`] order.
-const LOADS: [(&str, &str, &str); 5] = [("dL", "N", "dL_N"), ("dY", "N", "dY_N"), ("dRoll", "N m", "dRoll_N_m"), ("dM", "N m", "dM_N_m"), ("dN", "N m", "dN_N_m")];
+const LOADS: [(&str, &str, &str); 5] = [
+    ("dL", "N", "dL_N"),
+    ("dY", "N", "dY_N"),
+    ("dRoll", "N m", "dRoll_N_m"),
+    ("dM", "N m", "dM_N_m"),
+    ("dN", "N m", "dN_N_m"),
+];
 
 /// Replays `rec` through `coupled` (which should use the body-axis thrust, as JSBSim does).
 pub fn replay(coupled: &CoupledModel, rec: &Recording) -> Result<Vec<StateComparison>, ReplayError> {
@@ -142,7 +159,11 @@ pub fn replay(coupled: &CoupledModel, rec: &Recording) -> Result<Vec<StateCompar
 }
 
 /// [`replay`] with RK4 substeps of at most `max_substep_s`.
-pub fn replay_with_substep(coupled: &CoupledModel, rec: &Recording, max_substep_s: f64) -> Result<Vec<StateComparison>, ReplayError> {
+pub fn replay_with_substep(
+    coupled: &CoupledModel,
+    rec: &Recording,
+    max_substep_s: f64,
+) -> Result<Vec<StateComparison>, ReplayError> {
     if rec.rows.len() < 2 {
         return Err(ReplayError::TooShort);
     }
@@ -165,13 +186,18 @@ pub fn replay_with_substep(coupled: &CoupledModel, rec: &Recording, max_substep_
         (Vec::new(), Vec::new())
     } else {
         let etas: Vec<Vec<f64>> = (1..=nm).map(|i| rec.column(&format!("eta{i}"))).collect::<Result<_, _>>()?;
-        let eta_dots: Vec<Vec<f64>> = if level == Level::Dynamic { (1..=nm).map(|i| rec.column(&format!("eta_dot{i}_1_s"))).collect::<Result<_, _>>()? } else { Vec::new() };
+        let eta_dots: Vec<Vec<f64>> = if level == Level::Dynamic {
+            (1..=nm).map(|i| rec.column(&format!("eta_dot{i}_1_s"))).collect::<Result<_, _>>()?
+        } else {
+            Vec::new()
+        };
         (etas, eta_dots)
     };
     let loads: Vec<Vec<f64>> = if level == Level::Rigid {
         // JSBSim alone writes them as zeros, or a foreign tool not at all: nothing to compare.
         let present = LOADS.iter().all(|(_, _, c)| rec.has_column(c));
-        let cols: Vec<Vec<f64>> = if present { LOADS.iter().map(|(_, _, c)| rec.column(c)).collect::<Result<_, _>>()? } else { Vec::new() };
+        let cols: Vec<Vec<f64>> =
+            if present { LOADS.iter().map(|(_, _, c)| rec.column(c)).collect::<Result<_, _>>()? } else { Vec::new() };
         if cols.iter().flatten().all(|v| *v == 0.0) { Vec::new() } else { cols }
     } else {
         LOADS.iter().map(|(_, _, c)| rec.column(c)).collect::<Result<_, _>>()?
@@ -208,11 +234,17 @@ pub fn replay_with_substep(coupled: &CoupledModel, rec: &Recording, max_substep_
         states.push(x.clone());
     }
 
-    let series = |f: &dyn Fn(&DVector<f64>, &Evaluation) -> f64| -> Vec<f64> { states.iter().zip(&outputs).map(|(x, e)| f(x, e)).collect() };
+    let series = |f: &dyn Fn(&DVector<f64>, &Evaluation) -> f64| -> Vec<f64> {
+        states.iter().zip(&outputs).map(|(x, e)| f(x, e)).collect()
+    };
     let mut out = Vec::new();
     for (i, (name, unit)) in RigidState::NAMES.iter().enumerate() {
         let replayed = series(&|x, _| x[i]);
-        out.push(if i == PSI { compare_angle(name, unit, &rigid[i], &replayed) } else { compare(name, unit, &rigid[i], &replayed) });
+        out.push(if i == PSI {
+            compare_angle(name, unit, &rigid[i], &replayed)
+        } else {
+            compare(name, unit, &rigid[i], &replayed)
+        });
     }
     out.push(compare("nz", "g", &nz, &series(&|_, e| e.nz)));
     for (i, eta) in etas.iter().enumerate() {
@@ -270,7 +302,13 @@ fn wrap(angle_rad: f64) -> f64 {
 fn comparison(name: &str, unit: &str, differences: &[f64], excursions: &[f64]) -> StateComparison {
     let rms = (differences.iter().map(|d| d * d).sum::<f64>() / differences.len() as f64).sqrt();
     let peak = excursions.iter().map(|e| e.abs()).fold(0.0, f64::max);
-    let mut s = StateComparison { state: name.to_string(), unit: unit.to_string(), rms_difference: rms, peak_excursion: peak, fraction: 0.0 };
+    let mut s = StateComparison {
+        state: name.to_string(),
+        unit: unit.to_string(),
+        rms_difference: rms,
+        peak_excursion: peak,
+        fraction: 0.0,
+    };
     if s.moved() {
         s.fraction = rms / peak;
     }
@@ -302,6 +340,9 @@ mod tests {
         assert!((s.peak_excursion - 3e-3).abs() < 1e-12, "{s:?}");
         let rms = ((4e-6f64 + 1e-6) / 3.0).sqrt();
         assert!((s.rms_difference - rms).abs() < 1e-12, "{s:?}");
-        assert!((wrap(std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-15 && (wrap(-std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-15);
+        assert!(
+            (wrap(std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-15
+                && (wrap(-std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-15
+        );
     }
 }

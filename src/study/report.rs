@@ -4,10 +4,10 @@
 use std::fmt::Write;
 
 use nalgebra::DMatrix;
-use serde_json::{json, Map, Value};
+use serde_json::{Map, Value, json};
 
-use crate::model::{AircraftModel, TrimValues, FLEX_VARIABLES, RIGID_COLUMNS, RIGID_ROWS};
-use crate::reference::poles::{compare, Pole, PoleMatch};
+use crate::model::{AircraftModel, FLEX_VARIABLES, RIGID_COLUMNS, RIGID_ROWS, TrimValues};
+use crate::reference::poles::{Pole, PoleMatch, compare};
 use crate::reference::trim::Trim;
 
 fn matrix_rows(m: &DMatrix<f64>) -> Value {
@@ -18,7 +18,8 @@ fn matrix_rows(m: &DMatrix<f64>) -> Value {
 pub fn model_json(m: &AircraftModel) -> Value {
     let mut rigid = Map::new();
     for (i, row) in RIGID_ROWS.iter().enumerate() {
-        let cols: Map<String, Value> = RIGID_COLUMNS.iter().enumerate().map(|(j, c)| (c.to_string(), json!(m.rigid[(i, j)]))).collect();
+        let cols: Map<String, Value> =
+            RIGID_COLUMNS.iter().enumerate().map(|(j, c)| (c.to_string(), json!(m.rigid[(i, j)]))).collect();
         rigid.insert(row.to_string(), Value::Object(cols));
     }
     let by_variable = |tables: &[DMatrix<f64>; 5]| -> Value {
@@ -94,7 +95,11 @@ pub fn poles_table(table: &str, matches: &[PoleMatch], poles: &[Pole]) -> String
     let mut shown = Vec::new();
     for m in matches {
         let Some(c) = m.computed else {
-            let _ = writeln!(s, "{:<18} {:>10} {:>10} {:>9} {:>8}   {:>10.4} {:>10.4} {:>8}", m.label, "-", "-", "-", "-", m.paper.re, m.paper.im, "missing");
+            let _ = writeln!(
+                s,
+                "{:<18} {:>10} {:>10} {:>9} {:>8}   {:>10.4} {:>10.4} {:>8}",
+                m.label, "-", "-", "-", "-", m.paper.re, m.paper.im, "missing"
+            );
             continue;
         };
         shown.push(c);
@@ -102,15 +107,31 @@ pub fn poles_table(table: &str, matches: &[PoleMatch], poles: &[Pole]) -> String
         let _ = writeln!(
             s,
             "{:<18} {:>10.4} {:>10.4} {:>9.4} {:>8.4}   {:>10.4} {:>10.4} {:>8.3}",
-            pole.label, c.re, c.im, pole.frequency_rad_s(), pole.damping_ratio(), m.paper.re, m.paper.im, 100.0 * m.relative_error
+            pole.label,
+            c.re,
+            c.im,
+            pole.frequency_rad_s(),
+            pole.damping_ratio(),
+            m.paper.re,
+            m.paper.im,
+            100.0 * m.relative_error
         );
     }
-    let _ = writeln!(s, "(error: |computed - paper| / |paper|, against Table {table}; one pole of each conjugate pair)");
+    let _ =
+        writeln!(s, "(error: |computed - paper| / |paper|, against Table {table}; one pole of each conjugate pair)");
     let rest: Vec<&Pole> = poles.iter().filter(|p| p.im >= 0.0 && !shown.contains(&p.value())).collect();
     if !rest.is_empty() {
         let _ = writeln!(s, "\nnot in the paper's table:");
         for p in rest {
-            let _ = writeln!(s, "{:<18} {:>10.4} {:>10.4} {:>9.4} {:>8.4}", p.label, p.re, p.im, p.frequency_rad_s(), p.damping_ratio());
+            let _ = writeln!(
+                s,
+                "{:<18} {:>10.4} {:>10.4} {:>9.4} {:>8.4}",
+                p.label,
+                p.re,
+                p.im,
+                p.frequency_rad_s(),
+                p.damping_ratio()
+            );
         }
     }
     s
@@ -118,7 +139,12 @@ pub fn poles_table(table: &str, matches: &[PoleMatch], poles: &[Pole]) -> String
 
 /// `flexsim rigid-forces`: the reference model's rigid aerodynamics, thrust and state derivative
 /// at one state, SI units, for comparison with JSBSim.
-pub fn rigid_forces_json(aero: &crate::reference::rigid::AeroForces, body_force_n: [f64; 3], thrust: (f64, f64), d: &crate::reference::rigid::RigidState) -> Value {
+pub fn rigid_forces_json(
+    aero: &crate::reference::rigid::AeroForces,
+    body_force_n: [f64; 3],
+    thrust: (f64, f64),
+    d: &crate::reference::rigid::RigidState,
+) -> Value {
     json!({
         "aero_wind_n": { "lift": aero.lift_n, "drag": aero.drag_n, "side": aero.side_n },
         "aero_body_n": { "x": body_force_n[0], "y": body_force_n[1], "z": body_force_n[2] },
@@ -137,7 +163,13 @@ pub fn rigid_forces_json(aero: &crate::reference::rigid::AeroForces, body_force_
 
 /// The README's results: trim beside Table 10 and poles beside Table 11 (12 for conf1's flutter
 /// case), for every configuration given, from the reference model with the paper's equations.
-pub fn results_markdown(analyses: &[(&AircraftModel, &crate::reference::analysis::Analysis, Option<&crate::reference::analysis::Analysis>)]) -> String {
+pub fn results_markdown(
+    analyses: &[(
+        &AircraftModel,
+        &crate::reference::analysis::Analysis,
+        Option<&crate::reference::analysis::Analysis>,
+    )],
+) -> String {
     let mut s = String::from("Trim at H = 10000 m, V = 224.6 m/s (Table 10):\n\n| | ");
     s += &analyses.iter().map(|(m, _, _)| format!("{0} flexsim | {0} paper", m.name)).collect::<Vec<_>>().join(" | ");
     s += " |\n| --- |";
@@ -159,7 +191,12 @@ pub fn results_markdown(analyses: &[(&AircraftModel, &crate::reference::analysis
         s += "\n";
     }
     for (m, a, flutter) in analyses {
-        let _ = writeln!(s, "\n{} poles (Table 11{}), error = |flexsim - paper| / |paper|:\n", m.name, if flutter.is_some() { "; flutter dampings: Table 12" } else { "" });
+        let _ = writeln!(
+            s,
+            "\n{} poles (Table 11{}), error = |flexsim - paper| / |paper|:\n",
+            m.name,
+            if flutter.is_some() { "; flutter dampings: Table 12" } else { "" }
+        );
         s += "| mode | flexsim | paper | error |\n| --- | ---: | ---: | ---: |\n";
         let mut rows = compare(&a.poles, &m.paper.poles_stable);
         if let (Some(f), Some(paper)) = (flutter, &m.paper.poles_flutter) {
@@ -184,12 +221,18 @@ fn complex(z: nalgebra::Complex<f64>) -> String {
 /// state, input and output named (`run('conf1_linear.m')`).
 pub fn matlab_script(lin: &crate::reference::linear::LinearModel, title: &str) -> String {
     let matrix = |name: &str, m: &DMatrix<f64>| {
-        let rows: Vec<String> = m.row_iter().map(|r| r.iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(" ")).collect();
+        let rows: Vec<String> =
+            m.row_iter().map(|r| r.iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(" ")).collect();
         format!("{name} = [\n{}\n];\n", rows.join(";\n"))
     };
-    let names = |s: &[crate::reference::linear::Signal]| s.iter().map(|s| format!("'{}'", s.name)).collect::<Vec<_>>().join(", ");
-    let units = |s: &[crate::reference::linear::Signal]| s.iter().map(|s| format!("'{}'", s.unit)).collect::<Vec<_>>().join(", ");
-    let mut s = format!("% {title}\n% Generated by `flexsim linearize --out`; deviations from the trim x0, u0, y0 below.\n");
+    let names = |s: &[crate::reference::linear::Signal]| {
+        s.iter().map(|s| format!("'{}'", s.name)).collect::<Vec<_>>().join(", ")
+    };
+    let units = |s: &[crate::reference::linear::Signal]| {
+        s.iter().map(|s| format!("'{}'", s.unit)).collect::<Vec<_>>().join(", ")
+    };
+    let mut s =
+        format!("% {title}\n% Generated by `flexsim linearize --out`; deviations from the trim x0, u0, y0 below.\n");
     for (name, m) in [("A", &lin.a), ("B", &lin.b), ("C", &lin.c), ("D", &lin.d)] {
         s += &matrix(name, m);
     }
@@ -199,7 +242,12 @@ pub fn matlab_script(lin: &crate::reference::linear::LinearModel, title: &str) -
     let _ = writeln!(
         s,
         "sys = ss(A, B, C, D, 'StateName', {{{}}}, 'StateUnit', {{{}}}, 'InputName', {{{}}}, 'InputUnit', {{{}}}, 'OutputName', {{{}}}, 'OutputUnit', {{{}}});",
-        names(&lin.states), units(&lin.states), names(&lin.inputs), units(&lin.inputs), names(&lin.outputs), units(&lin.outputs)
+        names(&lin.states),
+        units(&lin.states),
+        names(&lin.inputs),
+        units(&lin.inputs),
+        names(&lin.outputs),
+        units(&lin.outputs)
     );
     s
 }

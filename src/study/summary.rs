@@ -6,8 +6,8 @@ use std::fmt::Write;
 
 use nalgebra::Complex;
 
-use crate::study::identify::{closest, matrix_pencil};
 use crate::reference::poles::Pole;
+use crate::study::identify::{closest, matrix_pencil};
 use crate::study::replay::{Recording, ReplayError};
 
 /// The signals whose peaks the summary shows: (CSV column, label, factor to the shown unit).
@@ -65,12 +65,19 @@ pub fn summarize(title: &str, runs: &[(&str, &Recording)], poles: &[Pole]) -> Re
     let (_, dynamic) = runs.last().ok_or(ReplayError::TooShort)?;
     let time = dynamic.column("time_s")?;
     let free_from_s = last_input_change(dynamic, &time)?;
-    let linear = |label: &str| poles.iter().find(|p| p.label == label && p.im > 0.0).map(|p| ModeEstimate::from(p.value()));
+    let linear =
+        |label: &str| poles.iter().find(|p| p.label == label && p.im > 0.0).map(|p| ModeEstimate::from(p.value()));
     let modes = vec![
         identify(dynamic, &time, free_from_s, "q_rad_s", "short period", 8.0, 20.0, linear("short period"))?,
         identify(dynamic, &time, free_from_s, "eta1", "flexible mode 1", 6.0, 60.0, linear("flexible mode 1"))?,
     ];
-    Ok(Summary { title: title.to_string(), levels: runs.iter().map(|(l, _)| l.to_string()).collect(), peaks, modes, free_from_s })
+    Ok(Summary {
+        title: title.to_string(),
+        levels: runs.iter().map(|(l, _)| l.to_string()).collect(),
+        peaks,
+        modes,
+        free_from_s,
+    })
 }
 
 fn peak_excursion(c: &[f64]) -> f64 {
@@ -79,7 +86,12 @@ fn peak_excursion(c: &[f64]) -> f64 {
 
 /// The time of the last frame at which a surface or the throttle changed.
 fn last_input_change(r: &Recording, time: &[f64]) -> Result<f64, ReplayError> {
-    let inputs: Vec<Vec<f64>> = r.columns.iter().filter(|c| c.ends_with("_rad") && c.starts_with('d') || *c == "throttle").map(|c| r.column(c)).collect::<Result<_, _>>()?;
+    let inputs: Vec<Vec<f64>> = r
+        .columns
+        .iter()
+        .filter(|c| c.ends_with("_rad") && c.starts_with('d') || *c == "throttle")
+        .map(|c| r.column(c))
+        .collect::<Result<_, _>>()?;
     let last = (1..time.len()).rev().find(|&k| inputs.iter().any(|c| (c[k] - c[k - 1]).abs() > 1e-12)).unwrap_or(0);
     Ok(time[last])
 }
@@ -87,14 +99,32 @@ fn last_input_change(r: &Recording, time: &[f64]) -> Result<f64, ReplayError> {
 /// The mode of `signal` nearest the linear model's, identified over `window_s` of free response
 /// resampled at about `rate_hz`.
 #[allow(clippy::too_many_arguments)]
-fn identify(r: &Recording, time: &[f64], from_s: f64, signal: &str, mode: &str, window_s: f64, rate_hz: f64, linear: Option<ModeEstimate>) -> Result<ModeComparison, ReplayError> {
+fn identify(
+    r: &Recording,
+    time: &[f64],
+    from_s: f64,
+    signal: &str,
+    mode: &str,
+    window_s: f64,
+    rate_hz: f64,
+    linear: Option<ModeEstimate>,
+) -> Result<ModeComparison, ReplayError> {
     let y = r.column(signal)?;
     let dt = (time[time.len() - 1] - time[0]) / (time.len() - 1).max(1) as f64;
     let stride = ((1.0 / rate_hz) / dt).round().max(1.0) as usize;
-    let samples: Vec<f64> = time.iter().zip(&y).filter(|(t, _)| **t > from_s + 0.25 && **t <= from_s + 0.25 + window_s).map(|(_, v)| *v).step_by(stride).collect();
+    let samples: Vec<f64> = time
+        .iter()
+        .zip(&y)
+        .filter(|(t, _)| **t > from_s + 0.25 && **t <= from_s + 0.25 + window_s)
+        .map(|(_, v)| *v)
+        .step_by(stride)
+        .collect();
     let identified = match (linear, matrix_pencil(&samples, dt * stride as f64, 10)) {
         (Some(l), Ok(p)) => {
-            let target = Complex::new(-l.damping_ratio * l.frequency_rad_s, l.frequency_rad_s * (1.0 - l.damping_ratio.powi(2)).max(0.0).sqrt());
+            let target = Complex::new(
+                -l.damping_ratio * l.frequency_rad_s,
+                l.frequency_rad_s * (1.0 - l.damping_ratio.powi(2)).max(0.0).sqrt(),
+            );
             closest(&p, target).map(ModeEstimate::from)
         }
         _ => None,
@@ -111,10 +141,19 @@ impl Summary {
             let cells: Vec<String> = values.iter().map(|v| v.map_or("-".into(), |v| format!("{v:.4}"))).collect();
             let _ = writeln!(s, "| {label} | {} |", cells.join(" | "));
         }
-        let _ = writeln!(s, "\nModes of the dynamic run, identified (matrix pencil) in its free response from t = {:.2} s, beside the linear model at trim:\n", self.free_from_s);
-        let _ = writeln!(s, "| mode | signal | identified w (rad/s) | identified zeta | linear w (rad/s) | linear zeta |");
+        let _ = writeln!(
+            s,
+            "\nModes of the dynamic run, identified (matrix pencil) in its free response from t = {:.2} s, beside the linear model at trim:\n",
+            self.free_from_s
+        );
+        let _ =
+            writeln!(s, "| mode | signal | identified w (rad/s) | identified zeta | linear w (rad/s) | linear zeta |");
         let _ = writeln!(s, "| --- | --- | ---: | ---: | ---: | ---: |");
-        let cell = |m: Option<ModeEstimate>| m.map_or(("not excited".to_string(), "-".to_string()), |m| (format!("{:.3}", m.frequency_rad_s), format!("{:.3}", m.damping_ratio)));
+        let cell = |m: Option<ModeEstimate>| {
+            m.map_or(("not excited".to_string(), "-".to_string()), |m| {
+                (format!("{:.3}", m.frequency_rad_s), format!("{:.3}", m.damping_ratio))
+            })
+        };
         for m in &self.modes {
             let (iw, iz) = cell(m.identified);
             let (lw, lz) = cell(m.linear);

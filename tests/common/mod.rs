@@ -29,7 +29,11 @@ impl Log {
     /// A new log, installed as the process's global subscriber (once per test binary).
     pub fn install() -> Log {
         let log = Log::default();
-        let subscriber = tracing_subscriber::fmt().with_writer(log.clone()).with_ansi(false).with_max_level(tracing::Level::INFO).finish();
+        let subscriber = tracing_subscriber::fmt()
+            .with_writer(log.clone())
+            .with_ansi(false)
+            .with_max_level(tracing::Level::INFO)
+            .finish();
         tracing::subscriber::set_global_default(subscriber).expect("the only global subscriber");
         log
     }

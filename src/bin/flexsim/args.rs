@@ -13,7 +13,11 @@ use flexsim::serve::daemon;
 use crate::fly;
 
 #[derive(Parser)]
-#[command(name = "flexsim", version, about = "The flexible aircraft of da Silva, Paglione and Yoneyama, for JSBSim and for control design")]
+#[command(
+    name = "flexsim",
+    version,
+    about = "The flexible aircraft of da Silva, Paglione and Yoneyama, for JSBSim and for control design"
+)]
 pub struct Cli {
     /// Folder holding <conf>/flex-model.toml (default: ./aircraft, else the one this binary was built from).
     #[arg(long, global = true, env = "FLEXSIM_AIRCRAFT_DIR")]

@@ -12,15 +12,15 @@ use std::net::{SocketAddr, UdpSocket};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use flexsim::serve::abuse::{Flood, FloodStats};
 use flexsim::flex::Level;
+use flexsim::serve::abuse::{Flood, FloodStats};
 use flexsim::serve::idle::Idle;
 use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
-use crate::fly::{bridge_args, with_daemon, BridgeSetup, Budget};
+use crate::fly::{BridgeSetup, Budget, bridge_args, with_daemon};
 
 /// The comparison `flexsim bench` prints, with the keys the issue asked for.
 #[derive(Debug, Serialize)]
@@ -173,33 +173,52 @@ pub fn hosts(aircraft_dir: &Path, idle: Idle, loads: &[(usize, Pace)]) -> Result
     for &(sessions, pace) in loads {
         match pace {
             _ if sessions == 0 => bail!("a load of 0 sessions: give counts of at least 1"),
-            Pace::Rate { rate_hz, seconds } if !(rate_hz.is_finite() && rate_hz > 0.0 && seconds.is_finite() && seconds > 0.0) => {
+            Pace::Rate { rate_hz, seconds }
+                if !(rate_hz.is_finite() && rate_hz > 0.0 && seconds.is_finite() && seconds > 0.0) =>
+            {
                 bail!("the rate ({rate_hz} Hz) and the duration ({seconds} s) must be finite and > 0")
             }
-            Pace::Rate { rate_hz, seconds } if (rate_hz * seconds).round() < 1.0 => bail!("{rate_hz} Hz for {seconds} s is not even one frame"),
-            Pace::Abused { rate_hz: Some(hz), .. } if !(hz.is_finite() && hz > 0.0) => bail!("a flood of {hz} datagrams a second: give a rate > 0, or 0 for as fast as it can"),
+            Pace::Rate { rate_hz, seconds } if (rate_hz * seconds).round() < 1.0 => {
+                bail!("{rate_hz} Hz for {seconds} s is not even one frame")
+            }
+            Pace::Abused { rate_hz: Some(hz), .. } if !(hz.is_finite() && hz > 0.0) => {
+                bail!("a flood of {hz} datagrams a second: give a rate > 0, or 0 for as fast as it can")
+            }
             _ => {}
         }
     }
     with_daemon(aircraft_dir, idle, flexsim::flex::CacheTolerance::default(), Budget::Serve, |port| {
         let daemon = SocketAddr::from(([127, 0, 0, 1], port));
-        loads.iter().map(|&(sessions, pace)| {
-            eprintln!("flexsim bench-hosts: {sessions} sessions, {}", match pace {
-                Pace::Lockstep { frames } => format!("lockstep, {frames} frames each"),
-                Pace::Rate { rate_hz, seconds } => format!("{rate_hz} Hz for {seconds} s"),
-                Pace::Abused { frames, rate_hz } => format!("lockstep, {frames} frames each, beside a flood of {}", rate_hz.map_or("as many datagrams a second as it can send".to_string(), |hz| format!("{hz} datagrams a second"))),
-            });
-            match pace {
-                Pace::Abused { frames, rate_hz } => {
-                    let flutter = flexsim::model::AircraftModel::load_named(aircraft_dir, "conf1")?.damping_flutter.context("conf1 has no flutter damping set for the flood")?;
-                    let flood = Flood::start(daemon, "conf1", flutter, rate_hz).context("starting the flood")?;
-                    let row = drive(daemon, sessions, Pace::Lockstep { frames });
-                    let stats = flood.stop().context("the flood failed")?;
-                    Ok(HostsRow { flood: Some(stats), ..row? })
+        loads
+            .iter()
+            .map(|&(sessions, pace)| {
+                eprintln!(
+                    "flexsim bench-hosts: {sessions} sessions, {}",
+                    match pace {
+                        Pace::Lockstep { frames } => format!("lockstep, {frames} frames each"),
+                        Pace::Rate { rate_hz, seconds } => format!("{rate_hz} Hz for {seconds} s"),
+                        Pace::Abused { frames, rate_hz } => format!(
+                            "lockstep, {frames} frames each, beside a flood of {}",
+                            rate_hz.map_or("as many datagrams a second as it can send".to_string(), |hz| format!(
+                                "{hz} datagrams a second"
+                            ))
+                        ),
+                    }
+                );
+                match pace {
+                    Pace::Abused { frames, rate_hz } => {
+                        let flutter = flexsim::model::AircraftModel::load_named(aircraft_dir, "conf1")?
+                            .damping_flutter
+                            .context("conf1 has no flutter damping set for the flood")?;
+                        let flood = Flood::start(daemon, "conf1", flutter, rate_hz).context("starting the flood")?;
+                        let row = drive(daemon, sessions, Pace::Lockstep { frames });
+                        let stats = flood.stop().context("the flood failed")?;
+                        Ok(HostsRow { flood: Some(stats), ..row? })
+                    }
+                    _ => drive(daemon, sessions, pace),
                 }
-                _ => drive(daemon, sessions, pace),
-            }
-        }).collect()
+            })
+            .collect()
     })
 }
 
@@ -264,7 +283,11 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
         for (i, h) in hosts.iter_mut().enumerate() {
             match &mut h.in_flight {
                 None if h.next <= frames_each && h.due <= now => {
-                    let request = wire::encode(&Datagram::new(Body::Step(Frame { token: h.token, seq: h.next, state: flight(i, h.next) })));
+                    let request = wire::encode(&Datagram::new(Body::Step(Frame {
+                        token: h.token,
+                        seq: h.next,
+                        state: flight(i, h.next),
+                    })));
                     send(&socket, &request)?;
                     let sent = Instant::now();
                     h.in_flight = Some(InFlight { seq: h.next, first: sent, last: sent, request });
@@ -296,7 +319,9 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
         };
         let (token, seq) = match reply {
             Body::StepReply(r) => (r.token, r.seq),
-            Body::Error(e) => bail!("the daemon refused frame {} of session {:#x}: {} (error {})", e.seq, e.token, e.message, e.code),
+            Body::Error(e) => {
+                bail!("the daemon refused frame {} of session {:#x}: {} (error {})", e.seq, e.token, e.message, e.code)
+            }
             other => bail!("unexpected reply {other:?}"),
         };
         let Some(h) = by_token.get(&token).map(|&i| &mut hosts[i]) else { continue };
@@ -316,7 +341,9 @@ fn drive(daemon: SocketAddr, n: usize, pace: Pace) -> Result<HostsRow> {
     socket.set_nonblocking(false)?;
     close(&socket, &hosts);
     latencies_ns.sort_unstable();
-    let pct = |p: f64| latencies_ns.get(((latencies_ns.len() - 1) as f64 * p).round() as usize).map_or(0.0, |&ns| ns as f64 / 1e3);
+    let pct = |p: f64| {
+        latencies_ns.get(((latencies_ns.len() - 1) as f64 * p).round() as usize).map_or(0.0, |&ns| ns as f64 / 1e3)
+    };
     let frames = latencies_ns.len() as u64;
     Ok(HostsRow {
         sessions: n,
@@ -350,18 +377,32 @@ fn open(socket: &UdpSocket, n: usize) -> Result<Vec<Host>> {
     (0..n)
         .map(|i| {
             let nonce = i as u64 + 1;
-            let hello = Hello { nonce, conf: CONFS[i % CONFS.len()].into(), level: 2, damping: vec![], initial: 1, state: flight(i, 0) };
-            let token = ask(socket, &Datagram::new(Body::Hello(hello)), &format!("session {i}'s Hello"), |b| match b {
-                Body::Welcome(w) if w.nonce == nonce => Some(Ok(w.token)),
-                Body::Error(e) if e.token == 0 => Some(Err(anyhow::anyhow!("the daemon refused session {i}: {} (error {})", e.message, e.code))),
-                _ => None,
-            })?;
+            let hello = Hello {
+                nonce,
+                conf: CONFS[i % CONFS.len()].into(),
+                level: 2,
+                damping: vec![],
+                initial: 1,
+                state: flight(i, 0),
+            };
+            let token =
+                ask(socket, &Datagram::new(Body::Hello(hello)), &format!("session {i}'s Hello"), |b| match b {
+                    Body::Welcome(w) if w.nonce == nonce => Some(Ok(w.token)),
+                    Body::Error(e) if e.token == 0 => {
+                        Some(Err(anyhow::anyhow!("the daemon refused session {i}: {} (error {})", e.message, e.code)))
+                    }
+                    _ => None,
+                })?;
             // Frame 0 discretizes (a few hundred microseconds): done before the clock starts, as
             // a host that has flown a while would have it done.
             let step0 = Datagram::new(Body::Step(Frame { token, seq: 0, state: flight(i, 0) }));
             ask(socket, &step0, &format!("session {i}'s first frame"), |b| match b {
                 Body::StepReply(r) if r.token == token && r.seq == 0 => Some(Ok(())),
-                Body::Error(e) if e.token == token => Some(Err(anyhow::anyhow!("the daemon refused session {i}'s first frame: {} (error {})", e.message, e.code))),
+                Body::Error(e) if e.token == token => Some(Err(anyhow::anyhow!(
+                    "the daemon refused session {i}'s first frame: {} (error {})",
+                    e.message,
+                    e.code
+                ))),
                 _ => None,
             })?;
             Ok(Host { token, next: 1, due: Instant::now(), in_flight: None })
@@ -397,11 +438,16 @@ fn close(socket: &UdpSocket, hosts: &[Host]) {
 }
 
 pub fn hosts_table(rows: &[HostsRow], idle: &str) -> String {
-    let mut out = format!("flexsim bench-hosts: one daemon (idle {idle}), sessions from one polling thread\n  sessions  pace         frames   seconds   frames/s   p50 us   p99 us   max us  resends\n");
+    let mut out = format!(
+        "flexsim bench-hosts: one daemon (idle {idle}), sessions from one polling thread\n  sessions  pace         frames   seconds   frames/s   p50 us   p99 us   max us  resends\n"
+    );
     for r in rows {
         let pace = r.rate_hz.map_or("lockstep".to_string(), |hz| format!("{hz} Hz"));
         let pace = if r.flood.is_some() { "+ flood".to_string() } else { pace };
-        out += &format!("  {:>8}  {pace:<10} {:>8} {:>9.2} {:>10.0} {:>8.1} {:>8.1} {:>8.1} {:>8}\n", r.sessions, r.frames, r.seconds, r.fps, r.p50_us, r.p99_us, r.max_us, r.resends);
+        out += &format!(
+            "  {:>8}  {pace:<10} {:>8} {:>9.2} {:>10.0} {:>8.1} {:>8.1} {:>8.1} {:>8}\n",
+            r.sessions, r.frames, r.seconds, r.fps, r.p50_us, r.p99_us, r.max_us, r.resends
+        );
         if let Some(f) = &r.flood {
             out += &format!(
                 "            the flood: {} datagrams in {:.2} s; {} computed ({} committed, {} diverged), {} refused for its budget (Error 13), {} replays, {} other errors\n",

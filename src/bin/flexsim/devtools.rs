@@ -7,8 +7,8 @@ use anyhow::{Context, Result};
 
 use flexsim::flex::Surfaces;
 use flexsim::model::AircraftModel;
-use flexsim::study::report;
 use flexsim::reference::rigid::{self, RigidState};
+use flexsim::study::report;
 
 /// The `rigid-forces` state: SI units, the paper's signs.
 #[derive(serde::Deserialize)]
@@ -54,12 +54,20 @@ pub struct SurfacesInput {
 pub fn gen_aircraft(dir: &Path, out: &Path, sockets: &flexsim::jsbsim::realtime::NativeSockets) -> Result<()> {
     let confs = AircraftModel::available(dir);
     if confs.is_empty() {
-        anyhow::bail!("no <conf>/flex-model.toml under {}: run from the repository root or pass --aircraft-dir", dir.display());
+        anyhow::bail!(
+            "no <conf>/flex-model.toml under {}: run from the repository root or pass --aircraft-dir",
+            dir.display()
+        );
     }
     for conf in confs {
         let m = AircraftModel::load_named(dir, &conf).with_context(|| format!("loading {conf}"))?;
-        let native = flexsim::jsbsim::scripts::native_scripts(&m).with_context(|| format!("the coupled trim of {conf} for its real-time scripts"))?;
-        let files = flexsim::jsbsim::aircraft::generate(&m).into_iter().chain(flexsim::jsbsim::scripts::scripts(&m)).chain(flexsim::jsbsim::realtime::generate_native(&m, sockets)).chain(native);
+        let native = flexsim::jsbsim::scripts::native_scripts(&m)
+            .with_context(|| format!("the coupled trim of {conf} for its real-time scripts"))?;
+        let files = flexsim::jsbsim::aircraft::generate(&m)
+            .into_iter()
+            .chain(flexsim::jsbsim::scripts::scripts(&m))
+            .chain(flexsim::jsbsim::realtime::generate_native(&m, sockets))
+            .chain(native);
         for f in files {
             let path = out.join(&f.relative_path);
             if let Some(parent) = path.parent() {
@@ -73,11 +81,34 @@ pub fn gen_aircraft(dir: &Path, out: &Path, sockets: &flexsim::jsbsim::realtime:
 }
 
 pub fn rigid_forces(m: &AircraftModel, s: &StateInput) -> Result<serde_json::Value> {
-    let values = [s.v_m_s, s.alpha_rad, s.beta_rad, s.density_kg_m3, s.p_rad_s, s.q_rad_s, s.r_rad_s, s.phi_rad, s.theta_rad, s.alpha_dot_rad_s, s.beta_dot_rad_s, s.throttle];
+    let values = [
+        s.v_m_s,
+        s.alpha_rad,
+        s.beta_rad,
+        s.density_kg_m3,
+        s.p_rad_s,
+        s.q_rad_s,
+        s.r_rad_s,
+        s.phi_rad,
+        s.theta_rad,
+        s.alpha_dot_rad_s,
+        s.beta_dot_rad_s,
+        s.throttle,
+    ];
     if values.iter().any(|v| !v.is_finite()) || !(s.v_m_s > 0.0 && s.density_kg_m3 > 0.0) {
         anyhow::bail!("--state-json: every value must be finite, v_m_s and density_kg_m3 > 0");
     }
-    let rigid = RigidState { v_m_s: s.v_m_s, alpha_rad: s.alpha_rad, beta_rad: s.beta_rad, p_rad_s: s.p_rad_s, q_rad_s: s.q_rad_s, r_rad_s: s.r_rad_s, phi_rad: s.phi_rad, theta_rad: s.theta_rad, ..Default::default() };
+    let rigid = RigidState {
+        v_m_s: s.v_m_s,
+        alpha_rad: s.alpha_rad,
+        beta_rad: s.beta_rad,
+        p_rad_s: s.p_rad_s,
+        q_rad_s: s.q_rad_s,
+        r_rad_s: s.r_rad_s,
+        phi_rad: s.phi_rad,
+        theta_rad: s.theta_rad,
+        ..Default::default()
+    };
     let d = &s.surfaces_rad;
     let surfaces = Surfaces::from_array([d.dei, d.deo, d.dasi, d.daso, d.daai, d.daao, d.drl, d.dru]);
     let qd_pa = 0.5 * s.density_kg_m3 * s.v_m_s * s.v_m_s;

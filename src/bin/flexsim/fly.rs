@@ -5,11 +5,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 
-use flexsim::serve::daemon::{self, DaemonConfig};
 use flexsim::flex::{CacheTolerance, Level};
-use flexsim::serve::idle::{Idle, DEFAULT_SPIN};
+use flexsim::serve::daemon::{self, DaemonConfig};
+use flexsim::serve::idle::{DEFAULT_SPIN, Idle};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum IdleArg {
@@ -48,7 +48,9 @@ impl IdleArgs {
         match self.idle {
             Some(IdleArg::Block) => Idle::Block,
             Some(IdleArg::Spin) => Idle::Spin,
-            Some(IdleArg::SpinThenBlock) | None => Idle::SpinThenBlock { spin: self.spin_us.map_or(DEFAULT_SPIN, Duration::from_micros) },
+            Some(IdleArg::SpinThenBlock) | None => {
+                Idle::SpinThenBlock { spin: self.spin_us.map_or(DEFAULT_SPIN, Duration::from_micros) }
+            }
         }
     }
 
@@ -97,12 +99,16 @@ impl CacheArgs {
         let relative_flow = match self.cache_tolerance {
             None => CacheTolerance::default().relative_flow,
             Some(t) if t.is_finite() && (0.0..0.1).contains(&t) => t,
-            Some(t) => bail!("--cache-tolerance {t}: give a relative change of V and rho from 0 (no reuse) to below 0.1"),
+            Some(t) => {
+                bail!("--cache-tolerance {t}: give a relative change of V and rho from 0 (no reuse) to below 0.1")
+            }
         };
         let flows = match self.cached_flows {
             None => CacheTolerance::default().flows,
             Some(n) if n <= MAX_CACHED_FLOWS => n,
-            Some(n) => bail!("--cached-flows {n}: keep at most {MAX_CACHED_FLOWS} flow conditions a session (each some 16 kB)"),
+            Some(n) => {
+                bail!("--cached-flows {n}: keep at most {MAX_CACHED_FLOWS} flow conditions a session (each some 16 kB)")
+            }
         };
         Ok(CacheTolerance { relative_flow, flows, ..CacheTolerance::default() })
     }
@@ -132,7 +138,11 @@ impl BridgeSetup {
             .or_else(|| std::env::var_os("FLEXSIM_PYTHON").map(PathBuf::from))
             .unwrap_or_else(|| root.join(".venv/bin/python"));
         if !python.exists() {
-            bail!("no Python with jsbsim at {}: run `make venv` in {} (it creates .venv from bridge/requirements.txt), or pass --python", python.display(), root.display());
+            bail!(
+                "no Python with jsbsim at {}: run `make venv` in {} (it creates .venv from bridge/requirements.txt), or pass --python",
+                python.display(),
+                root.display()
+            );
         }
         Ok(BridgeSetup { root, python, idle, cache })
     }
@@ -202,7 +212,11 @@ impl BridgeSetup {
         }
         let script = script.canonicalize().with_context(|| format!("no script at {}", script.display()))?;
         let out = std::path::absolute(out)?;
-        let mut args = bridge_args(opts.level, &opts.zeta, &["run".to_string(), script.display().to_string(), "--out".into(), out.display().to_string()]);
+        let mut args = bridge_args(
+            opts.level,
+            &opts.zeta,
+            &["run".to_string(), script.display().to_string(), "--out".into(), out.display().to_string()],
+        );
         if opts.trim {
             args.push("--trim".into());
         }
@@ -222,10 +236,25 @@ impl BridgeSetup {
 /// A daemon on 127.0.0.1 (a free port) for the duration of `f`. `Budget::Own` when its only
 /// client is this run's own bridge (no compute budget: with --cache-tolerance 0 every frame
 /// computes a transition, by the user's choice); `Budget::Serve` to measure `flexsim serve`'s.
-pub fn with_daemon<T>(aircraft_dir: &Path, idle: Idle, cache: CacheTolerance, budget: Budget, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
-    let config = DaemonConfig { idle_timeout: Duration::from_secs(600), idle, cache, compute_budget: budget == Budget::Serve, ..DaemonConfig::new(aircraft_dir.to_path_buf()) };
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
-    let socket = runtime.block_on(tokio::net::UdpSocket::bind("127.0.0.1:0")).context("binding a loopback UDP port for the daemon")?;
+pub fn with_daemon<T>(
+    aircraft_dir: &Path,
+    idle: Idle,
+    cache: CacheTolerance,
+    budget: Budget,
+    f: impl FnOnce(u16) -> Result<T>,
+) -> Result<T> {
+    let config = DaemonConfig {
+        idle_timeout: Duration::from_secs(600),
+        idle,
+        cache,
+        compute_budget: budget == Budget::Serve,
+        ..DaemonConfig::new(aircraft_dir.to_path_buf())
+    };
+    let runtime =
+        tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    let socket = runtime
+        .block_on(tokio::net::UdpSocket::bind("127.0.0.1:0"))
+        .context("binding a loopback UDP port for the daemon")?;
     let port = socket.local_addr()?.port();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let server = std::thread::spawn(move || {

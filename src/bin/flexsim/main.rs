@@ -20,9 +20,17 @@ use args::{Cli, Command};
 fn main() {
     let cli = Cli::parse_from(undeprecated(std::env::args_os().collect()));
     // A daemon's session lines are its normal output; the analyses stay quiet unless asked.
-    let default = if matches!(cli.command, Command::Serve(_) | Command::ServeNative(_)) { LevelFilter::INFO } else { LevelFilter::ERROR };
+    let default = if matches!(cli.command, Command::Serve(_) | Command::ServeNative(_)) {
+        LevelFilter::INFO
+    } else {
+        LevelFilter::ERROR
+    };
     let filter = EnvFilter::builder().with_default_directive(default.into()).from_env_lossy();
-    tracing_subscriber::fmt().with_env_filter(filter).with_ansi(std::io::stderr().is_terminal()).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(std::io::stderr)
+        .init();
     if let Err(e) = commands::run(cli) {
         eprintln!("flexsim: error: {e:#}");
         std::process::exit(1);
@@ -37,7 +45,9 @@ fn undeprecated(mut argv: Vec<std::ffi::OsString>) -> Vec<std::ffi::OsString> {
     if let (Some(s), Some(f)) = (serve, flag)
         && s < f
     {
-        eprintln!("flexsim: warning: `serve --jsbsim-native` is deprecated and goes in the next release: use `flexsim serve-native`");
+        eprintln!(
+            "flexsim: warning: `serve --jsbsim-native` is deprecated and goes in the next release: use `flexsim serve-native`"
+        );
         argv.remove(f);
         argv[s] = "serve-native".into();
     }

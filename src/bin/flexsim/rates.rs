@@ -6,10 +6,10 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use flexsim::study::convergence::Convergence;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
-use flexsim::study::replay::{jsbsim_reference, replay, Recording, StateComparison};
+use flexsim::study::convergence::Convergence;
+use flexsim::study::replay::{Recording, StateComparison, jsbsim_reference, replay};
 
 use crate::fly::{BridgeSetup, FlyOptions};
 
@@ -28,7 +28,11 @@ pub fn convergence(aircraft_dir: &Path, bridge: &BridgeSetup, plan: &Plan, out: 
         anyhow::bail!("--rates-hz {:?}: give at least two frame rates", plan.rates_hz);
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let models = plan.confs.iter().map(|c| AircraftModel::load_named(aircraft_dir, c).with_context(|| format!("loading {c}"))).collect::<Result<Vec<_>>>()?;
+    let models = plan
+        .confs
+        .iter()
+        .map(|c| AircraftModel::load_named(aircraft_dir, c).with_context(|| format!("loading {c}")))
+        .collect::<Result<Vec<_>>>()?;
     let mut tables = Vec::new();
     for m in &models {
         let script = bridge.root.join("scripts").join(format!("{}_{}.xml", m.name, plan.script));
@@ -37,7 +41,17 @@ pub fn convergence(aircraft_dir: &Path, bridge: &BridgeSetup, plan: &Plan, out: 
             for hz in plan.rates_hz {
                 let csv = out.join(format!("{}_{}-{}-{hz}hz.csv", m.name, plan.script, plan.level.name()));
                 eprintln!("flexsim convergence: flying {} at {hz} Hz", script.display());
-                bridge.fly(&script, &csv, &FlyOptions { level: plan.level, zeta: Vec::new(), trim: false, eta_bound: None, rate_hz: Some(*hz) })?;
+                bridge.fly(
+                    &script,
+                    &csv,
+                    &FlyOptions {
+                        level: plan.level,
+                        zeta: Vec::new(),
+                        trim: false,
+                        eta_bound: None,
+                        rate_hz: Some(*hz),
+                    },
+                )?;
                 replays.push(scope.spawn(move || -> Result<Vec<StateComparison>> {
                     let text = std::fs::read_to_string(&csv).with_context(|| format!("reading {}", csv.display()))?;
                     let coupled = jsbsim_reference(m, m.damping_stable.clone(), plan.level)?;
@@ -49,7 +63,9 @@ pub fn convergence(aircraft_dir: &Path, bridge: &BridgeSetup, plan: &Plan, out: 
         tables.push(Convergence::new(&m.name, plan.script, plan.level.name(), plan.rates_hz, &runs));
     }
     let markdown: String = tables.iter().map(|t| t.markdown()).collect::<Vec<_>>().join("\n");
-    std::fs::write(out.join("convergence.md"), &markdown).with_context(|| format!("writing {}", out.join("convergence.md").display()))?;
-    std::fs::write(out.join("convergence.json"), serde_json::to_string_pretty(&tables)?).with_context(|| format!("writing {}", out.join("convergence.json").display()))?;
+    std::fs::write(out.join("convergence.md"), &markdown)
+        .with_context(|| format!("writing {}", out.join("convergence.md").display()))?;
+    std::fs::write(out.join("convergence.json"), serde_json::to_string_pretty(&tables)?)
+        .with_context(|| format!("writing {}", out.join("convergence.json").display()))?;
     Ok(tables)
 }

@@ -9,15 +9,15 @@
 use std::future::Future;
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
-use crate::serve::fair::FairQueue;
 use crate::flex::CacheTolerance;
+use crate::serve::fair::FairQueue;
 use crate::serve::idle::{Idle, Receiver};
 use crate::serve::ratelimit::WARN_INTERVAL;
 use crate::serve::wire::MAX_DATAGRAM;
@@ -60,7 +60,14 @@ pub struct DaemonConfig {
 impl DaemonConfig {
     /// The defaults of the spec: 256 sessions, 60 s idle timeout; spin-then-block.
     pub fn new(aircraft_dir: impl Into<PathBuf>) -> Self {
-        DaemonConfig { aircraft_dir: aircraft_dir.into(), max_sessions: DEFAULT_MAX_SESSIONS, idle_timeout: DEFAULT_IDLE_TIMEOUT, idle: Idle::default(), cache: CacheTolerance::default(), compute_budget: true }
+        DaemonConfig {
+            aircraft_dir: aircraft_dir.into(),
+            max_sessions: DEFAULT_MAX_SESSIONS,
+            idle_timeout: DEFAULT_IDLE_TIMEOUT,
+            idle: Idle::default(),
+            cache: CacheTolerance::default(),
+            compute_budget: true,
+        }
     }
 
     pub fn check(&self) -> Result<(), DaemonError> {
@@ -90,7 +97,11 @@ pub enum DaemonError {
 /// socket is served from a thread of the runtime's blocking pool with the configured [`Idle`]
 /// strategy (a polling loop must not hold up the runtime's own thread); on shutdown the loop is
 /// told to stop and woken by an empty datagram.
-pub async fn run(socket: UdpSocket, config: DaemonConfig, shutdown: impl Future<Output = ()>) -> Result<(), DaemonError> {
+pub async fn run(
+    socket: UdpSocket,
+    config: DaemonConfig,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), DaemonError> {
     config.check()?;
     let socket = socket.into_std()?;
     let local = socket.local_addr()?;
@@ -173,7 +184,11 @@ fn widen_receive_buffer(socket: &std::net::UdpSocket) {
 }
 
 /// Queues what a receive gave; whether it gave a datagram. A transient error gave nothing.
-fn queued(received: std::io::Result<Option<(usize, SocketAddr)>>, buf: &[u8], queue: &mut FairQueue) -> Result<bool, DaemonError> {
+fn queued(
+    received: std::io::Result<Option<(usize, SocketAddr)>>,
+    buf: &[u8],
+    queue: &mut FairQueue,
+) -> Result<bool, DaemonError> {
     match received {
         Ok(Some((n, from))) => {
             queue.push(from, &buf[..n]);
@@ -199,7 +214,12 @@ struct Drops {
 impl Drops {
     fn report(&mut self, now: Instant, dropped: u64) {
         if dropped > self.logged && self.at.is_none_or(|t| now.saturating_duration_since(t) >= WARN_INTERVAL) {
-            warn!(dropped = dropped - self.logged, per_source = QUEUE_PER_SOURCE, capacity = QUEUE_CAPACITY, "datagrams dropped: a source had more waiting than its queue holds (it sends faster than it is served)");
+            warn!(
+                dropped = dropped - self.logged,
+                per_source = QUEUE_PER_SOURCE,
+                capacity = QUEUE_CAPACITY,
+                "datagrams dropped: a source had more waiting than its queue holds (it sends faster than it is served)"
+            );
             (self.logged, self.at) = (dropped, Some(now));
         }
     }
@@ -212,7 +232,11 @@ fn wake(local: SocketAddr) {
         ip if ip.is_unspecified() => SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, local.port())),
         _ => local,
     };
-    let from: SocketAddr = if target.is_ipv4() { (std::net::Ipv4Addr::UNSPECIFIED, 0).into() } else { (std::net::Ipv6Addr::UNSPECIFIED, 0).into() };
+    let from: SocketAddr = if target.is_ipv4() {
+        (std::net::Ipv4Addr::UNSPECIFIED, 0).into()
+    } else {
+        (std::net::Ipv6Addr::UNSPECIFIED, 0).into()
+    };
     if let Err(e) = std::net::UdpSocket::bind(from).and_then(|s| s.send_to(&[], target)) {
         debug!(error = %e, "no wake-up datagram; the daemon stops at its next receive timeout");
     }
@@ -229,4 +253,3 @@ fn is_transient(e: &std::io::Error) -> bool {
     use std::io::ErrorKind::*;
     matches!(e.kind(), ConnectionReset | ConnectionRefused | Interrupted)
 }
-

@@ -11,11 +11,13 @@ use std::time::Instant;
 use tracing::{info, warn};
 
 use super::DaemonConfig;
-use crate::flex::{check_damping, FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
+use crate::flex::{FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces, check_damping};
 use crate::model::{AircraftModel, ModelError};
 use crate::serve::fair::{Budget, Kind};
-use crate::serve::ratelimit::{Warnings, WARN_INTERVAL};
-use crate::serve::wire::{self, Body, Datagram, ErrorCode, FlightState, Frame, Hello, StepReply, Welcome, MAX_DATAGRAM};
+use crate::serve::ratelimit::{WARN_INTERVAL, Warnings};
+use crate::serve::wire::{
+    self, Body, Datagram, ErrorCode, FlightState, Frame, Hello, MAX_DATAGRAM, StepReply, Welcome,
+};
 
 /// How far an Equilibrium's seq may move past the last one: a seq near 2^64 would make every
 /// later Equilibrium stale and the session impossible to restart.
@@ -121,7 +123,12 @@ impl Sessions {
     /// Closes the sessions idle for the timeout or longer; returns how many.
     pub fn expire(&mut self, now: Instant) -> usize {
         let timeout = self.config.idle_timeout;
-        let idle: Vec<u64> = self.sessions.iter().filter(|(_, s)| now.saturating_duration_since(s.last_active) >= timeout).map(|(t, _)| *t).collect();
+        let idle: Vec<u64> = self
+            .sessions
+            .iter()
+            .filter(|(_, s)| now.saturating_duration_since(s.last_active) >= timeout)
+            .map(|(t, _)| *t)
+            .collect();
         for token in &idle {
             self.end(now, *token, "idle timeout");
         }
@@ -145,7 +152,10 @@ impl Sessions {
             Body::Step(frame) => self.step(now, from, frame),
             Body::Equilibrium(frame) => self.equilibrium(now, from, frame),
             Body::Close { token } => Ok(self.close(now, token)),
-            other => Err(Fault::new(ErrorCode::NotAccepted, format!("{} is a reply; send Hello, Step, Equilibrium or Close", kind_name(&other)))),
+            other => Err(Fault::new(
+                ErrorCode::NotAccepted,
+                format!("{} is a reply; send Hello, Step, Equilibrium or Close", kind_name(&other)),
+            )),
         }
     }
 
@@ -158,26 +168,53 @@ impl Sessions {
         }
         if self.sessions.len() >= self.config.max_sessions {
             let n = self.config.max_sessions;
-            return Err(Fault::new(ErrorCode::SessionLimit, format!("all {n} sessions in use: Close one, or raise --max-sessions")));
+            return Err(Fault::new(
+                ErrorCode::SessionLimit,
+                format!("all {n} sessions in use: Close one, or raise --max-sessions"),
+            ));
         }
         let level = level_of(hello.level)?;
         let (flow, inputs) = checked_state(&hello.state, false)?;
         let model = self.model(&hello.conf)?;
         let zeta = if hello.damping.is_empty() { model.damping_stable.clone() } else { hello.damping };
         check_damping(&model, &zeta).map_err(flex_fault)?;
-        let mut stepper = FlexStepper::new(model.clone(), zeta, level).map_err(flex_fault)?.with_cache_tolerance(self.config.cache);
+        let mut stepper =
+            FlexStepper::new(model.clone(), zeta, level).map_err(flex_fault)?.with_cache_tolerance(self.config.cache);
         match hello.initial {
             0 => {}
             1 => stepper.set_equilibrium(flow, &inputs).map_err(flex_fault)?,
-            other => return Err(Fault::new(ErrorCode::BadDamping, format!("initial {other} is not 0 (zero) or 1 (static equilibrium)"))),
+            other => {
+                return Err(Fault::new(
+                    ErrorCode::BadDamping,
+                    format!("initial {other} is not 0 (zero) or 1 (static equilibrium)"),
+                ));
+            }
         }
         let token = self.new_token()?;
-        let welcome = Welcome { nonce: hello.nonce, token, n_modes: model.n_modes() as u32, idle_timeout_s: self.config.idle_timeout.as_secs_f64() };
+        let welcome = Welcome {
+            nonce: hello.nonce,
+            token,
+            n_modes: model.n_modes() as u32,
+            idle_timeout_s: self.config.idle_timeout.as_secs_f64(),
+        };
         let welcome = wire::encode(&Datagram::new(Body::Welcome(welcome)));
         if self.warnings.admit_any(now) {
             info!(token = %format_args!("{token:016x}"), peer = %from, conf = %model.name, level = level.name(), sessions = self.sessions.len() + 1, "session opened");
         }
-        let session = Session { peer: from, conf: model.name.clone(), level, stepper, hello: raw.to_vec(), welcome: welcome.clone(), left: Vec::new(), next_seq: 0, last_reply: None, last_equilibrium: None, last_active: now, budget: Budget::new(now) };
+        let session = Session {
+            peer: from,
+            conf: model.name.clone(),
+            level,
+            stepper,
+            hello: raw.to_vec(),
+            welcome: welcome.clone(),
+            left: Vec::new(),
+            next_seq: 0,
+            last_reply: None,
+            last_equilibrium: None,
+            last_active: now,
+            budget: Budget::new(now),
+        };
         self.sessions.insert(token, session);
         Ok(welcome)
     }
@@ -192,7 +229,10 @@ impl Sessions {
         s.last_active = now;
         if s.peer != from && !s.left.contains(&from) {
             if s.left.len() >= MAX_MOVES {
-                return Some(Err(Fault::new(ErrorCode::NotThePeer, format!("this session moved {MAX_MOVES} times already: open a new one (another nonce)"))));
+                return Some(Err(Fault::new(
+                    ErrorCode::NotThePeer,
+                    format!("this session moved {MAX_MOVES} times already: open a new one (another nonce)"),
+                )));
             }
             s.left.push(std::mem::replace(&mut s.peer, from));
             if self.warnings.admit_any(now) {
@@ -217,7 +257,10 @@ impl Sessions {
         let (flow, inputs) = checked_state(&frame.state, true).map_err(echo)?;
         // Known before the frame runs: once the budget is spent, it is refused having computed nothing.
         if budgeted {
-            session.budget.admit(now, Kind::Step, frame.seq, session.stepper.would_discretize(flow, None)).map_err(|e| echo(over_budget(e)))?;
+            session
+                .budget
+                .admit(now, Kind::Step, frame.seq, session.stepper.would_discretize(flow, None))
+                .map_err(|e| echo(over_budget(e)))?;
         }
         let before = session.stepper.discretizations();
         let out = session.stepper.step(flow, &inputs, frame.state.dt_s);
@@ -240,13 +283,31 @@ impl Sessions {
                 return Ok(reply.clone());
             }
             if frame.seq < *last {
-                return Err(echo(Fault::new(ErrorCode::SequenceGap, format!("stale Equilibrium: seq {} is older than the last one, {last}; Equilibrium seqs must increase", frame.seq))));
+                return Err(echo(Fault::new(
+                    ErrorCode::SequenceGap,
+                    format!(
+                        "stale Equilibrium: seq {} is older than the last one, {last}; Equilibrium seqs must increase",
+                        frame.seq
+                    ),
+                )));
             }
             if frame.seq - last > MAX_EQUILIBRIUM_JUMP {
-                return Err(echo(Fault::new(ErrorCode::SequenceGap, format!("Equilibrium seq {} is more than 2^32 past the last one, {last}: count up from it (a client that lost count opens a new session)", frame.seq))));
+                return Err(echo(Fault::new(
+                    ErrorCode::SequenceGap,
+                    format!(
+                        "Equilibrium seq {} is more than 2^32 past the last one, {last}: count up from it (a client that lost count opens a new session)",
+                        frame.seq
+                    ),
+                )));
             }
         } else if frame.seq > u64::MAX - MAX_EQUILIBRIUM_JUMP {
-            return Err(echo(Fault::new(ErrorCode::SequenceGap, format!("Equilibrium seq {} leaves no room for the next ones: start below 2^64 - 2^32 (the bridge starts at 2^63)", frame.seq))));
+            return Err(echo(Fault::new(
+                ErrorCode::SequenceGap,
+                format!(
+                    "Equilibrium seq {} leaves no room for the next ones: start below 2^64 - 2^32 (the bridge starts at 2^63)",
+                    frame.seq
+                ),
+            )));
         }
         let (flow, inputs) = checked_state(&frame.state, false).map_err(echo)?;
         // An equilibrium computes no transition; only a refused one is charged.
@@ -266,7 +327,10 @@ impl Sessions {
     /// Closed whether or not the token was open: a client resending a Close whose Closed was lost
     /// learns the same thing, and the reply is no larger than the request.
     fn close(&mut self, now: Instant, token: u64) -> Vec<u8> {
-        let idle = self.sessions.get(&token).is_some_and(|s| now.saturating_duration_since(s.last_active) >= self.config.idle_timeout);
+        let idle = self
+            .sessions
+            .get(&token)
+            .is_some_and(|s| now.saturating_duration_since(s.last_active) >= self.config.idle_timeout);
         self.end(now, token, if idle { "idle timeout" } else { "closed by client" });
         wire::encode(&Datagram::new(Body::Closed { token }))
     }
@@ -280,12 +344,20 @@ impl Sessions {
             self.end(now, token, "idle timeout");
         }
         match self.sessions.get_mut(&token) {
-            Some(s) if s.peer != from => Err(Fault::new(ErrorCode::NotThePeer, "frames of this session come from another address: to move it here, resend its Hello from here").about(token, seq)),
+            Some(s) if s.peer != from => Err(Fault::new(
+                ErrorCode::NotThePeer,
+                "frames of this session come from another address: to move it here, resend its Hello from here",
+            )
+            .about(token, seq)),
             Some(s) => {
                 s.last_active = now;
                 Ok(s)
             }
-            None => Err(Fault::new(ErrorCode::UnknownToken, format!("unknown or expired session token {token:#x}: send a Hello to open a session")).about(token, seq)),
+            None => Err(Fault::new(
+                ErrorCode::UnknownToken,
+                format!("unknown or expired session token {token:#x}: send a Hello to open a session"),
+            )
+            .about(token, seq)),
         }
     }
 
@@ -309,7 +381,8 @@ impl Sessions {
 
     fn new_token(&self) -> Result<u64, Fault> {
         loop {
-            let token = getrandom::u64().map_err(|e| Fault::new(ErrorCode::Internal, format!("no random session token: {e}")))?;
+            let token = getrandom::u64()
+                .map_err(|e| Fault::new(ErrorCode::Internal, format!("no random session token: {e}")))?;
             if token != 0 && !self.sessions.contains_key(&token) {
                 return Ok(token);
             }
@@ -335,7 +408,10 @@ fn level_of(level: u8) -> Result<Level, Fault> {
         0 => Ok(Level::Rigid),
         1 => Ok(Level::QuasiStatic),
         2 => Ok(Level::Dynamic),
-        other => Err(Fault::new(ErrorCode::BadDamping, format!("level {other} is not 0 (rigid), 1 (quasi-static) or 2 (dynamic)"))),
+        other => Err(Fault::new(
+            ErrorCode::BadDamping,
+            format!("level {other} is not 0 (rigid), 1 (quasi-static) or 2 (dynamic)"),
+        )),
     }
 }
 
@@ -365,21 +441,49 @@ fn checked_state(s: &FlightState, uses_dt: bool) -> Result<(FlowCondition, Rigid
         return bad(format!("state.dt_s = {} s must be > 0", s.dt_s));
     }
     let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
-    let inputs = RigidInputs { alpha_rad: s.alpha_rad, beta_rad: s.beta_rad, p_rad_s: s.p_rad_s, q_rad_s: s.q_rad_s, r_rad_s: s.r_rad_s, surfaces: Surfaces::from_array(s.surfaces_rad) };
+    let inputs = RigidInputs {
+        alpha_rad: s.alpha_rad,
+        beta_rad: s.beta_rad,
+        p_rad_s: s.p_rad_s,
+        q_rad_s: s.q_rad_s,
+        r_rad_s: s.r_rad_s,
+        surfaces: Surfaces::from_array(s.surfaces_rad),
+    };
     Ok((flow, inputs))
 }
 
 fn step_reply(token: u64, seq: u64, out: FrameOutput) -> Vec<u8> {
-    let reply = StepReply { token, seq, loads: out.loads.to_array(), loads_next: out.loads_next.to_array(), eta: out.eta, eta_dot: out.eta_dot };
+    let reply = StepReply {
+        token,
+        seq,
+        loads: out.loads.to_array(),
+        loads_next: out.loads_next.to_array(),
+        eta: out.eta,
+        eta_dot: out.eta_dot,
+    };
     wire::encode(&Datagram::new(Body::StepReply(reply)))
 }
 
 fn flex_fault(e: FlexError) -> Fault {
     match e {
-        FlexError::BadSpeed(_) | FlexError::BadDensity(_) | FlexError::BadTimeStep(_) | FlexError::BadInput { .. } => Fault::new(ErrorCode::BadValue, e.to_string()),
-        FlexError::DampingCount { .. } | FlexError::BadDamping { .. } => Fault::new(ErrorCode::BadDamping, format!("{e}: send one zeta per mode, or none for the paper's stable set")),
-        FlexError::SingularMass { .. } | FlexError::SingularFlowAngleRates { .. } | FlexError::NoEquilibrium { .. } | FlexError::TooManyModes { .. } | FlexError::NoSchurForm => Fault::new(ErrorCode::Internal, e.to_string()),
-        FlexError::Diverged { .. } => Fault::new(ErrorCode::Diverged, format!("{e}: send an Equilibrium to restart from the static equilibrium, or open a session with stable dampings")),
+        FlexError::BadSpeed(_) | FlexError::BadDensity(_) | FlexError::BadTimeStep(_) | FlexError::BadInput { .. } => {
+            Fault::new(ErrorCode::BadValue, e.to_string())
+        }
+        FlexError::DampingCount { .. } | FlexError::BadDamping { .. } => Fault::new(
+            ErrorCode::BadDamping,
+            format!("{e}: send one zeta per mode, or none for the paper's stable set"),
+        ),
+        FlexError::SingularMass { .. }
+        | FlexError::SingularFlowAngleRates { .. }
+        | FlexError::NoEquilibrium { .. }
+        | FlexError::TooManyModes { .. }
+        | FlexError::NoSchurForm => Fault::new(ErrorCode::Internal, e.to_string()),
+        FlexError::Diverged { .. } => Fault::new(
+            ErrorCode::Diverged,
+            format!(
+                "{e}: send an Equilibrium to restart from the static equilibrium, or open a session with stable dampings"
+            ),
+        ),
     }
 }
 
@@ -391,7 +495,10 @@ fn model_fault(e: ModelError) -> Fault {
     match e {
         ModelError::UnknownConfiguration { name, known, .. } => {
             let shown: String = name.chars().take(MAX_ECHO_CHARS).collect();
-            Fault::new(ErrorCode::UnknownConfiguration, format!("unknown configuration {shown:?}: this daemon has {}", known.join(", ")))
+            Fault::new(
+                ErrorCode::UnknownConfiguration,
+                format!("unknown configuration {shown:?}: this daemon has {}", known.join(", ")),
+            )
         }
         other => {
             warn!(error = %other, "configuration could not be loaded");
@@ -411,9 +518,9 @@ impl Warnings {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::serve::ratelimit::MAX_WARNINGS_PER_INTERVAL;
     use std::path::PathBuf;
     use std::time::Duration;
-    use crate::serve::ratelimit::MAX_WARNINGS_PER_INTERVAL;
 
     fn sessions(max_sessions: usize) -> Sessions {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft");
@@ -425,7 +532,14 @@ mod tests {
     }
 
     fn cruise() -> FlightState {
-        FlightState { v_m_s: 224.6, rho_kg_m3: 0.41271, alpha_rad: 0.02, surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt_s: 1.0 / 120.0, ..Default::default() }
+        FlightState {
+            v_m_s: 224.6,
+            rho_kg_m3: 0.41271,
+            alpha_rad: 0.02,
+            surfaces_rad: [0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            dt_s: 1.0 / 120.0,
+            ..Default::default()
+        }
     }
 
     fn hello(nonce: u64, level: u8) -> Vec<u8> {
@@ -481,7 +595,9 @@ mod tests {
         let a = open(&mut s, now, 1);
         open(&mut s, now, 2);
         assert_eq!(code(s.handle(now, peer(1), &hello(3, 2))), 9);
-        assert!(matches!(body(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Close { token: a })))), Body::Closed { token } if token == a));
+        assert!(
+            matches!(body(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Close { token: a })))), Body::Closed { token } if token == a)
+        );
         open(&mut s, now, 3);
         assert_eq!(s.len(), 2);
     }
@@ -495,12 +611,17 @@ mod tests {
         assert_eq!(s.len(), 1);
         let Body::Welcome(w) = body(first.clone()) else { panic!("no Welcome") };
         for seq in 0..3 {
-            assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, cruise()))), Body::StepReply(_)));
+            assert!(matches!(
+                body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, cruise()))),
+                Body::StepReply(_)
+            ));
         }
         assert_eq!(s.handle(now, peer(1), &hello(5, 2)), first);
         assert_eq!(s.len(), 1);
         // The session is where it was: frame 3 is next.
-        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, 3, cruise()))), Body::StepReply(r) if r.seq == 3));
+        assert!(
+            matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, 3, cruise()))), Body::StepReply(r) if r.seq == 3)
+        );
         // Another Hello (another nonce) is another session.
         assert_ne!(s.handle(now, peer(1), &hello(6, 2)), first);
         assert_eq!(s.len(), 2);
@@ -553,7 +674,9 @@ mod tests {
         assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, token, 0, cruise()))), Body::StepReply(_)));
         let mut no_dt = cruise();
         no_dt.dt_s = 0.0;
-        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, token, 9, no_dt))), Body::StepReply(r) if r.seq == 9));
+        assert!(
+            matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, token, 9, no_dt))), Body::StepReply(r) if r.seq == 9)
+        );
     }
 
     #[test]
@@ -562,10 +685,12 @@ mod tests {
         let now = Instant::now();
         let mut x: u64 = 12345;
         for n in 0..400usize {
-            let mut bytes: Vec<u8> = (0..n % 300).map(|_| {
-                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                (x >> 56) as u8
-            }).collect();
+            let mut bytes: Vec<u8> = (0..n % 300)
+                .map(|_| {
+                    x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    (x >> 56) as u8
+                })
+                .collect();
             if n % 2 == 0 && bytes.len() >= 6 {
                 bytes[..4].copy_from_slice(b"FLXS");
                 bytes[4..6].copy_from_slice(&crate::serve::wire::VERSION.to_le_bytes());
@@ -574,7 +699,8 @@ mod tests {
                 assert!(reply.len() <= bytes.len(), "{} bytes answered with {}", bytes.len(), reply.len());
             }
         }
-        let mut long_conf = Hello { nonce: 1, conf: "x".repeat(100), level: 2, damping: vec![], initial: 0, state: cruise() };
+        let mut long_conf =
+            Hello { nonce: 1, conf: "x".repeat(100), level: 2, damping: vec![], initial: 0, state: cruise() };
         long_conf.damping = vec![0.1; 3];
         let request = wire::encode(&Datagram::new(Body::Hello(long_conf)));
         let reply = s.handle(now, peer(3), &request).unwrap();
@@ -603,23 +729,40 @@ mod tests {
             other => panic!("{other:?}"),
         }
         let strip = |r: Option<Vec<u8>>| r.expect("a reply")[18..].to_vec();
-        assert_eq!(strip(s.handle(now, peer(1), &frame(Body::Step, a, 3, moved))), strip(s.handle(now, peer(1), &frame(Body::Step, b, 3, moved))));
-        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, a, 11, cruise()))), Body::StepReply(r) if r.seq == 11));
+        assert_eq!(
+            strip(s.handle(now, peer(1), &frame(Body::Step, a, 3, moved))),
+            strip(s.handle(now, peer(1), &frame(Body::Step, b, 3, moved)))
+        );
+        assert!(
+            matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, a, 11, cruise()))), Body::StepReply(r) if r.seq == 11)
+        );
     }
 
     #[test]
     fn a_diverging_session_gets_code_12_never_non_finite_loads_and_an_equilibrium_restarts_it() {
         let mut s = sessions(4);
         let now = Instant::now();
-        let model = AircraftModel::load_named(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft"), "conf1").unwrap();
-        let h = Hello { nonce: 1, conf: "conf1".into(), level: 2, damping: model.damping_flutter.unwrap(), initial: 0, state: cruise() };
-        let Body::Welcome(w) = body(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(h))))) else { panic!("no Welcome") };
+        let model =
+            AircraftModel::load_named(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft"), "conf1").unwrap();
+        let h = Hello {
+            nonce: 1,
+            conf: "conf1".into(),
+            level: 2,
+            damping: model.damping_flutter.unwrap(),
+            initial: 0,
+            state: cruise(),
+        };
+        let Body::Welcome(w) = body(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(h))))) else {
+            panic!("no Welcome")
+        };
         let mut slow = cruise();
         slow.dt_s = 1.0;
         let mut seq = 0;
         let e = loop {
             match body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, slow))) {
-                Body::StepReply(r) => assert!(r.loads.iter().chain(&r.eta).chain(&r.eta_dot).all(|v| v.is_finite()), "frame {seq}"),
+                Body::StepReply(r) => {
+                    assert!(r.loads.iter().chain(&r.eta).chain(&r.eta_dot).all(|v| v.is_finite()), "frame {seq}")
+                }
                 Body::Error(e) => break e,
                 other => panic!("{other:?}"),
             }
@@ -628,8 +771,13 @@ mod tests {
         };
         assert!(e.code == 12 && e.seq == seq && e.message.contains("Equilibrium"), "{e:?}");
         assert_eq!(code(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, slow))), 12);
-        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, w.token, 1, cruise()))), Body::StepReply(_)));
-        assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, cruise()))), Body::StepReply(r) if r.seq == seq));
+        assert!(matches!(
+            body(s.handle(now, peer(1), &frame(Body::Equilibrium, w.token, 1, cruise()))),
+            Body::StepReply(_)
+        ));
+        assert!(
+            matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, cruise()))), Body::StepReply(r) if r.seq == seq)
+        );
     }
 
     #[test]
@@ -670,7 +818,11 @@ mod tests {
                 Body::Welcome(w) => w.token,
                 other => panic!("{other:?}"),
             };
-            s.handle(t1 + tick * k, peer(2000 + (k % 200) as u16), &wire::encode(&Datagram::new(Body::Close { token })));
+            s.handle(
+                t1 + tick * k,
+                peer(2000 + (k % 200) as u16),
+                &wire::encode(&Datagram::new(Body::Close { token })),
+            );
         }
         assert!(s.warnings.lines - lines <= 3 * per_second, "{} lines", s.warnings.lines - lines);
     }
@@ -692,7 +844,9 @@ mod tests {
         // From another address: refused, no larger than the request, nothing advanced (a resend
         // of frame 0 from there too).
         for seq in [1, 0] {
-            assert!(matches!(step(&mut s, 2, seq), (true, Body::Error(e)) if e.code == 14 && e.token == w.token && e.message.contains("resend its Hello")));
+            assert!(
+                matches!(step(&mut s, 2, seq), (true, Body::Error(e)) if e.code == 14 && e.token == w.token && e.message.contains("resend its Hello"))
+            );
         }
         // The Hello from there moves it: the same Welcome, frame 1 next.
         assert_eq!(s.handle(now, peer(2), &hello(7, 2)), welcome);
@@ -708,7 +862,10 @@ mod tests {
         }
         let request = hello(7, 2);
         let refused = s.handle(now, peer(100), &request).expect("a reply");
-        assert!(refused.len() <= request.len() && matches!(body(Some(refused)), Body::Error(e) if e.code == 14 && e.message.contains("open a new one")));
+        assert!(
+            refused.len() <= request.len()
+                && matches!(body(Some(refused)), Body::Error(e) if e.code == 14 && e.message.contains("open a new one"))
+        );
         assert!(matches!(step(&mut s, 10 + MAX_MOVES as u16 - 2, 3), (_, Body::StepReply(r)) if r.seq == 3));
     }
 
@@ -718,10 +875,13 @@ mod tests {
         let mut s = sessions(4);
         let now = Instant::now();
         let token = open(&mut s, now, 1);
-        let eq = |s: &mut Sessions, seq: u64| body(s.handle(now, peer(1), &frame(Body::Equilibrium, token, seq, cruise())));
+        let eq =
+            |s: &mut Sessions, seq: u64| body(s.handle(now, peer(1), &frame(Body::Equilibrium, token, seq, cruise())));
         assert!(matches!(eq(&mut s, u64::MAX), Body::Error(e) if e.code == 6 && e.message.contains("no room")));
         assert!(matches!(eq(&mut s, 1 << 63), Body::StepReply(_)));
-        assert!(matches!(eq(&mut s, u64::MAX), Body::Error(e) if e.code == 6 && e.message.contains("more than 2^32 past")));
+        assert!(
+            matches!(eq(&mut s, u64::MAX), Body::Error(e) if e.code == 6 && e.message.contains("more than 2^32 past"))
+        );
         assert!(matches!(eq(&mut s, (1 << 63) + 1), Body::StepReply(_)));
         assert!(matches!(eq(&mut s, (1 << 63) + 1 + (1 << 32)), Body::StepReply(_)));
     }

@@ -343,7 +343,10 @@ impl Exchange {
             Next::Start(Start::Gap) => {
                 self.stats.gaps += 1;
                 if self.may_log(now, from, "gap") {
-                    warn!(time_s = frame.time_s, "no frames for longer than {MAX_GAP_S} s (lost, or the listener was away): the flexible state restarts at the static equilibrium");
+                    warn!(
+                        time_s = frame.time_s,
+                        "no frames for longer than {MAX_GAP_S} s (lost, or the listener was away): the flexible state restarts at the static equilibrium"
+                    );
                 }
                 self.start(now, from, frame, Start::Gap)
             }
@@ -361,7 +364,11 @@ impl Exchange {
         {
             let last_time_s = f.last.time_s;
             if self.may_log(now, host, "silent") {
-                warn!(last_time_s, "no state lines from the host for {} s: it stopped, paused or crashed; the flight goes on when its lines come back, a new one starts when it restarts", SILENCE.as_secs_f64());
+                warn!(
+                    last_time_s,
+                    "no state lines from the host for {} s: it stopped, paused or crashed; the flight goes on when its lines come back, a new one starts when it restarts",
+                    SILENCE.as_secs_f64()
+                );
             }
             self.silent = true;
         }
@@ -379,7 +386,9 @@ impl Exchange {
                 if self.may_log(now, from, "labels") {
                     info!(%from, columns = layout.columns(), "the host announced its columns (<LABELS>): it has just started");
                     if missing.contains(&LOADS_TIME) {
-                        warn!("no {LOADS_TIME} in the host's lines: replies are never held back, so a late reply adds a frame of lag for the rest of the flight");
+                        warn!(
+                            "no {LOADS_TIME} in the host's lines: replies are never held back, so a late reply adds a frame of lag for the rest of the flight"
+                        );
                     }
                 }
                 if !missing.is_empty() {
@@ -399,7 +408,10 @@ impl Exchange {
         if self.layout.is_none() {
             let generated = generated_for(text)?;
             if self.may_log(now, from, "no-labels") {
-                info!(columns = generated.columns(), "no <LABELS> line seen (the host started first): reading its lines in the layout of the generated real-time aircraft");
+                info!(
+                    columns = generated.columns(),
+                    "no <LABELS> line seen (the host started first): reading its lines in the layout of the generated real-time aircraft"
+                );
             }
             self.layout = Some(generated);
         }
@@ -424,7 +436,16 @@ impl Exchange {
             Phase::Flying(f) if why == Start::Gap => (f.held_in_row, f.last_sent_s, f.echo),
             _ => (0, None, None),
         };
-        let flying = Flying { number, stepper, last: frame.clone(), last_sent_s, held_in_row, echo, replies_since_echo: 0, warned_stuck: false };
+        let flying = Flying {
+            number,
+            stepper,
+            last: frame.clone(),
+            last_sent_s,
+            held_in_row,
+            echo,
+            replies_since_echo: 0,
+            warned_stuck: false,
+        };
         self.phase = Phase::Flying(Box::new(flying));
         self.answer(now, from, frame, out, Event::Started(why), false)
     }
@@ -447,7 +468,15 @@ impl Exchange {
         self.answer(now, from, frame, out, Event::Stepped { held: hold }, hold)
     }
 
-    fn answer(&mut self, now: Instant, from: SocketAddr, frame: HostFrame, out: FrameOutput, event: Event, hold: bool) -> Result<Handled, NativeError> {
+    fn answer(
+        &mut self,
+        now: Instant,
+        from: SocketAddr,
+        frame: HostFrame,
+        out: FrameOutput,
+        event: Event,
+        hold: bool,
+    ) -> Result<Handled, NativeError> {
         let Phase::Flying(f) = &mut self.phase else { return Ok(Handled::bare(event)) };
         let number = f.number;
         let mut stuck = None;
@@ -472,7 +501,14 @@ impl Exchange {
             let reply_to = self.config.reply_to;
             warn!(%reply_to, echo_s, "the host applied none of the last {STUCK_REPLIES} replies ({LOADS_TIME} stays put): is its <input> port the --reply port, and free? (JSBSim says \"Could not bind\" when it is taken)");
         }
-        let row = Row { wall_s: now.saturating_duration_since(self.started_at).as_secs_f64(), flight: number, event, replied: reply.is_some(), frame, out };
+        let row = Row {
+            wall_s: now.saturating_duration_since(self.started_at).as_secs_f64(),
+            flight: number,
+            event,
+            replied: reply.is_some(),
+            frame,
+            out,
+        };
         Ok(Handled { event, reply, row: Some(row) })
     }
 
@@ -517,7 +553,8 @@ mod tests {
 
     fn exchange(now: Instant) -> Exchange {
         let m = model("conf1");
-        let config = NativeConfig { zeta: m.damping_stable.clone(), model: m, level: Level::Dynamic, reply_to: host(9) };
+        let config =
+            NativeConfig { zeta: m.damping_stable.clone(), model: m, level: Level::Dynamic, reply_to: host(9) };
         Exchange::new(config, now).unwrap()
     }
 
@@ -537,13 +574,20 @@ mod tests {
     impl Host {
         fn at(k: usize) -> Host {
             let s = k as f64 * DT_S;
-            Host { time_s: s, alpha_rad: 0.008 + 0.002 * (3.0 * s).sin(), q_rad_s: 0.006 * (3.0 * s).cos(), echo_s: (k as f64 - 1.0) * DT_S, conf: 1.0 }
+            Host {
+                time_s: s,
+                alpha_rad: 0.008 + 0.002 * (3.0 * s).sin(),
+                q_rad_s: 0.006 * (3.0 * s).cos(),
+                echo_s: (k as f64 - 1.0) * DT_S,
+                conf: 1.0,
+            }
         }
 
         /// The values of [`state_properties`] after the time stamp.
         fn values(&self) -> Vec<f64> {
             let surfaces = [0.023, 0.023, 0.0, 0.0, 0.001, 0.001, 0.0, 0.0];
-            let mut v = vec![736.8766, 0.412708 / units::KG_M3_PER_SLUG_FT3, self.alpha_rad, 0.0, 0.0, self.q_rad_s, 0.0];
+            let mut v =
+                vec![736.8766, 0.412708 / units::KG_M3_PER_SLUG_FT3, self.alpha_rad, 0.0, 0.0, self.q_rad_s, 0.0];
             v.extend(surfaces);
             v.extend([0.001, 0.0, self.echo_s, self.conf, 726.5, 0.0, 0.0, -16170.0, 0.0]);
             v
@@ -551,7 +595,12 @@ mod tests {
 
         /// As JSBSim prints it: width 12, 12 significant digits.
         fn line(&self) -> String {
-            std::iter::once(self.time_s).chain(self.values()).map(|v| format!("{:>12}", format!("{v}"))).collect::<Vec<_>>().join(",") + "\n"
+            std::iter::once(self.time_s)
+                .chain(self.values())
+                .map(|v| format!("{:>12}", format!("{v}")))
+                .collect::<Vec<_>>()
+                .join(",")
+                + "\n"
         }
     }
 
@@ -572,7 +621,10 @@ mod tests {
                 let m = mantissa.trim_start_matches(['+', '-']);
                 let (int, frac) = m.split_once('.').unwrap_or((m, ""));
                 let digits = |d: &str| d.chars().all(|c| c.is_ascii_digit());
-                assert!(!(int.is_empty() && frac.is_empty()) && digits(int) && digits(frac), "{token:?} is not a JSBSim number");
+                assert!(
+                    !(int.is_empty() && frac.is_empty()) && digits(int) && digits(frac),
+                    "{token:?} is not a JSBSim number"
+                );
                 let e = exponent.trim_start_matches(['+', '-']);
                 assert!(!e.is_empty() && digits(e), "{token:?} has a bad exponent");
                 s.parse().unwrap()
@@ -591,13 +643,21 @@ mod tests {
         let doc = roxmltree::Document::parse(&files[0].text).unwrap();
         let element = |tag: &str| doc.root_element().children().find(|c| c.has_tag_name(tag)).unwrap();
         let output = element("output");
-        assert_eq!((output.attribute("type"), output.attribute("protocol"), output.attribute("port")), (Some("SOCKET"), Some("UDP"), Some("5491")));
-        let sent: Vec<(&str, &str)> = output.children().filter(|c| c.has_tag_name("property")).map(|p| (p.attribute("caption").unwrap(), p.text().unwrap())).collect();
+        assert_eq!(
+            (output.attribute("type"), output.attribute("protocol"), output.attribute("port")),
+            (Some("SOCKET"), Some("UDP"), Some("5491"))
+        );
+        let sent: Vec<(&str, &str)> = output
+            .children()
+            .filter(|c| c.has_tag_name("property"))
+            .map(|p| (p.attribute("caption").unwrap(), p.text().unwrap()))
+            .collect();
         assert!(sent.iter().all(|(caption, name)| caption == name));
         assert_eq!(sent.iter().map(|(_, n)| *n).collect::<Vec<_>>(), state_properties());
         let input = element("input");
         assert_eq!((input.attribute("type"), input.attribute("port")), (Some("QTJSBSIM"), Some("5492")));
-        let read: Vec<&str> = input.children().filter(|c| c.has_tag_name("property")).map(|p| p.text().unwrap()).collect();
+        let read: Vec<&str> =
+            input.children().filter(|c| c.has_tag_name("property")).map(|p| p.text().unwrap()).collect();
         assert_eq!(read, loads_properties(9));
         for (k, s) in crate::model::SURFACES.iter().enumerate() {
             assert_eq!(REQUIRED_STATE[7 + k], property::surface_rad(s));
@@ -613,14 +673,20 @@ mod tests {
         let layout = Layout::from_labels(&line).unwrap();
         let mut values = Host::at(3).values();
         values.reverse();
-        let text = std::iter::once(Host::at(3).time_s).chain(values).map(|v| v.to_string()).collect::<Vec<_>>().join(",");
+        let text =
+            std::iter::once(Host::at(3).time_s).chain(values).map(|v| v.to_string()).collect::<Vec<_>>().join(",");
         let f = layout.parse(&text).unwrap();
-        assert_eq!((f.inputs.alpha_rad, f.inputs.q_rad_s, f.loads_time_s, f.conf_number), (Host::at(3).alpha_rad, Host::at(3).q_rad_s, Some(2.0 * DT_S), Some(1.0)));
+        assert_eq!(
+            (f.inputs.alpha_rad, f.inputs.q_rad_s, f.loads_time_s, f.conf_number),
+            (Host::at(3).alpha_rad, Host::at(3).q_rad_s, Some(2.0 * DT_S), Some(1.0))
+        );
         assert!((f.flow.speed_m_s - 736.8766 * 0.3048).abs() < 1e-9 && (f.flow.density_kg_m3 - 0.412708).abs() < 1e-9);
         assert_eq!(f.inputs.surfaces.dei_rad, 0.023);
         assert!((f.applied_loads.unwrap()[3] - -16170.0 * units::N_M_PER_LBF_FT).abs() < 1e-6);
 
-        let err = Layout::from_labels("<LABELS> ,Time,vt-fps,aero/alpha-rad,velocities/q-aero-rad_sec").unwrap_err().to_string();
+        let err = Layout::from_labels("<LABELS> ,Time,vt-fps,aero/alpha-rad,velocities/q-aero-rad_sec")
+            .unwrap_err()
+            .to_string();
         for missing in ["velocities/vt-fps", "atmosphere/rho-slugs_ft3", "aero/beta-rad", "fcs/dru-rad"] {
             assert!(err.contains(missing), "{err}");
         }
@@ -673,12 +739,18 @@ mod tests {
             let got = jsbsim_reads(handled.reply.as_deref().unwrap());
             assert_eq!(got.len(), 1 + loads_properties(8).len());
             assert_eq!((got[0], got[1]), (h.time_s, h.time_s), "stamp and the host time answered");
-            let lbf = [expected.loads_next.lift_n / units::N_PER_LBF, expected.loads_next.pitch_n_m / units::N_M_PER_LBF_FT, expected.eta[0]];
+            let lbf = [
+                expected.loads_next.lift_n / units::N_PER_LBF,
+                expected.loads_next.pitch_n_m / units::N_M_PER_LBF_FT,
+                expected.eta[0],
+            ];
             for (g, e) in [got[2], got[5], got[7]].iter().zip(lbf) {
                 assert!((g - e).abs() <= 1e-9 * e.abs().max(1.0), "frame {k}: {g} vs {e}");
             }
             let row = handled.row.unwrap();
-            assert!(row.replied && row.flight == 1 && row.csv().split(',').count() == record_header(8).split(',').count());
+            assert!(
+                row.replied && row.flight == 1 && row.csv().split(',').count() == record_header(8).split(',').count()
+            );
         }
         assert_eq!(x.stats().replies, 240);
         assert!(x.stats().held == 0 && x.stats().flights == 1);
@@ -809,25 +881,60 @@ mod tests {
 
     #[test]
     fn replies_fit_jsbsims_buffer_and_refuse_non_finite_values() {
-        let out = FrameOutput { loads: crate::flex::Loads { lift_n: -1.234_567_890_123_456_7e-300, side_n: 1e300, roll_n_m: 0.0, pitch_n_m: -0.0, yaw_n_m: 5.0 }, loads_next: crate::flex::Loads { lift_n: -1.234_567_890_123_456_7e-300, side_n: 1e300, roll_n_m: 0.0, pitch_n_m: -0.0, yaw_n_m: 5.0 }, eta: vec![-1.234_567_890_123_456_7e-300; 9], eta_dot: vec![] };
+        let out = FrameOutput {
+            loads: crate::flex::Loads {
+                lift_n: -1.234_567_890_123_456_7e-300,
+                side_n: 1e300,
+                roll_n_m: 0.0,
+                pitch_n_m: -0.0,
+                yaw_n_m: 5.0,
+            },
+            loads_next: crate::flex::Loads {
+                lift_n: -1.234_567_890_123_456_7e-300,
+                side_n: 1e300,
+                roll_n_m: 0.0,
+                pitch_n_m: -0.0,
+                yaw_n_m: 5.0,
+            },
+            eta: vec![-1.234_567_890_123_456_7e-300; 9],
+            eta_dot: vec![],
+        };
         let reply = reply_text(123456.789, 123456.789, &out).unwrap();
         assert!(reply.len() < 600, "{}", reply.len());
         let v = jsbsim_reads(&reply);
         assert_eq!(v.len(), 16);
-        assert_eq!((v[2], v[3], v[7]), (out.loads.lift_n / units::N_PER_LBF, out.loads.side_n / units::N_PER_LBF, out.eta[0]), "read back exactly");
+        assert_eq!(
+            (v[2], v[3], v[7]),
+            (out.loads.lift_n / units::N_PER_LBF, out.loads.side_n / units::N_PER_LBF, out.eta[0]),
+            "read back exactly"
+        );
         let bad = FrameOutput { eta: vec![f64::NAN], ..out };
         assert!(matches!(reply_text(1.0, 1.0, &bad), Err(NativeError::NotFinite(_))));
     }
 
     /// `labels()` with the labels `a` and `b` swapped: the same columns, two surfaces exchanged.
     fn labels_swapped(a: &str, b: &str) -> String {
-        let names: Vec<&str> = std::iter::once("Time").chain(state_properties()).map(|n| if n == a { b } else if n == b { a } else { n }).collect();
+        let names: Vec<&str> = std::iter::once("Time")
+            .chain(state_properties())
+            .map(|n| {
+                if n == a {
+                    b
+                } else if n == b {
+                    a
+                } else {
+                    n
+                }
+            })
+            .collect();
         format!("<LABELS> ,{}\n", names.join(","))
     }
 
     /// A flight of `frames` frames from host(1) at real-time pace, `disturb` called before each
     /// frame k; the replies, bit for bit.
-    fn flight(frames: usize, mut disturb: impl FnMut(&mut Exchange, Instant, usize)) -> (Vec<Option<Vec<u8>>>, Exchange) {
+    fn flight(
+        frames: usize,
+        mut disturb: impl FnMut(&mut Exchange, Instant, usize),
+    ) -> (Vec<Option<Vec<u8>>>, Exchange) {
         let t0 = Instant::now();
         let mut x = exchange(t0);
         assert_eq!(x.handle(t0, host(1), labels().as_bytes()).event, Event::Labels);
@@ -858,7 +965,11 @@ mod tests {
                 _ => return,
             };
             let handled = x.handle(now, intruder, datagram.as_bytes());
-            assert_eq!((handled.event, handled.reply.is_none(), handled.row.is_none()), (Event::OtherHost, true, true), "frame {k}");
+            assert_eq!(
+                (handled.event, handled.reply.is_none(), handled.row.is_none()),
+                (Event::OtherHost, true, true),
+                "frame {k}"
+            );
         });
         assert_eq!(disturbed.len(), undisturbed.len());
         for (k, (d, u)) in disturbed.iter().zip(&undisturbed).enumerate() {
@@ -881,19 +992,35 @@ mod tests {
         let swapped = labels_swapped("fcs/dei-rad", "fcs/dru-rad");
         assert_eq!(x.handle(t0 + HOST_SWITCH_SILENCE / 2, host(2), swapped.as_bytes()).event, Event::OtherHost);
         // Someone else's datagrams do not count as the host's: the silence still ends on time.
-        assert_eq!(x.handle(t0 + HOST_SWITCH_SILENCE - Duration::from_millis(1), host(3), Host::at(11).line().as_bytes()).event, Event::OtherHost);
+        assert_eq!(
+            x.handle(t0 + HOST_SWITCH_SILENCE - Duration::from_millis(1), host(3), Host::at(11).line().as_bytes())
+                .event,
+            Event::OtherHost
+        );
         let mut h = Host::at(1);
         h.alpha_rad = 0.02;
         let line = h.line();
         let mut fields: Vec<&str> = line.trim().split(',').collect();
-        let (dei, dru) = (1 + REQUIRED_STATE.iter().position(|p| *p == "fcs/dei-rad").unwrap(), 1 + REQUIRED_STATE.iter().position(|p| *p == "fcs/dru-rad").unwrap());
+        let (dei, dru) = (
+            1 + REQUIRED_STATE.iter().position(|p| *p == "fcs/dei-rad").unwrap(),
+            1 + REQUIRED_STATE.iter().position(|p| *p == "fcs/dru-rad").unwrap(),
+        );
         fields.swap(dei, dru);
         let text = fields.join(",");
         let later = t0 + HOST_SWITCH_SILENCE;
         let first = x.handle(later, host(2), text.as_bytes());
         assert_eq!(first.event, Event::Started(Start::NewHost));
         let row = first.row.unwrap();
-        assert_eq!((row.flight, row.frame.inputs.alpha_rad, row.frame.inputs.surfaces.dei_rad, row.frame.inputs.surfaces.dru_rad), (2, 0.02, 0.023, 0.0), "read by the new host's labels");
+        assert_eq!(
+            (
+                row.flight,
+                row.frame.inputs.alpha_rad,
+                row.frame.inputs.surfaces.dei_rad,
+                row.frame.inputs.surfaces.dru_rad
+            ),
+            (2, 0.02, 0.023, 0.0),
+            "read by the new host's labels"
+        );
         // The old host is now the other one.
         assert_eq!(fly(&mut x, later, &Host::at(11)).event, Event::OtherHost);
         // A new host may also take over with its <LABELS> line.
@@ -918,15 +1045,31 @@ mod tests {
         let e = layout.parse(&with(0, 1e200)).unwrap_err();
         assert!(matches!(e, NativeError::OutOfRange { .. }), "{e:?}");
         let e = e.to_string();
-        assert!(e.contains("velocities/vt-fps = 3.048e199 m/s") && e.contains("[1, 1000] m/s") && e.contains("the host sent 1e200 ft/s"), "{e}");
+        assert!(
+            e.contains("velocities/vt-fps = 3.048e199 m/s")
+                && e.contains("[1, 1000] m/s")
+                && e.contains("the host sent 1e200 ft/s"),
+            "{e}"
+        );
         let e = layout.parse(&with(7, 1e300)).unwrap_err().to_string();
-        assert!(e.contains("fcs/dei-rad = 1e300 rad") && e.contains("[-1, 1] rad") && !e.contains("the host sent"), "{e}");
-        for (column, v, label) in [(1, 1e-9, "atmosphere/rho-slugs_ft3"), (5, 25.0, "velocities/q-aero-rad_sec"), (15, -30.0, "aero/flexsim/alphadot-rad_sec"), (3, -2.0, "aero/beta-rad")] {
+        assert!(
+            e.contains("fcs/dei-rad = 1e300 rad") && e.contains("[-1, 1] rad") && !e.contains("the host sent"),
+            "{e}"
+        );
+        for (column, v, label) in [
+            (1, 1e-9, "atmosphere/rho-slugs_ft3"),
+            (5, 25.0, "velocities/q-aero-rad_sec"),
+            (15, -30.0, "aero/flexsim/alphadot-rad_sec"),
+            (3, -2.0, "aero/beta-rad"),
+        ] {
             let e = layout.parse(&with(column, v)).unwrap_err().to_string();
             assert!(e.contains(label) && e.contains("physical range"), "{e}");
         }
         // The bounds themselves are in range.
-        assert!(layout.parse(&with(7, -1.0)).is_ok() && layout.parse(&with(0, 1000.0 / units::M_PER_FT * (1.0 - 1e-12))).is_ok());
+        assert!(
+            layout.parse(&with(7, -1.0)).is_ok()
+                && layout.parse(&with(0, 1000.0 / units::M_PER_FT * (1.0 - 1e-12))).is_ok()
+        );
         // The listener refuses the line and nothing advances.
         let t0 = Instant::now();
         let mut x = exchange(t0);
@@ -950,7 +1093,11 @@ mod tests {
         }
         let buffer = Buffer::default();
         let writer = buffer.clone();
-        let subscriber = tracing_subscriber::fmt().with_max_level(tracing::Level::INFO).with_ansi(false).with_writer(move || writer.clone()).finish();
+        let subscriber = tracing_subscriber::fmt()
+            .with_max_level(tracing::Level::INFO)
+            .with_ansi(false)
+            .with_writer(move || writer.clone())
+            .finish();
         tracing::subscriber::with_default(subscriber, f);
         let text = String::from_utf8(buffer.0.lock().unwrap().clone()).unwrap();
         (text.lines().count(), text.len(), text)
@@ -965,14 +1112,30 @@ mod tests {
             ("bad <LABELS> from the host", N, Box::new(|_| (host(1), b"<LABELS> ,Time,aero/alpha-rad".to_vec()))),
             ("good <LABELS> from the host", N, Box::new(|_| (host(1), labels().into_bytes()))),
             ("<LABELS> from other ports", N, Box::new(move |i| (many(i), labels().into_bytes()))),
-            ("lines from alternating ports", N, Box::new(|i| (host(2 + (i % 2) as u16), Host::at(50 + i).line().into_bytes()))),
+            (
+                "lines from alternating ports",
+                N,
+                Box::new(|i| (host(2 + (i % 2) as u16), Host::at(50 + i).line().into_bytes())),
+            ),
             ("lines from many ports", N, Box::new(move |i| (many(i), Host::at(50 + i).line().into_bytes()))),
             ("time zero from the host", N, Box::new(|_| (host(1), Host::at(0).line().into_bytes()))),
-            ("bad lines from the host", N, Box::new(|i| (host(1), if i % 2 == 0 { b"\xff\xfe".to_vec() } else { b"1,2,3".to_vec() }))),
-            ("out of range from the host", N, Box::new(|i| (host(1), Host::at(50 + i).line().replacen("736.8766", "1e200", 1).into_bytes()))),
+            (
+                "bad lines from the host",
+                N,
+                Box::new(|i| (host(1), if i % 2 == 0 { b"\xff\xfe".to_vec() } else { b"1,2,3".to_vec() })),
+            ),
+            (
+                "out of range from the host",
+                N,
+                Box::new(|i| (host(1), Host::at(50 + i).line().replacen("736.8766", "1e200", 1).into_bytes())),
+            ),
             // Each restarts the flexible state: a tenth as many keep the test quick.
             ("gaps from the host", N / 10, Box::new(|i| (host(1), Host::at(50 + 61 * i).line().into_bytes()))),
-            ("time going back from the host", N / 10, Box::new(|i| (host(1), Host::at(if i % 2 == 0 { 5000 } else { 50 }).line().into_bytes()))),
+            (
+                "time going back from the host",
+                N / 10,
+                Box::new(|i| (host(1), Host::at(if i % 2 == 0 { 5000 } else { 50 }).line().into_bytes())),
+            ),
         ];
         for (kind, n, hostile) in kinds {
             let t0 = Instant::now();
@@ -993,7 +1156,11 @@ mod tests {
             });
             assert!(x.stats().lines >= n as u64);
             eprintln!("{kind}: {n} datagrams, {lines} log lines, {bytes} bytes");
-            assert!(lines <= 150 && bytes <= 40_000, "{kind}: {lines} lines, {bytes} bytes of log:\n{}", &text[..text.len().min(4000)]);
+            assert!(
+                lines <= 150 && bytes <= 40_000,
+                "{kind}: {lines} lines, {bytes} bytes of log:\n{}",
+                &text[..text.len().min(4000)]
+            );
             assert!(lines >= 1, "{kind}: the flood was not logged at all");
         }
     }

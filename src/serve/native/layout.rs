@@ -72,7 +72,11 @@ impl Layout {
         }
         let mut values = Vec::with_capacity(fields.len());
         for (index, text) in fields.iter().enumerate() {
-            let v: f64 = text.trim().parse().map_err(|_| NativeError::NotANumber { index, label: self.labels[index].clone(), text: text.trim().chars().take(40).collect() })?;
+            let v: f64 = text.trim().parse().map_err(|_| NativeError::NotANumber {
+                index,
+                label: self.labels[index].clone(),
+                text: text.trim().chars().take(40).collect(),
+            })?;
             values.push(v);
         }
         let req = |i: usize| values[self.required[i]];
@@ -112,13 +116,26 @@ impl Layout {
             *s = req(7 + k);
         }
         let applied = match (opt(APPLIED), opt(APPLIED + 1), opt(APPLIED + 2), opt(APPLIED + 3), opt(APPLIED + 4)) {
-            (Some(l), Some(y), Some(roll), Some(m), Some(n)) => Some([l * units::N_PER_LBF, y * units::N_PER_LBF, roll * units::N_M_PER_LBF_FT, m * units::N_M_PER_LBF_FT, n * units::N_M_PER_LBF_FT]),
+            (Some(l), Some(y), Some(roll), Some(m), Some(n)) => Some([
+                l * units::N_PER_LBF,
+                y * units::N_PER_LBF,
+                roll * units::N_M_PER_LBF_FT,
+                m * units::N_M_PER_LBF_FT,
+                n * units::N_M_PER_LBF_FT,
+            ]),
             _ => None,
         };
         Ok(HostFrame {
             time_s,
             flow: FlowCondition { speed_m_s, density_kg_m3 },
-            inputs: RigidInputs { alpha_rad: req(2), beta_rad: req(3), p_rad_s: req(4), q_rad_s: req(5), r_rad_s: req(6), surfaces: Surfaces::from_array(surfaces) },
+            inputs: RigidInputs {
+                alpha_rad: req(2),
+                beta_rad: req(3),
+                p_rad_s: req(4),
+                q_rad_s: req(5),
+                r_rad_s: req(6),
+                surfaces: Surfaces::from_array(surfaces),
+            },
             alpha_dot_rad_s: opt(ALPHA_DOT),
             beta_dot_rad_s: opt(BETA_DOT),
             loads_time_s: opt(ECHO),
@@ -157,7 +174,13 @@ pub struct HostFrame {
 /// (`[+-]?digits[.digits][e[+-]digits]`) accepts it and it reads back exactly.
 pub fn reply_text(stamp_s: f64, time_s: f64, out: &FrameOutput) -> Result<Vec<u8>, NativeError> {
     let l = out.loads_next;
-    let loads = [l.lift_n / units::N_PER_LBF, l.side_n / units::N_PER_LBF, l.roll_n_m / units::N_M_PER_LBF_FT, l.pitch_n_m / units::N_M_PER_LBF_FT, l.yaw_n_m / units::N_M_PER_LBF_FT];
+    let loads = [
+        l.lift_n / units::N_PER_LBF,
+        l.side_n / units::N_PER_LBF,
+        l.roll_n_m / units::N_M_PER_LBF_FT,
+        l.pitch_n_m / units::N_M_PER_LBF_FT,
+        l.yaw_n_m / units::N_M_PER_LBF_FT,
+    ];
     if let Some(bad) = loads.iter().chain(out.eta.iter()).chain([stamp_s, time_s].iter()).find(|v| !v.is_finite()) {
         return Err(NativeError::NotFinite(*bad));
     }
@@ -177,7 +200,11 @@ pub(super) fn generated_for(text: &str) -> Result<Layout, NativeError> {
     let generated = Layout::generated();
     let got = text.split(',').count();
     if got != generated.columns() {
-        return Err(NativeError::ColumnCount { got, expected: generated.columns(), origin: "the generated real-time aircraft, and no <LABELS> line came: restart the host, or start the listener before it" });
+        return Err(NativeError::ColumnCount {
+            got,
+            expected: generated.columns(),
+            origin: "the generated real-time aircraft, and no <LABELS> line came: restart the host, or start the listener before it",
+        });
     }
     Ok(generated)
 }

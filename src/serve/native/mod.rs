@@ -23,20 +23,23 @@ use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
 use crate::flex::{FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
-use crate::jsbsim::exchange::{conf_number, state_properties, ALPHA_DOT, APPLIED, BETA_DOT, CONF, CONF_NUMBER, ECHO, LOADS_TIME, MAX_REPLY_BYTES, OPTIONAL_STATE, REQUIRED_STATE};
+use crate::jsbsim::exchange::{
+    ALPHA_DOT, APPLIED, BETA_DOT, CONF, CONF_NUMBER, ECHO, LOADS_TIME, MAX_REPLY_BYTES, OPTIONAL_STATE, REQUIRED_STATE,
+    conf_number, state_properties,
+};
+use crate::model::AircraftModel;
 use crate::serve::ranges::{self, Range};
 use crate::serve::ratelimit::Warnings;
 use crate::units;
-use crate::model::AircraftModel;
 
 mod exchange;
 mod layout;
 mod record;
 
 pub use exchange::{Event, Exchange, Handled, NativeConfig, Start, Stats};
-pub use layout::{reply_text, HostFrame, Layout};
-use layout::{generated_for, LABELS_ORIGIN};
-pub use record::{record_header, Row};
+pub use layout::{HostFrame, Layout, reply_text};
+use layout::{LABELS_ORIGIN, generated_for};
+pub use record::{Row, record_header};
 
 /// A host time that went back by more than this is a new flight; by less, a late packet.
 pub const REORDER_WINDOW_S: f64 = 0.5;
@@ -79,7 +82,9 @@ pub enum NativeError {
     NotText(String),
     #[error("one state line per datagram: this one holds {0}")]
     SeveralLines(usize),
-    #[error("the host flies configuration {host} ({CONF_NUMBER}) but this listener serves {serving}: restart it with --conf conf{host}")]
+    #[error(
+        "the host flies configuration {host} ({CONF_NUMBER}) but this listener serves {serving}: restart it with --conf conf{host}"
+    )]
     WrongConfiguration { host: String, serving: String },
     #[error("a reply would be {0} bytes; JSBSim reads at most {MAX_REPLY_BYTES}")]
     ReplyTooLong(usize),
@@ -96,7 +101,12 @@ pub enum NativeError {
 /// Serves the host on `socket` (bound by the caller to the host's `<output>` address), replying
 /// to `reply_to` (its `<input>` port), until `shutdown` resolves; writes a row per frame to
 /// `record` when given.
-pub async fn run(socket: UdpSocket, mut exchange: Exchange, mut record: Option<Box<dyn Write + Send>>, shutdown: impl Future<Output = ()>) -> Result<Stats, NativeError> {
+pub async fn run(
+    socket: UdpSocket,
+    mut exchange: Exchange,
+    mut record: Option<Box<dyn Write + Send>>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Stats, NativeError> {
     let reply_to = exchange.config.reply_to;
     if let Some(w) = record.as_mut() {
         writeln!(w, "{}", record_header(exchange.n_modes())).map_err(NativeError::Record)?;
@@ -141,6 +151,17 @@ pub async fn run(socket: UdpSocket, mut exchange: Exchange, mut record: Option<B
         w.flush().map_err(NativeError::Record)?;
     }
     let s = exchange.stats().clone();
-    info!(lines = s.lines, flights = s.flights, replies = s.replies, held = s.held, duplicates = s.duplicates, stale = s.stale, gaps = s.gaps, rejected = s.rejected, other_host = s.other_host, "native listener stopped");
+    info!(
+        lines = s.lines,
+        flights = s.flights,
+        replies = s.replies,
+        held = s.held,
+        duplicates = s.duplicates,
+        stale = s.stale,
+        gaps = s.gaps,
+        rejected = s.rejected,
+        other_host = s.other_host,
+        "native listener stopped"
+    );
     Ok(s)
 }

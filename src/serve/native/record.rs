@@ -15,13 +15,31 @@ pub struct Row {
 
 /// The record's header; units in the names, rates air-relative.
 pub fn record_header(n_modes: usize) -> String {
-    let mut h = String::from("wall_s,flight,time_s,event,replied,loads_time_s,V_m_s,rho_kg_m3,alpha_rad,beta_rad,p_aero_rad_s,q_aero_rad_s,r_aero_rad_s,alpha_dot_rad_s,beta_dot_rad_s");
+    let mut h = String::from(
+        "wall_s,flight,time_s,event,replied,loads_time_s,V_m_s,rho_kg_m3,alpha_rad,beta_rad,p_aero_rad_s,q_aero_rad_s,r_aero_rad_s,alpha_dot_rad_s,beta_dot_rad_s",
+    );
     for s in crate::model::SURFACES {
         let _ = write!(h, ",{s}_rad");
     }
     // host_*: what the host applied in this frame; then the loads at this frame's time; next_*:
     // what the reply sends, the loads predicted for the next frame, which the host applies there.
-    for name in ["host_dL_N", "host_dY_N", "host_dRoll_N_m", "host_dM_N_m", "host_dN_N_m", "dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m", "next_dL_N", "next_dY_N", "next_dRoll_N_m", "next_dM_N_m", "next_dN_N_m"] {
+    for name in [
+        "host_dL_N",
+        "host_dY_N",
+        "host_dRoll_N_m",
+        "host_dM_N_m",
+        "host_dN_N_m",
+        "dL_N",
+        "dY_N",
+        "dRoll_N_m",
+        "dM_N_m",
+        "dN_N_m",
+        "next_dL_N",
+        "next_dY_N",
+        "next_dRoll_N_m",
+        "next_dM_N_m",
+        "next_dN_N_m",
+    ] {
         let _ = write!(h, ",{name}");
     }
     for i in 1..=n_modes {
@@ -44,7 +62,14 @@ impl Row {
             _ => "step",
         };
         let opt = |v: Option<f64>| v.map_or_else(|| "nan".to_string(), number);
-        let mut t = format!("{},{},{},{event},{},{}", self.wall_s, self.flight, f.time_s, u8::from(self.replied), opt(f.loads_time_s));
+        let mut t = format!(
+            "{},{},{},{event},{},{}",
+            self.wall_s,
+            self.flight,
+            f.time_s,
+            u8::from(self.replied),
+            opt(f.loads_time_s)
+        );
         let i = &f.inputs;
         for v in [f.flow.speed_m_s, f.flow.density_kg_m3, i.alpha_rad, i.beta_rad, i.p_rad_s, i.q_rad_s, i.r_rad_s] {
             let _ = write!(t, ",{}", number(v));
@@ -56,7 +81,15 @@ impl Row {
         for k in 0..5 {
             let _ = write!(t, ",{}", opt(f.applied_loads.map(|a| a[k])));
         }
-        for v in self.out.loads.to_array().iter().chain(&self.out.loads_next.to_array()).chain(&self.out.eta).chain(&self.out.eta_dot) {
+        for v in self
+            .out
+            .loads
+            .to_array()
+            .iter()
+            .chain(&self.out.loads_next.to_array())
+            .chain(&self.out.eta)
+            .chain(&self.out.eta_dot)
+        {
             let _ = write!(t, ",{}", number(*v));
         }
         t

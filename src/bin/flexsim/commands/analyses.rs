@@ -23,14 +23,22 @@ pub fn coupled<'m>(m: &'m AircraftModel, args: &ConfArgs, level: Level) -> Resul
     Ok(c)
 }
 
-
 pub fn model(dir: PathBuf, a: ModelArgs) -> Result<()> {
     let ModelArgs { conf, json } = a;
     let m = load(&dir, &conf)?;
     if json {
         print_json(&report::model_json(&m))?;
     } else {
-        println!("{} ({}): {} flexible modes, mass {} kg, Sw {} m^2, bw {} m, cw {} m; use --json for every table", m.name, m.source.display(), m.n_modes(), m.mass.mass_kg, m.geometry.sw_m2, m.geometry.bw_m, m.geometry.cw_m);
+        println!(
+            "{} ({}): {} flexible modes, mass {} kg, Sw {} m^2, bw {} m, cw {} m; use --json for every table",
+            m.name,
+            m.source.display(),
+            m.n_modes(),
+            m.mass.mass_kg,
+            m.geometry.sw_m2,
+            m.geometry.bw_m,
+            m.geometry.cw_m
+        );
     }
     Ok(())
 }
@@ -78,7 +86,13 @@ pub fn results(dir: PathBuf) -> Result<()> {
     let mut analyses = Vec::new();
     for m in &models {
         let stable = analyse(&CoupledModel::new(m, m.damping_stable.clone(), Level::Dynamic)?)?;
-        let flutter = m.damping_flutter.clone().map(|z| CoupledModel::new(m, z, Level::Dynamic).map_err(anyhow::Error::from).and_then(|c| Ok(analyse(&c)?))).transpose()?;
+        let flutter = m
+            .damping_flutter
+            .clone()
+            .map(|z| {
+                CoupledModel::new(m, z, Level::Dynamic).map_err(anyhow::Error::from).and_then(|c| Ok(analyse(&c)?))
+            })
+            .transpose()?;
         analyses.push((m, stable, flutter));
     }
     let refs: Vec<_> = analyses.iter().map(|(m, a, f)| (*m, a, f.as_ref())).collect();
@@ -91,23 +105,41 @@ pub fn replay(dir: PathBuf, a: ReplayArgs) -> Result<()> {
     let m = load(&dir, &args.conf)?;
     let zeta = args.damping.resolve(&m)?;
     let text = std::fs::read_to_string(&csv).with_context(|| format!("reading the recording {}", csv.display()))?;
-    let rec = flexsim::study::replay::Recording::parse(&text).with_context(|| format!("reading the recording {}", csv.display()))?;
+    let rec = flexsim::study::replay::Recording::parse(&text)
+        .with_context(|| format!("reading the recording {}", csv.display()))?;
     let coupled = flexsim::study::replay::jsbsim_reference(&m, zeta, level.into())?;
-    let result = flexsim::study::replay::replay(&coupled, &rec).with_context(|| format!("replaying {}", csv.display()))?;
+    let result =
+        flexsim::study::replay::replay(&coupled, &rec).with_context(|| format!("replaying {}", csv.display()))?;
     let worst = flexsim::study::replay::worst(&result);
     if args.json {
         let worst = worst.map(|w| serde_json::json!({ "state": w.state, "fraction": w.fraction }));
-        print_json(&serde_json::json!({ "conf": m.name, "level": coupled.level.name(), "frames": rec.rows.len(), "states": result, "worst": worst }))?;
+        print_json(
+            &serde_json::json!({ "conf": m.name, "level": coupled.level.name(), "frames": rec.rows.len(), "states": result, "worst": worst }),
+        )?;
     } else {
-        println!("{}: {} replayed through the reference model at the {} level ({} frames)", m.name, csv.display(), coupled.level.name(), rec.rows.len());
+        println!(
+            "{}: {} replayed through the reference model at the {} level ({} frames)",
+            m.name,
+            csv.display(),
+            coupled.level.name(),
+            rec.rows.len()
+        );
         println!("{:<10} {:<6} {:>14} {:>14} {:>12}", "state", "unit", "rms diff", "peak excursion", "rms / peak");
         for r in &result {
-            let fraction = if r.moved() { format!("{:>11.4}%", 100.0 * r.fraction) } else { "  did not move".to_string() };
-            println!("{:<10} {:<6} {:>14.6e} {:>14.6e} {fraction}", r.state, r.unit, r.rms_difference, r.peak_excursion);
+            let fraction =
+                if r.moved() { format!("{:>11.4}%", 100.0 * r.fraction) } else { "  did not move".to_string() };
+            println!(
+                "{:<10} {:<6} {:>14.6e} {:>14.6e} {fraction}",
+                r.state, r.unit, r.rms_difference, r.peak_excursion
+            );
         }
         match worst {
             Some(w) => println!("worst: {} {:.4} %", w.state, 100.0 * w.fraction),
-            None => println!("worst: none (no state moved by more than {:e}, loads {:e})", flexsim::study::replay::STILL, flexsim::study::replay::STILL_LOAD),
+            None => println!(
+                "worst: none (no state moved by more than {:e}, loads {:e})",
+                flexsim::study::replay::STILL,
+                flexsim::study::replay::STILL_LOAD
+            ),
         }
     }
     Ok(())
@@ -133,24 +165,45 @@ pub fn linearize(dir: PathBuf, a: LinearizeArgs) -> Result<()> {
         ThrustCoupling::Paper => "paper",
         ThrustCoupling::BodyAxis => "body-axis",
     };
-    let doc = Out { conf: &m.name, level: coupled.level.name(), damping: &coupled.zeta, thrust, flight_condition: &m.flight, model: &lin };
+    let doc = Out {
+        conf: &m.name,
+        level: coupled.level.name(),
+        damping: &coupled.zeta,
+        thrust,
+        flight_condition: &m.flight,
+        model: &lin,
+    };
     if let Some(dir) = out {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let stem = format!("{}_linear", m.name);
         let json_path = dir.join(format!("{stem}.json"));
-        std::fs::write(&json_path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("writing {}", json_path.display()))?;
-        let title = format!("{} linearized at trim ({} level), {} states", m.name, coupled.level.name(), lin.states.len());
+        std::fs::write(&json_path, serde_json::to_string_pretty(&doc)?)
+            .with_context(|| format!("writing {}", json_path.display()))?;
+        let title =
+            format!("{} linearized at trim ({} level), {} states", m.name, coupled.level.name(), lin.states.len());
         let m_path = dir.join(format!("{stem}.m"));
-        std::fs::write(&m_path, report::matlab_script(&lin, &title)).with_context(|| format!("writing {}", m_path.display()))?;
+        std::fs::write(&m_path, report::matlab_script(&lin, &title))
+            .with_context(|| format!("writing {}", m_path.display()))?;
         eprintln!("wrote {} and {}", json_path.display(), m_path.display());
     }
     if args.json {
         print_json(&doc)?;
     } else {
-        let names = |s: &[flexsim::reference::linear::Signal]| s.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" ");
+        let names =
+            |s: &[flexsim::reference::linear::Signal]| s.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(" ");
         println!("{}: linear model at trim ({} level)", m.name, coupled.level.name());
-        println!("{} states: {}\n{} inputs: {}\n{} outputs: {}", lin.states.len(), names(&lin.states), lin.inputs.len(), names(&lin.inputs), lin.outputs.len(), names(&lin.outputs));
-        println!("add --json for A, B, C, D with units and the operating point, --out DIR for files python-control and MATLAB load");
+        println!(
+            "{} states: {}\n{} inputs: {}\n{} outputs: {}",
+            lin.states.len(),
+            names(&lin.states),
+            lin.inputs.len(),
+            names(&lin.inputs),
+            lin.outputs.len(),
+            names(&lin.outputs)
+        );
+        println!(
+            "add --json for A, B, C, D with units and the operating point, --out DIR for files python-control and MATLAB load"
+        );
     }
     Ok(())
 }

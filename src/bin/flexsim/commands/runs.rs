@@ -11,7 +11,6 @@ use super::{load, print_json};
 use crate::args::*;
 use crate::{compare, fly, rates};
 
-
 pub fn fly(dir: PathBuf, a: FlyArgs) -> Result<()> {
     let FlyArgs { script, level, damping, out, trim, eta_bound, rate_hz, bridge } = a;
     let bridge = fly::BridgeSetup::find(&dir, bridge)?;
@@ -25,9 +24,18 @@ pub fn fly(dir: PathBuf, a: FlyArgs) -> Result<()> {
     };
     let out = out.unwrap_or_else(|| fly::default_csv(Path::new("runs"), &script, level));
     let result = bridge.fly(&script, &out, &fly::FlyOptions { level, zeta, trim, eta_bound, rate_hz })?;
-    println!("flexsim fly: {} frames of {} at the {} level: {}", result["frames"], result["conf"].as_str().unwrap_or("?"), level.name(), out.display());
+    println!(
+        "flexsim fly: {} frames of {} at the {} level: {}",
+        result["frames"],
+        result["conf"].as_str().unwrap_or("?"),
+        level.name(),
+        out.display()
+    );
     if let Some(passed) = result.get("eta_bound_passed").filter(|p| !p.is_null()) {
-        println!("flexsim fly: eta{} passed the bound {} at t = {} s: the flexible state diverges", passed["mode"], result["eta_bound"], passed["time_s"]);
+        println!(
+            "flexsim fly: eta{} passed the bound {} at t = {} s: the flexible state diverges",
+            passed["mode"], result["eta_bound"], passed["time_s"]
+        );
     }
     Ok(())
 }

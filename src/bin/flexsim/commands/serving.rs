@@ -15,8 +15,19 @@ use crate::args::*;
 
 pub fn serve(dir: PathBuf, a: ServeArgs) -> Result<()> {
     let ServeArgs { bind, max_sessions, idle_timeout_s, idle, cache, .. } = a;
-    let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s).map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
-    run_daemon(bind, DaemonConfig { aircraft_dir: dir, max_sessions, idle_timeout, idle: idle.daemon(), cache: cache.tolerance()?, compute_budget: true })?;
+    let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s)
+        .map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
+    run_daemon(
+        bind,
+        DaemonConfig {
+            aircraft_dir: dir,
+            max_sessions,
+            idle_timeout,
+            idle: idle.daemon(),
+            cache: cache.tolerance()?,
+            compute_budget: true,
+        },
+    )?;
     Ok(())
 }
 
@@ -28,12 +39,16 @@ pub fn serve_native(dir: PathBuf, a: ServeNativeArgs) -> Result<()> {
 fn run_daemon(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
     config.check()?;
     if AircraftModel::available(&config.aircraft_dir).is_empty() {
-        anyhow::bail!("no configurations under {}: run from the repository root or pass --aircraft-dir", config.aircraft_dir.display());
+        anyhow::bail!(
+            "no configurations under {}: run from the repository root or pass --aircraft-dir",
+            config.aircraft_dir.display()
+        );
     }
     if !bind.ip().is_loopback() {
         tracing::warn!(%bind, "listening beyond loopback: anyone who can reach this address can open sessions");
     }
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    let runtime =
+        tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
     runtime.block_on(async {
         let socket = tokio::net::UdpSocket::bind(bind)
             .await
@@ -48,14 +63,20 @@ fn run_daemon(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
 fn run_native(dir: &Path, args: ServeNativeArgs) -> Result<()> {
     let m = load(dir, &args.conf)?;
     let zeta = args.damping.resolve(&m)?;
-    let config = flexsim::serve::native::NativeConfig { model: std::sync::Arc::new(m), zeta, level: args.level.into(), reply_to: args.reply };
+    let config = flexsim::serve::native::NativeConfig {
+        model: std::sync::Arc::new(m),
+        zeta,
+        level: args.level.into(),
+        reply_to: args.reply,
+    };
     let exchange = flexsim::serve::native::Exchange::new(config, std::time::Instant::now())?;
     let record: Option<Box<dyn std::io::Write + Send>> = match &args.record {
         Some(path) => {
             if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
                 std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
             }
-            let file = std::fs::File::create(path).with_context(|| format!("creating the record {}", path.display()))?;
+            let file =
+                std::fs::File::create(path).with_context(|| format!("creating the record {}", path.display()))?;
             Some(Box::new(std::io::BufWriter::new(file)))
         }
         None => None,
@@ -63,7 +84,8 @@ fn run_native(dir: &Path, args: ServeNativeArgs) -> Result<()> {
     if !args.listen.ip().is_loopback() {
         tracing::warn!(listen = %args.listen, "listening beyond loopback: anyone who can reach this address can feed the flexible model");
     }
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    let runtime =
+        tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
     runtime.block_on(async {
         let socket = tokio::net::UdpSocket::bind(args.listen)
             .await

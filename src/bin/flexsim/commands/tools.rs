@@ -4,11 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-
 use super::{load, print_json};
 use crate::args::*;
 use crate::{bench, devtools, fly};
-
 
 pub fn bench(dir: PathBuf, a: BenchArgs) -> Result<()> {
     let BenchArgs { conf, script, frames, repeat, profile, json, bridge } = a;
@@ -26,7 +24,8 @@ pub fn bench(dir: PathBuf, a: BenchArgs) -> Result<()> {
 
 pub fn bench_hosts(dir: PathBuf, a: BenchHostsArgs) -> Result<()> {
     let BenchHostsArgs { sessions, frames, paced_sessions, rate_hz, paced_seconds, abuse, json, idle } = a;
-    let mut loads: Vec<(usize, bench::Pace)> = sessions.iter().map(|&n| (n, bench::Pace::Lockstep { frames })).collect();
+    let mut loads: Vec<(usize, bench::Pace)> =
+        sessions.iter().map(|&n| (n, bench::Pace::Lockstep { frames })).collect();
     if paced_sessions > 0 {
         loads.push((paced_sessions, bench::Pace::Rate { rate_hz, seconds: paced_seconds }));
     }
@@ -45,7 +44,11 @@ pub fn bench_hosts(dir: PathBuf, a: BenchHostsArgs) -> Result<()> {
 pub fn gen_aircraft(dir: PathBuf, a: GenAircraftArgs) -> Result<()> {
     let GenAircraftArgs { out, native_listener_host, native_state_port, native_loads_port } = a;
     let root = out.unwrap_or_else(|| dir.parent().map(Path::to_path_buf).unwrap_or_default());
-    let sockets = flexsim::jsbsim::realtime::NativeSockets { listener_host: native_listener_host, state_port: native_state_port, loads_port: native_loads_port };
+    let sockets = flexsim::jsbsim::realtime::NativeSockets {
+        listener_host: native_listener_host,
+        state_port: native_state_port,
+        loads_port: native_loads_port,
+    };
     devtools::gen_aircraft(&dir, &root, &sockets)?;
     Ok(())
 }
