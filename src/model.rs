@@ -65,7 +65,8 @@ pub enum Coef {
 /// What can go wrong reading a data file; every message names the file and the entry.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    #[error("unknown configuration {name:?}: expected conf1, conf2 or conf3 (found in {}: {})", dir.display(), if known.is_empty() { "none".to_string() } else { known.join(", ") })]
+    #[error("unknown configuration {name:?}: expected conf1, conf2 or conf3 (found in {}: \
+        {})", dir.display(), if known.is_empty() { "none".to_string() } else { known.join(", ") })]
     UnknownConfiguration { name: String, dir: PathBuf, known: Vec<String> },
     #[error("aircraft folder {} does not exist: run from the repository root or pass --aircraft-dir", dir.display())]
     NoAircraftDir { dir: PathBuf },

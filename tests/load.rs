@@ -202,7 +202,8 @@ fn sixty_four_sessions_of_ten_thousand_frames_never_cross() {
     // Straight to the process's stderr: the harness captures only print!/eprint!.
     let _ = writeln!(
         std::io::stderr(),
-        "load: {SESSIONS} sessions x {FRAMES} frames = {} replies in {:.1} s: {:.0} frames/s; reply latency p50 {} us, p99 {} us, max {} us; {resends} resends",
+        "load: {SESSIONS} sessions x {FRAMES} frames = {} replies in {:.1} s: {:.0} frames/s; reply latency p50 {} us, \
+            p99 {} us, max {} us; {resends} resends",
         all.len(),
         wall.as_secs_f64(),
         frames / wall.as_secs_f64(),
@@ -296,7 +297,8 @@ fn a_flooding_session_changes_nothing_for_a_lockstep_client_and_stays_within_its
     latencies.sort_unstable();
     let _ = writeln!(
         std::io::stderr(),
-        "load, flood: good client p50 {} us, p99 {} us, max {} us over {GOOD_FRAMES} frames; the flood: {} sent in {:.2} s, {} computed ({} committed, {} diverged), {} refused for its budget, {} replays, {} other errors",
+        "load, flood: good client p50 {} us, p99 {} us, max {} us over {GOOD_FRAMES} frames; the flood: {} sent in \
+            {:.2} s, {} computed ({} committed, {} diverged), {} refused for its budget, {} replays, {} other errors",
         percentile(&latencies, 0.50),
         percentile(&latencies, 0.99),
         latencies[latencies.len() - 1],

@@ -283,7 +283,8 @@ impl Doublet {
 
     fn summary(&self) -> String {
         format!(
-            "real time vs lockstep, RMS of difference / peak excursion: {}; {} frames, {} replied, worst lateness {:.1} ms, {} frames more than 2 frames late, wall - host drift {:.1} ms",
+            "real time vs lockstep, RMS of difference / peak excursion: {}; {} frames, {} replied, worst lateness \
+                {:.1} ms, {} frames more than 2 frames late, wall - host drift {:.1} ms",
             self.figures.iter().map(|(n, f)| format!("{n} {:.4} %", 100.0 * f)).collect::<Vec<_>>().join(", "),
             self.frames,
             self.replied,
@@ -446,7 +447,8 @@ fn the_host_flies_on_through_a_listener_restart_and_takes_the_new_replies() {
     let after_refs: Vec<&HashMap<String, String>> = after.iter().collect();
     let (applied, sent) = applied_replies(&after_refs);
     eprintln!(
-        "listener stopped at host time {stop_s:.3} s; the next listener's first frame {:.3} s, the host still applying the reply to {:.3} s; then it applied {applied} of the {sent} new replies",
+        "listener stopped at host time {stop_s:.3} s; the next listener's first frame {:.3} s, the host still applying \
+            the reply to {:.3} s; then it applied {applied} of the {sent} new replies",
         num(first, "time_s"),
         num(first, "loads_time_s")
     );

@@ -37,11 +37,13 @@ pub enum FlexError {
     #[error("the aerodynamic mass matrix is singular at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3")]
     SingularMass { speed_m_s: f64, density_kg_m3: f64 },
     #[error(
-        "the equations of alpha_dot and beta_dot (whose aerodynamics depend on them) are singular at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3"
+        "the equations of alpha_dot and beta_dot (whose aerodynamics depend on them) are singular at V = {speed_m_s} \
+            m/s, rho = {density_kg_m3} kg/m^3"
     )]
     SingularFlowAngleRates { speed_m_s: f64, density_kg_m3: f64 },
     #[error(
-        "no static aeroelastic equilibrium at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3 (divergence: the aerodynamic stiffness cancels the structural one)"
+        "no static aeroelastic equilibrium at V = {speed_m_s} m/s, rho = {density_kg_m3} kg/m^3 (divergence: the \
+            aerodynamic stiffness cancels the structural one)"
     )]
     NoEquilibrium { speed_m_s: f64, density_kg_m3: f64 },
     #[error("the Schur decomposition of a half of the flexible model did not converge")]
@@ -53,7 +55,8 @@ pub enum FlexError {
     /// Only a diverging damping set (conf1's flutter set) gets here, after many seconds of
     /// exponential growth; the stepper keeps its last finite state, so an equilibrium restarts it.
     #[error(
-        "the flexible model diverged: {what} would overflow to a non-finite value (a damping set that flutters?); the state stays at the last finite frame"
+        "the flexible model diverged: {what} would overflow to a non-finite value (a damping set that flutters?); the \
+            state stays at the last finite frame"
     )]
     Diverged { what: &'static str },
 }

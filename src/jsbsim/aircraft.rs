@@ -384,7 +384,10 @@ fn integrators(x: &mut Xml) {
 /// `confN/Systems/flexsim_integrators.xml`: an empty system, the carrier of [`integrators`].
 pub(super) fn integrators_system_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
-    x.comment("Empty: the aircraft's <system file=\"flexsim_integrators\"> element carries the integrator choices, which JSBSim applies over this file's with override.");
+    x.comment(
+        "Empty: the aircraft's <system file=\"flexsim_integrators\"> element carries the integrator choices, \
+        which JSBSim applies over this file's with override.",
+    );
     x.open("system", &[("name", "flexsim integrators")]);
     x.close("system");
     x.text
@@ -634,9 +637,11 @@ pub(super) fn thruster_xml(m: &AircraftModel) -> String {
 fn planet(x: &mut Xml, m: &AircraftModel) {
     let r_ft = PLANET_RADIUS_M / units::M_PER_FT;
     x.comment(&format!(
-        "The paper's Earth: flat (a sphere of {PLANET_RADIUS_M:e} m radius), not rotating. GM = (g0 + V0^2 / r0) r0^2 with \
+        "The paper's Earth: flat (a sphere of {PLANET_RADIUS_M:e} m radius), not rotating. GM = (g0 + V0^2 / r0) r0^2 \
+            with \
          g0 = {g0} m/s^2, V0 = {v} m/s and r0 the radius plus the cruise altitude: gravity less the centripetal relief \
-         V0^2 / r0 of level flight over the sphere is g0 at the paper's condition, as on the flat Earth. A larger radius \
+         V0^2 / r0 of level flight over the sphere is g0 at the paper's condition, as on the flat Earth. A larger \
+         radius \
          would shrink the relief, but the round-off of JSBSim's positions (doubles from the centre) would make the \
          altitude random-walk.",
         g0 = num(crate::atmosphere::G0_M_S2),

@@ -1,6 +1,7 @@
-//! JSBSim's side, generated from a configuration: the aircraft files ([`aircraft`]) and their real-time
-//! variant ([`realtime`]), the scripts ([`scripts`]), the property names ([`property`]), and the socket exchange's names and layout ([`exchange`]), which the real-time
-//! aircraft declares and the native listener (`serve::native`) reads. Pure: a model in, text out.
+//! JSBSim's side, generated from a configuration: the aircraft files ([`aircraft`]) and their
+//! real-time variant ([`realtime`]), the scripts ([`scripts`]), the property names ([`property`]),
+//! and the socket exchange's names and layout ([`exchange`]), which the real-time aircraft declares
+//! and the native listener (`serve::native`) reads. Pure: a model in, text out.
 
 pub mod aircraft;
 pub mod exchange;

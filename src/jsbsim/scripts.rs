@@ -153,7 +153,8 @@ fn script(m: &AircraftModel, man: &Manoeuvre, native: Option<&Loads>) -> Aircraf
     let _ = writeln!(t, "  <run start=\"0\" end=\"{}\" dt=\"{}\">", man.duration_s, 1.0 / FRAME_HZ);
     if let Some(l) = native {
         t.push_str(
-            "    <!-- The coupled trim's flexible loads (flexsim's reference model), so that JSBSim's trim, which never \
+            "    <!-- The coupled trim's flexible loads (flexsim's reference model), so that JSBSim's trim, which \
+                never \
              reads its sockets, lands on the aeroelastic equilibrium; the listener starts the modes there. -->\n",
         );
         let values = [
@@ -173,8 +174,10 @@ fn script(m: &AircraftModel, man: &Manoeuvre, native: Option<&Loads>) -> Aircraf
     if !man.changes.is_empty() {
         let _ = writeln!(
             t,
-            "    <!-- Each event fires {EVENT_EARLY_S:e} s before its time: JSBSim's clock adds dt every frame, so at frame 120 \
-             sim-time-sec is 0.9999999999999989 and `ge 1` would fire a frame late. Each command change is a {RAMP_S} s \
+            "    <!-- Each event fires {EVENT_EARLY_S:e} s before its time: JSBSim's clock adds dt every frame, so at \
+                frame 120 \
+             sim-time-sec is 0.9999999999999989 and `ge 1` would fire a frame late. Each command change is a {RAMP_S} \
+             s \
              ramp (FG_RAMP: linear from the value at the event, sampled at frames, a whole number of frames from 30 to \
              480 Hz): a step cannot sit inside a frame the same way at every frame rate, a ramp can, and the reference \
              model's linear interpolation between frames reproduces it. -->"
@@ -183,7 +186,8 @@ fn script(m: &AircraftModel, man: &Manoeuvre, native: Option<&Loads>) -> Aircraf
     for (i, (time, property, value)) in man.changes.iter().enumerate() {
         let _ = writeln!(
             t,
-            "    <event name=\"ramp {}\">\n      <condition> simulation/sim-time-sec ge {} </condition>\n      <set name=\"{property}\" value=\"{value}\" action=\"FG_RAMP\" tc=\"{RAMP_S}\"/>\n    </event>",
+            "    <event name=\"ramp {}\">\n      <condition> simulation/sim-time-sec ge {} </condition>\n      <set \
+                name=\"{property}\" value=\"{value}\" action=\"FG_RAMP\" tc=\"{RAMP_S}\"/>\n    </event>",
             i + 1,
             time - EVENT_EARLY_S
         );

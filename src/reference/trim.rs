@@ -11,11 +11,13 @@ use crate::reference::rigid::{Controls, RigidState};
 #[derive(Debug, thiserror::Error)]
 pub enum TrimError {
     #[error(
-        "trim did not converge after {iterations} iterations: residual |(V_dot, alpha_dot, q_dot)| = {residual:.3e} at alpha = {alpha_deg:.4} deg, throttle = {throttle:.4}, elevator = {elevator_deg:.4} deg"
+        "trim did not converge after {iterations} iterations: residual |(V_dot, alpha_dot, q_dot)| = {residual:.3e} at \
+            alpha = {alpha_deg:.4} deg, throttle = {throttle:.4}, elevator = {elevator_deg:.4} deg"
     )]
     NotConverged { iterations: usize, residual: f64, alpha_deg: f64, throttle: f64, elevator_deg: f64 },
     #[error(
-        "trim did not converge to a level flight: the iteration settled at alpha = {alpha_deg:.4} deg, beyond +-90 deg (throttle {throttle:.4}, elevator {elevator_deg:.4} deg): is V far below what the aircraft can fly?"
+        "trim did not converge to a level flight: the iteration settled at alpha = {alpha_deg:.4} deg, beyond +-90 deg \
+            (throttle {throttle:.4}, elevator {elevator_deg:.4} deg): is V far below what the aircraft can fly?"
     )]
     Unphysical { alpha_deg: f64, throttle: f64, elevator_deg: f64 },
     #[error("trim failed: {0}")]

@@ -49,7 +49,10 @@ pub struct Budget {
 
 /// A frame refused for its session's budget; `wait` is when the next token comes.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
-#[error("compute budget spent: this session computed {BURST} new state transitions or refused frames in a burst, beyond the {PER_SECOND} a second allowed; this frame would compute another (V, rho or dt moved beyond the cache's tolerance, or it repeats a frame refused after computing), so it was refused and nothing advanced: resend it in {} ms, hold V, rho and dt steadier, or restart a diverged session with an Equilibrium", .wait.as_millis().max(1))]
+#[error("compute budget spent: this session computed {BURST} new state transitions or refused frames in a burst, \
+    beyond the {PER_SECOND} a second allowed; this frame would compute another (V, rho or dt moved beyond the cache's \
+    tolerance, or it repeats a frame refused after computing), so it was refused and nothing advanced: resend it in {} \
+    ms, hold V, rho and dt steadier, or restart a diverged session with an Equilibrium", .wait.as_millis().max(1))]
 pub struct OverBudget {
     pub wait: Duration,
     /// Whether to answer it: false within a refill interval of the last refusal answered.

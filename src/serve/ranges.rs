@@ -38,7 +38,8 @@ pub const DT_S: Range = Range { lo: 0.0, hi: 1.0, unit: "s", text: "(0, 1] s" };
 
 /// A value outside its physical range, or not a number at all.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field} = {} {unit} is outside its physical range {text}", readable(*.value), unit = .range.unit, text = .range.text)]
+#[error("{field} = {} {unit} is outside its physical range \
+    {text}", readable(*.value), unit = .range.unit, text = .range.text)]
 pub struct OutOfRange {
     pub field: String,
     pub value: f64,

@@ -130,7 +130,8 @@ impl Convergence {
             Some((state, order)) => {
                 let _ = write!(
                     t,
-                    "\nLowest order over the {} states that moved and stay above {} of their excursion: {order:.2} ({state}).",
+                    "\nLowest order over the {} states that moved and stay above {} of their excursion: {order:.2} \
+                        ({state}).",
                     self.states.iter().filter(|s| s.order.is_some() && !s.at_floor).count(),
                     FLOOR
                 );
@@ -140,7 +141,8 @@ impl Convergence {
         if !floor.is_empty() {
             let _ = write!(
                 t,
-                " Stopped falling below {FLOOR} of their excursion, at the floor of JSBSim's arithmetic on its planet (order in brackets): {}.",
+                " Stopped falling below {FLOOR} of their excursion, at the floor of JSBSim's arithmetic on its planet \
+                    (order in brackets): {}.",
                 floor.join(", ")
             );
         }

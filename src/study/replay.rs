@@ -21,7 +21,8 @@ pub enum ReplayError {
     #[error("the recording lacks the column {0:?}: is it a CSV written by the bridge (flexsim fly --out)?")]
     MissingColumn(String),
     #[error(
-        "the recording lacks the column {column:?} that a {level} replay compares: it was flown without the daemon (JSBSim alone); replay it with --level rigid, or fly it with `flexsim fly --level {level} --out FILE.csv`"
+        "the recording lacks the column {column:?} that a {level} replay compares: it was flown without the daemon \
+            (JSBSim alone); replay it with --level rigid, or fly it with `flexsim fly --level {level} --out FILE.csv`"
     )]
     NoModes { column: String, level: &'static str },
     #[error("line {line}: {problem}")]

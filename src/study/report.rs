@@ -241,7 +241,8 @@ pub fn matlab_script(lin: &crate::reference::linear::LinearModel, title: &str) -
     }
     let _ = writeln!(
         s,
-        "sys = ss(A, B, C, D, 'StateName', {{{}}}, 'StateUnit', {{{}}}, 'InputName', {{{}}}, 'InputUnit', {{{}}}, 'OutputName', {{{}}}, 'OutputUnit', {{{}}});",
+        "sys = ss(A, B, C, D, 'StateName', {{{}}}, 'StateUnit', {{{}}}, 'InputName', {{{}}}, 'InputUnit', {{{}}}, \
+            'OutputName', {{{}}}, 'OutputUnit', {{{}}});",
         names(&lin.states),
         units(&lin.states),
         names(&lin.inputs),

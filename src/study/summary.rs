@@ -143,7 +143,8 @@ impl Summary {
         }
         let _ = writeln!(
             s,
-            "\nModes of the dynamic run, identified (matrix pencil) in its free response from t = {:.2} s, beside the linear model at trim:\n",
+            "\nModes of the dynamic run, identified (matrix pencil) in its free response from t = {:.2} s, beside the \
+                linear model at trim:\n",
             self.free_from_s
         );
         let _ =

@@ -103,7 +103,8 @@ pub fn jsbsim_table(b: &JsbsimBench) -> String {
         Some(p) => {
             let us = |k: &str| p[k].as_f64().unwrap_or(f64::NAN);
             format!(
-                "  a dynamic frame, by part: read and pack {:.1} us, round trip {:.1} us, set loads {:.1} us, fdm.run {:.1} us\n",
+                "  a dynamic frame, by part: read and pack {:.1} us, round trip {:.1} us, set loads {:.1} us, fdm.run \
+                    {:.1} us\n",
                 us("read_and_pack"),
                 us("round_trip"),
                 us("set_loads"),
@@ -439,7 +440,8 @@ fn close(socket: &UdpSocket, hosts: &[Host]) {
 
 pub fn hosts_table(rows: &[HostsRow], idle: &str) -> String {
     let mut out = format!(
-        "flexsim bench-hosts: one daemon (idle {idle}), sessions from one polling thread\n  sessions  pace         frames   seconds   frames/s   p50 us   p99 us   max us  resends\n"
+        "flexsim bench-hosts: one daemon (idle {idle}), sessions from one polling \
+            thread\n  sessions  pace         frames   seconds   frames/s   p50 us   p99 us   max us  resends\n"
     );
     for r in rows {
         let pace = r.rate_hz.map_or("lockstep".to_string(), |hz| format!("{hz} Hz"));
@@ -450,7 +452,8 @@ pub fn hosts_table(rows: &[HostsRow], idle: &str) -> String {
         );
         if let Some(f) = &r.flood {
             out += &format!(
-                "            the flood: {} datagrams in {:.2} s; {} computed ({} committed, {} diverged), {} refused for its budget (Error 13), {} replays, {} other errors\n",
+                "            the flood: {} datagrams in {:.2} s; {} computed ({} committed, {} diverged), {} refused \
+                    for its budget (Error 13), {} replays, {} other errors\n",
                 f.sent, f.seconds, f.computed, f.committed, f.diverged, f.over_budget, f.replays, f.other_errors
             );
         }

@@ -139,7 +139,8 @@ impl BridgeSetup {
             .unwrap_or_else(|| root.join(".venv/bin/python"));
         if !python.exists() {
             bail!(
-                "no Python with jsbsim at {}: run `make venv` in {} (it creates .venv from bridge/requirements.txt), or pass --python",
+                "no Python with jsbsim at {}: run `make venv` in {} (it creates .venv from bridge/requirements.txt), \
+                    or pass --python",
                 python.display(),
                 root.display()
             );

@@ -46,7 +46,8 @@ fn undeprecated(mut argv: Vec<std::ffi::OsString>) -> Vec<std::ffi::OsString> {
         && s < f
     {
         eprintln!(
-            "flexsim: warning: `serve --jsbsim-native` is deprecated and goes in the next release: use `flexsim serve-native`"
+            "flexsim: warning: `serve --jsbsim-native` is deprecated and goes in the next release: use `flexsim \
+                serve-native`"
         );
         argv.remove(f);
         argv[s] = "serve-native".into();

@@ -199,7 +199,9 @@ impl Sessions {
         };
         let welcome = wire::encode(&Datagram::new(Body::Welcome(welcome)));
         if self.warnings.admit_any(now) {
-            info!(token = %format_args!("{token:016x}"), peer = %from, conf = %model.name, level = level.name(), sessions = self.sessions.len() + 1, "session opened");
+            let sessions = self.sessions.len() + 1;
+            let token = format_args!("{token:016x}");
+            info!(%token, peer = %from, conf = %model.name, level = level.name(), sessions, "session opened");
         }
         let session = Session {
             peer: from,
@@ -236,7 +238,8 @@ impl Sessions {
             }
             s.left.push(std::mem::replace(&mut s.peer, from));
             if self.warnings.admit_any(now) {
-                info!(token = %format_args!("{token:016x}"), peer = %from, left = %s.left[s.left.len() - 1], "session moved");
+                info!(token = %format_args!("{token:016x}"), peer = %from, left = %s.left[s.left.len() - 1], "session \
+                    moved");
             }
         }
         Some(Ok(s.welcome.clone()))
@@ -295,7 +298,8 @@ impl Sessions {
                 return Err(echo(Fault::new(
                     ErrorCode::SequenceGap,
                     format!(
-                        "Equilibrium seq {} is more than 2^32 past the last one, {last}: count up from it (a client that lost count opens a new session)",
+                        "Equilibrium seq {} is more than 2^32 past the last one, {last}: count up from it (a client \
+                            that lost count opens a new session)",
                         frame.seq
                     ),
                 )));
@@ -304,7 +308,8 @@ impl Sessions {
             return Err(echo(Fault::new(
                 ErrorCode::SequenceGap,
                 format!(
-                    "Equilibrium seq {} leaves no room for the next ones: start below 2^64 - 2^32 (the bridge starts at 2^63)",
+                    "Equilibrium seq {} leaves no room for the next ones: start below 2^64 - 2^32 (the bridge starts \
+                        at 2^63)",
                     frame.seq
                 ),
             )));
@@ -365,7 +370,9 @@ impl Sessions {
         if let Some(s) = self.sessions.remove(&token)
             && self.warnings.admit_any(now)
         {
-            info!(token = %format_args!("{token:016x}"), peer = %s.peer, conf = %s.conf, level = s.level.name(), frames = s.next_seq, reason, "session closed");
+            let token = format_args!("{token:016x}");
+            let (peer, level, frames) = (s.peer, s.level.name(), s.next_seq);
+            info!(%token, %peer, conf = %s.conf, level, frames, reason, "session closed");
         }
     }
 
@@ -481,7 +488,8 @@ fn flex_fault(e: FlexError) -> Fault {
         FlexError::Diverged { .. } => Fault::new(
             ErrorCode::Diverged,
             format!(
-                "{e}: send an Equilibrium to restart from the static equilibrium, or open a session with stable dampings"
+                "{e}: send an Equilibrium to restart from the static equilibrium, or open a session with stable \
+                    dampings"
             ),
         ),
     }
@@ -510,7 +518,8 @@ fn model_fault(e: ModelError) -> Fault {
 impl Warnings {
     fn warn(&mut self, now: Instant, peer: SocketAddr, f: &Fault) {
         if let Some(suppressed) = self.admit(now, peer) {
-            warn!(%peer, code = f.code.as_u16(), token = %format_args!("{:016x}", f.token), seq = f.seq, suppressed, "{}", f.message);
+            let (code, token, seq) = (f.code.as_u16(), format_args!("{:016x}", f.token), f.seq);
+            warn!(%peer, code, %token, seq, suppressed, "{}", f.message);
         }
     }
 }

@@ -251,7 +251,8 @@ impl Exchange {
         }
         if let Some(layout) = layout {
             if layout.origin != LABELS_ORIGIN && self.may_log(now, from, "no-labels") {
-                info!(%from, columns = layout.columns(), "no <LABELS> line seen from this host: reading its lines in the layout of the generated real-time aircraft");
+                info!(%from, columns = layout.columns(), "no <LABELS> line seen from this host: reading its lines in \
+                    the layout of the generated real-time aircraft");
             }
             self.layout = Some(layout);
         }
@@ -261,7 +262,8 @@ impl Exchange {
         self.bind(now, from);
         if frame.time_s <= 0.0 {
             if self.may_log(now, from, "initial-condition") {
-                info!(%from, "the host's initial condition (time 0, before its trim): a new flight begins with its next frame");
+                info!(%from, "the host's initial condition (time 0, before its trim): a new flight begins with its \
+                    next frame");
             }
             self.phase = Phase::Waiting;
             return Handled::bare(Event::InitialCondition);
@@ -280,7 +282,8 @@ impl Exchange {
             self.pending = Some((from, layout));
         }
         if self.may_log(now, from, "other-host") {
-            warn!(%from, %host, "a datagram from another address than the host's was refused: the listener serves the host at {host} until it has been silent for {} s", HOST_SWITCH_SILENCE.as_secs_f64());
+            warn!(%from, %host, "a datagram from another address than the host's was refused: the listener serves the \
+                host at {host} until it has been silent for {} s", HOST_SWITCH_SILENCE.as_secs_f64());
         }
         Handled::bare(Event::OtherHost)
     }
@@ -289,7 +292,8 @@ impl Exchange {
         let was = self.peer.map(|p| p.to_string()).unwrap_or_default();
         let quiet_s = self.last_line.map_or(0.0, |t| now.saturating_duration_since(t).as_secs_f64());
         if self.may_log(now, from, "new-host") {
-            info!(%from, %was, quiet_s = format_args!("{quiet_s:.1}"), "{what} from another address, the host there silent for more than {} s: a new host, a new flight", HOST_SWITCH_SILENCE.as_secs_f64());
+            info!(%from, %was, quiet_s = format_args!("{quiet_s:.1}"), "{what} from another address, the host there \
+                silent for more than {} s: a new host, a new flight", HOST_SWITCH_SILENCE.as_secs_f64());
         }
     }
 
@@ -345,7 +349,8 @@ impl Exchange {
                 if self.may_log(now, from, "gap") {
                     warn!(
                         time_s = frame.time_s,
-                        "no frames for longer than {MAX_GAP_S} s (lost, or the listener was away): the flexible state restarts at the static equilibrium"
+                        "no frames for longer than {MAX_GAP_S} s (lost, or the listener was away): the flexible state \
+                            restarts at the static equilibrium"
                     );
                 }
                 self.start(now, from, frame, Start::Gap)
@@ -366,7 +371,8 @@ impl Exchange {
             if self.may_log(now, host, "silent") {
                 warn!(
                     last_time_s,
-                    "no state lines from the host for {} s: it stopped, paused or crashed; the flight goes on when its lines come back, a new one starts when it restarts",
+                    "no state lines from the host for {} s: it stopped, paused or crashed; the flight goes on when its \
+                        lines come back, a new one starts when it restarts",
                     SILENCE.as_secs_f64()
                 );
             }
@@ -384,10 +390,12 @@ impl Exchange {
                 self.bind(now, from);
                 let missing: Vec<&str> = OPTIONAL_STATE.iter().filter(|p| !layout.has(p)).copied().collect();
                 if self.may_log(now, from, "labels") {
-                    info!(%from, columns = layout.columns(), "the host announced its columns (<LABELS>): it has just started");
+                    info!(%from, columns = layout.columns(), "the host announced its columns (<LABELS>): it has just \
+                        started");
                     if missing.contains(&LOADS_TIME) {
                         warn!(
-                            "no {LOADS_TIME} in the host's lines: replies are never held back, so a late reply adds a frame of lag for the rest of the flight"
+                            "no {LOADS_TIME} in the host's lines: replies are never held back, so a late reply adds a \
+                                frame of lag for the rest of the flight"
                         );
                     }
                 }
@@ -410,7 +418,8 @@ impl Exchange {
             if self.may_log(now, from, "no-labels") {
                 info!(
                     columns = generated.columns(),
-                    "no <LABELS> line seen (the host started first): reading its lines in the layout of the generated real-time aircraft"
+                    "no <LABELS> line seen (the host started first): reading its lines in the layout of the generated \
+                        real-time aircraft"
                 );
             }
             self.layout = Some(generated);
@@ -427,7 +436,15 @@ impl Exchange {
                 self.stats.flights += 1;
                 self.stamp_offset_s = self.last_stamp_s;
                 if self.may_log(now, from, "flight") {
-                    info!(flight = self.stats.flights, time_s = frame.time_s, conf = %self.config.model.name, level = self.config.level.name(), "flight started at the static aeroelastic equilibrium of the host's state");
+                    let (flight, time_s, level) = (self.stats.flights, frame.time_s, self.config.level.name());
+                    let conf = &self.config.model.name;
+                    info!(
+                        flight,
+                        time_s,
+                        %conf,
+                        level,
+                        "flight started at the static aeroelastic equilibrium of the host's state"
+                    );
                 }
                 self.stats.flights
             }
@@ -499,7 +516,9 @@ impl Exchange {
             && self.may_log(now, from, "stuck")
         {
             let reply_to = self.config.reply_to;
-            warn!(%reply_to, echo_s, "the host applied none of the last {STUCK_REPLIES} replies ({LOADS_TIME} stays put): is its <input> port the --reply port, and free? (JSBSim says \"Could not bind\" when it is taken)");
+            warn!(%reply_to, echo_s, "the host applied none of the last {STUCK_REPLIES} replies ({LOADS_TIME} stays \
+                put): is its <input> port the --reply port, and free? (JSBSim says \"Could not bind\" when it is \
+                taken)");
         }
         let row = Row {
             wall_s: now.saturating_duration_since(self.started_at).as_secs_f64(),

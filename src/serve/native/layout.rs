@@ -203,7 +203,8 @@ pub(super) fn generated_for(text: &str) -> Result<Layout, NativeError> {
         return Err(NativeError::ColumnCount {
             got,
             expected: generated.columns(),
-            origin: "the generated real-time aircraft, and no <LABELS> line came: restart the host, or start the listener before it",
+            origin: "the generated real-time aircraft, and no <LABELS> line came: restart the host, or start the \
+                listener before it",
         });
     }
     Ok(generated)

@@ -64,7 +64,8 @@ pub const HOST_SWITCH_SILENCE: Duration = Duration::from_secs(2);
 
 #[derive(Debug, thiserror::Error)]
 pub enum NativeError {
-    #[error("the host's <LABELS> line lacks {}: fly a flexsim real-time aircraft (aircraft/confN-rt, made by `flexsim gen-aircraft`), whose <output> sends them", .0.join(", "))]
+    #[error("the host's <LABELS> line lacks {}: fly a flexsim real-time aircraft (aircraft/confN-rt, made by `flexsim \
+        gen-aircraft`), whose <output> sends them", .0.join(", "))]
     MissingLabels(Vec<String>),
     #[error("a <LABELS> line must start with Time, this one starts with {0:?}")]
     NoTimeLabel(String),
@@ -76,14 +77,16 @@ pub enum NativeError {
     BadValue { label: &'static str, value: f64, problem: &'static str },
     /// A value outside its physical range (src/serve/ranges.rs), checked in SI: `sent` is the number
     /// on the line, in `unit`, when the host's unit is not SI.
-    #[error("{range}{}", .sent.map(|(v, unit)| format!(" (the host sent {} {unit})", crate::serve::ranges::readable(v))).unwrap_or_default())]
+    #[error("{range}{}", .sent.map(|(v, unit)| format!(" (the host sent {} \
+        {unit})", crate::serve::ranges::readable(v))).unwrap_or_default())]
     OutOfRange { range: ranges::OutOfRange, sent: Option<(f64, &'static str)> },
     #[error("the state line is not text: {0}")]
     NotText(String),
     #[error("one state line per datagram: this one holds {0}")]
     SeveralLines(usize),
     #[error(
-        "the host flies configuration {host} ({CONF_NUMBER}) but this listener serves {serving}: restart it with --conf conf{host}"
+        "the host flies configuration {host} ({CONF_NUMBER}) but this listener serves {serving}: restart it with \
+            --conf conf{host}"
     )]
     WrongConfiguration { host: String, serving: String },
     #[error("a reply would be {0} bytes; JSBSim reads at most {MAX_REPLY_BYTES}")]
@@ -116,7 +119,9 @@ pub async fn run(
     // JSBSim's state lines are a few hundred bytes; a larger datagram is read whole and refused.
     let mut buf = vec![0u8; 65536];
     let addr = socket.local_addr().map_err(NativeError::Socket)?;
-    info!(listen = %addr, %reply_to, conf = %exchange.config.model.name, level = exchange.config.level.name(), "waiting for the host's state lines (its <output> port) ; loads go to its <input> port");
+    let (conf, level) = (&exchange.config.model.name, exchange.config.level.name());
+    let what = "waiting for the host's state lines (its <output> port); loads go to its <input> port";
+    info!(listen = %addr, %reply_to, %conf, level, "{what}");
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
@@ -140,7 +145,7 @@ pub async fn run(
                     }
                 }
                 // A reply to a host that is not there comes back as ICMP on the next receive.
-                Err(e) if matches!(e.kind(), std::io::ErrorKind::ConnectionRefused | std::io::ErrorKind::ConnectionReset | std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock) => {
+                Err(e) if is_transient(&e) => {
                     debug!(error = %e, "receive failed; continuing");
                 }
                 Err(e) => return Err(NativeError::Socket(e)),
@@ -164,4 +169,10 @@ pub async fn run(
         "native listener stopped"
     );
     Ok(s)
+}
+
+/// A receive error that concerns one datagram or one peer, not the socket.
+fn is_transient(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(e.kind(), ConnectionRefused | ConnectionReset | Interrupted | WouldBlock)
 }

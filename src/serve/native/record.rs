@@ -16,7 +16,8 @@ pub struct Row {
 /// The record's header; units in the names, rates air-relative.
 pub fn record_header(n_modes: usize) -> String {
     let mut h = String::from(
-        "wall_s,flight,time_s,event,replied,loads_time_s,V_m_s,rho_kg_m3,alpha_rad,beta_rad,p_aero_rad_s,q_aero_rad_s,r_aero_rad_s,alpha_dot_rad_s,beta_dot_rad_s",
+        "wall_s,flight,time_s,event,replied,loads_time_s,V_m_s,rho_kg_m3,alpha_rad,beta_rad,p_aero_rad_s,q_aero_rad_s,\
+         r_aero_rad_s,alpha_dot_rad_s,beta_dot_rad_s",
     );
     for s in crate::model::SURFACES {
         let _ = write!(h, ",{s}_rad");

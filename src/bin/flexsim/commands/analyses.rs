@@ -113,9 +113,9 @@ pub fn replay(dir: PathBuf, a: ReplayArgs) -> Result<()> {
     let worst = flexsim::study::replay::worst(&result);
     if args.json {
         let worst = worst.map(|w| serde_json::json!({ "state": w.state, "fraction": w.fraction }));
-        print_json(
-            &serde_json::json!({ "conf": m.name, "level": coupled.level.name(), "frames": rec.rows.len(), "states": result, "worst": worst }),
-        )?;
+        let level = coupled.level.name();
+        print_json(&serde_json::json!({ "conf": m.name, "level": level, "frames": rec.rows.len(), "states": result,
+                "worst": worst }))?;
     } else {
         println!(
             "{}: {} replayed through the reference model at the {} level ({} frames)",
@@ -202,7 +202,8 @@ pub fn linearize(dir: PathBuf, a: LinearizeArgs) -> Result<()> {
             names(&lin.outputs)
         );
         println!(
-            "add --json for A, B, C, D with units and the operating point, --out DIR for files python-control and MATLAB load"
+            "add --json for A, B, C, D with units and the operating point, --out DIR for files python-control and \
+                MATLAB load"
         );
     }
     Ok(())

@@ -50,9 +50,12 @@ fn run_daemon(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
     let runtime =
         tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
     runtime.block_on(async {
-        let socket = tokio::net::UdpSocket::bind(bind)
-            .await
-            .with_context(|| format!("cannot listen on UDP {bind}: is another `flexsim serve` using it? pass --bind 127.0.0.1:PORT with a free port (0 picks one)"))?;
+        let socket = tokio::net::UdpSocket::bind(bind).await.with_context(|| {
+            format!(
+                "cannot listen on UDP {bind}: is another `flexsim serve` using it? pass --bind \
+                127.0.0.1:PORT with a free port (0 picks one)"
+            )
+        })?;
         println!("flexsim serve: listening on {}", socket.local_addr()?);
         daemon::run(socket, config, ctrl_c()).await?;
         Ok(())
@@ -82,14 +85,19 @@ fn run_native(dir: &Path, args: ServeNativeArgs) -> Result<()> {
         None => None,
     };
     if !args.listen.ip().is_loopback() {
-        tracing::warn!(listen = %args.listen, "listening beyond loopback: anyone who can reach this address can feed the flexible model");
+        tracing::warn!(listen = %args.listen, "listening beyond loopback: anyone who can reach this address can feed \
+            the flexible model");
     }
     let runtime =
         tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
     runtime.block_on(async {
-        let socket = tokio::net::UdpSocket::bind(args.listen)
-            .await
-            .with_context(|| format!("cannot listen on UDP {}: is another listener using it? pass --listen 127.0.0.1:PORT with the port of the host's <output>", args.listen))?;
+        let socket = tokio::net::UdpSocket::bind(args.listen).await.with_context(|| {
+            format!(
+                "cannot listen on UDP {}: is another listener using it? pass --listen \
+                127.0.0.1:PORT with the port of the host's <output>",
+                args.listen
+            )
+        })?;
         println!("flexsim serve-native: listening on {}, replying to {}", socket.local_addr()?, args.reply);
         flexsim::serve::native::run(socket, exchange, record, ctrl_c()).await?;
         Ok(())
