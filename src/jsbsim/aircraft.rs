@@ -7,7 +7,7 @@
 //! `flexsim gen-aircraft` writes them. The property names other programs use are in
 //! [`property`]; `docs/conventions.md` explains every frame and sign.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use super::property;
 use super::xml::{Xml, num};
@@ -27,10 +27,10 @@ pub const RUDDER_MAX_DEG: f64 = 25.0;
 const JSBSIM_W_PER_HP: f64 = 745.7;
 const JSBSIM_LBF_PER_HP_DIRECT: f64 = 550.0;
 
-pub(super) const ENGINE_FILE: &str = "flexsim_electric";
-pub(super) const THRUSTER_FILE: &str = "flexsim_direct";
+const ENGINE_FILE: &str = "flexsim_electric";
+const THRUSTER_FILE: &str = "flexsim_direct";
 /// The system file (without `.xml`, under `confN/Systems/`) the integrator choices ride on.
-pub(super) const INTEGRATORS_FILE: &str = "flexsim_integrators";
+const INTEGRATORS_FILE: &str = "flexsim_integrators";
 
 /// JSBSim's integration schemes, numbered as its `simulation/integrator/...` properties take them
 /// (FGPropagate's eIntegrateType).
@@ -76,13 +76,17 @@ pub struct AircraftFile {
 /// Every file of one configuration.
 pub fn generate(model: &AircraftModel) -> Vec<AircraftFile> {
     let dir = PathBuf::from("aircraft").join(&model.name);
+    let main = AircraftFile { relative_path: dir.join(format!("{}.xml", model.name)), text: aircraft_xml(model, None) };
+    std::iter::once(main).chain(beside_the_aircraft(model, &dir)).collect()
+}
+
+/// The files beside an aircraft's own, the same for the real-time variant: engine, thruster,
+/// initial condition and integrator system.
+pub(super) fn beside_the_aircraft(model: &AircraftModel, dir: &Path) -> Vec<AircraftFile> {
+    let engines = dir.join("Engines");
     vec![
-        AircraftFile { relative_path: dir.join(format!("{}.xml", model.name)), text: aircraft_xml(model, None) },
-        AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
-        AircraftFile {
-            relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")),
-            text: thruster_xml(model),
-        },
+        AircraftFile { relative_path: engines.join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
+        AircraftFile { relative_path: engines.join(format!("{THRUSTER_FILE}.xml")), text: thruster_xml(model) },
         AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
         AircraftFile {
             relative_path: dir.join("Systems").join(format!("{INTEGRATORS_FILE}.xml")),
@@ -382,7 +386,7 @@ fn integrators(x: &mut Xml) {
 }
 
 /// `confN/Systems/flexsim_integrators.xml`: an empty system, the carrier of [`integrators`].
-pub(super) fn integrators_system_xml(m: &AircraftModel) -> String {
+fn integrators_system_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     x.comment(
         "Empty: the aircraft's <system file=\"flexsim_integrators\"> element carries the integrator choices, \
@@ -610,7 +614,7 @@ fn product(x: &mut Xml, properties: &[&str]) {
     x.close("product");
 }
 
-pub(super) fn engine_xml(m: &AircraftModel) -> String {
+fn engine_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     let p = &m.propulsion;
     x.comment(&format!(
@@ -624,7 +628,7 @@ pub(super) fn engine_xml(m: &AircraftModel) -> String {
     x.text
 }
 
-pub(super) fn thruster_xml(m: &AircraftModel) -> String {
+fn thruster_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     x.comment("A direct thruster: thrust (lbf) is the engine's power (ft lbf/s) as a number.");
     x.empty("direct", &[("name", "flexsim-direct")]);
@@ -669,7 +673,7 @@ pub fn planet_gm_ft3_s2(m: &AircraftModel) -> f64 {
     (g_ft_s2 + v_ft_s * v_ft_s / r0_ft) * r0_ft * r0_ft
 }
 
-pub(super) fn cruise_xml(m: &AircraftModel) -> String {
+fn cruise_xml(m: &AircraftModel) -> String {
     let mut x = Xml::new(m);
     let f = &m.flight;
     let h_m = crate::atmosphere::geometric_from_geopotential_m(f.altitude_m);

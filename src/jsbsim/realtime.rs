@@ -4,10 +4,7 @@
 
 use std::path::PathBuf;
 
-use super::aircraft::{
-    AircraftFile, CRUISE_IC, ENGINE_FILE, INTEGRATORS_FILE, THRUSTER_FILE, aircraft_xml, cruise_xml, engine_xml,
-    integrators_system_xml, thruster_xml,
-};
+use super::aircraft::{AircraftFile, aircraft_xml, beside_the_aircraft};
 use super::exchange;
 use super::xml::Xml;
 use crate::model::AircraftModel;
@@ -43,23 +40,13 @@ pub fn native_name(model: &AircraftModel) -> String {
 pub fn generate_native(model: &AircraftModel, sockets: &NativeSockets) -> Vec<AircraftFile> {
     let name = native_name(model);
     let dir = PathBuf::from("aircraft").join(&name);
-    vec![
-        AircraftFile {
-            relative_path: dir.join(format!("{name}.xml")),
-            text: aircraft_xml(model, Some((&name, &|x: &mut Xml| native_exchange(x, model, sockets)))),
-        },
-        AircraftFile { relative_path: dir.join("Engines").join(format!("{ENGINE_FILE}.xml")), text: engine_xml(model) },
-        AircraftFile {
-            relative_path: dir.join("Engines").join(format!("{THRUSTER_FILE}.xml")),
-            text: thruster_xml(model),
-        },
-        AircraftFile { relative_path: dir.join(format!("{CRUISE_IC}.xml")), text: cruise_xml(model) },
-        AircraftFile {
-            relative_path: dir.join("Systems").join(format!("{INTEGRATORS_FILE}.xml")),
-            text: integrators_system_xml(model),
-        },
-        AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) },
-    ]
+    let main = AircraftFile {
+        relative_path: dir.join(format!("{name}.xml")),
+        text: aircraft_xml(model, Some((&name, &|x: &mut Xml| native_exchange(x, model, sockets)))),
+    };
+    let set =
+        AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) };
+    std::iter::once(main).chain(beside_the_aircraft(model, &dir)).chain([set]).collect()
 }
 
 /// JSBSim's own sockets in place of the lockstep bridge: the state out every frame, the five
