@@ -163,7 +163,7 @@ fn serve(socket: &std::net::UdpSocket, config: DaemonConfig, stop: &AtomicBool) 
         if now >= next_sweep {
             sessions.expire(now);
             next_sweep = now + sweep;
-            drops.report(now, queue.dropped());
+            drops.report(now, queue.dropped(), &mut sessions);
         }
     }
     sessions.close_all("daemon shutdown");
@@ -204,7 +204,7 @@ fn queued(
 }
 
 /// Datagrams the fair queue dropped: a source sending faster than it is served is worth a line,
-/// at most once a second.
+/// at most once a second, and within the log's budget of all lines (`Sessions::admit_line`).
 #[derive(Default)]
 struct Drops {
     logged: u64,
@@ -212,8 +212,11 @@ struct Drops {
 }
 
 impl Drops {
-    fn report(&mut self, now: Instant, dropped: u64) {
-        if dropped > self.logged && self.at.is_none_or(|t| now.saturating_duration_since(t) >= WARN_INTERVAL) {
+    fn report(&mut self, now: Instant, dropped: u64, sessions: &mut Sessions) {
+        if dropped > self.logged
+            && self.at.is_none_or(|t| now.saturating_duration_since(t) >= WARN_INTERVAL)
+            && sessions.admit_line(now)
+        {
             warn!(
                 dropped = dropped - self.logged,
                 per_source = QUEUE_PER_SOURCE,

@@ -120,6 +120,12 @@ impl Sessions {
         }
     }
 
+    /// Whether a line of the receive loop's own (no peer's) may be logged at `now`, within the
+    /// budget every line shares; if not, it is counted in the summary.
+    pub fn admit_line(&mut self, now: Instant) -> bool {
+        self.warnings.admit_any(now)
+    }
+
     /// Closes the sessions idle for the timeout or longer; returns how many.
     pub fn expire(&mut self, now: Instant) -> usize {
         let timeout = self.config.idle_timeout;
