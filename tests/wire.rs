@@ -392,8 +392,9 @@ proptest! {
             let flow = FlowCondition { speed_m_s: st.v_m_s, density_kg_m3: st.rho_kg_m3 };
             let inputs = RigidInputs { alpha_rad: st.alpha_rad, q_rad_s: st.q_rad_s, surfaces: Surfaces::from_array(st.surfaces_rad), ..Default::default() };
             let expected = mine.step(flow, &inputs, st.dt_s).expect("a local frame");
-            let Body::StepReply(r) = wire::decode(&reply).expect("valid").body else { panic!("frame {k}: not a \
-                StepReply") };
+            let Body::StepReply(r) = wire::decode(&reply).expect("valid").body else {
+                panic!("frame {k}: not a StepReply")
+            };
             prop_assert_eq!((r.token, r.seq), (w.token, k));
             prop_assert_eq!(bits(&r.loads), bits(&expected.loads.to_array()));
             prop_assert_eq!(bits(&r.eta), bits(&expected.eta));

@@ -12,3 +12,10 @@ pub mod native;
 pub mod ranges;
 mod ratelimit;
 pub mod wire;
+
+/// A receive error that concerns one datagram or one peer, not the socket: ICMP errors from an
+/// earlier send surface on the next receive on some systems, and a wake-up can find nothing there.
+pub(crate) fn is_transient(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(e.kind(), ConnectionReset | ConnectionRefused | Interrupted | WouldBlock)
+}

@@ -20,7 +20,7 @@ use flexsim::serve::abuse::{Flood, FloodStats};
 use flexsim::serve::idle::Idle;
 use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
-use crate::fly::{BridgeSetup, Budget, bridge_args, with_daemon};
+use crate::fly::{BridgeSetup, ComputeBudget, bridge_args, with_daemon};
 
 /// The comparison `flexsim bench` prints, with the keys the issue asked for.
 #[derive(Debug, Serialize)]
@@ -67,7 +67,7 @@ pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize, p
     };
     let fps = |out: &serde_json::Value| out["fps"].as_f64().unwrap_or(f64::NAN);
     let (mut alone, mut rigid, mut flex, mut flex_profile_us) = (Vec::new(), Vec::new(), Vec::new(), None);
-    with_daemon(&bridge.root.join("aircraft"), bridge.idle.daemon(), bridge.cache, Budget::Own, |port| {
+    with_daemon(&bridge.root.join("aircraft"), bridge.idle.daemon(), bridge.cache, ComputeBudget::Off, |port| {
         for round in 1..=repeat {
             eprintln!("flexsim bench: round {round} of {repeat}: JSBSim alone, rigid, dynamic ({frames} frames each)");
             alone.push(fps(&bench(None, port)?));
@@ -188,7 +188,7 @@ pub fn hosts(aircraft_dir: &Path, idle: Idle, loads: &[(usize, Pace)]) -> Result
             _ => {}
         }
     }
-    with_daemon(aircraft_dir, idle, flexsim::flex::CacheTolerance::default(), Budget::Serve, |port| {
+    with_daemon(aircraft_dir, idle, flexsim::flex::CacheTolerance::default(), ComputeBudget::AsServe, |port| {
         let daemon = SocketAddr::from(([127, 0, 0, 1], port));
         loads
             .iter()

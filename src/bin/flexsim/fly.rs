@@ -151,7 +151,7 @@ impl BridgeSetup {
     /// Runs `python -m flexbridge --port PORT ARGS...` against a daemon started here, and
     /// returns what the bridge printed on stdout (one JSON line).
     pub fn run(&self, args: &[String]) -> Result<serde_json::Value> {
-        with_daemon(&self.root.join("aircraft"), self.idle.daemon(), self.cache, Budget::Own, |port| {
+        with_daemon(&self.root.join("aircraft"), self.idle.daemon(), self.cache, ComputeBudget::Off, |port| {
             let mut all = vec!["--port".to_string(), port.to_string()];
             all.extend_from_slice(args);
             self.bridge(&all)
@@ -234,21 +234,21 @@ impl BridgeSetup {
     }
 }
 
-/// A daemon on 127.0.0.1 (a free port) for the duration of `f`. `Budget::Own` when its only
+/// A daemon on 127.0.0.1 (a free port) for the duration of `f`. `ComputeBudget::Off` when its only
 /// client is this run's own bridge (no compute budget: with --cache-tolerance 0 every frame
-/// computes a transition, by the user's choice); `Budget::Serve` to measure `flexsim serve`'s.
+/// computes a transition, by the user's choice); `ComputeBudget::AsServe` to measure `flexsim serve`'s.
 pub fn with_daemon<T>(
     aircraft_dir: &Path,
     idle: Idle,
     cache: CacheTolerance,
-    budget: Budget,
+    budget: ComputeBudget,
     f: impl FnOnce(u16) -> Result<T>,
 ) -> Result<T> {
     let config = DaemonConfig {
         idle_timeout: Duration::from_secs(600),
         idle,
         cache,
-        compute_budget: budget == Budget::Serve,
+        compute_budget: budget == ComputeBudget::AsServe,
         ..DaemonConfig::new(aircraft_dir.to_path_buf())
     };
     let runtime =
@@ -274,9 +274,9 @@ pub fn with_daemon<T>(
 
 /// Whether an in-process daemon holds its sessions to `flexsim serve`'s compute budget.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Budget {
-    Own,
-    Serve,
+pub enum ComputeBudget {
+    Off,
+    AsServe,
 }
 
 /// The aircraft a JSBSim script flies (its `<use aircraft="...">`).

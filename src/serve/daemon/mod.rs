@@ -19,6 +19,7 @@ use tracing::{debug, info, warn};
 use crate::flex::CacheTolerance;
 use crate::serve::fair::FairQueue;
 use crate::serve::idle::{Idle, Receiver};
+use crate::serve::is_transient;
 use crate::serve::ratelimit::WARN_INTERVAL;
 use crate::serve::wire::MAX_DATAGRAM;
 
@@ -248,11 +249,4 @@ fn wake(local: SocketAddr) {
 /// Often enough that a session outlives its timeout by at most a quarter of it.
 fn sweep_period(idle_timeout: Duration) -> Duration {
     (idle_timeout / 4).clamp(Duration::from_millis(10), Duration::from_secs(1))
-}
-
-/// ICMP errors from an earlier send surface on the next receive on some systems; they concern
-/// one peer, not the socket. (An empty receive is the Receiver's `Ok(None)`, never an error.)
-fn is_transient(e: &std::io::Error) -> bool {
-    use std::io::ErrorKind::*;
-    matches!(e.kind(), ConnectionReset | ConnectionRefused | Interrupted)
 }

@@ -244,8 +244,8 @@ impl Sessions {
             }
             s.left.push(std::mem::replace(&mut s.peer, from));
             if self.warnings.admit_any(now) {
-                info!(token = %format_args!("{token:016x}"), peer = %from, left = %s.left[s.left.len() - 1], "session \
-                    moved");
+                let (token, left) = (format_args!("{token:016x}"), s.left[s.left.len() - 1]);
+                info!(%token, peer = %from, %left, "session moved");
             }
         }
         Some(Ok(s.welcome.clone()))

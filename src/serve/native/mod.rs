@@ -28,6 +28,7 @@ use crate::jsbsim::exchange::{
     conf_number, state_properties,
 };
 use crate::model::AircraftModel;
+use crate::serve::is_transient;
 use crate::serve::ranges::{self, Range};
 use crate::serve::ratelimit::Warnings;
 use crate::units;
@@ -169,10 +170,4 @@ pub async fn run(
         "native listener stopped"
     );
     Ok(s)
-}
-
-/// A receive error that concerns one datagram or one peer, not the socket.
-fn is_transient(e: &std::io::Error) -> bool {
-    use std::io::ErrorKind::*;
-    matches!(e.kind(), ConnectionRefused | ConnectionReset | Interrupted | WouldBlock)
 }

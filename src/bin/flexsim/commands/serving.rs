@@ -2,7 +2,7 @@
 //! real-time host), each on a tokio runtime of its own.
 
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
@@ -29,10 +29,6 @@ pub fn serve(dir: PathBuf, a: ServeArgs) -> Result<()> {
         },
     )?;
     Ok(())
-}
-
-pub fn serve_native(dir: PathBuf, a: ServeNativeArgs) -> Result<()> {
-    run_native(&dir, a)
 }
 
 /// The daemon on its own tokio runtime: only this subcommand needs one.
@@ -63,8 +59,8 @@ fn run_daemon(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
 }
 
 /// The native listener on its own tokio runtime.
-fn run_native(dir: &Path, args: ServeNativeArgs) -> Result<()> {
-    let m = load(dir, &args.conf)?;
+pub fn serve_native(dir: PathBuf, args: ServeNativeArgs) -> Result<()> {
+    let m = load(&dir, &args.conf)?;
     let zeta = args.damping.resolve(&m)?;
     let config = flexsim::serve::native::NativeConfig {
         model: std::sync::Arc::new(m),
