@@ -40,23 +40,23 @@ fn model(conf: &str) -> Arc<AircraftModel> {
     Arc::new(AircraftModel::load_named(&aircraft_dir(), conf).expect("the committed data files load"))
 }
 
-const CRUISE: FlowCondition = FlowCondition { speed_m_s: 224.6, density_kg_m3: 0.41271 };
+/// Cruise: V (m/s) and rho (kg/m^3).
+const CRUISE: (f64, f64) = (224.6, 0.41271);
+
+fn cruise() -> FlowCondition {
+    FlowCondition::new(CRUISE.0, CRUISE.1).unwrap()
+}
 
 /// The flow condition of frame k of the doublet-like input: V by +-0.02 m/s, rho by +-1e-5.
 fn flow(k: u64) -> FlowCondition {
     let s = (k as f64 * DT_S * 3.0).sin();
-    FlowCondition { speed_m_s: CRUISE.speed_m_s + 0.02 * s, density_kg_m3: CRUISE.density_kg_m3 * (1.0 + 1e-5 * s) }
+    FlowCondition::new(CRUISE.0 + 0.02 * s, CRUISE.1 * (1.0 + 1e-5 * s)).unwrap()
 }
 
 /// Frame k of an elevator doublet-like input, small enough to stay in the linear range.
 fn inputs(k: u64) -> RigidInputs {
     let s = (k as f64 * DT_S * 3.0).sin();
-    RigidInputs {
-        alpha_rad: 0.02 + 0.002 * s,
-        q_rad_s: 0.01 * s,
-        surfaces: Surfaces::elevators(0.01 + 0.01 * s),
-        ..Default::default()
-    }
+    RigidInputs::new(0.02 + 0.002 * s, 0.0, [0.0, 0.01 * s, 0.0], Surfaces::elevators(0.01 + 0.01 * s)).unwrap()
 }
 
 /// `iters` calls of `frame(run, k)` timed, in runs of [`RUN_FRAMES`] each set up by `start` untimed.
@@ -79,10 +79,10 @@ fn in_runs<R>(iters: u64, mut start: impl FnMut() -> R, mut frame: impl FnMut(&m
 fn stepper(conf: &str) -> FlexStepper {
     let m = model(conf);
     let mut stepper = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Dynamic).unwrap();
-    stepper.set_equilibrium(CRUISE, &inputs(0)).unwrap();
+    stepper.set_equilibrium(cruise(), &inputs(0)).unwrap();
     // The first step starts from the equilibrium, the second discretizes: done here, untimed.
-    stepper.step(CRUISE, &inputs(0), DT_S).unwrap();
-    stepper.step(CRUISE, &inputs(0), DT_S).unwrap();
+    stepper.step(cruise(), &inputs(0), DT_S).unwrap();
+    stepper.step(cruise(), &inputs(0), DT_S).unwrap();
     stepper
 }
 
@@ -106,7 +106,7 @@ fn step(c: &mut Criterion) {
                     iters,
                     || fresh.clone(),
                     |s, k| {
-                        black_box(s.step(CRUISE, &inputs(k), DT_S).unwrap());
+                        black_box(s.step(cruise(), &inputs(k), DT_S).unwrap());
                     },
                 )
             })
@@ -118,11 +118,11 @@ fn state(k: u64) -> FlightState {
     let u = inputs(k);
     let f = flow(k);
     FlightState {
-        v_m_s: f.speed_m_s,
-        rho_kg_m3: f.density_kg_m3,
-        alpha_rad: u.alpha_rad,
-        q_rad_s: u.q_rad_s,
-        surfaces_rad: u.surfaces.to_array(),
+        v_m_s: f.speed_m_s(),
+        rho_kg_m3: f.density_kg_m3(),
+        alpha_rad: u.alpha_rad(),
+        q_rad_s: u.rates_rad_s()[1],
+        surfaces_rad: u.surfaces().to_array(),
         dt_s: DT_S,
         ..Default::default()
     }
@@ -181,8 +181,7 @@ fn rediscretize(c: &mut Criterion) {
                     |s, k| {
                         // 20 airspeeds 0.7 % apart in turn, within 10 % of cruise: each mid-frame flow
                         // beyond the 0.3 % tolerance of every other, and more than the stepper keeps.
-                        let flow =
-                            FlowCondition { speed_m_s: CRUISE.speed_m_s * (0.93 + 0.007 * (k % 20) as f64), ..CRUISE };
+                        let flow = FlowCondition::new(CRUISE.0 * (0.93 + 0.007 * (k % 20) as f64), CRUISE.1).unwrap();
                         black_box(s.step(flow, &inputs(k), DT_S).unwrap());
                     },
                 )

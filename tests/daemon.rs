@@ -11,7 +11,7 @@ use std::time::Duration;
 use flexsim::flex::{FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
 use flexsim::serve::daemon::{self, DaemonConfig, DaemonError};
-use flexsim::serve::idle::Idle;
+use flexsim::serve::wait::WaitStrategy;
 use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome};
 use tokio::net::UdpSocket;
 
@@ -113,15 +113,9 @@ fn cruise(elevator_rad: f64) -> FlightState {
 
 /// The same state in the core's types, converted here independently of the daemon.
 fn core(s: &FlightState) -> (FlowCondition, RigidInputs) {
-    let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
-    let inputs = RigidInputs {
-        alpha_rad: s.alpha_rad,
-        beta_rad: s.beta_rad,
-        p_rad_s: s.p_rad_s,
-        q_rad_s: s.q_rad_s,
-        r_rad_s: s.r_rad_s,
-        surfaces: Surfaces::from_array(s.surfaces_rad),
-    };
+    let flow = FlowCondition::new(s.v_m_s, s.rho_kg_m3).unwrap();
+    let rates = [s.p_rad_s, s.q_rad_s, s.r_rad_s];
+    let inputs = RigidInputs::new(s.alpha_rad, s.beta_rad, rates, Surfaces::from_array(s.surfaces_rad)).unwrap();
     (flow, inputs)
 }
 
@@ -174,12 +168,14 @@ async fn a_dynamic_session_matches_a_local_stepper_bit_for_bit() {
     d.stop().await;
 }
 
-/// The idle strategy changes how the daemon waits, never what it answers; each one stops on
+/// The wait strategy changes how the daemon waits, never what it answers; each one stops on
 /// shutdown, a polling one included.
 #[tokio::test]
-async fn every_idle_strategy_gives_the_same_replies_and_stops() {
-    for idle in [Idle::Block, Idle::SpinThenBlock { spin: Duration::from_micros(50) }, Idle::Spin] {
-        let d = Daemon::start_with(DaemonConfig { idle, ..DaemonConfig::new(aircraft_dir()) }).await;
+async fn every_wait_strategy_gives_the_same_replies_and_stops() {
+    for wait in
+        [WaitStrategy::Block, WaitStrategy::SpinThenBlock { spin: Duration::from_micros(50) }, WaitStrategy::Spin]
+    {
+        let d = Daemon::start_with(DaemonConfig { wait, ..DaemonConfig::new(aircraft_dir()) }).await;
         let c = Client::new(&d).await;
         let w = c.open("conf3", 2).await;
         let mut mine = local("conf3", Level::Dynamic);
@@ -554,8 +550,8 @@ fn sessionless_cases() -> Vec<Case> {
             "3 dampings given for 8 modes",
         ),
         case("Hello: negative damping", hello_bytes("conf1", 2, vec![-0.1; 8], 0, cruise(0.02)), 8, "damping of mode"),
-        case("Hello: unknown level", hello_bytes("conf1", 7, vec![], 0, cruise(0.02)), 8, "level 7"),
-        case("Hello: unknown initial state", hello_bytes("conf1", 2, vec![], 4, cruise(0.02)), 8, "initial 4"),
+        case("Hello: unknown level", hello_bytes("conf1", 7, vec![], 0, cruise(0.02)), 15, "level 7"),
+        case("Hello: unknown initial state", hello_bytes("conf1", 2, vec![], 4, cruise(0.02)), 15, "initial 4"),
         case("Hello: NaN in its state", nan_hello, 5, "alpha_rad = NaN"),
     ]
 }

@@ -157,15 +157,9 @@ fn fly(daemon: SocketAddr, i: usize, model: Arc<AircraftModel>) -> Outcome {
 }
 
 fn core(s: &FlightState) -> (FlowCondition, RigidInputs) {
-    let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
-    let inputs = RigidInputs {
-        alpha_rad: s.alpha_rad,
-        beta_rad: s.beta_rad,
-        p_rad_s: s.p_rad_s,
-        q_rad_s: s.q_rad_s,
-        r_rad_s: s.r_rad_s,
-        surfaces: Surfaces::from_array(s.surfaces_rad),
-    };
+    let flow = FlowCondition::new(s.v_m_s, s.rho_kg_m3).unwrap();
+    let rates = [s.p_rad_s, s.q_rad_s, s.r_rad_s];
+    let inputs = RigidInputs::new(s.alpha_rad, s.beta_rad, rates, Surfaces::from_array(s.surfaces_rad)).unwrap();
     (flow, inputs)
 }
 

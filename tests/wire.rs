@@ -389,8 +389,9 @@ proptest! {
             let k = k as u64;
             let reply = s.handle(now, peer(1), &step(k, cruise(k))).expect("a reply");
             let st = cruise(k);
-            let flow = FlowCondition { speed_m_s: st.v_m_s, density_kg_m3: st.rho_kg_m3 };
-            let inputs = RigidInputs { alpha_rad: st.alpha_rad, q_rad_s: st.q_rad_s, surfaces: Surfaces::from_array(st.surfaces_rad), ..Default::default() };
+            let flow = FlowCondition::new(st.v_m_s, st.rho_kg_m3).unwrap();
+            let surfaces = Surfaces::from_array(st.surfaces_rad);
+            let inputs = RigidInputs::new(st.alpha_rad, 0.0, [0.0, st.q_rad_s, 0.0], surfaces).unwrap();
             let expected = mine.step(flow, &inputs, st.dt_s).expect("a local frame");
             let Body::StepReply(r) = wire::decode(&reply).expect("valid").body else {
                 panic!("frame {k}: not a StepReply")

@@ -10,8 +10,10 @@
 
 pub mod discretize;
 mod part;
+pub mod ranges;
 mod stepper;
 
+pub use ranges::{Input, InputOutOfRange};
 pub use stepper::FlexStepper;
 
 use nalgebra::{DMatrix, DVector};
@@ -24,10 +26,8 @@ pub const N_FLEX_INPUTS: usize = GENFORCE_COLUMNS.len();
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FlexError {
-    #[error("airspeed {0} m/s must be finite and > 0")]
-    BadSpeed(f64),
-    #[error("air density {0} kg/m^3 must be finite and > 0")]
-    BadDensity(f64),
+    #[error(transparent)]
+    OutOfRange(#[from] InputOutOfRange),
     #[error("frame time step {0} s must be finite and > 0")]
     BadTimeStep(f64),
     #[error("{count} dampings given for {n_modes} modes")]
@@ -50,8 +50,6 @@ pub enum FlexError {
     NoSchurForm,
     #[error("a half of the flexible model has {found} modes; the stepper takes at most {max}")]
     TooManyModes { found: usize, max: usize },
-    #[error("input {name} = {value} is not finite")]
-    BadInput { name: &'static str, value: f64 },
     /// Only a diverging damping set (conf1's flutter set) gets here, after many seconds of
     /// exponential growth; the stepper keeps its last finite state, so an equilibrium restarts it.
     #[error(
@@ -61,26 +59,32 @@ pub enum FlexError {
     Diverged { what: &'static str },
 }
 
-/// Where the air is: true airspeed and density.
+/// Where the air is: true airspeed and density, each within its physical range ([`ranges`]):
+/// [`Self::new`] checks them, and everything downstream trusts them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlowCondition {
-    pub speed_m_s: f64,
-    pub density_kg_m3: f64,
+    speed_m_s: f64,
+    density_kg_m3: f64,
 }
 
 impl FlowCondition {
-    pub fn dynamic_pressure_pa(&self) -> f64 {
-        0.5 * self.density_kg_m3 * self.speed_m_s * self.speed_m_s
+    pub fn new(speed_m_s: f64, density_kg_m3: f64) -> Result<Self, InputOutOfRange> {
+        Ok(FlowCondition {
+            speed_m_s: Input::Speed.check(speed_m_s)?,
+            density_kg_m3: Input::Density.check(density_kg_m3)?,
+        })
     }
 
-    pub fn check(&self) -> Result<(), FlexError> {
-        if !(self.speed_m_s.is_finite() && self.speed_m_s > 0.0) {
-            return Err(FlexError::BadSpeed(self.speed_m_s));
-        }
-        if !(self.density_kg_m3.is_finite() && self.density_kg_m3 > 0.0) {
-            return Err(FlexError::BadDensity(self.density_kg_m3));
-        }
-        Ok(())
+    pub fn speed_m_s(&self) -> f64 {
+        self.speed_m_s
+    }
+
+    pub fn density_kg_m3(&self) -> f64 {
+        self.density_kg_m3
+    }
+
+    pub fn dynamic_pressure_pa(&self) -> f64 {
+        0.5 * self.density_kg_m3 * self.speed_m_s * self.speed_m_s
     }
 }
 
@@ -123,46 +127,76 @@ impl Surfaces {
     }
 }
 
-/// The rigid-body variables that drive the flexible modes (Eq 64).
+/// The rigid-body variables that drive the flexible modes (Eq 64), each within its physical
+/// range ([`ranges`]): [`Self::new`] checks them, and everything downstream trusts them.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RigidInputs {
-    pub alpha_rad: f64,
-    pub beta_rad: f64,
-    pub p_rad_s: f64,
-    pub q_rad_s: f64,
-    pub r_rad_s: f64,
-    pub surfaces: Surfaces,
+    alpha_rad: f64,
+    beta_rad: f64,
+    rates_rad_s: [f64; 3],
+    surfaces: Surfaces,
 }
 
 impl RigidInputs {
+    /// `rates_rad_s`: the body rates [p, q, r].
+    pub fn new(
+        alpha_rad: f64,
+        beta_rad: f64,
+        rates_rad_s: [f64; 3],
+        surfaces: Surfaces,
+    ) -> Result<Self, InputOutOfRange> {
+        // In the hosts' order, so that the first bad value is the one named.
+        let (alpha_rad, beta_rad) = (Input::Alpha.check(alpha_rad)?, Input::Beta.check(beta_rad)?);
+        let [p, q, r] = rates_rad_s;
+        let rates_rad_s = [Input::P.check(p)?, Input::Q.check(q)?, Input::R.check(r)?];
+        for (k, v) in surfaces.to_array().into_iter().enumerate() {
+            Input::Surface(k).check(v)?;
+        }
+        Ok(RigidInputs { alpha_rad, beta_rad, rates_rad_s, surfaces })
+    }
+
+    pub fn alpha_rad(&self) -> f64 {
+        self.alpha_rad
+    }
+
+    pub fn beta_rad(&self) -> f64 {
+        self.beta_rad
+    }
+
+    /// [p, q, r].
+    pub fn rates_rad_s(&self) -> [f64; 3] {
+        self.rates_rad_s
+    }
+
+    pub fn surfaces(&self) -> Surfaces {
+        self.surfaces
+    }
+
     /// The input vector `u` in the column order of Table 14, physical units.
-    pub fn to_vector(&self) -> Result<DVector<f64>, FlexError> {
-        self.checked().map(|u| DVector::from_row_slice(&u))
+    pub fn to_vector(self) -> DVector<f64> {
+        DVector::from_row_slice(&self.to_array())
     }
 
     /// As [`Self::to_vector`], on the stack (a frame allocates nothing for it).
-    pub(crate) fn checked(&self) -> Result<[f64; N_FLEX_INPUTS], FlexError> {
+    pub(crate) fn to_array(self) -> [f64; N_FLEX_INPUTS] {
         let s = self.surfaces;
-        let named = [
-            ("constant", 1.0),
-            ("alpha", self.alpha_rad),
-            ("beta", self.beta_rad),
-            ("p", self.p_rad_s),
-            ("q", self.q_rad_s),
-            ("r", self.r_rad_s),
-            ("daai", s.daai_rad),
-            ("daao", s.daao_rad),
-            ("dei", s.dei_rad),
-            ("deo", s.deo_rad),
-            ("drl", s.drl_rad),
-            ("dru", s.dru_rad),
-            ("dasi", s.dasi_rad),
-            ("daso", s.daso_rad),
-        ];
-        if let Some((name, value)) = named.iter().find(|(_, v)| !v.is_finite()) {
-            return Err(FlexError::BadInput { name, value: *value });
-        }
-        Ok(named.map(|(_, v)| v))
+        let [p, q, r] = self.rates_rad_s;
+        [
+            1.0,
+            self.alpha_rad,
+            self.beta_rad,
+            p,
+            q,
+            r,
+            s.daai_rad,
+            s.daao_rad,
+            s.dei_rad,
+            s.deo_rad,
+            s.drl_rad,
+            s.dru_rad,
+            s.dasi_rad,
+            s.daso_rad,
+        ]
     }
 }
 
@@ -241,7 +275,6 @@ pub struct FlexStateSpace {
 
 impl FlexStateSpace {
     pub fn new(model: &AircraftModel, zeta: &[f64], flow: FlowCondition) -> Result<Self, FlexError> {
-        flow.check()?;
         check_damping(model, zeta)?;
         let nm = model.n_modes();
         let g = &model.geometry;
@@ -411,13 +444,30 @@ mod tests {
     }
 
     fn inputs() -> RigidInputs {
-        RigidInputs {
-            alpha_rad: 0.01,
-            q_rad_s: 0.02,
-            p_rad_s: 0.01,
-            surfaces: Surfaces::elevators(0.02),
-            ..Default::default()
+        RigidInputs::new(0.01, 0.0, [0.01, 0.02, 0.0], Surfaces::elevators(0.02)).unwrap()
+    }
+
+    /// The only way to make the core's inputs refuses what is outside its range, by name, in
+    /// the order hosts send them; and the stepper and the state space take them on trust.
+    #[test]
+    fn inputs_are_checked_once_when_made() {
+        assert_eq!(FlowCondition::new(224.6, 0.41271).unwrap().speed_m_s(), 224.6);
+        for (v, rho, bad) in [(0.0, 0.4, Input::Speed), (f64::NAN, 0.4, Input::Speed), (224.6, 1e-20, Input::Density)] {
+            assert_eq!(FlowCondition::new(v, rho).unwrap_err().input, bad);
         }
+        let e = FlowCondition::new(1e200, 0.4).unwrap_err().to_string();
+        assert!(e.starts_with("speed_m_s = 1e200 m/s is outside its physical range [1, 1000] m/s"), "{e}");
+        let ok = RigidInputs::new(0.01, 0.0, [0.01, 0.02, 0.0], Surfaces::elevators(0.02)).unwrap();
+        assert_eq!((ok.alpha_rad(), ok.rates_rad_s(), ok.surfaces().deo_rad), (0.01, [0.01, 0.02, 0.0], 0.02));
+        let nan = RigidInputs::new(f64::NAN, 0.0, [0.0; 3], Surfaces::default()).unwrap_err();
+        assert_eq!((nan.input, nan.value.is_nan()), (Input::Alpha, true));
+        let rates = RigidInputs::new(0.0, 0.0, [0.0, 25.0, 0.0], Surfaces::default()).unwrap_err();
+        assert_eq!(rates.input, Input::Q);
+        let s = Surfaces { drl_rad: 1e300, ..Default::default() };
+        let e = RigidInputs::new(0.0, 2.0, [0.0; 3], s).unwrap_err();
+        assert_eq!(e.input, Input::Beta, "beta comes before the surfaces");
+        let e = RigidInputs::new(0.0, 0.0, [0.0; 3], s).unwrap_err();
+        assert_eq!((e.input, e.to_string().starts_with("drl_rad = 1e300 rad")), (Input::Surface(6), true));
     }
 
     #[test]
@@ -450,7 +500,7 @@ mod tests {
     fn the_static_equilibrium_has_no_acceleration() {
         let m = conf("conf3");
         let s = FlexStateSpace::new(&m, &m.damping_stable, cruise()).unwrap();
-        let u = inputs().to_vector().unwrap();
+        let u = inputs().to_vector();
         let x = s.equilibrium_state(&u);
         let xdot = &s.a * &x + &s.b * &u;
         assert!(xdot.amax() < 1e-9, "{xdot}");

@@ -451,15 +451,9 @@ mod tests {
                 let flow = FlowCondition { speed_m_s: v, density_kg_m3: rho };
                 let whole = FlexStateSpace::new(&m, &zeta, flow).unwrap();
                 let s = Scalars::new(&m, v, rho);
-                let inputs = RigidInputs {
-                    alpha_rad: 0.03,
-                    beta_rad: -0.02,
-                    p_rad_s: 0.05,
-                    q_rad_s: -0.04,
-                    r_rad_s: 0.03,
-                    surfaces: Surfaces::from_array([0.01, -0.02, 0.03, -0.01, 0.02, 0.015, -0.03, 0.01]),
-                };
-                let u = inputs.to_vector().unwrap();
+                let surfaces = Surfaces::from_array([0.01, -0.02, 0.03, -0.01, 0.02, 0.015, -0.03, 0.01]);
+                let inputs = RigidInputs::new(0.03, -0.02, [0.05, -0.04, 0.03], surfaces).unwrap();
+                let u = inputs.to_vector();
                 let x = DVector::from_fn(4 * nm, |i, _| 0.1 * ((i as f64) * 0.7).sin());
                 let y = &whole.c * &x + &whole.d * &u;
                 let eta_s = &whole.static_gain * &u;

@@ -124,6 +124,8 @@ impl FlexStepper {
             x: per_half(&|p| p.n_states()),
             u: per_half(&|p| p.inputs.len()),
             eta_static: per_half(&|p| p.n_modes()),
+            // No flow condition yet (outside the type's range on purpose): read only once a
+            // frame or an equilibrium has set it.
             flow: FlowCondition { speed_m_s: 0.0, density_kg_m3: 0.0 },
             loads: [0.0; 5],
             dt_next_s: 0.0,
@@ -224,8 +226,7 @@ impl FlexStepper {
     /// feeds these loads back to the rigid side until they settle). The next frame starts from
     /// here without advancing.
     pub fn equilibrium(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<FrameOutput, FlexError> {
-        flow.check()?;
-        let u = inputs.checked()?;
+        let u = inputs.to_array();
         if self.level != Level::Rigid {
             let s = Scalars::new(&self.model, flow.speed_m_s, flow.density_kg_m3);
             self.statics(&s, flow, &u)?;
@@ -313,10 +314,10 @@ impl FlexStepper {
         elapsed_s: Option<f64>,
         dt_next_s: f64,
     ) -> Result<FrameOutput, FlexError> {
-        // Checked before anything changes, so that an error leaves the stepper as it was.
-        flow.check()?;
+        // Checked before anything changes, so that an error leaves the stepper as it was (the
+        // flow and the inputs were checked when they were made).
         check_time_step(dt_next_s)?;
-        let u = inputs.checked()?;
+        let u = inputs.to_array();
         let elapsed = elapsed_s.unwrap_or(self.now.dt_next_s);
         if self.level == Level::Rigid {
             return Ok(FrameOutput {
@@ -529,25 +530,17 @@ mod tests {
     }
 
     fn inputs() -> RigidInputs {
-        RigidInputs {
-            alpha_rad: 0.01,
-            q_rad_s: 0.02,
-            p_rad_s: 0.01,
-            surfaces: Surfaces::elevators(0.02),
-            ..Default::default()
-        }
+        RigidInputs::new(0.01, 0.0, [0.01, 0.02, 0.0], Surfaces::elevators(0.02)).unwrap()
     }
 
     /// A smooth manoeuvre of every input, symmetric and anti-symmetric, at time t.
     fn smooth(t: f64) -> RigidInputs {
         let (s, c) = ((3.0 * t).sin(), (2.0 * t).cos());
-        RigidInputs {
-            alpha_rad: 0.01 + 0.01 * s,
-            beta_rad: 0.005 * c,
-            p_rad_s: 0.02 * c,
-            q_rad_s: 0.03 * (3.0 * t).cos(),
-            r_rad_s: -0.01 * s,
-            surfaces: Surfaces::from_array([
+        RigidInputs::new(
+            0.01 + 0.01 * s,
+            0.005 * c,
+            [0.02 * c, 0.03 * (3.0 * t).cos(), -0.01 * s],
+            Surfaces::from_array([
                 0.01 * s,
                 0.012 * s,
                 0.004 * c,
@@ -557,7 +550,8 @@ mod tests {
                 -0.006 * s,
                 0.005 * s,
             ]),
-        }
+        )
+        .unwrap()
     }
 
     fn stepper(name: &str, level: Level) -> FlexStepper {
@@ -649,7 +643,7 @@ mod tests {
                 let mut t = stepper(name, level);
                 let (time, out) = &fly(&mut t, 120.0, k as f64 / 120.0, moving)[k];
                 let space = FlexStateSpace::new(&m, &m.damping_stable, moving(*time)).unwrap();
-                let u = smooth(*time).to_vector().unwrap();
+                let u = smooth(*time).to_vector();
                 let y = match level {
                     Level::QuasiStatic => &space.static_loads * &u,
                     _ => &space.c * t.state() + &space.d * &u,
@@ -727,11 +721,8 @@ mod tests {
     /// A ramp at a constant flow condition is what the first-order hold holds exactly.
     #[test]
     fn a_ramp_is_exact_at_every_frame_rate() {
-        let ramp = |t: f64| RigidInputs {
-            alpha_rad: 0.01 + 0.02 * t,
-            surfaces: Surfaces::elevators(-0.01 * t),
-            p_rad_s: 0.01 * t,
-            ..Default::default()
+        let ramp = |t: f64| {
+            RigidInputs::new(0.01 + 0.02 * t, 0.0, [0.01 * t, 0.0, 0.0], Surfaces::elevators(-0.01 * t)).unwrap()
         };
         let run = |hz: f64| {
             let mut s = stepper("conf3", Level::Dynamic);
@@ -835,18 +826,12 @@ mod tests {
         let m = conf("conf1");
         let mut s = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Dynamic).unwrap();
         let mut clean = s.clone();
-        let nan = RigidInputs { alpha_rad: f64::NAN, ..Default::default() };
         let far = FlowCondition { speed_m_s: 150.0, ..cruise() };
         let dt = 1.0 / 120.0;
         for k in 0..40 {
             let t = k as f64 * dt;
             let flow = FlowCondition { speed_m_s: 224.6 + 0.5 * k as f64, ..cruise() };
             if k % 7 == 3 {
-                assert!(matches!(s.step(cruise(), &nan, dt), Err(FlexError::BadInput { name: "alpha", .. })));
-                assert_eq!(
-                    s.step(FlowCondition { speed_m_s: 0.0, ..cruise() }, &smooth(t), dt),
-                    Err(FlexError::BadSpeed(0.0))
-                );
                 assert_eq!(s.step(cruise(), &smooth(t), -1.0), Err(FlexError::BadTimeStep(-1.0)));
                 assert!(s.step_after(far, &smooth(t), f64::INFINITY, dt).is_err());
             }

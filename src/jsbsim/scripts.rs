@@ -124,8 +124,8 @@ pub fn coupled_trim_loads(m: &AircraftModel) -> Result<Loads, AnalysisError> {
     let mut coupled = CoupledModel::new(m, m.damping_stable.clone(), Level::Dynamic)?;
     coupled.thrust = ThrustCoupling::BodyAxis;
     let trim = trim_at_paper_condition(&coupled)?;
-    let space = FlexStateSpace::new(m, &coupled.zeta, coupled.flow(&trim.rigid))?;
-    let u = CoupledModel::flex_inputs(&trim.rigid, &trim.controls).to_vector()?;
+    let space = FlexStateSpace::new(m, &coupled.zeta, coupled.flow(&trim.rigid)?)?;
+    let u = CoupledModel::flex_inputs(&trim.rigid, &trim.controls)?.to_vector();
     Ok(Loads::from_slice((&space.static_loads * &u).as_slice()))
 }
 

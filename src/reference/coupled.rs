@@ -86,36 +86,29 @@ impl<'a> CoupledModel<'a> {
         x
     }
 
-    pub fn flow(&self, rigid: &RigidState) -> FlowCondition {
+    /// Where the air is for a rigid state: an error once the state leaves the physical range
+    /// the flexible model is defined over (as a daemon would refuse it).
+    pub fn flow(&self, rigid: &RigidState) -> Result<FlowCondition, FlexError> {
         let air = match self.altitude {
             Altitude::Geopotential => Air::at(rigid.h_m),
             Altitude::Geometric => Air::at_geometric(rigid.h_m),
         };
-        FlowCondition { speed_m_s: rigid.v_m_s, density_kg_m3: air.density_kg_m3 }
+        Ok(FlowCondition::new(rigid.v_m_s, air.density_kg_m3)?)
     }
 
-    pub fn flex_inputs(rigid: &RigidState, controls: &Controls) -> RigidInputs {
-        RigidInputs {
-            alpha_rad: rigid.alpha_rad,
-            beta_rad: rigid.beta_rad,
-            p_rad_s: rigid.p_rad_s,
-            q_rad_s: rigid.q_rad_s,
-            r_rad_s: rigid.r_rad_s,
-            surfaces: controls.surfaces,
-        }
+    pub fn flex_inputs(rigid: &RigidState, controls: &Controls) -> Result<RigidInputs, FlexError> {
+        let rates = [rigid.p_rad_s, rigid.q_rad_s, rigid.r_rad_s];
+        Ok(RigidInputs::new(rigid.alpha_rad, rigid.beta_rad, rates, controls.surfaces)?)
     }
 
     /// `f(x, u)` with the implicit alpha_dot and beta_dot of Eq 65 solved exactly.
     pub fn evaluate(&self, x: &DVector<f64>, controls: &Controls) -> Result<Evaluation, FlexError> {
         let rigid = RigidState::from_slice(x.as_slice());
-        let flow = self.flow(&rigid);
-        let u = Self::flex_inputs(&rigid, controls).to_vector()?;
+        let flow = self.flow(&rigid)?;
+        let u = Self::flex_inputs(&rigid, controls)?.to_vector();
         let nm = self.model.n_modes();
         let (loads, eta, flex_dot) = match self.level {
-            Level::Rigid => {
-                flow.check()?;
-                (Loads::default(), DVector::zeros(nm), DVector::zeros(0))
-            }
+            Level::Rigid => (Loads::default(), DVector::zeros(nm), DVector::zeros(0)),
             Level::QuasiStatic => {
                 let space = FlexStateSpace::new(self.model, &self.zeta, flow)?;
                 let y = &space.static_loads * &u;
@@ -128,7 +121,7 @@ impl<'a> CoupledModel<'a> {
                 (Loads::from_slice(y.as_slice()), xf.rows(0, nm).into_owned(), &space.a * &xf + &space.b * &u)
             }
         };
-        let (t, mt) = rigid::thrust(self.model, controls.throttle, flow.density_kg_m3);
+        let (t, mt) = rigid::thrust(self.model, controls.throttle, flow.density_kg_m3());
         let qd = flow.dynamic_pressure_pa();
         let aero_at =
             |ad: f64, bd: f64| rigid::rigid_aero(self.model, &rigid, ad, bd, &controls.surfaces, qd).plus(&loads);
@@ -146,8 +139,8 @@ impl<'a> CoupledModel<'a> {
         );
         let rhs = nalgebra::Vector2::new(f0.alpha_rad, f0.beta_rad);
         let sol = m.lu().solve(&rhs).ok_or(FlexError::SingularFlowAngleRates {
-            speed_m_s: flow.speed_m_s,
-            density_kg_m3: flow.density_kg_m3,
+            speed_m_s: flow.speed_m_s(),
+            density_kg_m3: flow.density_kg_m3(),
         })?;
         let (alpha_dot, beta_dot) = (sol[0], sol[1]);
         let aero = aero_at(alpha_dot, beta_dot);

@@ -4,7 +4,7 @@
 
 use nalgebra::{DVector, Matrix3, Vector3};
 
-use crate::flex::{FlexError, FlexStateSpace, Level, Surfaces};
+use crate::flex::{FlexError, FlexStateSpace, InputOutOfRange, Level, Surfaces};
 use crate::reference::coupled::CoupledModel;
 use crate::reference::rigid::{Controls, RigidState};
 
@@ -20,6 +20,11 @@ pub enum TrimError {
             (throttle {throttle:.4}, elevator {elevator_deg:.4} deg): is V far below what the aircraft can fly?"
     )]
     Unphysical { alpha_deg: f64, throttle: f64, elevator_deg: f64 },
+    #[error(
+        "trim did not converge: after {iterations} iterations it reached alpha = {alpha_deg:.4} deg, throttle = \
+            {throttle:.4}, elevator = {elevator_deg:.4} deg, where {outside}: is V far below what the aircraft can fly?"
+    )]
+    LeftRange { iterations: usize, alpha_deg: f64, throttle: f64, elevator_deg: f64, outside: InputOutOfRange },
     #[error("trim failed: {0}")]
     Model(#[from] FlexError),
 }
@@ -58,15 +63,26 @@ pub fn trim_level(coupled: &CoupledModel, speed_m_s: f64, altitude_m: f64) -> Re
         let controls = Controls { surfaces: Surfaces::elevators(z[2]), throttle: z[1] };
         (rigid, controls)
     };
-    let residual = |z: &Vector3<f64>| -> Result<Vector3<f64>, FlexError> {
+    let mut iterations = 0;
+    // Far from any level flight an iterate can leave the range the model is defined over: that
+    // is where the iteration got to, not a failure of the model.
+    let residual = |z: &Vector3<f64>, iterations: usize| -> Result<Vector3<f64>, TrimError> {
         let (rigid, controls) = setup(z);
-        let e = statics.evaluate(&statics.state(&rigid, &DVector::zeros(0)), &controls)?;
-        Ok(Vector3::new(e.x_dot[0], e.x_dot[1], e.x_dot[4]))
+        match statics.evaluate(&statics.state(&rigid, &DVector::zeros(0)), &controls) {
+            Ok(e) => Ok(Vector3::new(e.x_dot[0], e.x_dot[1], e.x_dot[4])),
+            Err(FlexError::OutOfRange(outside)) => Err(TrimError::LeftRange {
+                iterations,
+                alpha_deg: z[0].to_degrees(),
+                throttle: z[1],
+                elevator_deg: z[2].to_degrees(),
+                outside,
+            }),
+            Err(e) => Err(e.into()),
+        }
     };
 
     let mut z = Vector3::new(0.02, 0.4, 0.0);
-    let mut r = residual(&z)?;
-    let mut iterations = 0;
+    let mut r = residual(&z, iterations)?;
     while r.norm() > TOLERANCE {
         if iterations == MAX_ITERATIONS {
             return Err(not_converged(iterations, r.norm(), &z));
@@ -77,12 +93,12 @@ pub fn trim_level(coupled: &CoupledModel, speed_m_s: f64, altitude_m: f64) -> Re
             let (mut zp, mut zm) = (z, z);
             zp[j] += h;
             zm[j] -= h;
-            jac.set_column(j, &((residual(&zp)? - residual(&zm)?) / (2.0 * h)));
+            jac.set_column(j, &((residual(&zp, iterations)? - residual(&zm, iterations)?) / (2.0 * h)));
         }
         let step = jac.lu().solve(&(-r)).ok_or_else(|| not_converged(iterations, r.norm(), &z))?;
         z += step;
-        r = residual(&z)?;
         iterations += 1;
+        r = residual(&z, iterations)?;
     }
 
     // Angles repeat: far from any level flight Newton can land on an alpha of thousands of
@@ -95,12 +111,12 @@ pub fn trim_level(coupled: &CoupledModel, speed_m_s: f64, altitude_m: f64) -> Re
         });
     }
     let (rigid, controls) = setup(&z);
-    let flow = coupled.flow(&rigid);
+    let flow = coupled.flow(&rigid)?;
     let (eta, flex) = match coupled.level {
         Level::Rigid => (DVector::zeros(coupled.model.n_modes()), DVector::zeros(0)),
         level => {
             let space = FlexStateSpace::new(coupled.model, &coupled.zeta, flow)?;
-            let xf = space.equilibrium_state(&CoupledModel::flex_inputs(&rigid, &controls).to_vector()?);
+            let xf = space.equilibrium_state(&CoupledModel::flex_inputs(&rigid, &controls)?.to_vector());
             let eta = xf.rows(0, coupled.model.n_modes()).into_owned();
             (eta, if level == Level::Dynamic { xf } else { DVector::zeros(0) })
         }

@@ -63,6 +63,8 @@ pub struct Flood {
     stop: Arc<AtomicBool>,
     over_budget: Arc<AtomicU64>,
     thread: JoinHandle<io::Result<FloodStats>>,
+    /// When its Hello was first sent.
+    began: Instant,
 }
 
 /// The flood's airspeed and time step at its `n`th datagram: spread over 200-250 m/s and 0.3-0.9 s.
@@ -129,11 +131,18 @@ impl Flood {
         }
         socket.set_nonblocking(true)?;
         let (stop, over_budget) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
+        let (begun, first_sent) = std::sync::mpsc::channel();
         let thread = std::thread::spawn({
             let (stop, over_budget) = (stop.clone(), over_budget.clone());
-            move || run(&socket, token, seq, rate_hz, &stop, &over_budget, began)
+            move || run(&socket, token, seq, rate_hz, &stop, &over_budget, begun)
         });
-        Ok(Flood { stop, over_budget, thread })
+        let flood = Flood { stop, over_budget, thread, began };
+        // Begun means sent: on a busy machine the thread may otherwise not run before the load
+        // it is meant to disturb has ended.
+        if first_sent.recv().is_err() {
+            return Err(flood.stop().err().unwrap_or_else(|| io::Error::other("the flood ended before it began")));
+        }
+        Ok(flood)
     }
 
     /// Error 13s so far: the daemon has refused this flood for its budget.
@@ -144,7 +153,8 @@ impl Flood {
     /// Ends the flood; what it saw.
     pub fn stop(self) -> io::Result<FloodStats> {
         self.stop.store(true, Ordering::Relaxed);
-        self.thread.join().map_err(|_| io::Error::other("the flood's thread panicked"))?
+        let stats = self.thread.join().map_err(|_| io::Error::other("the flood's thread panicked"))??;
+        Ok(FloodStats { seconds: self.began.elapsed().as_secs_f64(), ..stats })
     }
 }
 
@@ -155,7 +165,7 @@ fn run(
     rate_hz: Option<f64>,
     stop: &AtomicBool,
     over_budget: &AtomicU64,
-    began: Instant,
+    begun: std::sync::mpsc::Sender<()>,
 ) -> io::Result<FloodStats> {
     let mut stats = FloodStats::default();
     let mut answered: HashSet<u64> = HashSet::new();
@@ -166,7 +176,12 @@ fn run(
         if period.is_none_or(|_| Instant::now() >= due) {
             let request = wire::encode(&Datagram::new(Body::Step(Frame { token, seq, state: state(stats.sent + 1) })));
             match socket.send(&request) {
-                Ok(_) => stats.sent += 1,
+                Ok(_) => {
+                    stats.sent += 1;
+                    if stats.sent == 1 {
+                        let _ = begun.send(());
+                    }
+                }
                 // A full buffer drops, as the network would.
                 Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused) => {}
                 Err(e) => return Err(e),
@@ -200,6 +215,5 @@ fn run(
     }
     let _ = socket.send(&wire::encode(&Datagram::new(Body::Close { token })));
     stats.computed = stats.committed + stats.diverged;
-    stats.seconds = began.elapsed().as_secs_f64();
     Ok(stats)
 }

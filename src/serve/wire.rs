@@ -7,7 +7,8 @@
 use bincode::Options;
 use serde::{Deserialize, Serialize};
 
-use crate::serve::ranges::Range;
+use crate::flex::Input;
+use crate::flex::ranges::Range;
 
 /// `b"FLXS"` read as a little-endian u32.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"FLXS");
@@ -65,9 +66,16 @@ impl FlightState {
         ]
     }
 
+    /// The name of the field that carries a model input (as [`Self::named_fields`] names it).
+    pub fn field_of(input: Input) -> &'static str {
+        // The wire sends alpha_dot and beta_dot between the rates and the surfaces.
+        let i = input.index();
+        FlightState::default().named_fields()[if i < 7 { i } else { i + 2 }].0
+    }
+
     /// The physical range of each field, in the order of [`Self::named_fields`].
     pub fn ranges() -> [Range; FLIGHT_STATE_REALS] {
-        use crate::serve::ranges::*;
+        use crate::flex::ranges::*;
         let s = SURFACE_RAD;
         [
             SPEED_M_S,
@@ -200,6 +208,8 @@ pub enum ErrorCode {
     /// reply no larger than the request; a client that moved resends its Hello from the new
     /// address to move the session there.
     NotThePeer = 14,
+    /// A Hello whose level or initial flag is none of the values the spec lists.
+    BadOption = 15,
 }
 
 impl ErrorCode {
@@ -528,5 +538,9 @@ mod tests {
         assert_eq!(f[0], ("v_m_s", 224.6));
         assert_eq!(f[9].1, 1.0);
         assert_eq!(f[17], ("dt_s", 1.0 / 120.0));
+        assert_eq!(FlightState::field_of(Input::Speed), "v_m_s");
+        assert_eq!(FlightState::field_of(Input::R), "r_rad_s");
+        assert_eq!(FlightState::field_of(Input::Surface(0)), "surfaces_rad[0] (dei)");
+        assert_eq!(FlightState::field_of(Input::Surface(7)), "surfaces_rad[7] (dru)");
     }
 }

@@ -251,7 +251,7 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = daemon::DEFAULT_IDLE_TIMEOUT.as_secs_f64())]
     pub idle_timeout_s: f64,
     #[command(flatten)]
-    pub idle: fly::IdleArgs,
+    pub idle: fly::WaitArgs,
     #[command(flatten)]
     pub cache: fly::CacheArgs,
 }
@@ -307,7 +307,7 @@ pub struct BenchHostsArgs {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
-    pub idle: fly::IdleArgs,
+    pub idle: fly::WaitArgs,
 }
 
 /// The arguments of `flexsim gen-aircraft`.

@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use flexsim::flex::Level;
 use flexsim::serve::abuse::{Flood, FloodStats};
-use flexsim::serve::idle::Idle;
+use flexsim::serve::wait::WaitStrategy;
 use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
 use crate::fly::{BridgeSetup, ComputeBudget, bridge_args, with_daemon};
@@ -170,7 +170,7 @@ const GIVE_UP: Duration = Duration::from_secs(10);
 const DT_S: f64 = 1.0 / 120.0;
 
 /// Runs every load in turn against one in-process daemon with `idle`.
-pub fn hosts(aircraft_dir: &Path, idle: Idle, loads: &[(usize, Pace)]) -> Result<Vec<HostsRow>> {
+pub fn hosts(aircraft_dir: &Path, idle: WaitStrategy, loads: &[(usize, Pace)]) -> Result<Vec<HostsRow>> {
     for &(sessions, pace) in loads {
         match pace {
             _ if sessions == 0 => bail!("a load of 0 sessions: give counts of at least 1"),

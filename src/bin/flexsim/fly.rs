@@ -9,10 +9,10 @@ use anyhow::{Context, Result, bail};
 
 use flexsim::flex::{CacheTolerance, Level};
 use flexsim::serve::daemon::{self, DaemonConfig};
-use flexsim::serve::idle::{DEFAULT_SPIN, Idle};
+use flexsim::serve::wait::{DEFAULT_SPIN, WaitStrategy};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
-pub enum IdleArg {
+pub enum WaitArg {
     Block,
     SpinThenBlock,
     Spin,
@@ -20,18 +20,18 @@ pub enum IdleArg {
 
 /// The idle strategy of each end of the socket (README, Performance).
 #[derive(Clone, Copy, clap::Args)]
-pub struct IdleArgs {
+pub struct WaitArgs {
     /// How each end (the daemon, the bridge) waits for the next datagram: block (no CPU while
     /// waiting, a scheduler wake-up per datagram), spin-then-block (poll for --spin-us, then
     /// block; the default) or spin (a core busy for the whole run).
     #[arg(long, value_enum)]
-    pub idle: Option<IdleArg>,
+    pub idle: Option<WaitArg>,
     /// spin-then-block's polling budget in microseconds (default: each end's own; the daemon's is 200).
     #[arg(long)]
     pub spin_us: Option<u64>,
 }
 
-impl IdleArgs {
+impl WaitArgs {
     fn name(&self) -> &'static str {
         self.daemon().name()
     }
@@ -39,17 +39,17 @@ impl IdleArgs {
     /// The strategy as a report names it: `spin-then-block`, `spin-then-block 500 us`, `spin`.
     pub fn describe(&self) -> String {
         match (self.daemon(), self.spin_us) {
-            (Idle::SpinThenBlock { .. }, Some(us)) => format!("{} {us} us", self.name()),
+            (WaitStrategy::SpinThenBlock { .. }, Some(us)) => format!("{} {us} us", self.name()),
             (idle, _) => idle.name().to_string(),
         }
     }
 
-    pub fn daemon(&self) -> Idle {
+    pub fn daemon(&self) -> WaitStrategy {
         match self.idle {
-            Some(IdleArg::Block) => Idle::Block,
-            Some(IdleArg::Spin) => Idle::Spin,
-            Some(IdleArg::SpinThenBlock) | None => {
-                Idle::SpinThenBlock { spin: self.spin_us.map_or(DEFAULT_SPIN, Duration::from_micros) }
+            Some(WaitArg::Block) => WaitStrategy::Block,
+            Some(WaitArg::Spin) => WaitStrategy::Spin,
+            Some(WaitArg::SpinThenBlock) | None => {
+                WaitStrategy::SpinThenBlock { spin: self.spin_us.map_or(DEFAULT_SPIN, Duration::from_micros) }
             }
         }
     }
@@ -71,7 +71,7 @@ pub struct BridgeArgs {
     #[arg(long)]
     pub python: Option<PathBuf>,
     #[command(flatten)]
-    pub idle: IdleArgs,
+    pub idle: WaitArgs,
     #[command(flatten)]
     pub cache: CacheArgs,
 }
@@ -122,7 +122,7 @@ const MAX_CACHED_FLOWS: usize = 64;
 pub struct BridgeSetup {
     pub root: PathBuf,
     pub python: PathBuf,
-    pub idle: IdleArgs,
+    pub idle: WaitArgs,
     pub cache: CacheTolerance,
 }
 
@@ -239,14 +239,14 @@ impl BridgeSetup {
 /// computes a transition, by the user's choice); `ComputeBudget::AsServe` to measure `flexsim serve`'s.
 pub fn with_daemon<T>(
     aircraft_dir: &Path,
-    idle: Idle,
+    wait: WaitStrategy,
     cache: CacheTolerance,
     budget: ComputeBudget,
     f: impl FnOnce(u16) -> Result<T>,
 ) -> Result<T> {
     let config = DaemonConfig {
         idle_timeout: Duration::from_secs(600),
-        idle,
+        wait,
         cache,
         compute_budget: budget == ComputeBudget::AsServe,
         ..DaemonConfig::new(aircraft_dir.to_path_buf())

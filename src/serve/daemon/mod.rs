@@ -2,7 +2,7 @@
 //! and answers one datagram at a time: it is synchronous, takes the time as an argument and never
 //! touches a socket, so the protocol's rules (exactly-once frames, Equilibria in order, error
 //! codes, no amplification, idle expiry, a rate-limited log) are unit-tested without I/O. [`run`]
-//! is the thin edge: a receive loop (waiting as its [`Idle`] strategy says) asks [`Sessions`],
+//! is the thin edge: a receive loop (waiting as its [`WaitStrategy`] says) asks [`Sessions`],
 //! sends the answer back to the sender and sweeps idle sessions, until the shutdown future
 //! resolves. The caller binds the socket, so tests can use `127.0.0.1:0`.
 
@@ -18,9 +18,9 @@ use tracing::{debug, info, warn};
 
 use crate::flex::CacheTolerance;
 use crate::serve::fair::FairQueue;
-use crate::serve::idle::{Idle, Receiver};
 use crate::serve::is_transient;
 use crate::serve::ratelimit::WARN_INTERVAL;
+use crate::serve::wait::{Receiver, WaitStrategy};
 use crate::serve::wire::MAX_DATAGRAM;
 
 mod sessions;
@@ -49,7 +49,7 @@ pub struct DaemonConfig {
     pub max_sessions: usize,
     pub idle_timeout: Duration,
     /// How the receive loop waits for datagrams.
-    pub idle: Idle,
+    pub wait: WaitStrategy,
     /// When a session's stepper may reuse a state transition (`--cache-tolerance`).
     pub cache: CacheTolerance,
     /// Whether each session's expensive frames are held to the compute budget (src/serve/fair.rs).
@@ -65,7 +65,7 @@ impl DaemonConfig {
             aircraft_dir: aircraft_dir.into(),
             max_sessions: DEFAULT_MAX_SESSIONS,
             idle_timeout: DEFAULT_IDLE_TIMEOUT,
-            idle: Idle::default(),
+            wait: WaitStrategy::default(),
             cache: CacheTolerance::default(),
             compute_budget: true,
         }
@@ -95,9 +95,9 @@ pub enum DaemonError {
 }
 
 /// Serves the protocol on `socket` until `shutdown` resolves, then closes every session. The
-/// socket is served from a thread of the runtime's blocking pool with the configured [`Idle`]
-/// strategy (a polling loop must not hold up the runtime's own thread); on shutdown the loop is
-/// told to stop and woken by an empty datagram.
+/// socket is served from a thread of the runtime's blocking pool with the configured
+/// [`WaitStrategy`] (a polling loop must not hold up the runtime's own thread); on shutdown, or
+/// when this future is dropped, the loop is told to stop and woken by an empty datagram.
 pub async fn run(
     socket: UdpSocket,
     config: DaemonConfig,
@@ -106,8 +106,9 @@ pub async fn run(
     config.check()?;
     let socket = socket.into_std()?;
     let local = socket.local_addr()?;
-    info!(addr = %local, idle = config.idle.name(), spin_us = ?config.idle.spin_us(), "flexsim daemon serving");
+    info!(addr = %local, idle = config.wait.name(), spin_us = ?config.wait.spin_us(), "flexsim daemon serving");
     let stop = Arc::new(AtomicBool::new(false));
+    let _stop_when_dropped = StopOnDrop { stop: stop.clone(), local };
     let mut worker = tokio::task::spawn_blocking({
         let stop = stop.clone();
         move || serve(&socket, config, &stop)
@@ -121,13 +122,29 @@ pub async fn run(
     worker.await.map_err(|e| DaemonError::Worker(e.to_string()))?
 }
 
+/// Stops the receive loop when [`run`]'s future goes away without its shutdown: a runtime that
+/// shuts down (after a panic in its caller, say) drops the future, then waits for its blocking
+/// threads, and would wait for this loop forever.
+struct StopOnDrop {
+    stop: Arc<AtomicBool>,
+    local: SocketAddr,
+}
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        if !self.stop.swap(true, Ordering::Relaxed) {
+            wake(self.local);
+        }
+    }
+}
+
 /// The receive loop: what the socket holds is drained into per-source queues, the sources are
 /// served one datagram each in turn (a reply out for each), idle sessions swept, until `stop`.
 fn serve(socket: &std::net::UdpSocket, config: DaemonConfig, stop: &AtomicBool) -> Result<(), DaemonError> {
     let sweep = sweep_period(config.idle_timeout);
     widen_receive_buffer(socket);
     // Bounds how long a stop waits should the wake-up datagram be lost.
-    let mut receiver = Receiver::new(socket, config.idle, sweep.min(STOP_PATIENCE))?;
+    let mut receiver = Receiver::new(socket, config.wait, sweep.min(STOP_PATIENCE))?;
     let mut sessions = Sessions::new(config);
     let mut queue = FairQueue::new(QUEUE_PER_SOURCE, QUEUE_CAPACITY);
     let mut next_sweep = Instant::now() + sweep;
@@ -135,7 +152,7 @@ fn serve(socket: &std::net::UdpSocket, config: DaemonConfig, stop: &AtomicBool) 
     // One byte more than allowed, so that an oversized datagram is seen as such, not cut to fit.
     let mut buf = vec![0u8; MAX_DATAGRAM + 1];
     while !stop.load(Ordering::Relaxed) {
-        // Wait (as the Idle strategy says) only with nothing queued; then take in whatever else
+        // Wait (as the WaitStrategy says) only with nothing queued; then take in whatever else
         // has arrived, so that a datagram behind a flood in the socket's buffer gets its turn
         // after one of the flood's, not after all of them.
         let waited = queue.is_empty() && queued(receiver.recv_from(&mut buf), &buf, &mut queue)?;
@@ -249,4 +266,30 @@ fn wake(local: SocketAddr) {
 /// Often enough that a session outlives its timeout by at most a quarter of it.
 fn sweep_period(idle_timeout: Duration) -> Duration {
     (idle_timeout / 4).clamp(Duration::from_millis(10), Duration::from_secs(1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A runtime dropped while the daemon serves (a test that panicked, a binary that returned)
+    /// gets its blocking thread back: it used to wait for the receive loop forever.
+    #[test]
+    fn dropping_the_runtime_stops_the_receive_loop() {
+        let (done, finished) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+            runtime.block_on(async {
+                let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+                let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft");
+                let config = DaemonConfig { wait: WaitStrategy::Block, ..DaemonConfig::new(dir) };
+                tokio::spawn(run(socket, config, std::future::pending()));
+                tokio::task::yield_now().await;
+            });
+            drop(runtime);
+            done.send(()).unwrap();
+        });
+        // Generous: the loop stops within one receive's patience once told; a hang never does.
+        assert!(finished.recv_timeout(Duration::from_secs(120)).is_ok(), "the runtime never shut down");
+    }
 }

@@ -11,7 +11,10 @@ use std::time::Instant;
 use tracing::{info, warn};
 
 use super::DaemonConfig;
-use crate::flex::{FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces, check_damping};
+use crate::flex::{
+    FlexError, FlexStepper, FlowCondition, FrameOutput, InputOutOfRange, Level, RigidInputs, Surfaces, check_damping,
+    ranges,
+};
 use crate::model::{AircraftModel, ModelError};
 use crate::serve::fair::{Budget, Kind};
 use crate::serve::ratelimit::{WARN_INTERVAL, Warnings};
@@ -191,7 +194,7 @@ impl Sessions {
             1 => stepper.set_equilibrium(flow, &inputs).map_err(flex_fault)?,
             other => {
                 return Err(Fault::new(
-                    ErrorCode::BadDamping,
+                    ErrorCode::BadOption,
                     format!("initial {other} is not 0 (zero) or 1 (static equilibrium)"),
                 ));
             }
@@ -422,7 +425,7 @@ fn level_of(level: u8) -> Result<Level, Fault> {
         1 => Ok(Level::QuasiStatic),
         2 => Ok(Level::Dynamic),
         other => Err(Fault::new(
-            ErrorCode::BadDamping,
+            ErrorCode::BadOption,
             format!("level {other} is not 0 (rigid), 1 (quasi-static) or 2 (dynamic)"),
         )),
     }
@@ -436,32 +439,34 @@ fn gap_message(got: u64, expected: u64) -> String {
 }
 
 /// The wire state as the core's types, after the spec's value checks: every field finite and
-/// within its physical range (docs/protocol.md). `uses_dt`: only a Step uses `dt_s`, so only a
-/// Step is refused for its range (it must still be finite everywhere).
+/// within its physical range (docs/protocol.md). The core's constructors check what they hold;
+/// this checks the rest. `uses_dt`: only a Step uses `dt_s`, so only a Step is refused for its
+/// range (it must still be finite everywhere).
 fn checked_state(s: &FlightState, uses_dt: bool) -> Result<(FlowCondition, RigidInputs), Fault> {
-    let bad = |m: String| Err(Fault::new(ErrorCode::BadValue, m));
-    let fields = s.named_fields();
-    if let Some((name, v)) = fields.iter().find(|(_, v)| !v.is_finite()) {
-        return bad(format!("state.{name} = {v} must be finite"));
+    let bad = |m: String| Fault::new(ErrorCode::BadValue, m);
+    let named = |e: InputOutOfRange| bad(e.named(format!("state.{}", FlightState::field_of(e.input))).to_string());
+    let flow = FlowCondition::new(s.v_m_s, s.rho_kg_m3).map_err(named)?;
+    let inputs = RigidInputs::new(
+        s.alpha_rad,
+        s.beta_rad,
+        [s.p_rad_s, s.q_rad_s, s.r_rad_s],
+        Surfaces::from_array(s.surfaces_rad),
+    )
+    .map_err(named)?;
+    for (name, v, range) in [
+        ("alpha_dot_rad_s", s.alpha_dot_rad_s, ranges::FLOW_ANGLE_RATE_RAD_S),
+        ("beta_dot_rad_s", s.beta_dot_rad_s, ranges::FLOW_ANGLE_RATE_RAD_S),
+    ] {
+        range.check(&format!("state.{name}"), v).map_err(|e| bad(e.to_string()))?;
     }
-    for ((name, v), range) in fields.iter().zip(FlightState::ranges()) {
-        if *name == "dt_s" && !uses_dt {
-            continue;
+    if uses_dt {
+        ranges::DT_S.check("state.dt_s", s.dt_s).map_err(|e| bad(e.to_string()))?;
+        if s.dt_s <= 0.0 {
+            return Err(bad(format!("state.dt_s = {} s must be > 0", s.dt_s)));
         }
-        range.check(&format!("state.{name}"), *v).map_err(|e| Fault::new(ErrorCode::BadValue, e.to_string()))?;
+    } else if !s.dt_s.is_finite() {
+        return Err(bad(format!("state.dt_s = {} must be finite", s.dt_s)));
     }
-    if uses_dt && s.dt_s <= 0.0 {
-        return bad(format!("state.dt_s = {} s must be > 0", s.dt_s));
-    }
-    let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
-    let inputs = RigidInputs {
-        alpha_rad: s.alpha_rad,
-        beta_rad: s.beta_rad,
-        p_rad_s: s.p_rad_s,
-        q_rad_s: s.q_rad_s,
-        r_rad_s: s.r_rad_s,
-        surfaces: Surfaces::from_array(s.surfaces_rad),
-    };
     Ok((flow, inputs))
 }
 
@@ -479,9 +484,7 @@ fn step_reply(token: u64, seq: u64, out: FrameOutput) -> Vec<u8> {
 
 fn flex_fault(e: FlexError) -> Fault {
     match e {
-        FlexError::BadSpeed(_) | FlexError::BadDensity(_) | FlexError::BadTimeStep(_) | FlexError::BadInput { .. } => {
-            Fault::new(ErrorCode::BadValue, e.to_string())
-        }
+        FlexError::OutOfRange(_) | FlexError::BadTimeStep(_) => Fault::new(ErrorCode::BadValue, e.to_string()),
         FlexError::DampingCount { .. } | FlexError::BadDamping { .. } => Fault::new(
             ErrorCode::BadDamping,
             format!("{e}: send one zeta per mode, or none for the paper's stable set"),
@@ -570,6 +573,14 @@ mod tests {
         wire::decode(&reply.expect("a reply")).expect("a valid reply").body
     }
 
+    /// The seq a StepReply answers (None for any other reply).
+    fn answered(reply: Option<Vec<u8>>) -> Option<u64> {
+        match body(reply) {
+            Body::StepReply(r) => Some(r.seq),
+            _ => None,
+        }
+    }
+
     fn code(reply: Option<Vec<u8>>) -> u16 {
         match body(reply) {
             Body::Error(e) => e.code,
@@ -610,9 +621,8 @@ mod tests {
         let a = open(&mut s, now, 1);
         open(&mut s, now, 2);
         assert_eq!(code(s.handle(now, peer(1), &hello(3, 2))), 9);
-        assert!(
-            matches!(body(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Close { token: a })))), Body::Closed { token } if token == a)
-        );
+        let closed = body(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Close { token: a }))));
+        assert!(matches!(closed, Body::Closed { token } if token == a));
         open(&mut s, now, 3);
         assert_eq!(s.len(), 2);
     }
@@ -634,9 +644,7 @@ mod tests {
         assert_eq!(s.handle(now, peer(1), &hello(5, 2)), first);
         assert_eq!(s.len(), 1);
         // The session is where it was: frame 3 is next.
-        assert!(
-            matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, 3, cruise()))), Body::StepReply(r) if r.seq == 3)
-        );
+        assert_eq!(answered(s.handle(now, peer(1), &frame(Body::Step, w.token, 3, cruise()))), Some(3));
         // Another Hello (another nonce) is another session.
         assert_ne!(s.handle(now, peer(1), &hello(6, 2)), first);
         assert_eq!(s.len(), 2);
@@ -646,9 +654,9 @@ mod tests {
     fn bad_level_initial_and_reply_kinds_are_refused() {
         let mut s = sessions(4);
         let now = Instant::now();
-        assert_eq!(code(s.handle(now, peer(1), &hello(1, 3))), 8);
+        assert_eq!(code(s.handle(now, peer(1), &hello(1, 3))), 15);
         let h = Hello { nonce: 1, conf: "conf1".into(), level: 2, damping: vec![], initial: 2, state: cruise() };
-        assert_eq!(code(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(h))))), 8);
+        assert_eq!(code(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(h))))), 15);
         let welcome = Welcome { nonce: 1, token: 2, n_modes: 8, idle_timeout_s: 1.0 };
         assert_eq!(code(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Welcome(welcome))))), 10);
         // A Closed (18 bytes) cannot carry an Error back: no reply at all.
@@ -689,9 +697,7 @@ mod tests {
         assert!(matches!(body(s.handle(now, peer(1), &frame(Body::Step, token, 0, cruise()))), Body::StepReply(_)));
         let mut no_dt = cruise();
         no_dt.dt_s = 0.0;
-        assert!(
-            matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, token, 9, no_dt))), Body::StepReply(r) if r.seq == 9)
-        );
+        assert_eq!(answered(s.handle(now, peer(1), &frame(Body::Equilibrium, token, 9, no_dt))), Some(9));
     }
 
     #[test]
@@ -748,9 +754,7 @@ mod tests {
             strip(s.handle(now, peer(1), &frame(Body::Step, a, 3, moved))),
             strip(s.handle(now, peer(1), &frame(Body::Step, b, 3, moved)))
         );
-        assert!(
-            matches!(body(s.handle(now, peer(1), &frame(Body::Equilibrium, a, 11, cruise()))), Body::StepReply(r) if r.seq == 11)
-        );
+        assert_eq!(answered(s.handle(now, peer(1), &frame(Body::Equilibrium, a, 11, cruise()))), Some(11));
     }
 
     #[test]
@@ -790,9 +794,7 @@ mod tests {
             body(s.handle(now, peer(1), &frame(Body::Equilibrium, w.token, 1, cruise()))),
             Body::StepReply(_)
         ));
-        assert!(
-            matches!(body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, cruise()))), Body::StepReply(r) if r.seq == seq)
-        );
+        assert_eq!(answered(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, cruise()))), Some(seq));
     }
 
     #[test]
@@ -859,9 +861,9 @@ mod tests {
         // From another address: refused, no larger than the request, nothing advanced (a resend
         // of frame 0 from there too).
         for seq in [1, 0] {
-            assert!(
-                matches!(step(&mut s, 2, seq), (true, Body::Error(e)) if e.code == 14 && e.token == w.token && e.message.contains("resend its Hello"))
-            );
+            let (small, reply) = step(&mut s, 2, seq);
+            let Body::Error(e) = reply else { panic!("not an Error: {reply:?}") };
+            assert!(small && e.code == 14 && e.token == w.token && e.message.contains("resend its Hello"), "{e:?}");
         }
         // The Hello from there moves it: the same Welcome, frame 1 next.
         assert_eq!(s.handle(now, peer(2), &hello(7, 2)), welcome);

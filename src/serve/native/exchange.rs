@@ -696,11 +696,12 @@ mod tests {
             std::iter::once(Host::at(3).time_s).chain(values).map(|v| v.to_string()).collect::<Vec<_>>().join(",");
         let f = layout.parse(&text).unwrap();
         assert_eq!(
-            (f.inputs.alpha_rad, f.inputs.q_rad_s, f.loads_time_s, f.conf_number),
+            (f.inputs.alpha_rad(), f.inputs.rates_rad_s()[1], f.loads_time_s, f.conf_number),
             (Host::at(3).alpha_rad, Host::at(3).q_rad_s, Some(2.0 * DT_S), Some(1.0))
         );
-        assert!((f.flow.speed_m_s - 736.8766 * 0.3048).abs() < 1e-9 && (f.flow.density_kg_m3 - 0.412708).abs() < 1e-9);
-        assert_eq!(f.inputs.surfaces.dei_rad, 0.023);
+        assert!((f.flow.speed_m_s() - 736.8766 * 0.3048).abs() < 1e-9);
+        assert!((f.flow.density_kg_m3() - 0.412708).abs() < 1e-9);
+        assert_eq!(f.inputs.surfaces().dei_rad, 0.023);
         assert!((f.applied_loads.unwrap()[3] - -16170.0 * units::N_M_PER_LBF_FT).abs() < 1e-6);
 
         let err = Layout::from_labels("<LABELS> ,Time,vt-fps,aero/alpha-rad,velocities/q-aero-rad_sec")
@@ -1033,9 +1034,9 @@ mod tests {
         assert_eq!(
             (
                 row.flight,
-                row.frame.inputs.alpha_rad,
-                row.frame.inputs.surfaces.dei_rad,
-                row.frame.inputs.surfaces.dru_rad
+                row.frame.inputs.alpha_rad(),
+                row.frame.inputs.surfaces().dei_rad,
+                row.frame.inputs.surfaces().dru_rad
             ),
             (2, 0.02, 0.023, 0.0),
             "read by the new host's labels"

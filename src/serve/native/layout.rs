@@ -81,39 +81,30 @@ impl Layout {
         }
         let req = |i: usize| values[self.required[i]];
         let opt = |i: usize| self.optional[i].map(|c| values[c]);
-        for (i, label) in REQUIRED_STATE.into_iter().enumerate() {
-            finite(label, req(i))?;
-        }
-        for (i, label) in OPTIONAL_STATE.into_iter().enumerate() {
-            if let Some(v) = opt(i) {
-                finite(label, v)?;
-            }
-        }
         let time_s = values[0];
         if !(time_s.is_finite() && time_s >= 0.0) {
             return Err(NativeError::BadValue { label: "Time", value: time_s, problem: "s must be finite and >= 0" });
         }
-        // In SI, against the lockstep daemon's table, so that both refuse the same states.
-        let speed_m_s = req(0) * units::M_PER_FT;
-        let density_kg_m3 = req(1) * units::KG_M3_PER_SLUG_FT3;
-        in_range(REQUIRED_STATE[0], speed_m_s, ranges::SPEED_M_S, Some((req(0), "ft/s")))?;
-        in_range(REQUIRED_STATE[1], density_kg_m3, ranges::DENSITY_KG_M3, Some((req(1), "slug/ft^3")))?;
-        for (i, label) in REQUIRED_STATE.into_iter().enumerate().skip(2) {
-            let range = match i {
-                2 | 3 => ranges::FLOW_ANGLE_RAD,
-                4..=6 => ranges::BODY_RATE_RAD_S,
-                _ => ranges::SURFACE_RAD,
+        // In SI, by the core's constructors, so that both daemons refuse the same states; named
+        // by the host's label, with the number it sent where its unit is not SI.
+        let named = |e: InputOutOfRange| {
+            let i = e.input.index();
+            let sent = match e.input {
+                Input::Speed => Some((req(i), "ft/s")),
+                Input::Density => Some((req(i), "slug/ft^3")),
+                _ => None,
             };
-            in_range(label, req(i), range, None)?;
-        }
-        for i in [ALPHA_DOT, BETA_DOT] {
-            if let Some(v) = opt(i) {
-                in_range(OPTIONAL_STATE[i], v, ranges::FLOW_ANGLE_RATE_RAD_S, None)?;
+            NativeError::OutOfRange { range: e.named(REQUIRED_STATE[i]), sent }
+        };
+        let flow = FlowCondition::new(req(0) * units::M_PER_FT, req(1) * units::KG_M3_PER_SLUG_FT3).map_err(named)?;
+        let surfaces = Surfaces::from_array(std::array::from_fn(|k| req(7 + k)));
+        let inputs = RigidInputs::new(req(2), req(3), [req(4), req(5), req(6)], surfaces).map_err(named)?;
+        for (i, label) in OPTIONAL_STATE.into_iter().enumerate() {
+            match opt(i) {
+                Some(v) if i == ALPHA_DOT || i == BETA_DOT => in_range(label, v, ranges::FLOW_ANGLE_RATE_RAD_S, None)?,
+                Some(v) => finite(label, v)?,
+                None => {}
             }
-        }
-        let mut surfaces = [0.0; 8];
-        for (k, s) in surfaces.iter_mut().enumerate() {
-            *s = req(7 + k);
         }
         let applied = match (opt(APPLIED), opt(APPLIED + 1), opt(APPLIED + 2), opt(APPLIED + 3), opt(APPLIED + 4)) {
             (Some(l), Some(y), Some(roll), Some(m), Some(n)) => Some([
@@ -127,15 +118,8 @@ impl Layout {
         };
         Ok(HostFrame {
             time_s,
-            flow: FlowCondition { speed_m_s, density_kg_m3 },
-            inputs: RigidInputs {
-                alpha_rad: req(2),
-                beta_rad: req(3),
-                p_rad_s: req(4),
-                q_rad_s: req(5),
-                r_rad_s: req(6),
-                surfaces: Surfaces::from_array(surfaces),
-            },
+            flow,
+            inputs,
             alpha_dot_rad_s: opt(ALPHA_DOT),
             beta_dot_rad_s: opt(BETA_DOT),
             loads_time_s: opt(ECHO),

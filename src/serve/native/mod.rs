@@ -22,14 +22,16 @@ use std::time::{Duration, Instant};
 use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
-use crate::flex::{FlexError, FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
+use crate::flex::ranges::{self, Range};
+use crate::flex::{
+    FlexError, FlexStepper, FlowCondition, FrameOutput, Input, InputOutOfRange, Level, RigidInputs, Surfaces,
+};
 use crate::jsbsim::exchange::{
     ALPHA_DOT, APPLIED, BETA_DOT, CONF, CONF_NUMBER, ECHO, LOADS_TIME, MAX_REPLY_BYTES, OPTIONAL_STATE, REQUIRED_STATE,
     conf_number, state_properties,
 };
 use crate::model::AircraftModel;
 use crate::serve::is_transient;
-use crate::serve::ranges::{self, Range};
 use crate::serve::ratelimit::Warnings;
 use crate::units;
 
@@ -76,10 +78,10 @@ pub enum NativeError {
     NotANumber { index: usize, label: String, text: String },
     #[error("{label} = {value} {problem}")]
     BadValue { label: &'static str, value: f64, problem: &'static str },
-    /// A value outside its physical range (src/serve/ranges.rs), checked in SI: `sent` is the number
+    /// A value outside its physical range (src/flex/ranges.rs), checked in SI: `sent` is the number
     /// on the line, in `unit`, when the host's unit is not SI.
     #[error("{range}{}", .sent.map(|(v, unit)| format!(" (the host sent {} \
-        {unit})", crate::serve::ranges::readable(v))).unwrap_or_default())]
+        {unit})", crate::flex::ranges::readable(v))).unwrap_or_default())]
     OutOfRange { range: ranges::OutOfRange, sent: Option<(f64, &'static str)> },
     #[error("the state line is not text: {0}")]
     NotText(String),

@@ -72,11 +72,12 @@ impl Row {
             opt(f.loads_time_s)
         );
         let i = &f.inputs;
-        for v in [f.flow.speed_m_s, f.flow.density_kg_m3, i.alpha_rad, i.beta_rad, i.p_rad_s, i.q_rad_s, i.r_rad_s] {
+        let [p, q, r] = i.rates_rad_s();
+        for v in [f.flow.speed_m_s(), f.flow.density_kg_m3(), i.alpha_rad(), i.beta_rad(), p, q, r] {
             let _ = write!(t, ",{}", number(v));
         }
         let _ = write!(t, ",{},{}", opt(f.alpha_dot_rad_s), opt(f.beta_dot_rad_s));
-        for v in i.surfaces.to_array() {
+        for v in i.surfaces().to_array() {
             let _ = write!(t, ",{}", number(v));
         }
         for k in 0..5 {

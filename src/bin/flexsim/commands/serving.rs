@@ -23,7 +23,7 @@ pub fn serve(dir: PathBuf, a: ServeArgs) -> Result<()> {
             aircraft_dir: dir,
             max_sessions,
             idle_timeout,
-            idle: idle.daemon(),
+            wait: idle.daemon(),
             cache: cache.tolerance()?,
             compute_budget: true,
         },

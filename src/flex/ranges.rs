@@ -1,7 +1,10 @@
-//! The physical range of every value a host sends the flexible model, one table for both
-//! daemons (docs/protocol.md, Physical ranges). A value outside it is not a flight state of this
-//! aircraft: it is refused by name before any arithmetic, instead of surfacing as a divergence
-//! (V = 1e-300 m/s used to be "a damping set that flutters?") or as loads of 1e303 N.
+//! The physical range of every input of the flexible model, one table for the core and both
+//! daemons (docs/protocol.md, Physical ranges). [`FlowCondition::new`](super::FlowCondition::new)
+//! and [`RigidInputs::new`](super::RigidInputs::new) are the only way to make the core's inputs
+//! and check them here, once: a value outside its range is not a flight state of this aircraft and
+//! is refused by name before any arithmetic, instead of surfacing as a divergence (V = 1e-300 m/s
+//! used to be "a damping set that flutters?") or as loads of 1e303 N. What a daemon receives
+//! beside them (dt, alpha_dot, beta_dot) is checked against the same table where it arrives.
 //!
 //! The bounds are wide on purpose: they refuse nonsense, not manoeuvres. The model is linear and
 //! its data are for cruise, so values well inside these ranges can still be outside what the
@@ -54,6 +57,86 @@ impl Range {
         } else {
             Err(OutOfRange { field: field.to_string(), value, range: *self })
         }
+    }
+}
+
+/// An input of the flexible model with a physical range, in the order hosts send them: V, rho,
+/// alpha, beta, p, q, r and the eight surfaces of Table 5.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Input {
+    Speed,
+    Density,
+    Alpha,
+    Beta,
+    P,
+    Q,
+    R,
+    /// Index into [`SURFACES`](crate::model::SURFACES).
+    Surface(usize),
+}
+
+impl Input {
+    /// Its place in the order above (the surfaces from 7).
+    pub fn index(self) -> usize {
+        match self {
+            Input::Speed => 0,
+            Input::Density => 1,
+            Input::Alpha => 2,
+            Input::Beta => 3,
+            Input::P => 4,
+            Input::Q => 5,
+            Input::R => 6,
+            Input::Surface(k) => 7 + k,
+        }
+    }
+
+    pub fn range(self) -> Range {
+        match self {
+            Input::Speed => SPEED_M_S,
+            Input::Density => DENSITY_KG_M3,
+            Input::Alpha | Input::Beta => FLOW_ANGLE_RAD,
+            Input::P | Input::Q | Input::R => BODY_RATE_RAD_S,
+            Input::Surface(_) => SURFACE_RAD,
+        }
+    }
+
+    /// The name of the constructor's argument.
+    pub fn name(self) -> String {
+        match self {
+            Input::Speed => "speed_m_s".into(),
+            Input::Density => "density_kg_m3".into(),
+            Input::Alpha => "alpha_rad".into(),
+            Input::Beta => "beta_rad".into(),
+            Input::P => "p_rad_s".into(),
+            Input::Q => "q_rad_s".into(),
+            Input::R => "r_rad_s".into(),
+            Input::Surface(k) => format!("{}_rad", crate::model::SURFACES[k]),
+        }
+    }
+
+    /// `Err` unless `value` is finite and within this input's range.
+    pub(crate) fn check(self, value: f64) -> Result<f64, InputOutOfRange> {
+        let r = self.range();
+        if value.is_finite() && (r.lo..=r.hi).contains(&value) {
+            Ok(value)
+        } else {
+            Err(InputOutOfRange { input: self, value })
+        }
+    }
+}
+
+/// A model input outside its physical range, or not a number; a daemon names it as its host did
+/// ([`Self::named`]).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("{}", self.named(self.input.name()))]
+pub struct InputOutOfRange {
+    pub input: Input,
+    pub value: f64,
+}
+
+impl InputOutOfRange {
+    pub fn named(&self, field: impl Into<String>) -> OutOfRange {
+        OutOfRange { field: field.into(), value: self.value, range: self.input.range() }
     }
 }
 

@@ -16,7 +16,7 @@ pub const DEFAULT_SPIN: Duration = Duration::from_micros(200);
 
 /// A receiving end's idle strategy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Idle {
+pub enum WaitStrategy {
     /// Sleep in the kernel until a datagram arrives: no CPU while idle, a wake-up per datagram.
     Block,
     /// Poll for up to `spin`, then block: a busy core only while datagrams come that often.
@@ -25,54 +25,54 @@ pub enum Idle {
     Spin,
 }
 
-impl Default for Idle {
+impl Default for WaitStrategy {
     fn default() -> Self {
-        Idle::SpinThenBlock { spin: DEFAULT_SPIN }
+        WaitStrategy::SpinThenBlock { spin: DEFAULT_SPIN }
     }
 }
 
-impl Idle {
+impl WaitStrategy {
     pub fn name(self) -> &'static str {
         match self {
-            Idle::Block => "block",
-            Idle::SpinThenBlock { .. } => "spin-then-block",
-            Idle::Spin => "spin",
+            WaitStrategy::Block => "block",
+            WaitStrategy::SpinThenBlock { .. } => "spin-then-block",
+            WaitStrategy::Spin => "spin",
         }
     }
 
     /// The polling budget in microseconds (0 for block; spin has none, reported as None).
     pub fn spin_us(self) -> Option<u64> {
         match self {
-            Idle::Block => Some(0),
-            Idle::SpinThenBlock { spin } => Some(spin.as_micros().try_into().unwrap_or(u64::MAX)),
-            Idle::Spin => None,
+            WaitStrategy::Block => Some(0),
+            WaitStrategy::SpinThenBlock { spin } => Some(spin.as_micros().try_into().unwrap_or(u64::MAX)),
+            WaitStrategy::Spin => None,
         }
     }
 }
 
-/// Receives from a std socket with an [`Idle`] strategy. `patience` bounds every call: it returns
+/// Receives from a std socket with an [`WaitStrategy`] strategy. `patience` bounds every call: it returns
 /// `Ok(None)` when nothing came in that long, so the caller can look at its clock and its stop flag.
 pub struct Receiver<'s> {
     socket: &'s UdpSocket,
-    idle: Idle,
+    wait: WaitStrategy,
     patience: Duration,
     nonblocking: bool,
 }
 
 impl<'s> Receiver<'s> {
-    pub fn new(socket: &'s UdpSocket, idle: Idle, patience: Duration) -> io::Result<Self> {
+    pub fn new(socket: &'s UdpSocket, wait: WaitStrategy, patience: Duration) -> io::Result<Self> {
         let patience = patience.max(Duration::from_millis(1));
         socket.set_read_timeout(Some(patience))?;
-        let nonblocking = idle != Idle::Block;
+        let nonblocking = wait != WaitStrategy::Block;
         socket.set_nonblocking(nonblocking)?;
-        Ok(Receiver { socket, idle, patience, nonblocking })
+        Ok(Receiver { socket, wait, patience, nonblocking })
     }
 
     pub fn recv_from(&mut self, buf: &mut [u8]) -> io::Result<Option<(usize, SocketAddr)>> {
-        let spin = match self.idle {
-            Idle::Block => Duration::ZERO,
-            Idle::SpinThenBlock { spin } => spin.min(self.patience),
-            Idle::Spin => self.patience,
+        let spin = match self.wait {
+            WaitStrategy::Block => Duration::ZERO,
+            WaitStrategy::SpinThenBlock { spin } => spin.min(self.patience),
+            WaitStrategy::Spin => self.patience,
         };
         if !spin.is_zero() {
             self.set_nonblocking(true)?;
@@ -88,7 +88,7 @@ impl<'s> Receiver<'s> {
                 }
                 std::hint::spin_loop();
             }
-            if self.idle == Idle::Spin {
+            if self.wait == WaitStrategy::Spin {
                 return Ok(None);
             }
         }
@@ -130,7 +130,9 @@ mod tests {
         let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         let mut buf = [0u8; 16];
-        for idle in [Idle::Block, Idle::Spin, Idle::SpinThenBlock { spin: Duration::from_micros(100) }] {
+        for idle in
+            [WaitStrategy::Block, WaitStrategy::Spin, WaitStrategy::SpinThenBlock { spin: Duration::from_micros(100) }]
+        {
             let mut r = Receiver::new(&rx, idle, Duration::from_millis(5)).unwrap();
             assert_eq!(r.recv_from(&mut buf).unwrap(), None, "{idle:?}");
             tx.send_to(b"abc", rx.local_addr().unwrap()).unwrap();
