@@ -445,7 +445,7 @@ def flow_angle_rates(uvw, accel):
 @pytest.mark.parametrize("conf", CONFS)
 def test_the_integrators_are_the_generators_choice_after_load_trim_and_reset(conf):
     # The values the aircraft file's <system file="flexsim_integrators"> element sets
-    # (tests/aircraft_xml.rs ties them to src/jsbsim/aircraft.rs's INTEGRATORS table).
+    # (tests/it/aircraft_xml.rs ties them to src/jsbsim/aircraft.rs's INTEGRATORS table).
     root = ET.parse(ROOT / "aircraft" / conf / f"{conf}.xml").getroot()
     system = next(s for s in root.findall("system") if s.get("file") == "flexsim_integrators")
     table = {p.text.strip(): float(p.get("value")) for p in system.findall("property")}

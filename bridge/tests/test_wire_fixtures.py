@@ -1,5 +1,5 @@
 """The bridge's codec against the golden fixtures tests/fixtures/wire/NAME.{bin,json}, which
-tests/wire.rs checks the Rust codec reproduces byte for byte: both sides agree on every kind."""
+tests/it/wire.rs checks the Rust codec reproduces byte for byte: both sides agree on every kind."""
 
 import json
 import os

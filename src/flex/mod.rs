@@ -379,7 +379,7 @@ impl Default for CacheTolerance {
     /// 0.3 % of V or rho, within which the first-order correction leaves an error of some 1e-5
     /// of the transition (its square): over conf1's turbulence script, flown with and without
     /// the cache, no state or load differs by more than 4e-5 of its excursion, and the stepper
-    /// computes 19 transitions in 7201 frames (tests/jsbsim.rs, README Fidelity).
+    /// computes 19 transitions in 7201 frames (tests/it/jsbsim.rs, README Fidelity).
     fn default() -> Self {
         CacheTolerance { relative_flow: 3e-3, relative_dt: 1e-6, flows: DEFAULT_CACHED_FLOWS }
     }

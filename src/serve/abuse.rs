@@ -1,5 +1,5 @@
 //! A flood of expensive frames, as a load generator for the daemon's own tests and benchmarks
-//! (tests/load.rs, `flexsim bench-hosts --abuse`). One session, on a socket of its own and with a
+//! (tests/it/load.rs, `flexsim bench-hosts --abuse`). One session, on a socket of its own and with a
 //! damping set that flutters, first flies steadily (cheap frames: one transition, then the cache)
 //! until it diverges; then it sends Steps as fast as it can (or at a given rate), replaying the
 //! frame it is refused, each with an airspeed and a time step of its own (golden-ratio sequences:

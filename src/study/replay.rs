@@ -114,7 +114,7 @@ pub fn still(unit: &str) -> f64 {
 /// 20 s): going to 0.25 ms changes no fraction by more than 3.3e-10 of its excursion (eta_dot8;
 /// eta_dot4 1e-10, V 9e-12, q 5e-13), and 2 ms would change them by up to 3.4e-9; a conf1
 /// recording made by the reference model itself at 0.23 ms replays within 1e-7 of every
-/// excursion (tests/simulation.rs). Either is far below the 1e-3 to 1e-2 by which JSBSim's runs
+/// excursion (tests/it/simulation.rs). Either is far below the 1e-3 to 1e-2 by which JSBSim's runs
 /// differ from the reference.
 pub const MAX_SUBSTEP_S: f64 = 1e-3;
 

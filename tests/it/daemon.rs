@@ -4,28 +4,22 @@
 //! checks each answer, each log line (captured in-process) and the good session's replies.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use flexsim::flex::{FlexStepper, FlowCondition, FrameOutput, Level, RigidInputs, Surfaces};
+use flexsim::flex::{FlexStepper, FrameOutput, Level};
 use flexsim::model::AircraftModel;
 use flexsim::serve::daemon::{self, DaemonConfig, DaemonError};
 use flexsim::serve::idle::Idle;
 use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello, StepReply, Welcome};
 use tokio::net::UdpSocket;
-
-mod common;
-use common::Log;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
+use crate::support::{Log, aircraft_dir, bits, core, encode, flexsim_cmd};
+
 const DT_S: f64 = 1.0 / 120.0;
 const WAIT: Duration = Duration::from_secs(5);
-
-fn aircraft_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft")
-}
 
 struct Daemon {
     addr: SocketAddr,
@@ -80,10 +74,12 @@ impl Client {
     }
 
     /// A Hello with a nonce of its own, as a client opening another session sends (the same bytes
-    /// again would be a resend, or a move of the session to this socket).
+    /// again would be a resend, or a move of the session to this socket). Counted per thread: a
+    /// test, its daemon and its clients run on its own thread, so each test's first Hello is 77
+    /// whatever other tests run beside it.
     async fn hello(&self, conf: &str, level: u8, damping: Vec<f64>, initial: u8, state: FlightState) -> Body {
-        static NONCE: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(77);
-        let nonce = NONCE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        thread_local!(static NONCE: std::cell::Cell<u64> = const { std::cell::Cell::new(77) });
+        let nonce = NONCE.replace(NONCE.get() + 1);
         self.ask(Body::Hello(Hello { nonce, conf: conf.into(), level, damping, initial, state })).await
     }
 
@@ -111,20 +107,6 @@ fn cruise(elevator_rad: f64) -> FlightState {
     }
 }
 
-/// The same state in the core's types, converted here independently of the daemon.
-fn core(s: &FlightState) -> (FlowCondition, RigidInputs) {
-    let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
-    let inputs = RigidInputs {
-        alpha_rad: s.alpha_rad,
-        beta_rad: s.beta_rad,
-        p_rad_s: s.p_rad_s,
-        q_rad_s: s.q_rad_s,
-        r_rad_s: s.r_rad_s,
-        surfaces: Surfaces::from_array(s.surfaces_rad),
-    };
-    (flow, inputs)
-}
-
 fn local(conf: &str, level: Level) -> FlexStepper {
     let model = Arc::new(AircraftModel::load_named(&aircraft_dir(), conf).unwrap());
     FlexStepper::new(model.clone(), model.damping_stable.clone(), level).unwrap()
@@ -133,10 +115,6 @@ fn local(conf: &str, level: Level) -> FlexStepper {
 fn local_step(stepper: &mut FlexStepper, s: &FlightState) -> FrameOutput {
     let (flow, inputs) = core(s);
     stepper.step(flow, &inputs, s.dt_s).unwrap()
-}
-
-fn bits(v: &[f64]) -> Vec<u64> {
-    v.iter().map(|x| x.to_bits()).collect()
 }
 
 /// Bit for bit: the daemon must compute exactly what the library computes.
@@ -299,9 +277,8 @@ async fn two_concurrent_sessions_do_not_cross() {
         assert_same(&c.step(b.token, seq, sb).await, b.token, seq, &local_step(&mut mine_b, &sb));
     }
     // Its Hello from the other socket moves it there, where it was.
-    assert!(
-        matches!(wire::decode(&other_socket.raw(&b_hello, WAIT).await.unwrap()).unwrap().body, Body::Welcome(w) if w.token == b.token)
-    );
+    let moved = wire::decode(&other_socket.raw(&b_hello, WAIT).await.unwrap()).unwrap().body;
+    assert!(matches!(moved, Body::Welcome(w) if w.token == b.token));
     assert_same(&other_socket.step(b.token, 30, sb).await, b.token, 30, &local_step(&mut mine_b, &sb));
     assert_eq!(error(c.step(b.token, 31, sb).await).code, 14);
     d.stop().await;
@@ -378,9 +355,8 @@ fn the_binary_serves_on_a_free_port() {
     use std::io::{BufRead, BufReader};
     use std::process::{Command, Stdio};
 
-    let mut child = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+    let mut child = flexsim_cmd()
         .args(["serve", "--bind", "127.0.0.1:0"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -429,16 +405,10 @@ fn the_binary_serves_on_a_free_port() {
 
 // ---- the bad-input suite --------------------------------------------------------------------
 
-// The daemon's log (tests/common), captured in-process for the whole test binary: a global
-// subscriber, since a thread-scoped one misses callsites that other tests' threads reached first
-// (tracing caches each callsite's interest). Tests tell their lines apart by the peers'
-// addresses, unique per socket.
+// The daemon's log, captured in-process (`support::Log`): the lines of the test's own thread
+// and of its runtime's, the daemon's receive loop included. Within it, lines are told apart by
+// the peers' addresses, unique per socket.
 impl Log {
-    fn capture() -> Log {
-        static LOG: std::sync::OnceLock<Log> = std::sync::OnceLock::new();
-        LOG.get_or_init(Log::install).clone()
-    }
-
     fn lines(&self) -> Vec<String> {
         String::from_utf8_lossy(&self.0.lock().unwrap()).lines().map(String::from).collect()
     }
@@ -449,15 +419,11 @@ impl Log {
     }
 
     /// The WARN lines about `peer` (its address ends the field, hence the space) logged after
-    /// `mark`: lines before it may name an earlier socket, of another test, that had the port.
+    /// `mark`: lines before it may name an earlier socket that had the port.
     fn warnings_about_since(&self, mark: usize, peer: SocketAddr) -> Vec<String> {
         let tag = format!("peer={peer} ");
         self.lines().into_iter().skip(mark).filter(|l| l.contains("WARN") && l.contains(&tag)).collect()
     }
-}
-
-fn encode(body: Body) -> Vec<u8> {
-    wire::encode(&Datagram::new(body))
 }
 
 fn step_bytes(token: u64, seq: u64, state: FlightState) -> Vec<u8> {
@@ -677,9 +643,14 @@ async fn send_bad(d: &Daemon, case: &Case, peer: Option<&Client>) -> Option<Clie
     own
 }
 
-#[tokio::test]
-async fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_runs_on() {
+#[test]
+fn every_bad_input_gets_its_answer_and_one_log_line_while_a_good_session_runs_on() {
+    // The daemon's receive loop runs on the runtime's blocking pool: the capture goes there too.
     let log = Log::capture();
+    log.runtime().block_on(bad_input_suite(log.clone()));
+}
+
+async fn bad_input_suite(log: Log) {
     let mark = log.mark();
     let idle_timeout = Duration::from_millis(1000);
     let d = Daemon::start_with(DaemonConfig { idle_timeout, ..DaemonConfig::new(aircraft_dir()) }).await;
@@ -857,11 +828,10 @@ async fn the_session_cap_refuses_without_amplification_and_idle_expiry_frees_a_p
 /// `flexsim serve` with its stderr, on a free loopback port.
 fn serve(args: &[&str]) -> (std::process::Child, Option<SocketAddr>) {
     use std::io::{BufRead, BufReader};
-    use std::process::{Command, Stdio};
-    let mut child = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+    use std::process::Stdio;
+    let mut child = flexsim_cmd()
         .arg("serve")
         .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
         .env_remove("RUST_LOG")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -937,20 +907,14 @@ fn serve_refuses_limits_that_would_refuse_everyone() {
     for (args, says) in
         [(["--max-sessions", "0"], "session limit of 0"), (["--idle-timeout-s", "0"], "idle timeout of 0 s")]
     {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_flexsim"))
-            .arg("serve")
-            .args(["--bind", "127.0.0.1:0"])
-            .args(args)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap();
+        let out = flexsim_cmd().arg("serve").args(["--bind", "127.0.0.1:0"]).args(args).output().unwrap();
         assert!(
             !out.status.success() && String::from_utf8_lossy(&out.stderr).contains(says),
             "{args:?}: {}",
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    let help = std::process::Command::new(env!("CARGO_BIN_EXE_flexsim")).args(["serve", "--help"]).output().unwrap();
+    let help = flexsim_cmd().args(["serve", "--help"]).output().unwrap();
     let help = String::from_utf8_lossy(&help.stdout);
     assert!(
         help.contains("[default: 127.0.0.1:5490]") && help.contains("[default: 256]") && help.contains("[default: 60]"),

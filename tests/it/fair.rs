@@ -4,7 +4,6 @@
 //! budget, and the refusal changes nothing in it.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use flexsim::model::AircraftModel;
@@ -12,9 +11,7 @@ use flexsim::serve::daemon::{DaemonConfig, Sessions};
 use flexsim::serve::fair::{BURST, PER_SECOND};
 use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello};
 
-fn aircraft_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft")
-}
+use crate::support::aircraft_dir;
 
 fn peer() -> SocketAddr {
     SocketAddr::from(([127, 0, 0, 1], 4000))

@@ -1,11 +1,11 @@
 //! The `flexsim` binary end to end: its JSON layouts and its errors.
 
-use std::process::Command;
-
 use serde_json::Value;
 
+use crate::support::{flexsim_cmd, num};
+
 fn flexsim(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_flexsim")).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap()
+    flexsim_cmd().args(args).output().unwrap()
 }
 
 fn json(args: &[&str]) -> Value {
@@ -24,10 +24,6 @@ fn data_file(conf: &str) -> toml::Value {
     let path = format!("{}/aircraft/{conf}/flex-model.toml", env!("CARGO_MANIFEST_DIR"));
     let table: toml::Table = toml::from_str(&std::fs::read_to_string(path).unwrap()).expect("the data file is TOML");
     toml::Value::Table(table)
-}
-
-fn num(v: &toml::Value) -> f64 {
-    v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).unwrap()
 }
 
 fn nums(v: &toml::Value) -> Vec<f64> {
@@ -310,7 +306,11 @@ fn serve_jsbsim_native_is_serve_native_with_a_warning() {
 /// missing column and the fix; a malformed line names the line and the value.
 #[test]
 fn replay_json_has_the_documented_fields_and_its_errors_name_the_column() {
-    let header = "time_s,V_m_s,alpha_rad,beta_rad,p_rad_s,q_rad_s,r_rad_s,phi_rad,theta_rad,psi_rad,h_m,nz_g,dei_rad,deo_rad,dasi_rad,daso_rad,daai_rad,daao_rad,drl_rad,dru_rad,throttle,dL_N,dY_N,dRoll_N_m,dM_N_m,dN_N_m";
+    let header = concat!(
+        "time_s,V_m_s,alpha_rad,beta_rad,p_rad_s,q_rad_s,r_rad_s,phi_rad,theta_rad,psi_rad,h_m,nz_g,",
+        "dei_rad,deo_rad,dasi_rad,daso_rad,daai_rad,daao_rad,drl_rad,dru_rad,throttle,",
+        "dL_N,dY_N,dRoll_N_m,dM_N_m,dN_N_m"
+    );
     let row = |k: usize| {
         format!(
             "{},224.6,0.01,0,0,0,0,0,{},0,10015.7,1,0,0,0,0,0,0,0,0,0.35,0,0,0,0,0",

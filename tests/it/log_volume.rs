@@ -1,16 +1,14 @@
 //! How much log hostile traffic can cause: 100,000 datagrams of every kind a peer can send, from
-//! 200 ports, through the daemon's core with its log captured (a test binary of its own, so that
-//! every line counted is one this traffic caused).
+//! 200 ports, through the daemon's core with its log captured (the test's own thread only, where
+//! the core runs, so that every line counted is one this traffic caused).
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use flexsim::serve::daemon::{DaemonConfig, Sessions};
-use flexsim::serve::wire::{self, Body, Datagram, ErrorReply, FlightState, Frame, Hello};
+use flexsim::serve::wire::{self, Body, ErrorReply, FlightState, Frame, Hello};
 
-mod common;
-use common::Log;
+use crate::support::{Log, aircraft_dir, encode};
 
 fn cruise() -> FlightState {
     FlightState {
@@ -23,20 +21,15 @@ fn cruise() -> FlightState {
     }
 }
 
-fn encode(body: Body) -> Vec<u8> {
-    wire::encode(&Datagram::new(body))
-}
-
 fn hello(nonce: u64, conf: &str) -> Vec<u8> {
     encode(Body::Hello(Hello { nonce, conf: conf.into(), level: 2, damping: vec![], initial: 0, state: cruise() }))
 }
 
 #[test]
 fn a_hundred_thousand_hostile_datagrams_write_a_bounded_log() {
-    let log = Log::install();
+    let log = Log::capture();
 
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft");
-    let mut s = Sessions::new(DaemonConfig { max_sessions: 2, ..DaemonConfig::new(dir) });
+    let mut s = Sessions::new(DaemonConfig { max_sessions: 2, ..DaemonConfig::new(aircraft_dir()) });
     let t0 = Instant::now();
     let from = |k: u32| SocketAddr::from(([127, 0, 0, 1], 20_000 + (k % 200) as u16));
     let Body::Welcome(w) = wire::decode(&s.handle(t0, from(0), &hello(1, "conf1")).unwrap()).unwrap().body else {

@@ -7,23 +7,10 @@ use std::process::Command;
 
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn python() -> PathBuf {
-    let p = std::env::var_os("FLEXSIM_PYTHON").map(PathBuf::from).unwrap_or_else(|| root().join(".venv/bin/python"));
-    assert!(p.exists(), "{} is missing: run `make venv` (make test does)", p.display());
-    p
-}
+use crate::support::{flexsim_cmd, num, python, root};
 
 fn flexsim(args: &[&str]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_flexsim"))
-        .args(args)
-        .env("FLEXSIM_PYTHON", python())
-        .current_dir(root())
-        .output()
-        .unwrap();
+    let out = flexsim_cmd().args(args).env("FLEXSIM_PYTHON", python()).output().unwrap();
     assert!(out.status.success(), "flexsim {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8(out.stdout).unwrap()
 }
@@ -56,10 +43,6 @@ fn paper_trim(conf: &str) -> toml::Value {
     let text = std::fs::read_to_string(root().join(format!("aircraft/{conf}/flex-model.toml"))).unwrap();
     let t: toml::Table = toml::from_str(&text).unwrap();
     t["paper"]["trim"].clone()
-}
-
-fn num(v: &toml::Value) -> f64 {
-    v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).unwrap()
 }
 
 #[test]
@@ -290,12 +273,7 @@ fn the_rigid_level_is_jsbsim_alone() {
 
 #[test]
 fn flying_a_missing_script_is_a_clear_error() {
-    let out = Command::new(env!("CARGO_BIN_EXE_flexsim"))
-        .args(["fly", "scripts/nonexistent.xml"])
-        .env("FLEXSIM_PYTHON", python())
-        .current_dir(root())
-        .output()
-        .unwrap();
+    let out = flexsim_cmd().args(["fly", "scripts/nonexistent.xml"]).env("FLEXSIM_PYTHON", python()).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("scripts/nonexistent.xml"), "{err}");
@@ -307,7 +285,7 @@ fn flying_a_missing_script_is_a_clear_error() {
 #[test]
 fn the_flutter_case_is_flagged_flies_on_and_stops_cleanly() {
     let csv = temp_csv("flutter.csv");
-    let out = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+    let out = flexsim_cmd()
         .args([
             "fly",
             "scripts/conf1_elevator_doublet.xml",
@@ -319,7 +297,6 @@ fn the_flutter_case_is_flagged_flies_on_and_stops_cleanly() {
             csv.to_str().unwrap(),
         ])
         .env("FLEXSIM_PYTHON", python())
-        .current_dir(root())
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
@@ -366,8 +343,8 @@ fn compare_flies_a_modified_script_at_three_levels() {
 }
 
 /// `flexsim bench` end to end on a short run: the three ways flown (a script 2400 frames long,
-/// flown on to 3000: the count is the bench's, not the script's; the bench checks the bridge's), and the documented keys with
-/// ratios that are what they say. No speed is asserted.
+/// flown on to 3000: the count is the bench's, not the script's; the bench checks the bridge's),
+/// and the documented keys with ratios that are what they say. No speed is asserted.
 #[test]
 fn bench_flies_the_script_three_ways_and_reports_the_ratios() {
     for (idle, profile) in [("block", None), ("spin-then-block", Some("--profile"))] {

@@ -1,19 +1,14 @@
 //! The standalone reference simulation against its own trim and its own linear model.
 
-use std::path::Path;
-
 use flexsim::flex::Level;
 use flexsim::flex::discretize::zoh;
-use flexsim::model::AircraftModel;
 use flexsim::reference::analysis::trim_at_paper_condition;
 use flexsim::reference::coupled::CoupledModel;
 use flexsim::reference::linear::linearize;
 use flexsim::reference::rigid::Controls;
 use nalgebra::DVector;
 
-fn conf(name: &str) -> AircraftModel {
-    AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), name).unwrap()
-}
+use crate::support::conf;
 
 #[test]
 fn a_trimmed_flight_stays_trimmed() {

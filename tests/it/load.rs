@@ -10,16 +10,17 @@
 
 use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use flexsim::flex::{FlexStepper, FlowCondition, Level, RigidInputs, Surfaces};
+use flexsim::flex::{FlexStepper, Level};
 use flexsim::model::AircraftModel;
 use flexsim::serve::abuse::Flood;
 use flexsim::serve::daemon::{self, DaemonConfig};
 use flexsim::serve::fair;
 use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
+
+use crate::support::{aircraft_dir, core};
 
 const SESSIONS: usize = 64;
 const FRAMES: u64 = 10_000;
@@ -27,10 +28,6 @@ const DT_S: f64 = 1.0 / 120.0;
 /// Loopback rarely drops, but a full receive buffer can: resend as the bridge does.
 const RESEND: Duration = Duration::from_millis(200);
 const GIVE_UP: Duration = Duration::from_secs(10);
-
-fn aircraft_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft")
-}
 
 /// Session `i`'s own flight: its configuration, level, speed and elevator input.
 struct Plan {
@@ -154,19 +151,6 @@ fn fly(daemon: SocketAddr, i: usize, model: Arc<AircraftModel>) -> Outcome {
     let close = wire::encode(&Datagram::new(Body::Close { token: w.token }));
     ask(&socket, &close, |b| matches!(b, Body::Closed { token } if *token == w.token));
     out
-}
-
-fn core(s: &FlightState) -> (FlowCondition, RigidInputs) {
-    let flow = FlowCondition { speed_m_s: s.v_m_s, density_kg_m3: s.rho_kg_m3 };
-    let inputs = RigidInputs {
-        alpha_rad: s.alpha_rad,
-        beta_rad: s.beta_rad,
-        p_rad_s: s.p_rad_s,
-        q_rad_s: s.q_rad_s,
-        r_rad_s: s.r_rad_s,
-        surfaces: Surfaces::from_array(s.surfaces_rad),
-    };
-    (flow, inputs)
 }
 
 fn percentile(sorted: &[u32], p: f64) -> u32 {

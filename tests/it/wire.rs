@@ -3,7 +3,7 @@
 //! in `tests/fixtures/wire/` that the Python bridge's tests read too.
 //!
 //! `PROPTEST_CASES=N` overrides every property's case count (README: Robustness).
-//! `FLEXSIM_BLESS=1 cargo test --release --test wire` rewrites the fixtures after a deliberate
+//! `FLEXSIM_BLESS=1 cargo test --release --test it wire::` rewrites the fixtures after a deliberate
 //! protocol change.
 
 use std::net::SocketAddr;
@@ -21,9 +21,7 @@ use flexsim::serve::wire::{
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 
-fn aircraft_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft")
-}
+use crate::support::{aircraft_dir, bits, root};
 
 /// `default_cases`, unless `PROPTEST_CASES` says otherwise (for a long manual run).
 fn config(default_cases: u32) -> Config {
@@ -205,11 +203,21 @@ fn request() -> BoxedStrategy<Body> {
     let conf =
         prop_oneof![3 => prop::sample::select(vec!["conf1", "conf2", "conf3"]).prop_map(String::from), 1 => text()];
     let st = prop_oneof![3 => plausible_state(), 1 => state(real())];
-    let damping = prop_oneof![3 => Just(vec![]), 1 => prop::collection::vec(0.0..0.5f64, 8..=9), 1 => prop::collection::vec(-0.1..0.5f64, 0..12), 1 => prop::collection::vec(any_bits(), 0..12)];
+    let damping = prop_oneof![
+        3 => Just(vec![]),
+        1 => prop::collection::vec(0.0..0.5f64, 8..=9),
+        1 => prop::collection::vec(-0.1..0.5f64, 0..12),
+        1 => prop::collection::vec(any_bits(), 0..12)
+    ];
     let frame = (any::<u64>(), 0u64..4, st.clone()).prop_map(|(token, seq, state)| Frame { token, seq, state });
+    let level = prop_oneof![3 => 0u8..3, 1 => any::<u8>()];
+    let initial = prop_oneof![3 => 0u8..2, 1 => any::<u8>()];
+    let hello =
+        (any::<u64>(), conf, level, damping, initial, st).prop_map(|(nonce, conf, level, damping, initial, state)| {
+            Body::Hello(Hello { nonce, conf, level, damping, initial, state })
+        });
     prop_oneof![
-        3 => (any::<u64>(), conf, prop_oneof![3 => 0u8..3, 1 => any::<u8>()], damping, prop_oneof![3 => 0u8..2, 1 => any::<u8>()], st)
-            .prop_map(|(nonce, conf, level, damping, initial, state)| Body::Hello(Hello { nonce, conf, level, damping, initial, state })),
+        3 => hello,
         1 => frame.clone().prop_map(Body::Step),
         1 => frame.prop_map(Body::Equilibrium),
         1 => any::<u64>().prop_map(|token| Body::Close { token }),
@@ -261,14 +269,19 @@ proptest! {
             Ok(d) => prop_assert_eq!(&wire::encode(&d), &bytes),
             Err(e) => prop_assert!((1..=3).contains(&e.code().as_u16()), "{e}"),
         }
-        if bytes.len() < HEADER_LEN || !bytes.starts_with(&[b"FLXS".as_slice(), &wire::VERSION.to_le_bytes()].concat()) {
+        let magic_and_version = [b"FLXS".as_slice(), &wire::VERSION.to_le_bytes()].concat();
+        if bytes.len() < HEADER_LEN || !bytes.starts_with(&magic_and_version) {
             prop_assert!(wire::decode(&bytes).is_err());
         }
     }
 
     /// Every strict prefix of a valid datagram is an error, and so is any trailing byte.
     #[test]
-    fn cut_or_extended_datagrams_are_errors(b in body(any_bits()), cut in any::<prop::sample::Index>(), extra in any::<u8>()) {
+    fn cut_or_extended_datagrams_are_errors(
+        b in body(any_bits()),
+        cut in any::<prop::sample::Index>(),
+        extra in any::<u8>()
+    ) {
         let mut bytes = wire::encode(&Datagram::new(b));
         prop_assert!(wire::decode(&bytes[..cut.index(bytes.len())]).is_err());
         bytes.push(extra);
@@ -282,7 +295,9 @@ proptest! {
     /// Before a session exists the daemon core never panics and never answers with more bytes
     /// than it was sent (no amplification), and what it answers is a reply it may send.
     #[test]
-    fn a_fresh_daemon_never_replies_larger_than_the_request(bytes in prop_oneof![datagram(), request().prop_map(|b| wire::encode(&Datagram::new(b)))]) {
+    fn a_fresh_daemon_never_replies_larger_than_the_request(
+        bytes in prop_oneof![datagram(), request().prop_map(|b| wire::encode(&Datagram::new(b)))]
+    ) {
         let mut s = sessions();
         if let Some(reply) = s.handle(Instant::now(), peer(9), &bytes) {
             prop_assert!(reply.len() <= bytes.len(), "{} bytes answered with {}", bytes.len(), reply.len());
@@ -306,10 +321,14 @@ enum Between {
 fn between() -> impl Strategy<Value = Between> {
     prop_oneof![
         3 => datagram().prop_map(Between::Noise),
-        2 => (-3i8..3, state(any_bits()), any::<bool>(), any::<bool>()).prop_map(|(seq_offset, state, equilibrium, own_peer)| Between::Spoiled { seq_offset, state, equilibrium, own_peer }),
-        2 => (-3i8..3, physical_state(), any::<bool>(), any::<bool>()).prop_map(|(seq_offset, state, equilibrium, own_peer)| Between::Spoiled { seq_offset, state, equilibrium, own_peer }),
+        2 => (-3i8..3, state(any_bits()), any::<bool>(), any::<bool>()).prop_map(spoiled),
+        2 => (-3i8..3, physical_state(), any::<bool>(), any::<bool>()).prop_map(spoiled),
         1 => Just(Between::Repeat),
     ]
+}
+
+fn spoiled((seq_offset, state, equilibrium, own_peer): (i8, FlightState, bool, bool)) -> Between {
+    Between::Spoiled { seq_offset, state, equilibrium, own_peer }
 }
 
 /// A state within every physical range, at flow conditions far from the watched session's: were
@@ -362,10 +381,6 @@ fn in_range(s: &FlightState, uses_dt: bool) -> bool {
         && (!uses_dt || s.dt_s > 0.0)
 }
 
-fn bits(v: &[f64]) -> Vec<u64> {
-    v.iter().map(|x| x.to_bits()).collect()
-}
-
 proptest! {
     #![proptest_config(config(128))]
 
@@ -380,17 +395,25 @@ proptest! {
         let mut s = sessions();
         let now = Instant::now();
         let hello = Hello { nonce: 1, conf: "conf1".into(), level: 2, damping: vec![], initial: 0, state: cruise(0) };
-        let Body::Welcome(w) = wire::decode(&s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(hello)))).expect("a Welcome")).expect("valid").body else {
+        let opened = s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(hello)))).expect("a Welcome");
+        let Body::Welcome(w) = wire::decode(&opened).expect("valid").body else {
             panic!("not a Welcome")
         };
         let mut mine = local_stepper();
-        let step = |seq: u64, state: FlightState| wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq, state })));
+        let step = |seq: u64, state: FlightState| {
+            wire::encode(&Datagram::new(Body::Step(Frame { token: w.token, seq, state })))
+        };
         for (k, between) in noise.iter().enumerate() {
             let k = k as u64;
             let reply = s.handle(now, peer(1), &step(k, cruise(k))).expect("a reply");
             let st = cruise(k);
             let flow = FlowCondition { speed_m_s: st.v_m_s, density_kg_m3: st.rho_kg_m3 };
-            let inputs = RigidInputs { alpha_rad: st.alpha_rad, q_rad_s: st.q_rad_s, surfaces: Surfaces::from_array(st.surfaces_rad), ..Default::default() };
+            let inputs = RigidInputs {
+                alpha_rad: st.alpha_rad,
+                q_rad_s: st.q_rad_s,
+                surfaces: Surfaces::from_array(st.surfaces_rad),
+                ..Default::default()
+            };
             let expected = mine.step(flow, &inputs, st.dt_s).expect("a local frame");
             let Body::StepReply(r) = wire::decode(&reply).expect("valid").body else {
                 panic!("frame {k}: not a StepReply")
@@ -411,11 +434,16 @@ proptest! {
                     // Only what must be refused is sent: from the session's peer, a valid next
                     // frame or a valid Equilibrium would rightly move the session, and seq k is a
                     // resend; from another address, every frame is refused.
-                    let refused = if *equilibrium { !in_range(state, false) } else { seq != k && !(seq == k + 1 && in_range(state, true)) };
+                    let refused = if *equilibrium {
+                        !in_range(state, false)
+                    } else {
+                        seq != k && !(seq == k + 1 && in_range(state, true))
+                    };
                     let send = !own_peer || refused;
                     if send {
                         let kind = if *equilibrium { Body::Equilibrium } else { Body::Step };
-                        let request = wire::encode(&Datagram::new(kind(Frame { token: w.token, seq, state: *state })));
+                        let frame = Frame { token: w.token, seq, state: *state };
+                        let request = wire::encode(&Datagram::new(kind(frame)));
                         let reply = s.handle(now, peer(peer_of_spoiled), &request).expect("an answer");
                         prop_assert!(matches!(wire::decode(&reply).expect("valid").body, Body::Error(_)));
                         // An address that is not the session's gets no more than it sent.
@@ -438,7 +466,7 @@ proptest! {
 // ---- golden fixtures -----------------------------------------------------------------------
 
 fn fixtures_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/wire")
+    root().join("tests/fixtures/wire")
 }
 
 fn fixture_state() -> FlightState {

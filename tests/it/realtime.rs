@@ -15,6 +15,8 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use crate::support::{flexsim_cmd, python};
+
 /// JSBSim's real-time loop busy-waits on a whole core: one run at a time on a 2-core machine.
 static ONE_HOST_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -22,16 +24,6 @@ const FRAME_S: f64 = 1.0 / 120.0;
 const DOUBLET_S: f64 = 10.0;
 /// Generous against a loaded machine, tight against a hung process.
 const HOST_DEADLINE: Duration = Duration::from_secs(90);
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn python() -> PathBuf {
-    let p = std::env::var_os("FLEXSIM_PYTHON").map(PathBuf::from).unwrap_or_else(|| root().join(".venv/bin/python"));
-    assert!(p.exists(), "{} is missing: run `make venv` (make test does)", p.display());
-    p
-}
 
 /// The PyPI package's command-line program, beside its Python.
 fn jsbsim_program() -> PathBuf {
@@ -78,7 +70,7 @@ struct Listener {
 impl Listener {
     fn start(dir: &Path, name: &str, listen_port: u16, reply_port: u16) -> Listener {
         let (log, record) = (dir.join(format!("{name}.log")), dir.join(format!("{name}.csv")));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+        let mut child = flexsim_cmd()
             .args([
                 "serve-native",
                 "--conf",
@@ -90,7 +82,6 @@ impl Listener {
                 "--record",
             ])
             .arg(&record)
-            .current_dir(root())
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
@@ -130,7 +121,7 @@ impl Drop for Listener {
 /// A JSBSim root holding the real-time aircraft and scripts generated for these ports.
 fn real_time_root(dir: &Path, state_port: u16, loads_port: u16) -> PathBuf {
     let out = dir.join("root");
-    let status = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+    let status = flexsim_cmd()
         .args([
             "gen-aircraft",
             "--native-state-port",
@@ -140,7 +131,6 @@ fn real_time_root(dir: &Path, state_port: u16, loads_port: u16) -> PathBuf {
             "--out",
         ])
         .arg(&out)
-        .current_dir(root())
         .output()
         .unwrap();
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
@@ -367,11 +357,10 @@ fn a_real_time_doublet_holds_real_time_matches_lockstep_and_survives_a_host_rest
     let _one = ONE_HOST_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("doublet");
     let lock_csv = dir.join("lockstep.csv");
-    let fly = Command::new(env!("CARGO_BIN_EXE_flexsim"))
+    let fly = flexsim_cmd()
         .args(["fly", "scripts/conf1_elevator_doublet.xml", "--out"])
         .arg(&lock_csv)
         .env("FLEXSIM_PYTHON", python())
-        .current_dir(root())
         .output()
         .unwrap();
     assert!(fly.status.success(), "{}", String::from_utf8_lossy(&fly.stderr));

@@ -1,18 +1,13 @@
 //! The paper's own answers, computed: trim against Table 10, poles against Tables 11 and 12,
 //! with the tolerances of the model-core issue. A failure prints the whole comparison table.
 
-use std::path::Path;
-
 use flexsim::flex::Level;
-use flexsim::model::AircraftModel;
 use flexsim::reference::analysis::{DampingChoice, analyse, trim_at_paper_condition};
 use flexsim::reference::coupled::CoupledModel;
 use flexsim::reference::poles::compare;
 use flexsim::study::report;
 
-fn conf(name: &str) -> AircraftModel {
-    AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), name).unwrap()
-}
+use crate::support::conf;
 
 fn check_trim(name: &str, dei_tolerance: impl Fn(f64) -> f64) {
     let m = conf(name);

@@ -2,30 +2,22 @@
 //! `aircraft/confN-rt/`) are exactly what `flexsim gen-aircraft` makes of the data files (a stale
 //! file fails here, naming the command that fixes it), they are well-formed XML, and they carry
 //! the paper's numbers unchanged. JSBSim itself loads and flies them in
-//! `bridge/tests/test_aircraft.py` and, the real-time variants, in `tests/realtime.rs`.
+//! `bridge/tests/test_aircraft.py` and, the real-time variants, in `tests/it/realtime.rs`.
 
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use flexsim::jsbsim::aircraft::{self, AircraftFile};
 use flexsim::jsbsim::property;
 use flexsim::jsbsim::realtime::{self, NativeSockets};
 use flexsim::model::{AircraftModel, RIGID_COLUMNS, RIGID_ROWS, SURFACES};
 
-fn aircraft_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft")
-}
+use crate::support::{aircraft_dir, flexsim_cmd, root};
 
 fn models() -> Vec<AircraftModel> {
     let dir = aircraft_dir();
     let names = AircraftModel::available(&dir);
     assert_eq!(names, ["conf1", "conf2", "conf3"]);
     names.iter().map(|n| AircraftModel::load_named(&dir, n).unwrap()).collect()
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
 fn files() -> Vec<AircraftFile> {
@@ -63,12 +55,7 @@ fn committed_aircraft_files_are_not_stale() {
 #[test]
 fn gen_aircraft_writes_what_the_library_generates() {
     let out = std::env::temp_dir().join(format!("flexsim-gen-aircraft-{}", std::process::id()));
-    let status = Command::new(env!("CARGO_BIN_EXE_flexsim"))
-        .args(["gen-aircraft", "--out"])
-        .arg(&out)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
+    let status = flexsim_cmd().args(["gen-aircraft", "--out"]).arg(&out).output().unwrap();
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
     for f in files() {
         let written = std::fs::read_to_string(out.join(&f.relative_path)).unwrap();
