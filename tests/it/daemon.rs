@@ -758,17 +758,7 @@ async fn bad_input_suite(log: Log) {
             .filter(|(c, p)| p.is_some_and(|p| std::ptr::eq(p, peer)) && matches!(c.expect, Expect::Error { .. }))
             .count() as u64;
         let lines = log.warnings_about_since(mark, peer.socket.local_addr().unwrap());
-        let suppressed: u64 = lines
-            .iter()
-            .map(|l| {
-                l.split("suppressed=")
-                    .nth(1)
-                    .and_then(|v| v.split(' ').next())
-                    .and_then(|v| v.parse::<u64>().ok())
-                    .expect("a count")
-            })
-            .sum();
-        let logged = lines.iter().filter(|l| l.contains("code=")).count() as u64;
+        let (logged, suppressed) = told(&lines);
         assert_eq!(logged + suppressed, sent, "{lines:?}");
     }
     let flood_lines = log.warnings_about_since(mark, flood.socket.local_addr().unwrap());
@@ -869,18 +859,39 @@ fn the_binary_logs_a_misbehaving_peer_once_on_stderr() {
     let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     socket.set_read_timeout(Some(WAIT)).unwrap();
     let junk = with_magic(&step_bytes(1, 0, cruise(0.0)), b"JUNK");
+    let started = std::time::Instant::now();
     for _ in 0..50 {
         socket.send_to(&junk, addr).unwrap();
         let mut buf = [0u8; 2048];
         let (n, _) = socket.recv_from(&mut buf).unwrap();
         assert!(n <= junk.len());
     }
+    let took = started.elapsed();
     let stderr = interrupt(child);
     let me = format!("peer={} ", socket.local_addr().unwrap());
-    let about_me: Vec<&str> = stderr.lines().filter(|l| l.contains("WARN") && l.contains(&me)).collect();
-    assert_eq!(about_me.len(), 2, "{stderr}");
-    assert!(about_me[0].contains("wrong magic") && about_me[1].contains("suppressed=49"), "{stderr}");
+    let about_me: Vec<String> =
+        stderr.lines().filter(|l| l.contains("WARN") && l.contains(&me)).map(String::from).collect();
+    // One line per second of the flood (a quiet machine sends all 50 within the first), and
+    // every datagram told: logged, or counted on a later line.
+    let (logged, suppressed) = told(&about_me);
+    assert!(about_me[0].contains("wrong magic") && logged + suppressed == 50, "{stderr}");
+    assert!(logged <= 1 + took.as_secs(), "{stderr}");
     assert!(!stderr.contains("beyond loopback"), "{stderr}");
+}
+
+/// How many of these log lines are errors logged, and how many more they say were not logged.
+fn told(lines: &[String]) -> (u64, u64) {
+    let suppressed = lines
+        .iter()
+        .map(|l| {
+            l.split("suppressed=")
+                .nth(1)
+                .and_then(|v| v.split(' ').next())
+                .and_then(|v| v.parse::<u64>().ok())
+                .expect("a count")
+        })
+        .sum();
+    (lines.iter().filter(|l| l.contains("code=")).count() as u64, suppressed)
 }
 
 #[test]
