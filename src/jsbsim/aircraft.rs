@@ -1,15 +1,16 @@
 //! The JSBSim aircraft of one configuration, as text: `confN/confN.xml` (metrics, mass balance,
 //! propulsion, the external reactions the bridge drives, the flight controls, the rigid
-//! aerodynamics of Eq 65), its engine and thruster under `confN/Engines/`, the system carrying
-//! the integrator choices under `confN/Systems/`, and the initial condition `confN/cruise.xml` at
-//! the paper's flight condition (the real-time variant, [`super::realtime`], adds JSBSim's own
-//! sockets to the same aircraft). Pure: an [`AircraftModel`] in, file names and contents out;
+//! aerodynamics of Eq 65), its engine and thruster under `confN/Engines/` ([`super::propulsion`]),
+//! the system carrying the integrator choices under `confN/Systems/`, and the initial condition
+//! `confN/cruise.xml` at the paper's flight condition (the real-time variant, [`super::realtime`],
+//! adds JSBSim's own sockets to the same aircraft). Pure: an [`AircraftModel`] in, file names and contents out;
 //! `flexsim gen-aircraft` writes them. The property names other programs use are in
 //! [`property`]; `docs/conventions.md` explains every frame and sign.
 
 use std::path::{Path, PathBuf};
 
 use super::property;
+use super::propulsion::{ENGINE_FILE, THRUSTER_FILE, engine_xml, propulsion, throttle_channel, thruster_xml};
 use super::xml::{Xml, num};
 use crate::model::{AircraftModel, Coef, RIGID_COLUMNS, SURFACES};
 
@@ -22,13 +23,6 @@ pub const ELEVATOR_MAX_DEG: f64 = 20.0;
 pub const AILERON_MAX_DEG: f64 = 20.0;
 pub const RUDDER_MAX_DEG: f64 = 25.0;
 
-/// JSBSim's electric engine delivers `power * throttle` with 745.7 W per hp, and its direct
-/// thruster turns 1 hp into 550 lbf (FGElectric.cpp, FGThruster.h): thrust is exactly linear.
-const JSBSIM_W_PER_HP: f64 = 745.7;
-const JSBSIM_LBF_PER_HP_DIRECT: f64 = 550.0;
-
-const ENGINE_FILE: &str = "flexsim_electric";
-const THRUSTER_FILE: &str = "flexsim_direct";
 /// The system file (without `.xml`, under `confN/Systems/`) the integrator choices ride on.
 const INTEGRATORS_FILE: &str = "flexsim_integrators";
 
@@ -93,11 +87,6 @@ pub(super) fn beside_the_aircraft(model: &AircraftModel, dir: &Path) -> Vec<Airc
             text: integrators_system_xml(model),
         },
     ]
-}
-
-/// The electric power (W) whose direct thruster gives `thrust_n` at full throttle.
-pub fn engine_power_w(thrust_n: f64) -> f64 {
-    thrust_n / units::N_PER_LBF / JSBSIM_LBF_PER_HP_DIRECT * JSBSIM_W_PER_HP
 }
 
 /// What the real-time variant changes: its name, and what it writes at the end (the exchange).
@@ -206,31 +195,6 @@ fn mass_balance(x: &mut Xml, m: &AircraftModel) {
     x.comment("Table 6, structural frame: origin at the nose, x aft, y right, z up.");
     x.triplet("location", &[("name", "CG"), ("unit", "M")], cg_m(m));
     x.close("mass_balance");
-}
-
-fn propulsion(x: &mut Xml, m: &AircraftModel) {
-    let p = &m.propulsion;
-    x.open("propulsion", &[]);
-    x.comment(&format!(
-        "Not from the paper (docs/thrust.md): T = throttle * {} N * (rho / {} kg/m^3)^{} along body x, on the thrust \
-         line z = {} m. The electric engine and direct thruster give power-proportional thrust, exactly linear in \
-         the throttle position; the Throttle channel below sets that position to throttle-cmd times the density lapse.",
-        num(p.max_thrust_n),
-        num(p.rho_ref_kg_m3),
-        num(p.density_exponent),
-        num(p.thrust_line_z_m)
-    ));
-    x.open("engine", &[("file", ENGINE_FILE)]);
-    x.open("thruster", &[("file", THRUSTER_FILE)]);
-    x.triplet("location", &[("unit", "M")], [m.mass.xcg_m, 0.0, p.thrust_line_z_m]);
-    x.open("orient", &[("unit", "DEG")]);
-    for angle in ["roll", "pitch", "yaw"] {
-        x.num(angle, None, 0.0);
-    }
-    x.close("orient");
-    x.close("thruster");
-    x.close("engine");
-    x.close("propulsion");
 }
 
 fn external_reactions(x: &mut Xml, m: &AircraftModel) {
@@ -404,39 +368,6 @@ fn surface_sum(x: &mut Xml, surface: &str, pilot: Option<&str>) {
     }
     x.leaf("input", &[], &property::surface_cmd_rad(surface));
     x.close("summer");
-}
-
-fn throttle_channel(x: &mut Xml, m: &AircraftModel) {
-    let p = &m.propulsion;
-    x.open("channel", &[("name", "Throttle")]);
-    x.comment(&format!(
-        "Thrust lapse (rho / rho_ref)^{} with rho_ref = {} kg/m^3 in slug/ft^3; the engine's throttle position is \
-         the command times the lapse, so thrust-lbs = throttle-cmd * Tmax * lapse and JSBSim's trim still moves \
-         fcs/throttle-cmd-norm.",
-        num(p.density_exponent),
-        num(p.rho_ref_kg_m3)
-    ));
-    x.open("fcs_function", &[("name", property::THRUST_LAPSE)]);
-    x.open("function", &[]);
-    x.open("pow", &[]);
-    x.open("quotient", &[]);
-    x.leaf("property", &[], "atmosphere/rho-slugs_ft3");
-    x.num("value", None, p.rho_ref_kg_m3 / units::KG_M3_PER_SLUG_FT3);
-    x.close("quotient");
-    x.num("value", None, p.density_exponent);
-    x.close("pow");
-    x.close("function");
-    x.close("fcs_function");
-    x.open("fcs_function", &[("name", "fcs/throttle-lapsed-norm")]);
-    x.open("function", &[]);
-    x.open("product", &[]);
-    x.leaf("property", &[], "fcs/throttle-cmd-norm[0]");
-    x.leaf("property", &[], property::THRUST_LAPSE);
-    x.close("product");
-    x.close("function");
-    x.leaf("output", &[], "fcs/throttle-pos-norm[0]");
-    x.close("fcs_function");
-    x.close("channel");
 }
 
 /// What multiplies a Table 4/5 derivative in Eq 65, as JSBSim properties.
@@ -614,27 +545,6 @@ fn product(x: &mut Xml, properties: &[&str]) {
     x.close("product");
 }
 
-fn engine_xml(m: &AircraftModel) -> String {
-    let mut x = Xml::new(m);
-    let p = &m.propulsion;
-    x.comment(&format!(
-        "Full-throttle thrust {} N ({} lbf): power = thrust_lbf / 550 * 745.7 W, JSBSim's direct-thruster conversion.",
-        num(p.max_thrust_n),
-        num(p.max_thrust_n / units::N_PER_LBF)
-    ));
-    x.open("electric_engine", &[("name", "flexsim-thrust")]);
-    x.num("power", Some("WATTS"), engine_power_w(p.max_thrust_n));
-    x.close("electric_engine");
-    x.text
-}
-
-fn thruster_xml(m: &AircraftModel) -> String {
-    let mut x = Xml::new(m);
-    x.comment("A direct thruster: thrust (lbf) is the engine's power (ft lbf/s) as a number.");
-    x.empty("direct", &[("name", "flexsim-direct")]);
-    x.text
-}
-
 /// The paper's Earth: flat, not rotating, gravity g0 = 9.80665 m/s^2. JSBSim's default (WGS84,
 /// rotating) moves the trim alpha by up to 0.04 deg with latitude and heading (gravity 0.3 % to
 /// 0.6 % weaker, Coriolis 2 Omega V = 0.033 m/s^2), more than the paper's tables allow.
@@ -708,11 +618,5 @@ mod tests {
     fn the_papers_altitude_is_32860_ft_in_jsbsims_atmosphere() {
         let h_ft = crate::atmosphere::geometric_from_geopotential_m(10_000.0) / units::M_PER_FT;
         assert!((h_ft - 32_860.09).abs() < 0.01, "{h_ft}");
-    }
-
-    #[test]
-    fn the_engine_power_gives_the_full_throttle_thrust_back() {
-        let lbf = engine_power_w(70_000.0) / JSBSIM_W_PER_HP * JSBSIM_LBF_PER_HP_DIRECT;
-        assert!((lbf * units::N_PER_LBF - 70_000.0).abs() < 1e-9);
     }
 }

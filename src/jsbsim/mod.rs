@@ -6,6 +6,7 @@
 pub mod aircraft;
 pub mod exchange;
 pub mod property;
+mod propulsion;
 pub mod realtime;
 pub mod scripts;
 mod xml;
