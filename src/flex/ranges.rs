@@ -50,13 +50,14 @@ pub struct OutOfRange {
 }
 
 impl Range {
+    /// Whether `value` is finite and within the range.
+    pub fn holds(&self, value: f64) -> bool {
+        value.is_finite() && (self.lo..=self.hi).contains(&value)
+    }
+
     /// `Err` naming `field` unless `value` is finite and within the range.
     pub fn check(&self, field: &str, value: f64) -> Result<(), OutOfRange> {
-        if value.is_finite() && (self.lo..=self.hi).contains(&value) {
-            Ok(())
-        } else {
-            Err(OutOfRange { field: field.to_string(), value, range: *self })
-        }
+        if self.holds(value) { Ok(()) } else { Err(OutOfRange { field: field.to_string(), value, range: *self }) }
     }
 }
 
@@ -116,12 +117,7 @@ impl Input {
 
     /// `Err` unless `value` is finite and within this input's range.
     pub(crate) fn check(self, value: f64) -> Result<f64, InputOutOfRange> {
-        let r = self.range();
-        if value.is_finite() && (r.lo..=r.hi).contains(&value) {
-            Ok(value)
-        } else {
-            Err(InputOutOfRange { input: self, value })
-        }
+        if self.range().holds(value) { Ok(value) } else { Err(InputOutOfRange { input: self, value }) }
     }
 }
 
