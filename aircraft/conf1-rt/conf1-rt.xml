@@ -120,7 +120,7 @@
     <property value="4">simulation/integrator/position/translational</property>
   </system>
   <flight_control name="conf1 surfaces">
-    <!-- Every surface s of Table 5 is fcs/s-rad (radians, the paper's sign) = pilot contribution + fcs/s-cmd-rad (a direct, additive command, default 0, for flexible-mode control studies). No actuator dynamics and no clipping of the sum: the paper models none. -->
+    <!-- Every surface s of Table 5 is fcs/s-rad (radians, the paper's sign) = pilot contribution + fcs/s-act-rad, the actuator's output for the direct, additive command fcs/s-cmd-rad (default 0, what a control law writes: docs/control.md). The pilot path has no actuator and the sum no clipping: the paper models none. A zero command leaves every actuator's output exactly zero. -->
     <property value="0">fcs/dei-cmd-rad</property>
     <property value="0">fcs/deo-cmd-rad</property>
     <property value="0">fcs/dasi-cmd-rad</property>
@@ -129,6 +129,81 @@
     <property value="0">fcs/daao-cmd-rad</property>
     <property value="0">fcs/drl-cmd-rad</property>
     <property value="0">fcs/dru-cmd-rad</property>
+    <channel name="Control-law actuators">
+      <!-- aircraft/actuators.toml: a first-order lag (JSBSim's bilinear form, the one the design model holds), then the rate limit, then the position limit. -->
+      <actuator name="fcs/dei-act-rad">
+        <input>fcs/dei-cmd-rad</input>
+        <lag>80</lag>
+        <rate_limit>1.0471975511965976</rate_limit>
+        <clipto>
+          <min>-0.3490658503988659</min>
+          <max>0.3490658503988659</max>
+        </clipto>
+      </actuator>
+      <actuator name="fcs/deo-act-rad">
+        <input>fcs/deo-cmd-rad</input>
+        <lag>80</lag>
+        <rate_limit>1.0471975511965976</rate_limit>
+        <clipto>
+          <min>-0.3490658503988659</min>
+          <max>0.3490658503988659</max>
+        </clipto>
+      </actuator>
+      <actuator name="fcs/dasi-act-rad">
+        <input>fcs/dasi-cmd-rad</input>
+        <lag>80</lag>
+        <rate_limit>1.0471975511965976</rate_limit>
+        <clipto>
+          <min>-0.3490658503988659</min>
+          <max>0.3490658503988659</max>
+        </clipto>
+      </actuator>
+      <actuator name="fcs/daso-act-rad">
+        <input>fcs/daso-cmd-rad</input>
+        <lag>80</lag>
+        <rate_limit>1.0471975511965976</rate_limit>
+        <clipto>
+          <min>-0.3490658503988659</min>
+          <max>0.3490658503988659</max>
+        </clipto>
+      </actuator>
+      <actuator name="fcs/daai-act-rad">
+        <input>fcs/daai-cmd-rad</input>
+        <lag>80</lag>
+        <rate_limit>1.0471975511965976</rate_limit>
+        <clipto>
+          <min>-0.3490658503988659</min>
+          <max>0.3490658503988659</max>
+        </clipto>
+      </actuator>
+      <actuator name="fcs/daao-act-rad">
+        <input>fcs/daao-cmd-rad</input>
+        <lag>80</lag>
+        <rate_limit>1.0471975511965976</rate_limit>
+        <clipto>
+          <min>-0.3490658503988659</min>
+          <max>0.3490658503988659</max>
+        </clipto>
+      </actuator>
+      <actuator name="fcs/drl-act-rad">
+        <input>fcs/drl-cmd-rad</input>
+        <lag>60</lag>
+        <rate_limit>1.0471975511965976</rate_limit>
+        <clipto>
+          <min>-0.3490658503988659</min>
+          <max>0.3490658503988659</max>
+        </clipto>
+      </actuator>
+      <actuator name="fcs/dru-act-rad">
+        <input>fcs/dru-cmd-rad</input>
+        <lag>60</lag>
+        <rate_limit>1.0471975511965976</rate_limit>
+        <clipto>
+          <min>-0.3490658503988659</min>
+          <max>0.3490658503988659</max>
+        </clipto>
+      </actuator>
+    </channel>
     <channel name="Pitch">
       <summer name="fcs/pitch-pilot-norm">
         <input>fcs/elevator-cmd-norm</input>
@@ -145,11 +220,11 @@
       </pure_gain>
       <summer name="fcs/dei-rad">
         <input>fcs/elevator-pilot-rad</input>
-        <input>fcs/dei-cmd-rad</input>
+        <input>fcs/dei-act-rad</input>
       </summer>
       <summer name="fcs/deo-rad">
         <input>fcs/elevator-pilot-rad</input>
-        <input>fcs/deo-cmd-rad</input>
+        <input>fcs/deo-act-rad</input>
       </summer>
     </channel>
     <channel name="Roll">
@@ -168,11 +243,11 @@
       </pure_gain>
       <summer name="fcs/daai-rad">
         <input>fcs/aileron-pilot-rad</input>
-        <input>fcs/daai-cmd-rad</input>
+        <input>fcs/daai-act-rad</input>
       </summer>
       <summer name="fcs/daao-rad">
         <input>fcs/aileron-pilot-rad</input>
-        <input>fcs/daao-cmd-rad</input>
+        <input>fcs/daao-act-rad</input>
       </summer>
     </channel>
     <channel name="Yaw">
@@ -191,20 +266,20 @@
       </pure_gain>
       <summer name="fcs/drl-rad">
         <input>fcs/rudder-pilot-rad</input>
-        <input>fcs/drl-cmd-rad</input>
+        <input>fcs/drl-act-rad</input>
       </summer>
       <summer name="fcs/dru-rad">
         <input>fcs/rudder-pilot-rad</input>
-        <input>fcs/dru-cmd-rad</input>
+        <input>fcs/dru-act-rad</input>
       </summer>
     </channel>
     <channel name="Symmetric ailerons">
       <!-- dasi, daso have no pilot command (neutral in the paper's trim): direct command only. -->
       <summer name="fcs/dasi-rad">
-        <input>fcs/dasi-cmd-rad</input>
+        <input>fcs/dasi-act-rad</input>
       </summer>
       <summer name="fcs/daso-rad">
-        <input>fcs/daso-cmd-rad</input>
+        <input>fcs/daso-act-rad</input>
       </summer>
     </channel>
     <channel name="Throttle">

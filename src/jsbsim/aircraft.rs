@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use super::property;
 use super::propulsion::{ENGINE_FILE, THRUSTER_FILE, engine_xml, propulsion, throttle_channel, thruster_xml};
 use super::xml::{Xml, num};
+use crate::control::actuator::Actuators;
 use crate::model::{AircraftModel, Coef, RIGID_COLUMNS, SURFACES};
 
 /// Exact unit conversions (international foot and pound). JSBSim's own `unit=` table is rounded
@@ -68,9 +69,12 @@ pub struct AircraftFile {
 }
 
 /// Every file of one configuration.
-pub fn generate(model: &AircraftModel) -> Vec<AircraftFile> {
+pub fn generate(model: &AircraftModel, actuators: &Actuators) -> Vec<AircraftFile> {
     let dir = PathBuf::from("aircraft").join(&model.name);
-    let main = AircraftFile { relative_path: dir.join(format!("{}.xml", model.name)), text: aircraft_xml(model, None) };
+    let main = AircraftFile {
+        relative_path: dir.join(format!("{}.xml", model.name)),
+        text: aircraft_xml(model, actuators, None),
+    };
     std::iter::once(main).chain(beside_the_aircraft(model, &dir)).collect()
 }
 
@@ -94,7 +98,7 @@ pub(super) type Variant<'a> = (&'a str, &'a dyn Fn(&mut Xml));
 
 /// The aircraft; with `realtime`, the real-time variant, identical but for its name, the
 /// description and the exchange at the end.
-pub(super) fn aircraft_xml(m: &AircraftModel, realtime: Option<Variant>) -> String {
+pub(super) fn aircraft_xml(m: &AircraftModel, actuators: &Actuators, realtime: Option<Variant>) -> String {
     let mut x = Xml::new(m);
     let name = match realtime {
         Some((name, _)) => name.to_string(),
@@ -112,7 +116,7 @@ pub(super) fn aircraft_xml(m: &AircraftModel, realtime: Option<Variant>) -> Stri
     propulsion(&mut x, m);
     external_reactions(&mut x, m);
     integrators(&mut x);
-    flight_control(&mut x, m);
+    flight_control(&mut x, m, actuators);
     aerodynamics(&mut x, m);
     if let Some((_, exchange)) = realtime {
         exchange(&mut x);
@@ -264,16 +268,34 @@ const PILOT_CHANNELS: [PilotChannel; 3] = [
     },
 ];
 
-fn flight_control(x: &mut Xml, m: &AircraftModel) {
+fn flight_control(x: &mut Xml, m: &AircraftModel, actuators: &Actuators) {
     x.open("flight_control", &[("name", &format!("{} surfaces", m.name))]);
     x.comment(
-        "Every surface s of Table 5 is fcs/s-rad (radians, the paper's sign) = pilot contribution + fcs/s-cmd-rad \
-         (a direct, additive command, default 0, for flexible-mode control studies). No actuator dynamics and no \
-         clipping of the sum: the paper models none.",
+        "Every surface s of Table 5 is fcs/s-rad (radians, the paper's sign) = pilot contribution + fcs/s-act-rad, \
+         the actuator's output for the direct, additive command fcs/s-cmd-rad (default 0, what a control law writes: \
+         docs/control.md). The pilot path has no actuator and the sum no clipping: the paper models none. A zero \
+         command leaves every actuator's output exactly zero.",
     );
     for s in SURFACES {
         x.leaf("property", &[("value", "0")], &property::surface_cmd_rad(s));
     }
+    x.open("channel", &[("name", "Control-law actuators")]);
+    x.comment(
+        "aircraft/actuators.toml: a first-order lag (JSBSim's bilinear form, the one the design model holds), then \
+         the rate limit, then the position limit.",
+    );
+    for (s, a) in SURFACES.iter().zip(&actuators.0) {
+        x.open("actuator", &[("name", &property::surface_act_rad(s))]);
+        x.leaf("input", &[], &property::surface_cmd_rad(s));
+        x.num("lag", None, a.lag_rad_s);
+        x.num("rate_limit", None, a.rate_limit_deg_s.to_radians());
+        x.open("clipto", &[]);
+        x.num("min", None, -a.limit_deg.to_radians());
+        x.num("max", None, a.limit_deg.to_radians());
+        x.close("clipto");
+        x.close("actuator");
+    }
+    x.close("channel");
     for c in &PILOT_CHANNELS {
         x.open("channel", &[("name", c.name)]);
         x.open("summer", &[("name", c.sum)]);
@@ -366,7 +388,7 @@ fn surface_sum(x: &mut Xml, surface: &str, pilot: Option<&str>) {
     if let Some(p) = pilot {
         x.leaf("input", &[], p);
     }
-    x.leaf("input", &[], &property::surface_cmd_rad(surface));
+    x.leaf("input", &[], &property::surface_act_rad(surface));
     x.close("summer");
 }
 

@@ -36,7 +36,8 @@ pub fn body_accel_extrapolated_ft_s2(axis: &str) -> String {
 /// The airspeed rate (ft/s^2) from the extrapolated accelerations, for beta_dot.
 pub const VT_DOT_FT_S2: &str = "aero/flexsim/vtdot-ft_sec2";
 
-/// The deflection of a surface of Table 5 (rad, the paper's sign): pilot plus direct command.
+/// The deflection of a surface of Table 5 (rad, the paper's sign): pilot plus the actuator's
+/// output.
 pub fn surface_rad(surface: &str) -> String {
     format!("fcs/{surface}-rad")
 }
@@ -44,4 +45,10 @@ pub fn surface_rad(surface: &str) -> String {
 /// The direct, additive command of a surface (rad, the paper's sign, default 0).
 pub fn surface_cmd_rad(surface: &str) -> String {
     format!("fcs/{surface}-cmd-rad")
+}
+
+/// The output of a surface's control-law actuator (rad): [`surface_cmd_rad`] lagged, rate- and
+/// position-limited (aircraft/actuators.toml).
+pub fn surface_act_rad(surface: &str) -> String {
+    format!("fcs/{surface}-act-rad")
 }

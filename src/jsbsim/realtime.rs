@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use super::aircraft::{AircraftFile, aircraft_xml, beside_the_aircraft};
 use super::exchange;
 use super::xml::Xml;
+use crate::control::actuator::Actuators;
 use crate::model::AircraftModel;
 
 /// Where the real-time variant's sockets point (docs/protocol.md, "The native JSBSim exchange").
@@ -37,12 +38,12 @@ pub fn native_name(model: &AircraftModel) -> String {
 
 /// The real-time variant `aircraft/confN-rt/`: the aircraft with its sockets, its engine, initial
 /// condition and integrator system (the same as confN's), and `confN-rt-set.xml` for FlightGear.
-pub fn generate_native(model: &AircraftModel, sockets: &NativeSockets) -> Vec<AircraftFile> {
+pub fn generate_native(model: &AircraftModel, actuators: &Actuators, sockets: &NativeSockets) -> Vec<AircraftFile> {
     let name = native_name(model);
     let dir = PathBuf::from("aircraft").join(&name);
     let main = AircraftFile {
         relative_path: dir.join(format!("{name}.xml")),
-        text: aircraft_xml(model, Some((&name, &|x: &mut Xml| native_exchange(x, model, sockets)))),
+        text: aircraft_xml(model, actuators, Some((&name, &|x: &mut Xml| native_exchange(x, model, sockets)))),
     };
     let set =
         AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) };

@@ -51,6 +51,16 @@ pub struct Evaluation {
 }
 
 impl<'a> CoupledModel<'a> {
+    /// The reference model as a JSBSim run needs it: thrust along body x in every equation (JSBSim
+    /// is a full 6-DOF model: thrust enters the alpha equation there), and the geometric altitude
+    /// JSBSim flies, the air at its geopotential altitude.
+    pub fn as_jsbsim_flies(model: &'a AircraftModel, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
+        let mut coupled = CoupledModel::new(model, zeta, level)?;
+        coupled.thrust = ThrustCoupling::BodyAxis;
+        coupled.altitude = Altitude::Geometric;
+        Ok(coupled)
+    }
+
     pub fn new(model: &'a AircraftModel, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
         crate::flex::check_damping(model, &zeta)?;
         Ok(CoupledModel { model, zeta, level, thrust: ThrustCoupling::Paper, altitude: Altitude::Geopotential })

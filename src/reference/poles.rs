@@ -14,7 +14,7 @@ pub enum PoleError {
 }
 
 /// One eigenvalue (1/s) with what it is.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Pole {
     pub re: f64,
     pub im: f64,
@@ -44,6 +44,10 @@ enum Group {
     Lateral,
     Flexible(usize),
     Lag,
+    Actuator,
+    /// A control law's own states (`est_*`, its estimates; `ctl_*`): a pole whose eigenvector
+    /// lies mostly there is the law's filter, not a mode of the aircraft.
+    Filter,
 }
 
 fn group_of(state: &str) -> Option<Group> {
@@ -51,6 +55,8 @@ fn group_of(state: &str) -> Option<Group> {
         "V" | "alpha" | "q" | "theta" | "h" => Some(Group::Longitudinal),
         "beta" | "p" | "r" | "phi" | "psi" => Some(Group::Lateral),
         s if s.starts_with("lag") => Some(Group::Lag),
+        s if s.starts_with("est_") || s.starts_with("ctl_") => Some(Group::Filter),
+        s if s.starts_with("act_") || s.starts_with("cmd_prev_") => Some(Group::Actuator),
         s => s
             .strip_prefix("eta_dot")
             .or_else(|| s.strip_prefix("eta"))
@@ -62,28 +68,51 @@ fn group_of(state: &str) -> Option<Group> {
 /// All eigenvalues of `lin.a`, labelled: short period, phugoid, height, dutch roll, roll,
 /// spiral, flexible mode i, lag.
 pub fn poles(lin: &LinearModel) -> Result<Vec<Pole>, PoleError> {
-    let a = &lin.a;
+    let names: Vec<&str> = lin.states.iter().map(|s| s.name.as_str()).collect();
+    labelled(&lin.a, &names, |v| v)
+}
+
+/// The eigenvalues of a discrete-time state matrix `a` (one step of `dt_s`) as s-plane poles,
+/// s = ln(z) / dt, labelled as [`poles`] does by the states named in `names` (a name that is
+/// no state of the airframe's, an actuator's `act_*` or `cmd_prev_*`, counts as an actuator).
+pub fn discrete_poles(a: &DMatrix<f64>, names: &[&str], dt_s: f64) -> Result<Vec<Pole>, PoleError> {
+    labelled(a, names, |z| {
+        // A pole at z = 0 (a pure delay, a deadbeat state) is placed at the smallest positive
+        // double's logarithm: far left, and finite.
+        let z = if z.norm() == 0.0 { Complex::new(f64::MIN_POSITIVE, 0.0) } else { z };
+        z.ln() / dt_s
+    })
+}
+
+fn labelled(
+    a: &DMatrix<f64>,
+    names: &[&str],
+    to_s: impl Fn(Complex<f64>) -> Complex<f64>,
+) -> Result<Vec<Pole>, PoleError> {
     let n = a.nrows();
     let schur = nalgebra::Schur::try_new(a.clone(), 1e-14, 10_000).ok_or(PoleError::NoConvergence(n))?;
-    let mut values: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
-    values.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
-    let groups: Vec<Option<Group>> = lin.states.iter().map(|s| group_of(&s.name)).collect();
+    let mut values: Vec<(Complex<f64>, Complex<f64>)> =
+        schur.complex_eigenvalues().iter().map(|v| (*v, to_s(*v))).collect();
+    values.sort_by(|(_, x), (_, y)| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
+    let groups: Vec<Option<Group>> = names.iter().map(|s| group_of(s)).collect();
 
-    // One of each conjugate pair is classified; its twin takes the same label.
-    let upper: Vec<(Complex<f64>, Group)> =
-        values.iter().filter(|v| v.im >= 0.0).map(|v| (*v, dominant_group(a, *v, &groups))).collect();
-    let labels = name_rigid_modes(&upper);
+    // One of each conjugate pair is classified; its twin takes the same label. Pairs are those of
+    // the matrix's eigenvalues: a negative real z maps to one pole at the Nyquist frequency.
+    let upper: Vec<(Complex<f64>, Complex<f64>, Group)> =
+        values.iter().filter(|(e, _)| e.im >= 0.0).map(|(e, v)| (*e, *v, dominant_group(a, *e, &groups))).collect();
+    let classified: Vec<(Complex<f64>, Group)> = upper.iter().map(|(_, v, g)| (*v, *g)).collect();
+    let labels = name_rigid_modes(&classified, names.contains(&"h"));
     let mut out = Vec::with_capacity(n);
-    for (v, label) in upper.iter().map(|(v, _)| v).zip(labels) {
+    for ((e, v, _), label) in upper.iter().zip(labels) {
         out.push(Pole { re: v.re, im: v.im, label: label.clone() });
-        if v.im > 0.0 {
+        if e.im > 0.0 {
             out.push(Pole { re: v.re, im: -v.im, label });
         }
     }
     Ok(out)
 }
 
-fn name_rigid_modes(upper: &[(Complex<f64>, Group)]) -> Vec<String> {
+fn name_rigid_modes(upper: &[(Complex<f64>, Group)], has_height: bool) -> Vec<String> {
     let oscillatory = |g: Group| -> Vec<usize> {
         let mut idx: Vec<usize> = (0..upper.len()).filter(|i| upper[*i].1 == g && upper[*i].0.im > 0.0).collect();
         idx.sort_by(|i, j| upper[*j].0.norm().total_cmp(&upper[*i].0.norm()));
@@ -101,12 +130,14 @@ fn name_rigid_modes(upper: &[(Complex<f64>, Group)]) -> Vec<String> {
             Group::Lateral => "lateral".to_string(),
             Group::Flexible(i) => format!("flexible mode {i}"),
             Group::Lag => "lag".to_string(),
+            Group::Actuator => "actuator".to_string(),
+            Group::Filter => "filter".to_string(),
         })
         .collect();
     for (i, name) in oscillatory(Group::Longitudinal).into_iter().zip(["short period", "phugoid"]) {
         labels[i] = name.into();
     }
-    if let Some(i) = real(Group::Longitudinal).into_iter().last() {
+    if let Some(i) = real(Group::Longitudinal).into_iter().last().filter(|_| has_height) {
         labels[i] = "height".into();
     }
     if let Some(i) = oscillatory(Group::Lateral).into_iter().next() {
@@ -122,17 +153,23 @@ fn name_rigid_modes(upper: &[(Complex<f64>, Group)]) -> Vec<String> {
     labels
 }
 
-/// The state group with the largest participation in the mode of eigenvalue `lambda`.
+/// The state group with the largest participation in the mode of eigenvalue `lambda`; the
+/// [`Group::Filter`] when most of the mode's right eigenvector lies in a law's states.
 fn dominant_group(a: &DMatrix<f64>, lambda: Complex<f64>, groups: &[Option<Group>]) -> Group {
     let right = inverse_iteration(a, lambda);
+    let in_filter: f64 =
+        groups.iter().zip(right.iter()).filter(|(g, _)| **g == Some(Group::Filter)).map(|(_, v)| v.norm_sqr()).sum();
+    if in_filter > 0.5 * right.norm_squared() {
+        return Group::Filter;
+    }
     let left = inverse_iteration(&a.transpose(), lambda);
     let mut best: Vec<(Group, f64)> = Vec::new();
     for (k, g) in groups.iter().enumerate() {
-        let Some(g) = g else { continue };
+        let Some(g) = g.filter(|g| *g != Group::Filter) else { continue };
         let p = (right[k] * left[k]).norm();
-        match best.iter_mut().find(|(bg, _)| bg == g) {
+        match best.iter_mut().find(|(bg, _)| *bg == g) {
             Some((_, s)) => *s += p,
-            None => best.push((*g, p)),
+            None => best.push((g, p)),
         }
     }
     best.into_iter().max_by(|x, y| x.1.total_cmp(&y.1)).map(|(g, _)| g).unwrap_or(Group::Lag)

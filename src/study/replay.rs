@@ -10,7 +10,7 @@
 use nalgebra::DVector;
 
 use crate::flex::{FlexError, Level};
-use crate::model::{AircraftModel, SURFACES};
+use crate::model::SURFACES;
 use crate::reference::coupled::{CoupledModel, Evaluation};
 use crate::reference::rigid::{Controls, RigidState};
 
@@ -81,16 +81,6 @@ impl Recording {
     fn n_modes(&self) -> usize {
         (1..).take_while(|i| self.has_column(&format!("eta{i}"))).count()
     }
-}
-
-/// The reference model as a JSBSim run needs it: thrust along body x in every equation (JSBSim
-/// is a full 6-DOF model: thrust enters the alpha equation there), and the geometric altitude
-/// JSBSim flies, the air at its geopotential altitude.
-pub fn jsbsim_reference(model: &AircraftModel, zeta: Vec<f64>, level: Level) -> Result<CoupledModel<'_>, FlexError> {
-    let mut coupled = CoupledModel::new(model, zeta, level)?;
-    coupled.thrust = crate::reference::rigid::ThrustCoupling::BodyAxis;
-    coupled.altitude = crate::reference::coupled::Altitude::Geometric;
-    Ok(coupled)
 }
 
 /// A peak excursion at or below this, in the state's SI unit (rad, m, m/s, rad/s, g, modal

@@ -20,14 +20,18 @@ fn models() -> Vec<AircraftModel> {
     names.iter().map(|n| AircraftModel::load_named(&dir, n).unwrap()).collect()
 }
 
+fn actuators() -> flexsim::control::actuator::Actuators {
+    flexsim::control::actuator::Actuators::load(&aircraft_dir()).unwrap()
+}
+
 fn files() -> Vec<AircraftFile> {
     models()
         .iter()
         .flat_map(|m| {
-            aircraft::generate(m)
+            aircraft::generate(m, &actuators())
                 .into_iter()
                 .chain(flexsim::jsbsim::scripts::scripts(m))
-                .chain(realtime::generate_native(m, &NativeSockets::default()))
+                .chain(realtime::generate_native(m, &actuators(), &NativeSockets::default()))
                 .chain(flexsim::jsbsim::scripts::native_scripts(m).unwrap())
         })
         .collect()
@@ -94,7 +98,7 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
     for m in models() {
         let plain = aircraft_doc_text(&m);
         let sockets = NativeSockets { listener_host: "10.0.0.7".into(), state_port: 6001, loads_port: 6002 };
-        let files = realtime::generate_native(&m, &sockets);
+        let files = realtime::generate_native(&m, &actuators(), &sockets);
         let rt = &files[0].text;
         assert!(files[0].relative_path.ends_with(format!("{0}-rt/{0}-rt.xml", m.name)));
         // Without its exchange block and under the plain name, only the description differs.
@@ -127,7 +131,7 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
             (Some("QTJSBSIM"), Some("6002"), Some("120"))
         );
         // The engine, the initial condition and the integrator system are the plain aircraft's.
-        let plain_files = aircraft::generate(&m);
+        let plain_files = aircraft::generate(&m, &actuators());
         assert_eq!(plain_files.len(), 5);
         for k in 1..5 {
             assert_eq!(files[k].text, plain_files[k].text);
@@ -143,7 +147,11 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
 }
 
 fn aircraft_doc_text(m: &AircraftModel) -> String {
-    aircraft::generate(m).into_iter().find(|f| f.relative_path.ends_with(format!("{}.xml", m.name))).unwrap().text
+    aircraft::generate(m, &actuators())
+        .into_iter()
+        .find(|f| f.relative_path.ends_with(format!("{}.xml", m.name)))
+        .unwrap()
+        .text
 }
 
 /// Text of the first child element named `tag`.
@@ -328,7 +336,7 @@ fn the_aircraft_carry_the_second_order_fixes() {
             aircraft::INTEGRATORS.iter().map(|(p, i)| (*p, (*i as u8).to_string())).collect();
         assert_eq!(set, table.iter().map(|(p, v)| (*p, v.as_str())).collect::<Vec<_>>());
         assert!(table.iter().all(|(_, v)| v == "4"), "Adams-Bashforth 3 everywhere: {table:?}");
-        let file = aircraft::generate(&m)
+        let file = aircraft::generate(&m, &actuators())
             .into_iter()
             .find(|f| f.relative_path.ends_with("Systems/flexsim_integrators.xml"))
             .unwrap();

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use flexsim::control::design::Objective;
 use flexsim::flex::Level;
 use flexsim::reference::analysis::DampingChoice;
 use flexsim::reference::rigid::ThrustCoupling;
@@ -83,8 +84,12 @@ pub enum Command {
     Trim(TrimArgs),
     /// Flies a JSBSim script in lockstep with the flexible model and writes its time history.
     Fly(FlyArgs),
-    /// Poles of the linearized coupled model at trim, beside Table 11 (or 12).
+    /// Poles of the linearized coupled model at trim, beside Table 11 (or 12); with --control, the
+    /// closed loop's, its pole map and its robustness.
     Modes(ModesArgs),
+    /// Control studies: design a feedback law on the linear model (docs/control.md).
+    #[command(subcommand)]
+    Control(ControlCommand),
     /// The README's results: trim and poles of every configuration beside Tables 10-12 (Markdown).
     Results,
     /// Flies a script rigid, quasi-static and dynamic: three CSVs, a figure and a summary.
@@ -175,6 +180,49 @@ pub struct FlyArgs {
 pub struct ModesArgs {
     #[command(flatten)]
     pub args: ConfArgs,
+    /// A law from `flexsim control design`: the closed loop's poles (on the law's design model),
+    /// its robustness, and a pole map PNG beside the law.
+    #[arg(long, value_name = "LAW.json")]
+    pub control: Option<PathBuf>,
+}
+
+/// `flexsim control ...`.
+#[derive(Subcommand)]
+pub enum ControlCommand {
+    /// Designs a feedback law on the linear model at trim (with the actuators, at the frame rate)
+    /// and writes it as LAW.json: its measurements, commands, matrices and closed-loop poles.
+    Design(ControlDesignArgs),
+}
+
+/// The arguments of `flexsim control design`.
+#[derive(clap::Args)]
+pub struct ControlDesignArgs {
+    /// Configuration: conf1, conf2 or conf3.
+    #[arg(long)]
+    pub conf: String,
+    /// Generalized dampings: stable (section IV), flutter (conf1's Table 12 case) or z1,z2,...
+    #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
+    pub damping: DampingChoice,
+    /// What the law is for: flutter-suppression (damp every flexible mode) or gust-alleviation
+    /// (hold the first wing bending mode).
+    #[arg(long, value_parser = clap::value_parser!(Objective))]
+    pub objective: Objective,
+    /// The surfaces it commands (default: all eight for flutter-suppression, dei,deo,dasi,daso
+    /// for gust-alleviation).
+    #[arg(long, value_delimiter = ',')]
+    pub surfaces: Option<Vec<String>>,
+    /// The frame rate the law runs at: the script's (the generated scripts run at 120 Hz).
+    #[arg(long, default_value_t = 120.0)]
+    pub rate_hz: f64,
+    /// Where to write the law.
+    #[arg(long, value_name = "LAW.json")]
+    pub out: PathBuf,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// The Python with SciPy (default: $FLEXSIM_PYTHON, else .venv/bin/python).
+    #[arg(long)]
+    pub python: Option<PathBuf>,
 }
 
 /// The arguments of `flexsim compare`.

@@ -59,14 +59,15 @@ pub fn gen_aircraft(dir: &Path, out: &Path, sockets: &flexsim::jsbsim::realtime:
             dir.display()
         );
     }
+    let actuators = flexsim::control::actuator::Actuators::load(dir)?;
     for conf in confs {
         let m = AircraftModel::load_named(dir, &conf).with_context(|| format!("loading {conf}"))?;
         let native = flexsim::jsbsim::scripts::native_scripts(&m)
             .with_context(|| format!("the coupled trim of {conf} for its real-time scripts"))?;
-        let files = flexsim::jsbsim::aircraft::generate(&m)
+        let files = flexsim::jsbsim::aircraft::generate(&m, &actuators)
             .into_iter()
             .chain(flexsim::jsbsim::scripts::scripts(&m))
-            .chain(flexsim::jsbsim::realtime::generate_native(&m, sockets))
+            .chain(flexsim::jsbsim::realtime::generate_native(&m, &actuators, sockets))
             .chain(native);
         for f in files {
             let path = out.join(&f.relative_path);

@@ -117,6 +117,26 @@ impl CacheArgs {
 /// Bounds a session's memory at some 1 MB (conf3).
 const MAX_CACHED_FLOWS: usize = 64;
 
+/// The JSBSim root (holding aircraft/ and scripts/) and the project's Python: an explicit
+/// interpreter, else $FLEXSIM_PYTHON, else the root's venv.
+pub fn find_python(aircraft_dir: &Path, python: Option<PathBuf>) -> Result<(PathBuf, PathBuf)> {
+    let root = aircraft_dir.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+    let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
+    let root = root.canonicalize().with_context(|| format!("the JSBSim root {} does not exist", root.display()))?;
+    let python = python
+        .or_else(|| std::env::var_os("FLEXSIM_PYTHON").map(PathBuf::from))
+        .unwrap_or_else(|| root.join(".venv/bin/python"));
+    if !python.exists() {
+        bail!(
+            "no Python with jsbsim at {}: run `make venv` in {} (it creates .venv from bridge/requirements.txt), \
+                or pass --python",
+            python.display(),
+            root.display()
+        );
+    }
+    Ok((root, python))
+}
+
 /// Where the bridge runs: the JSBSim root (holding aircraft/ and scripts/), its Python, and how
 /// both ends wait.
 pub struct BridgeSetup {
@@ -131,20 +151,7 @@ impl BridgeSetup {
     pub fn find(aircraft_dir: &Path, args: BridgeArgs) -> Result<Self> {
         let BridgeArgs { python, idle, cache } = args;
         let cache = cache.tolerance()?;
-        let root = aircraft_dir.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
-        let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
-        let root = root.canonicalize().with_context(|| format!("the JSBSim root {} does not exist", root.display()))?;
-        let python = python
-            .or_else(|| std::env::var_os("FLEXSIM_PYTHON").map(PathBuf::from))
-            .unwrap_or_else(|| root.join(".venv/bin/python"));
-        if !python.exists() {
-            bail!(
-                "no Python with jsbsim at {}: run `make venv` in {} (it creates .venv from bridge/requirements.txt), \
-                    or pass --python",
-                python.display(),
-                root.display()
-            );
-        }
+        let (root, python) = find_python(aircraft_dir, python)?;
         Ok(BridgeSetup { root, python, idle, cache })
     }
 

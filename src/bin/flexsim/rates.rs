@@ -8,8 +8,9 @@ use anyhow::{Context, Result};
 
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
+use flexsim::reference::coupled::CoupledModel;
 use flexsim::study::convergence::Convergence;
-use flexsim::study::replay::{Recording, StateComparison, jsbsim_reference, replay};
+use flexsim::study::replay::{Recording, StateComparison, replay};
 
 use crate::fly::{BridgeSetup, FlyOptions};
 
@@ -54,7 +55,7 @@ pub fn convergence(aircraft_dir: &Path, bridge: &BridgeSetup, plan: &Plan, out: 
                 )?;
                 replays.push(scope.spawn(move || -> Result<Vec<StateComparison>> {
                     let text = std::fs::read_to_string(&csv).with_context(|| format!("reading {}", csv.display()))?;
-                    let coupled = jsbsim_reference(m, m.damping_stable.clone(), plan.level)?;
+                    let coupled = CoupledModel::as_jsbsim_flies(m, m.damping_stable.clone(), plan.level)?;
                     replay(&coupled, &Recording::parse(&text)?).with_context(|| format!("replaying {}", csv.display()))
                 }));
             }

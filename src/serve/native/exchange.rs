@@ -658,7 +658,15 @@ mod tests {
     #[test]
     fn the_generated_aircraft_sends_and_reads_these_layouts() {
         let m = model("conf2");
-        let files = crate::jsbsim::realtime::generate_native(&m, &crate::jsbsim::realtime::NativeSockets::default());
+        let actuators = crate::control::actuator::Actuators::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"),
+        )
+        .unwrap();
+        let files = crate::jsbsim::realtime::generate_native(
+            &m,
+            &actuators,
+            &crate::jsbsim::realtime::NativeSockets::default(),
+        );
         let doc = roxmltree::Document::parse(&files[0].text).unwrap();
         let element = |tag: &str| doc.root_element().children().find(|c| c.has_tag_name(tag)).unwrap();
         let output = element("output");

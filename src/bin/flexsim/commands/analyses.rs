@@ -65,7 +65,10 @@ pub fn trim(dir: PathBuf, a: TrimArgs) -> Result<()> {
 }
 
 pub fn modes(dir: PathBuf, a: ModesArgs) -> Result<()> {
-    let ModesArgs { args } = a;
+    let ModesArgs { args, control } = a;
+    if let Some(law) = control {
+        return super::control::modes(&dir, &args.conf, &args.damping, &law, args.json);
+    }
     let m = load(&dir, &args.conf)?;
     let c = coupled(&m, &args, Level::Dynamic)?;
     let a = analyse(&c)?;
@@ -107,7 +110,7 @@ pub fn replay(dir: PathBuf, a: ReplayArgs) -> Result<()> {
     let text = std::fs::read_to_string(&csv).with_context(|| format!("reading the recording {}", csv.display()))?;
     let rec = flexsim::study::replay::Recording::parse(&text)
         .with_context(|| format!("reading the recording {}", csv.display()))?;
-    let coupled = flexsim::study::replay::jsbsim_reference(&m, zeta, level.into())?;
+    let coupled = flexsim::reference::coupled::CoupledModel::as_jsbsim_flies(&m, zeta, level.into())?;
     let result =
         flexsim::study::replay::replay(&coupled, &rec).with_context(|| format!("replaying {}", csv.display()))?;
     let worst = flexsim::study::replay::worst(&result);

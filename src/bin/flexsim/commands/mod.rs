@@ -9,6 +9,7 @@ use flexsim::model::AircraftModel;
 use crate::args::{Cli, Command};
 
 mod analyses;
+mod control;
 mod runs;
 mod serving;
 mod tools;
@@ -21,6 +22,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Trim(a) => analyses::trim(dir, a),
         Command::Fly(a) => runs::fly(dir, a),
         Command::Modes(a) => analyses::modes(dir, a),
+        Command::Control(c) => control::run(dir, c),
         Command::Results => analyses::results(dir),
         Command::Compare(a) => runs::compare(dir, a),
         Command::Convergence(a) => runs::convergence(dir, a),

@@ -1,0 +1,176 @@
+//! `flexsim control design` and `flexsim modes --control`: the law's design and its closed loop.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use anyhow::{Context, Result, bail};
+use nalgebra::DMatrix;
+
+use flexsim::control::actuator::Actuators;
+use flexsim::control::closed_loop::{self, Perturbation};
+use flexsim::control::design::{Objective, Riccati};
+use flexsim::control::law::Law;
+use flexsim::control::plant::DesignPlant;
+use flexsim::control::summary::{self, Summary};
+use flexsim::control::{Request, design_plant, make_law};
+use flexsim::reference::analysis::DampingChoice;
+use flexsim::reference::poles::Pole;
+
+use super::{load, print_json};
+use crate::args::{ControlCommand, ControlDesignArgs};
+use crate::fly::find_python;
+
+pub fn run(dir: PathBuf, c: ControlCommand) -> Result<()> {
+    match c {
+        ControlCommand::Design(a) => design(dir, a),
+    }
+}
+
+/// SciPy's Riccati solver in the project's Python (bridge/flexbridge/riccati.py).
+struct SciPy {
+    root: PathBuf,
+    python: PathBuf,
+}
+
+impl Riccati for SciPy {
+    fn dare(
+        &self,
+        a: &DMatrix<f64>,
+        b: &DMatrix<f64>,
+        q: &DMatrix<f64>,
+        r: &DMatrix<f64>,
+    ) -> Result<DMatrix<f64>, String> {
+        let rows = |m: &DMatrix<f64>| m.row_iter().map(|r| r.iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>();
+        let problem = serde_json::json!({ "a": rows(a), "b": rows(b), "q": rows(q), "r": rows(r) }).to_string();
+        let mut child = Command::new(&self.python)
+            .args(["-m", "flexbridge.riccati"])
+            .env("PYTHONPATH", self.root.join("bridge"))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|e| format!("starting {}: {e}", self.python.display()))?;
+        child
+            .stdin
+            .take()
+            .expect("piped")
+            .write_all(problem.as_bytes())
+            .map_err(|e| format!("writing to {}: {e}", self.python.display()))?;
+        let out = child.wait_with_output().map_err(|e| e.to_string())?;
+        if !out.status.success() {
+            return Err(format!(
+                "{} -m flexbridge.riccati failed ({}): is SciPy installed? `make venv` installs bridge/requirements.txt",
+                self.python.display(),
+                out.status
+            ));
+        }
+        let reply: serde_json::Value = serde_json::from_slice(&out.stdout).map_err(|e| format!("its reply: {e}"))?;
+        if let Some(e) = reply.get("error") {
+            return Err(e.as_str().unwrap_or("no message").to_string());
+        }
+        let x: Vec<Vec<f64>> =
+            serde_json::from_value(reply["x"].clone()).map_err(|e| format!("its solution is not a matrix: {e}"))?;
+        let n = a.nrows();
+        if x.len() != n || x.iter().any(|r| r.len() != n) {
+            return Err(format!("its solution is not {n} x {n}"));
+        }
+        Ok(DMatrix::from_fn(n, n, |i, j| x[i][j]))
+    }
+}
+
+fn design(dir: PathBuf, a: ControlDesignArgs) -> Result<()> {
+    let m = load(&dir, &a.conf)?;
+    let dampings = a.damping.resolve(&m)?;
+    if !(a.rate_hz.is_finite() && (10.0..=2000.0).contains(&a.rate_hz)) {
+        bail!("--rate-hz {}: give the script's frame rate, 10 to 2000 Hz", a.rate_hz);
+    }
+    let surfaces = a.surfaces.clone().unwrap_or_else(|| default_surfaces(a.objective));
+    let actuators = Actuators::load(&dir)?;
+    let (root, python) = find_python(&dir, a.python.clone())?;
+    let req = Request { dampings, objective: a.objective, surfaces, dt_s: 1.0 / a.rate_hz };
+    let (law, plant) = make_law(&m, &actuators, &req, &SciPy { root, python })
+        .with_context(|| format!("designing a {} law for {}", a.objective.name(), m.name))?;
+    let text = serde_json::to_string_pretty(&law.file)?;
+    std::fs::write(&a.out, text + "\n").with_context(|| format!("writing {}", a.out.display()))?;
+    let s = analyse(&plant, &law)?;
+    if a.json {
+        print_json(&serde_json::json!({ "law": a.out, "summary": s }))?;
+    } else {
+        println!(
+            "{}: {} law on {} at {} Hz, dampings {:?} -> {}",
+            m.name,
+            a.objective.name(),
+            law.surface_names().join(","),
+            a.rate_hz,
+            law.file.condition.dampings,
+            a.out.display()
+        );
+        print!("{}", summary::table(&law.file.open_loop_poles, &law.file.closed_loop_poles, &s));
+    }
+    Ok(())
+}
+
+fn default_surfaces(o: Objective) -> Vec<String> {
+    let names: &[&str] = match o {
+        Objective::FlutterSuppression => &flexsim::model::SURFACES,
+        Objective::GustAlleviation => &["dei", "deo", "dasi", "daso"],
+    };
+    names.iter().map(|s| s.to_string()).collect()
+}
+
+fn analyse(plant: &DesignPlant, law: &Law) -> Result<Summary> {
+    let nominal = Perturbation { gains: vec![1.0; plant.n_inputs()], delay: false };
+    let closed = closed_loop::poles(plant, law, &nominal)?;
+    Ok(summary::summarize(&closed, closed_loop::robustness(plant, law)?))
+}
+
+/// `flexsim modes --conf C --damping D --control LAW.json`: the law on the design model of these
+/// dampings (the law's surfaces and frame time), and its pole map beside the law.
+pub fn modes(dir: &Path, conf: &str, damping: &DampingChoice, path: &Path, json: bool) -> Result<()> {
+    let m = load(dir, conf)?;
+    let law = Law::load(path)?;
+    let actuators = Actuators::load(dir)?;
+    law.check_fits(&m.name, m.n_modes(), law.file.dt_s, &actuators)?;
+    let dampings = damping.resolve(&m)?;
+    let surfaces: Vec<String> = law.surface_names().iter().map(|s| s.to_string()).collect();
+    let (plant, _) = design_plant(&m, dampings.clone(), &actuators, &surfaces, law.file.dt_s)?;
+    let names: Vec<&str> = plant.states.iter().map(|s| s.name.as_str()).collect();
+    let open = flexsim::reference::poles::discrete_poles(&plant.a, &names, plant.dt_s)?;
+    let nominal = Perturbation { gains: vec![1.0; plant.n_inputs()], delay: false };
+    let closed = closed_loop::poles(&plant, &law, &nominal)?;
+    let s = summary::summarize(&closed, closed_loop::robustness(&plant, &law)?);
+    let png = path.with_extension("poles.png");
+    let title = format!("{} with {} (dampings {dampings:?})", m.name, path.display());
+    pole_map(dir, &open, &closed, plant.dt_s, &title, &png)?;
+    if json {
+        print_json(
+            &serde_json::json!({ "conf": m.name, "dampings": dampings, "open_loop": open, "closed_loop": closed,
+            "summary": s, "pole_map": png }),
+        )?;
+    } else {
+        println!("{}: closed loop with {} (dampings {dampings:?}); pole map {}", m.name, path.display(), png.display());
+        print!("{}", summary::table(&open, &closed, &s));
+    }
+    Ok(())
+}
+
+/// The pole map (matplotlib, bridge/flexbridge/polemap.py).
+fn pole_map(dir: &Path, open: &[Pole], closed: &[Pole], dt_s: f64, title: &str, png: &Path) -> Result<()> {
+    let (root, python) = find_python(dir, None)?;
+    let doc = serde_json::json!({ "open": open, "closed": closed, "dt_s": dt_s, "title": title }).to_string();
+    let mut child = Command::new(&python)
+        .args(["-m", "flexbridge.polemap"])
+        .arg(png)
+        .env("PYTHONPATH", root.join("bridge"))
+        .stdin(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .with_context(|| format!("starting {}", python.display()))?;
+    child.stdin.take().expect("piped").write_all(doc.as_bytes())?;
+    let status = child.wait()?;
+    if !status.success() {
+        bail!("drawing the pole map {} failed ({status}); the message is above", png.display());
+    }
+    Ok(())
+}

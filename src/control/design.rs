@@ -1,0 +1,213 @@
+//! The law's design on the [`DesignPlant`]: a linear-quadratic regulator on the whole state and a
+//! Kalman filter for what is not measured (the lag states, the attitude, the actuators' inner
+//! state), tuned for loop-transfer recovery at the surface commands (docs/control.md, Design).
+//! The two Riccati equations are solved by a [`Riccati`] the caller gives: the core does no I/O,
+//! and the command line hands them to SciPy's `solve_discrete_are`.
+
+use nalgebra::DMatrix;
+
+use crate::control::plant::DesignPlant;
+
+/// A solver of the discrete algebraic Riccati equation
+/// `X = A' X A - A' X B (R + B' X B)^-1 B' X A + Q`, returning its stabilizing solution X.
+pub trait Riccati {
+    fn dare(
+        &self,
+        a: &DMatrix<f64>,
+        b: &DMatrix<f64>,
+        q: &DMatrix<f64>,
+        r: &DMatrix<f64>,
+    ) -> Result<DMatrix<f64>, String>;
+}
+
+/// What the law is for; each sets the regulator's weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// Damp every flexible mode (conf1 with the flutter dampings of Table 12).
+    FlutterSuppression,
+    /// Hold the first wing bending mode against turbulence.
+    GustAlleviation,
+}
+
+impl Objective {
+    pub fn name(self) -> &'static str {
+        match self {
+            Objective::FlutterSuppression => "flutter-suppression",
+            Objective::GustAlleviation => "gust-alleviation",
+        }
+    }
+}
+
+impl std::str::FromStr for Objective {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "flutter-suppression" => Ok(Objective::FlutterSuppression),
+            "gust-alleviation" => Ok(Objective::GustAlleviation),
+            other => Err(format!("{other:?} is not an objective: give flutter-suppression or gust-alleviation")),
+        }
+    }
+}
+
+/// The weights of the regulator and the filter, recorded in the law.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Weights {
+    /// On each eta_dot_i (1/s)^-2, and on each eta_i, per mode.
+    pub eta_dot: Vec<f64>,
+    pub eta: Vec<f64>,
+    /// On alpha, beta, p, q, r, phi (rad, rad/s): enough to hold the rigid body (the spiral is
+    /// unstable open loop), small beside the modes.
+    pub rigid: f64,
+    /// A command of this size (rad) costs as much as the unit of the state weights (Bryson).
+    pub command_rad: f64,
+    /// Process noise at the commands (loop-transfer recovery) against the measurement noise.
+    pub recovery: f64,
+}
+
+impl Weights {
+    /// The defaults of an objective for `n_modes` modes.
+    pub fn of(objective: Objective, n_modes: usize) -> Weights {
+        let command_rad = 20f64.to_radians();
+        match objective {
+            Objective::FlutterSuppression => {
+                Weights { eta_dot: vec![1.0; n_modes], eta: vec![0.0; n_modes], rigid: 1.0, command_rad, recovery: 1e8 }
+            }
+            Objective::GustAlleviation => {
+                let mut eta_dot = vec![0.0; n_modes];
+                let mut eta = vec![0.0; n_modes];
+                eta_dot[0] = 10.0;
+                eta[0] = 1000.0;
+                Weights { eta_dot, eta, rigid: 1.0, command_rad, recovery: 1e8 }
+            }
+        }
+    }
+}
+
+/// The rigid measurements a law may read (what a frame carries; with the daemon's eta_i and
+/// eta_dot_i, the modal sensors).
+pub const RIGID_MEASUREMENTS: [&str; 6] = ["V", "alpha", "beta", "p", "q", "r"];
+
+/// The rigid measurements the design uses. Not V: fed back, the airspeed closes a speed loop
+/// through the elevators that diverges at twice its gain (conf1, flutter dampings: a real pole
+/// at +0.34 1/s with every loop doubled, against -0.014 1/s without V; docs/control.md).
+pub const DESIGN_RIGID_MEASUREMENTS: [&str; 5] = ["alpha", "beta", "p", "q", "r"];
+
+/// A controller `xi_(k+1) = a xi_k + b y_k`, `u_k = c xi_k + d y_k` (y: deviations of the
+/// measurements from the trim, u: the surface commands, rad).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Controller {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub d: DMatrix<f64>,
+    /// The name of each controller state: `est_<plant state>` and `cmd_prev_<surface>`.
+    pub states: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DesignError {
+    #[error("the plant has no state {0:?} to measure")]
+    NoSuchMeasurement(String),
+    #[error("the {which} Riccati equation: {message}")]
+    Riccati { which: &'static str, message: String },
+    #[error("the {0} gain is singular or not finite: the design is ill-posed for these surfaces and weights")]
+    Singular(&'static str),
+    #[error("{0} weights for {1} modes")]
+    WeightCount(usize, usize),
+}
+
+/// The measured states of `plant`: the rigid ones of [`DESIGN_RIGID_MEASUREMENTS`] and every
+/// eta_i and eta_dot_i.
+pub fn measurements(plant: &DesignPlant) -> Vec<String> {
+    let mut out: Vec<String> = DESIGN_RIGID_MEASUREMENTS.iter().map(|s| s.to_string()).collect();
+    out.extend(plant.states.iter().filter(|s| s.name.starts_with("eta")).map(|s| s.name.clone()));
+    out
+}
+
+/// Designs the controller for `plant` measuring `measured`.
+pub fn design(
+    plant: &DesignPlant,
+    measured: &[String],
+    w: &Weights,
+    solver: &dyn Riccati,
+) -> Result<Controller, DesignError> {
+    let (n, m) = (plant.n_states(), plant.n_inputs());
+    let n_modes = plant.states.iter().filter(|s| s.name.starts_with("eta_dot")).count();
+    if w.eta_dot.len() != n_modes || w.eta.len() != n_modes {
+        return Err(DesignError::WeightCount(w.eta_dot.len().min(w.eta.len()), n_modes));
+    }
+    // The regulator.
+    let mut q = DMatrix::zeros(n, n);
+    for (i, s) in plant.states.iter().enumerate() {
+        let mode = |prefix: &str| s.name.strip_prefix(prefix).and_then(|k| k.parse::<usize>().ok());
+        if let Some(k) = mode("eta_dot") {
+            q[(i, i)] = w.eta_dot[k - 1];
+        } else if let Some(k) = mode("eta") {
+            q[(i, i)] = w.eta[k - 1];
+        } else if ["alpha", "beta", "p", "q", "r", "phi"].contains(&s.name.as_str()) {
+            q[(i, i)] = w.rigid;
+        }
+    }
+    let r = DMatrix::identity(m, m) / (w.command_rad * w.command_rad);
+    let (a, b) = (&plant.a, &plant.b);
+    let x = solver.dare(a, b, &q, &r).map_err(|message| DesignError::Riccati { which: "regulator", message })?;
+    let k = (&r + b.transpose() * &x * b)
+        .lu()
+        .solve(&(b.transpose() * &x * a))
+        .filter(|k| k.iter().all(|v| v.is_finite()))
+        .ok_or(DesignError::Singular("regulator"))?;
+
+    // The filter: the measured states, and the law's own last commands (it knows them exactly).
+    let first_prev = n - m;
+    let p = measured.len() + m;
+    let mut cy = DMatrix::zeros(p, n);
+    for (row, name) in measured.iter().enumerate() {
+        let j = plant.state(name).ok_or_else(|| DesignError::NoSuchMeasurement(name.clone()))?;
+        cy[(row, j)] = 1.0;
+    }
+    for j in 0..m {
+        cy[(measured.len() + j, first_prev + j)] = 1.0;
+    }
+    // Unknown inputs where the commands enter (loop-transfer recovery at the plant input), and a
+    // floor on every state so that the filter's equation is well posed.
+    let wn = b * b.transpose() * w.recovery + DMatrix::identity(n, n) * 1e-2;
+    let vn = DMatrix::identity(p, p);
+    let pp = solver
+        .dare(&a.transpose(), &cy.transpose(), &wn, &vn)
+        .map_err(|message| DesignError::Riccati { which: "filter", message })?;
+    let gain = (&cy * &pp * cy.transpose() + &vn)
+        .lu()
+        .solve(&(&cy * &pp))
+        .map(|g| g.transpose())
+        .filter(|g| g.iter().all(|v| v.is_finite()))
+        .ok_or(DesignError::Singular("filter"))?;
+
+    // The current estimator, x_(k|k) = x_(k|k-1) + M (y_k - C x_(k|k-1)), u_k = -K x_(k|k):
+    // with xc = x_(k|k-1), xc' = (A - B K)(I - M C) xc + (A - B K) M y, u = -K (I - M C) xc - K M y.
+    let ident = DMatrix::<f64>::identity(n, n);
+    let closed = a - b * &k;
+    let filt = &ident - &gain * &cy;
+    let ac = &closed * &filt;
+    let bc = &closed * &gain;
+    let cc = -&k * &filt;
+    let dc = -&k * &gain;
+    // The last commands are the law's own outputs: fold them into its state, so that its inputs
+    // are the measurements alone. xi = [xc; u_prev].
+    let (pm, nc) = (measured.len(), n + m);
+    let mut ax = DMatrix::zeros(nc, nc);
+    ax.view_mut((0, 0), (n, n)).copy_from(&ac);
+    ax.view_mut((0, n), (n, m)).copy_from(&bc.columns(pm, m));
+    ax.view_mut((n, 0), (m, n)).copy_from(&cc);
+    ax.view_mut((n, n), (m, m)).copy_from(&dc.columns(pm, m));
+    let mut bx = DMatrix::zeros(nc, pm);
+    bx.view_mut((0, 0), (n, pm)).copy_from(&bc.columns(0, pm));
+    bx.view_mut((n, 0), (m, pm)).copy_from(&dc.columns(0, pm));
+    let mut cx = DMatrix::zeros(m, nc);
+    cx.view_mut((0, 0), (m, n)).copy_from(&cc);
+    cx.view_mut((0, n), (m, m)).copy_from(&dc.columns(pm, m));
+    let dx = dc.columns(0, pm).into_owned();
+    let mut states: Vec<String> = plant.states.iter().map(|s| format!("est_{}", s.name)).collect();
+    states.extend(plant.surfaces.iter().map(|s| format!("cmd_prev_{s}")));
+    Ok(Controller { a: ax, b: bx, c: cx, d: dx, states })
+}
