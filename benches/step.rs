@@ -131,7 +131,7 @@ fn state(k: u64) -> FlightState {
 /// A new session, its frames encoded beforehand (only the daemon's work is timed); its first two
 /// frames (the second discretizes) already handled.
 fn open(sessions: &mut Sessions, peer: SocketAddr, conf: &str, nonce: u64) -> (u64, Vec<Vec<u8>>) {
-    let hello = Hello { nonce, conf: conf.into(), level: 2, damping: vec![], initial: 1, state: state(0) };
+    let hello = Hello { nonce, conf: conf.into(), level: 2, damping: vec![], initial: 1, state: state(0), control: 0 };
     let welcome = sessions.handle(Instant::now(), peer, &wire::encode(&Datagram::new(Body::Hello(hello)))).unwrap();
     let Body::Welcome(w) = wire::decode(&welcome).unwrap().body else { panic!("no Welcome") };
     let frames: Vec<Vec<u8>> = (0..=RUN_FRAMES + 1)

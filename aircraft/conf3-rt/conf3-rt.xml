@@ -956,5 +956,13 @@
     <property>flexsim/eta-7</property>
     <property>flexsim/eta-8</property>
     <property>flexsim/eta-9</property>
+    <property>fcs/dei-cmd-rad</property>
+    <property>fcs/deo-cmd-rad</property>
+    <property>fcs/dasi-cmd-rad</property>
+    <property>fcs/daso-cmd-rad</property>
+    <property>fcs/daai-cmd-rad</property>
+    <property>fcs/daao-cmd-rad</property>
+    <property>fcs/drl-cmd-rad</property>
+    <property>fcs/dru-cmd-rad</property>
   </input>
 </fdm_config>

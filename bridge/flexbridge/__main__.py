@@ -109,6 +109,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     r.add_argument("--dt", type=positive, metavar="S",
                    help="frame time step in seconds instead of the script's (its events keep their times)")
     r.add_argument("--out", help="CSV time history to write")
+    r.add_argument("--control", action="store_true",
+                   help="run the daemon's control law (flexsim serve --control) in the session")
     r.add_argument("--eta-bound", type=bound, default=DEFAULT_ETA_BOUND, metavar="ETA",
                    help=f"warn (once) and record in the result when a |eta_i| first passes this "
                         f"(default {DEFAULT_ETA_BOUND:g}; none: never); the run goes on")
@@ -144,7 +146,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 p.error("give a script or --aircraft")
             result = run(a.root, port=a.port, host=a.host, script=a.script, aircraft=a.aircraft,
                          duration_s=a.duration, level=a.level, damping=a.damping, out_csv=a.out,
-                         trim=a.trim, eta_bound=a.eta_bound, dt_s=a.dt, options=options)
+                         trim=a.trim, eta_bound=a.eta_bound, dt_s=a.dt, options=options,
+                         control=a.control)
         elif a.command == "bench":
             if a.profile and a.port is None:
                 p.error("bench --profile times the parts of a lockstep frame: give --port")

@@ -78,7 +78,11 @@ class Aircraft:
         self.throttle = node("fcs/throttle-cmd-norm")
         self.loads: List[Tuple[Node, float]] = [(node(name), factor) for name, factor in LOAD_PROPERTIES]
         self.trim_completed = node("simulation/trim-completed")
+        # A control law's commands (the actuators' inputs) and the actuators' outputs.
+        self.commands: List[Node] = [node(f"fcs/{s}-cmd-rad") for s in SURFACES]
+        self.actuators: List[Node] = [node(f"fcs/{s}-act-rad") for s in SURFACES]
         self.state_values, self.step_datagram, self.set_loads, self.row_reads = _frame_functions(self)
+        self.set_commands, self.actuator_reads = _control_functions(self)
 
     def flight_state(self) -> wire.FlightState:
         """The rigid state of this frame, SI, as the daemon takes it."""
@@ -141,3 +145,24 @@ def _frame_functions(plane: Aircraft) -> FrameFunctions:
                 throttle())
 
     return state_values, step_datagram, set_loads, row_reads
+
+
+def _control_functions(plane: Aircraft) -> Tuple[Callable[[Sequence[float]], None], Callable[[], tuple]]:
+    """Setting a control law's eight commands (rad, SURFACES order) into fcs/<s>-cmd-rad, all or
+    none (the daemon never sends a non-finite one; a bridge does not pass one on), and reading
+    the eight actuator outputs fcs/<s>-act-rad."""
+    setters = [n.set_double_value for n in plane.commands]
+    getters = [n.get_double_value for n in plane.actuators]
+    isfinite = math.isfinite
+
+    def set_commands(commands: Sequence[float]) -> None:
+        if not isfinite(sum(commands)):
+            bad = next(f"{s} = {c}" for s, c in zip(SURFACES, commands) if not isfinite(c))
+            raise BridgeError(f"the daemon sent a non-finite surface command {bad}; it is not passed to JSBSim")
+        for set_command, c in zip(setters, commands):
+            set_command(c)
+
+    def actuator_reads() -> tuple:
+        return tuple(g() for g in getters)
+
+    return set_commands, actuator_reads

@@ -171,6 +171,11 @@ class Client:
                         return flat
                 try:
                     reply = wire.decode_reply(bytes(self._view[:n]))
+                except wire.VersionMismatch as e:
+                    host, port = self.address
+                    raise DaemonError(
+                        f"flexsim daemon at {host}:{port} speaks protocol version {e.found}, this bridge "
+                        f"{wire.VERSION}: run the flexsim and the bridge of the same release") from e
                 except wire.WireError:
                     continue
                 if accept is None:
@@ -194,16 +199,17 @@ class Client:
             f"{self.timeout_s:g} s (resent every {self.resend_s:g} s); was it stopped or killed?")
 
     def open(self, conf: str, level: str, damping: Sequence[float], initial_equilibrium: bool,
-             state: wire.FlightState) -> wire.Welcome:
+             state: wire.FlightState, control: bool = False) -> wire.Welcome:
         """Opens the session (Hello, Welcome): aircraft `conf` at `level` with the modal dampings
         `damping` (none: the model's stable ones), its flexible state at zero or, with
-        `initial_equilibrium`, at the static equilibrium of `state`."""
+        `initial_equilibrium`, at the static equilibrium of `state`; with `control`, the daemon's
+        control law runs in it and every reply carries its surface commands."""
         nonce = random.getrandbits(64)
-        msg = wire.hello(nonce, conf, level, damping, initial_equilibrium, state)
+        msg = wire.hello(nonce, conf, level, damping, initial_equilibrium, state, control)
         welcome = self._request(msg, lambda r: getattr(r, "nonce", None) == nonce
                                 or (isinstance(r, wire.Error) and r.token == 0), "the Hello")
         self.token, self.n_modes, self.level = welcome.token, welcome.n_modes, level
-        self._replies = wire.StepReplyReader(welcome.n_modes)
+        self._replies = wire.StepReplyReader(welcome.n_modes, wire.N_SURFACES if control else 0)
         return welcome
 
     def _for_me(self, seq: int) -> Callable[[wire.Reply], bool]:

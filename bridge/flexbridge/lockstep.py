@@ -23,7 +23,7 @@ from .client import Client, ClientOptions, DaemonError
 from .errors import BridgeError, RunStopped
 from .fdm import load_fdm, script_end_s
 from .progress import Progress
-from .record import open_csv, row_text
+from .record import control_text, open_csv, row_text
 from .trim import TRIM_FULL, TRIM_NONE, trim_jsbsim
 from .watch import DEFAULT_ETA_BOUND, EtaWatch
 
@@ -31,7 +31,8 @@ if TYPE_CHECKING:
     import jsbsim
 
 # The reply of a frame flown without a daemon, flat as wire.StepReplyReader's: zero loads, no modes.
-NO_REPLY = wire.step_reply_tuple(wire.StepReply(0, 0, [0.0] * wire.N_LOADS, [0.0] * wire.N_LOADS, [], []))
+NO_REPLY = wire.step_reply_tuple(wire.StepReply(0, 0, [0.0] * wire.N_LOADS, [0.0] * wire.N_LOADS, [], [], []))
+NO_COMMANDS = [0.0] * wire.N_SURFACES
 
 
 class Lockstep:
@@ -47,8 +48,11 @@ class Lockstep:
     a stop writes every line of the frames flown, as before (the last one in `finally`)."""
 
     def __init__(self, fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Client],
-                 result: dict) -> None:
+                 result: dict, control: bool = False) -> None:
+        """`control`: the session runs the daemon's control law; each reply's commands go into
+        fcs/<s>-cmd-rad before JSBSim's next step, and the CSV gains record.control_columns."""
         self.fdm, self.plane, self.client, self.result = fdm, plane, client, result
+        self.control = control and client is not None
         self.frames = 0
 
     def fly(self, *, frames: Optional[int] = None, to_script_end: bool = True,
@@ -67,12 +71,16 @@ class Lockstep:
         state_values, row_reads, line_of = plane.state_values, plane.row_reads, row_text
         step_state = wire.step_state
         loads_next, eta_of = wire.REPLY_LOADS_NEXT, wire.reply_eta
-        pending = None  # (datagram, row reads, reply) of the frame whose line is not written yet
+        control, set_commands, actuator_reads = self.control, plane.set_commands, plane.actuator_reads
+        commands_of = wire.reply_commands
+        # (datagram, row reads, reply, actuator reads or None) of the frame whose line is not written yet
+        pending = None
 
         def write_pending() -> None:
             nonlocal pending
-            (sent, reads, reply), pending = pending, None
-            out.write(line_of(step_state(sent), reads, reply))
+            (sent, reads, reply, acts), pending = pending, None
+            line = line_of(step_state(sent), reads, reply)
+            out.write(line if acts is None else line[:-2] + control_text(reply, acts) + "\r\n")
 
         step = client.step_datagram if client is not None else None
         token = client.token if client is not None else 0
@@ -92,6 +100,8 @@ class Lockstep:
                     sent = step_datagram(token, seq)
                     reply = step(seq, sent, write_pending if pending is not None else None)
                     set_loads(reply[loads_next])
+                    if control:
+                        set_commands(commands_of(reply))
                     eta = eta_of(reply)
                     # Not max |eta_i| <= bound (as check has it, NaN included), without a call
                     # per frame; check then flags the frame, once.
@@ -99,13 +109,16 @@ class Lockstep:
                         watch.check(seq, now_s(), eta)
                 if out is not None:
                     if step is not None:
-                        pending = (sent, row_reads(), reply)
+                        pending = (sent, row_reads(), reply, actuator_reads() if control else None)
                     else:
                         out.write(line_of(state_values(), row_reads(), reply))
                 clear_trim(0)
                 running = run_jsbsim()
                 if step is not None and trimmed() == 1:
-                    # The script trimmed JSBSim with stale loads: redo it with the flexibility.
+                    # The script trimmed JSBSim with stale loads: redo it with the flexibility,
+                    # the law at rest (the daemon restarts it at the trim's Equilibrium).
+                    if control:
+                        set_commands(NO_COMMANDS)
                     self.result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL)
                 seq += 1
                 if not running and to_script_end:
@@ -117,12 +130,13 @@ class Lockstep:
 
 
 def set_up(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Client], result: dict,
-           level: str, damping: Sequence[float], trim: bool) -> int:
-    """Opens the session and trims as asked (`trim`, or the initialization file's <trim>), the
-    same for `run` and `bench`; the number of modes (0 without a daemon)."""
+           level: str, damping: Sequence[float], trim: bool, control: bool = False) -> int:
+    """Opens the session (with the daemon's control law if `control`) and trims as asked
+    (`trim`, or the initialization file's <trim>), the same for `run` and `bench`; the number of
+    modes (0 without a daemon)."""
     n_modes = 0
     if client:
-        n_modes = client.open(result["conf"], level, damping, True, plane.flight_state()).n_modes
+        n_modes = client.open(result["conf"], level, damping, True, plane.flight_state(), control).n_modes
     requested = fdm.get_ic().trim_requested()  # an initialization file's <trim>
     if trim or requested != TRIM_NONE:
         mode = TRIM_FULL if requested == TRIM_NONE else requested
@@ -134,25 +148,26 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
         aircraft: Optional[str] = None, duration_s: Optional[float] = None, level: str = "dynamic",
         damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False,
         eta_bound: Optional[float] = DEFAULT_ETA_BOUND, options: ClientOptions = ClientOptions(),
-        dt_s: Optional[float] = None) -> dict:
+        dt_s: Optional[float] = None, control: bool = False) -> dict:
     """Flies the script (or `aircraft` from its generated initial condition, for `duration_s` or
     until stopped) frame by frame, every `dt_s` instead of the script's step if given, with the
     daemon at host:port at `level` (modal dampings `damping`, none: the model's stable ones);
     `trim` trims first, as the initialization file's <trim> does. `port=None` flies JSBSim alone
     (no daemon, no loads set), the reference for the rigid level. Writes every frame to `out_csv`
-    if given; flags the first |eta_i| past `eta_bound`. The result JSON; raises RunStopped when
-    it cannot finish."""
+    if given; flags the first |eta_i| past `eta_bound`. With `control`, the daemon's control law
+    flies too (Lockstep). The result JSON; raises RunStopped when it cannot finish."""
     watch = EtaWatch(eta_bound)
     fdm = load_fdm(root, script, aircraft, dt_s)
     plane = Aircraft(fdm)
     client = Client(host, port, options) if port is not None else None
     progress, out = None, None
     result = {"frames": 0, "conf": fdm.get_model_name(), "level": level if client else "jsbsim alone",
-              "csv": out_csv, "trim_iterations": 0, "eta_bound": eta_bound, "eta_bound_passed": None}
-    loop = Lockstep(fdm, plane, client, result)
+              "csv": out_csv, "trim_iterations": 0, "eta_bound": eta_bound, "eta_bound_passed": None,
+              "control": bool(control and client)}
+    loop = Lockstep(fdm, plane, client, result, control)
     try:
-        n_modes = set_up(fdm, plane, client, result, level, damping, trim)
-        out = open_csv(out_csv, n_modes) if out_csv else None
+        n_modes = set_up(fdm, plane, client, result, level, damping, trim, loop.control)
+        out = open_csv(out_csv, n_modes, loop.control) if out_csv else None
         end_s = script_end_s(root, script) if script else None
         if duration_s is not None:
             end_s = duration_s if end_s is None else min(end_s, duration_s)

@@ -10,19 +10,27 @@ from .aircraft import READ_RATES_TO_NZ, READ_THROTTLE, READ_TIME, SURFACES
 LOAD_COLUMNS = ["dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m"]
 
 
-def csv_header(n_modes: int) -> List[str]:
-    """The columns of a run's CSV with `n_modes` flexible modes (none: JSBSim alone)."""
+def control_columns() -> List[str]:
+    """What a run with a control law adds: each surface's command of the frame (rad, what the law
+    wrote into fcs/<s>-cmd-rad; JSBSim's actuator takes it at its next step) and its actuator's
+    output at the frame's time (fcs/<s>-act-rad, the part of <s>_rad the law moved)."""
+    return [f"{s}_cmd_rad" for s in SURFACES] + [f"{s}_act_rad" for s in SURFACES]
+
+
+def csv_header(n_modes: int, control: bool = False) -> List[str]:
+    """The columns of a run's CSV with `n_modes` flexible modes (none: JSBSim alone), and with
+    `control` a control law's (control_columns)."""
     return (["time_s", "V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad",
              "theta_rad", "psi_rad", "h_m", "nz_g"] + [f"{s}_rad" for s in SURFACES] + ["throttle"]
             + [f"eta{i + 1}" for i in range(n_modes)] + [f"eta_dot{i + 1}_1_s" for i in range(n_modes)]
-            + LOAD_COLUMNS)
+            + LOAD_COLUMNS + (control_columns() if control else []))
 
 
-def open_csv(path: str, n_modes: int) -> TextIO:
+def open_csv(path: str, n_modes: int, control: bool = False) -> TextIO:
     """The CSV at `path`, its header written. Line-buffered: each row reaches the file whole, as
     it is written, so a run that stops leaves every line complete."""
     out = open(path, "w", newline="", buffering=1)
-    csv.writer(out).writerow(csv_header(n_modes))
+    csv.writer(out).writerow(csv_header(n_modes, control))
     return out
 
 
@@ -48,3 +56,8 @@ def _row_text() -> Callable[[Sequence[float], Sequence[float], tuple], str]:
 
 
 row_text = _row_text()
+
+
+def control_text(reply: tuple, actuators: Sequence[float]) -> str:
+    """What a frame's CSV line gains with a control law (control_columns), with its leading comma."""
+    return "," + ",".join(map(repr, (*wire.reply_commands(reply), *actuators)))

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import List, Optional, Sequence, Tuple, Union
 
 MAGIC = 0x53584C46  # b"FLXS"
-VERSION = 2
+VERSION = 3
 MAX_DATAGRAM = 1024
 
 HELLO, STEP, EQUILIBRIUM, CLOSE, WELCOME, STEP_REPLY, CLOSED, ERROR = range(8)
@@ -37,7 +37,15 @@ STEP_STATE_OFFSET = STEP_DATAGRAM.size - _STATE.size
 
 
 class WireError(Exception):
-    """A datagram that is not a valid protocol-2 message."""
+    """A datagram that is not a valid message of this protocol version."""
+
+
+class VersionMismatch(WireError):
+    """A flexsim datagram of another protocol version: the peer is of another release."""
+
+    def __init__(self, found: int) -> None:
+        super().__init__(f"protocol version {found}, this bridge speaks {VERSION}")
+        self.found = found
 
 
 @dataclass
@@ -76,6 +84,7 @@ class Hello:
     damping: List[float]
     initial: int  # 0 zero, 1 static equilibrium
     state: FlightState
+    control: int = 0  # 0 no law, 1 the daemon's control law
 
 
 @dataclass
@@ -113,6 +122,8 @@ class StepReply:
     loads_next: List[float]  # the loads to apply over the coming frame (predicted for t_(k+1))
     eta: List[float] = field(default_factory=list)
     eta_dot: List[float] = field(default_factory=list)
+    # The control law's command of each surface (rad, SURFACES order); empty without a law.
+    commands: List[float] = field(default_factory=list)
 
 
 @dataclass
@@ -147,11 +158,13 @@ def _reals(xs: Sequence[float]) -> bytes:
 
 
 def hello(nonce: int, conf: str, level: str, damping: Sequence[float], initial_equilibrium: bool,
-          state: FlightState) -> bytes:
+          state: FlightState, control: bool = False) -> bytes:
+    """`control`: run the daemon's control law (`flexsim serve --control`) in this session."""
     if level not in LEVELS:
         raise ValueError(f"level {level!r}: expected one of {', '.join(LEVELS)}")
     return (_header(HELLO) + _U64.pack(nonce) + _string(conf) + struct.pack("<B", LEVELS[level])
-            + _reals(damping) + struct.pack("<B", 1 if initial_equilibrium else 0) + state.pack())
+            + _reals(damping) + struct.pack("<B", 1 if initial_equilibrium else 0) + state.pack()
+            + struct.pack("<B", 1 if control else 0))
 
 
 def step(token: int, seq: int, state: FlightState) -> bytes:
@@ -176,14 +189,14 @@ def welcome(nonce: int, token: int, n_modes: int, idle_timeout_s: float) -> byte
 
 
 def step_reply(token: int, seq: int, loads: Sequence[float], loads_next: Sequence[float],
-               eta: Sequence[float], eta_dot: Sequence[float]) -> bytes:
+               eta: Sequence[float], eta_dot: Sequence[float], commands: Sequence[float] = ()) -> bytes:
     return (_header(STEP_REPLY) + struct.pack("<QQ5d5d", token, seq, *loads, *loads_next)
-            + _reals(eta) + _reals(eta_dot))
+            + _reals(eta) + _reals(eta_dot) + _reals(commands))
 
 
 # Where the fields of a StepReply sit in its flat tuple (step_reply_tuple, StepReplyReader.read):
 # magic, version, kind, token, seq, the 5 loads, the 5 loads_next, len(eta), eta...,
-# len(eta_dot), eta_dot...
+# len(eta_dot), eta_dot..., len(commands), commands...
 N_LOADS = 5
 REPLY_MAGIC, REPLY_VERSION, REPLY_KIND, REPLY_TOKEN, REPLY_SEQ = range(5)
 REPLY_LOADS = slice(REPLY_SEQ + 1, REPLY_SEQ + 1 + N_LOADS)
@@ -198,39 +211,49 @@ def reply_eta(t: tuple) -> tuple:
 
 def reply_eta_dot(t: tuple) -> tuple:
     """eta_dot of a flat StepReply."""
-    return t[REPLY_N_ETA + 2 + t[REPLY_N_ETA]:]
+    at = REPLY_N_ETA + 1 + t[REPLY_N_ETA]
+    return t[at + 1:at + 1 + t[at]]
+
+
+def reply_commands(t: tuple) -> tuple:
+    """The control law's commands of a flat StepReply (empty without a law)."""
+    at = REPLY_N_ETA + 1 + t[REPLY_N_ETA]
+    at += 1 + t[at]
+    return t[at + 1:]
 
 
 def step_reply_tuple(msg: StepReply) -> tuple:
     """A StepReply flat, in wire order, as StepReplyReader.read returns it (REPLY_*)."""
     return (MAGIC, VERSION, STEP_REPLY, msg.token, msg.seq, *msg.loads, *msg.loads_next,
-            len(msg.eta), *msg.eta, len(msg.eta_dot), *msg.eta_dot)
+            len(msg.eta), *msg.eta, len(msg.eta_dot), *msg.eta_dot, len(msg.commands), *msg.commands)
 
 
 def step_reply_from_tuple(t: tuple) -> StepReply:
     """The StepReply of a flat one: step_reply_tuple's inverse."""
     return StepReply(t[REPLY_TOKEN], t[REPLY_SEQ], list(t[REPLY_LOADS]), list(t[REPLY_LOADS_NEXT]),
-                     list(reply_eta(t)), list(reply_eta_dot(t)))
+                     list(reply_eta(t)), list(reply_eta_dot(t)), list(reply_commands(t)))
 
 
 class StepReplyReader:
     """The StepReply of one session, read by one precompiled unpack: a session's replies all have
-    its n_modes etas and eta_dots, so their layout is fixed, and decoding one the general way (a
+    its n_modes etas and eta_dots and its n_commands commands (8 with a control law, else 0), so
+    their layout is fixed, and decoding one the general way (a
     dataclass, a struct per field) would cost as much as JSBSim's whole step.
 
     `read` takes only that exact shape for the expected token and seq; anything else (an Error, a
     reply to another seq, another length, a malformed datagram) is None, for the caller to decode
     the general way, so that what is accepted, dropped or refused is what `decode_reply` says."""
 
-    def __init__(self, n_modes: int) -> None:
-        self.n_modes = n_modes
-        self.struct = struct.Struct(f"<IHIQQ{N_LOADS}d{N_LOADS}dQ{n_modes}dQ{n_modes}d")
+    def __init__(self, n_modes: int, n_commands: int = 0) -> None:
+        self.n_modes, self.n_commands = n_modes, n_commands
+        self.struct = struct.Struct(f"<IHIQQ{N_LOADS}d{N_LOADS}dQ{n_modes}dQ{n_modes}dQ{n_commands}d")
         self.size = self.struct.size
         # Everything `read` uses is a local of this closure: it runs once a frame.
         size, unpack, n = self.size, self.struct.unpack_from, n_modes
         at_seq, at_token, at_magic, at_version, at_kind = (REPLY_SEQ, REPLY_TOKEN, REPLY_MAGIC,
                                                            REPLY_VERSION, REPLY_KIND)
         at_n_eta, at_n_eta_dot = REPLY_N_ETA, REPLY_N_ETA + 1 + n_modes
+        at_n_commands, n_cmd = REPLY_N_ETA + 2 + 2 * n_modes, n_commands
         magic, version, kind = MAGIC, VERSION, STEP_REPLY
 
         def read(data, length: int, token: int, seq: int) -> Optional[tuple]:
@@ -240,7 +263,7 @@ class StepReplyReader:
             t = unpack(data)
             if (t[at_seq] == seq and t[at_token] == token and t[at_magic] == magic
                     and t[at_version] == version and t[at_kind] == kind and t[at_n_eta] == n
-                    and t[at_n_eta_dot] == n):
+                    and t[at_n_eta_dot] == n and t[at_n_commands] == n_cmd):
                 return t
             return None
 
@@ -290,7 +313,7 @@ class _Reader:
 
 
 def decode(data: bytes) -> "Message":
-    """Any message of protocol version 2, as its dataclass; WireError for anything else."""
+    """Any message of protocol version 3, as its dataclass; WireError for anything else."""
     if len(data) > MAX_DATAGRAM:
         raise WireError(f"datagram of {len(data)} bytes is longer than the {MAX_DATAGRAM} allowed")
     if len(data) < _HEADER.size:
@@ -299,7 +322,7 @@ def decode(data: bytes) -> "Message":
     if magic != MAGIC:
         raise WireError(f"wrong magic 0x{magic:08x}")
     if version != VERSION:
-        raise WireError(f"protocol version {version}, this bridge speaks {VERSION}")
+        raise VersionMismatch(version)
     r = _Reader(data, _HEADER.size)
     if kind == HELLO:
         (nonce,) = r.take("Q")
@@ -307,7 +330,9 @@ def decode(data: bytes) -> "Message":
         (level,) = r.take("B")
         damping = r.reals()
         (initial,) = r.take("B")
-        msg = Hello(nonce, conf, level, damping, initial, FlightState.unpack(r.take(f"{N_STATE}d")))
+        state = FlightState.unpack(r.take(f"{N_STATE}d"))
+        (control,) = r.take("B")
+        msg = Hello(nonce, conf, level, damping, initial, state, control)
     elif kind in (STEP, EQUILIBRIUM):
         token, seq = r.take("QQ")
         msg = (Step if kind == STEP else Equilibrium)(token, seq, FlightState.unpack(r.take(f"{N_STATE}d")))
@@ -318,7 +343,7 @@ def decode(data: bytes) -> "Message":
     elif kind == STEP_REPLY:
         token, seq = r.take("QQ")
         loads, loads_next = list(r.take("5d")), list(r.take("5d"))
-        msg = StepReply(token, seq, loads, loads_next, r.reals(), r.reals())
+        msg = StepReply(token, seq, loads, loads_next, r.reals(), r.reals(), r.reals())
     elif kind == CLOSED:
         msg = Closed(*r.take("Q"))
     elif kind == ERROR:

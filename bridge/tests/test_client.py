@@ -33,7 +33,7 @@ def cruise(**changes):
 def test_a_step_has_the_documented_layout():
     b = wire.step(5, 7, cruise())
     assert len(b) == 4 + 2 + 4 + 8 + 8 + 18 * 8
-    assert b[:4] == b"FLXS" and b[4:6] == b"\x02\x00" and b[6:10] == b"\x01\x00\x00\x00"
+    assert b[:4] == b"FLXS" and b[4:6] == b"\x03\x00" and b[6:10] == b"\x01\x00\x00\x00"
 
 
 def test_a_session_steps_exactly_once(daemon, idle):

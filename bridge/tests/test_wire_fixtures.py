@@ -32,7 +32,7 @@ def encode(kind, f):
     """The fixture's message as the bridge's encoders write it."""
     if kind == "Hello":
         return wire.hello(f["nonce"], f["conf"], LEVEL_NAMES[f["level"]], f["damping"],
-                          f["initial"] == 1, state(f["state"]))
+                          f["initial"] == 1, state(f["state"]), f["control"] == 1)
     if kind == "Step":
         return wire.step(f["token"], f["seq"], state(f["state"]))
     if kind == "Equilibrium":
@@ -42,7 +42,8 @@ def encode(kind, f):
     if kind == "Welcome":
         return wire.welcome(f["nonce"], f["token"], f["n_modes"], f["idle_timeout_s"])
     if kind == "StepReply":
-        return wire.step_reply(f["token"], f["seq"], f["loads"], f["loads_next"], f["eta"], f["eta_dot"])
+        return wire.step_reply(f["token"], f["seq"], f["loads"], f["loads_next"], f["eta"], f["eta_dot"],
+                               f["commands"])
     if kind == "Closed":
         return wire.closed(f["token"])
     if kind == "Error":
@@ -53,7 +54,8 @@ def encode(kind, f):
 def expected(kind, f):
     """The fixture's message as the bridge's decoder returns it."""
     if kind == "Hello":
-        return wire.Hello(f["nonce"], f["conf"], f["level"], f["damping"], f["initial"], state(f["state"]))
+        return wire.Hello(f["nonce"], f["conf"], f["level"], f["damping"], f["initial"], state(f["state"]),
+                          f["control"])
     if kind in ("Step", "Equilibrium"):
         return getattr(wire, kind)(f["token"], f["seq"], state(f["state"]))
     if kind == "Close":
@@ -61,7 +63,8 @@ def expected(kind, f):
     if kind == "Welcome":
         return wire.Welcome(f["nonce"], f["token"], f["n_modes"], f["idle_timeout_s"])
     if kind == "StepReply":
-        return wire.StepReply(f["token"], f["seq"], f["loads"], f["loads_next"], f["eta"], f["eta_dot"])
+        return wire.StepReply(f["token"], f["seq"], f["loads"], f["loads_next"], f["eta"], f["eta_dot"],
+                              f["commands"])
     if kind == "Closed":
         return wire.Closed(f["token"])
     return wire.Error(f["token"], f["seq"], f["code"], f["message"])
@@ -122,7 +125,7 @@ def flat_bits(values):
 
 def test_the_fast_step_reply_read_equals_the_general_decode():
     data, _, f = fixture("step_reply")
-    reader = wire.StepReplyReader(len(f["eta"]))
+    reader = wire.StepReplyReader(len(f["eta"]), len(f["commands"]))
     flat = reader.read(data, len(data), f["token"], f["seq"])
     assert flat is not None
     assert flat_bits(flat) == flat_bits(wire.step_reply_tuple(wire.decode_reply(data)))
@@ -136,11 +139,12 @@ def test_the_fast_read_takes_nothing_but_the_expected_step_reply():
     """Everything else goes the general way (decode_reply, then the client's accept), so the
     fast path never accepts what the general one would drop or refuse."""
     data, _, f = fixture("step_reply")
-    n, token, seq = len(f["eta"]), f["token"], f["seq"]
-    reader = wire.StepReplyReader(n)
+    n, token, seq, nc = len(f["eta"]), f["token"], f["seq"], len(f["commands"])
+    reader = wire.StepReplyReader(n, nc)
     assert reader.read(data, len(data), token, seq + 1) is None  # a reply to another Step
     assert reader.read(data, len(data), token + 1, seq) is None  # another session's
-    assert wire.StepReplyReader(n - 1).read(data, len(data), token, seq) is None
+    assert wire.StepReplyReader(n - 1, nc).read(data, len(data), token, seq) is None
+    assert wire.StepReplyReader(n).read(data, len(data), token, seq) is None  # a session without a law
     for cut in range(len(data)):
         assert reader.read(data[:cut], cut, token, seq) is None
     assert reader.read(data + b"\0", len(data) + 1, token, seq) is None
@@ -148,9 +152,13 @@ def test_the_fast_read_takes_nothing_but_the_expected_step_reply():
         changed = bytearray(data)
         changed[i] ^= 1
         assert reader.read(changed, len(changed), token, seq) is None, field
-    # A StepReply of the same length whose eta and eta_dot counts differ (9 + 7 instead of 8 + 8).
+    # StepReplies of the same length whose counts differ (eta and eta_dot 9 + 7 instead of 8 + 8;
+    # 9 eta_dots and 7 commands instead of 8 + 8).
     f9 = dict(f, eta=f["eta"] + [0.5], eta_dot=f["eta_dot"][:-1])
-    odd = wire.step_reply(token, seq, f9["loads"], f9["loads_next"], f9["eta"], f9["eta_dot"])
+    odd = wire.step_reply(token, seq, f9["loads"], f9["loads_next"], f9["eta"], f9["eta_dot"], f["commands"])
+    assert len(odd) == len(data) and reader.read(odd, len(odd), token, seq) is None
+    odd = wire.step_reply(token, seq, f["loads"], f["loads_next"], f["eta"], f["eta_dot"] + [0.5],
+                          f["commands"][:-1])
     assert len(odd) == len(data) and reader.read(odd, len(odd), token, seq) is None
     for name in NAMES:
         other, kind, fields = fixture(name)

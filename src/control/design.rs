@@ -56,8 +56,9 @@ pub struct Weights {
     /// On each eta_dot_i (1/s)^-2, and on each eta_i, per mode.
     pub eta_dot: Vec<f64>,
     pub eta: Vec<f64>,
-    /// On alpha, beta, p, q, r, phi (rad, rad/s): enough to hold the rigid body (the spiral is
-    /// unstable open loop), small beside the modes.
+    /// On alpha, beta, p, q, r, phi (rad, rad/s): it holds the rigid body (the spiral is unstable
+    /// open loop) and sets how much the law changes the pilot's response: the flexible modes'
+    /// damping alone raises a doublet's peak q, the rigid weight lowers it (docs/control.md).
     pub rigid: f64,
     /// A command of this size (rad) costs as much as the unit of the state weights (Bryson).
     pub command_rad: f64,
@@ -66,13 +67,27 @@ pub struct Weights {
 }
 
 impl Weights {
-    /// The defaults of an objective for `n_modes` modes.
-    pub fn of(objective: Objective, n_modes: usize) -> Weights {
+    /// The defaults of an objective, for modes of in-vacuo frequencies `omega_rad_s`.
+    ///
+    /// Flutter suppression weighs each modal rate by (omega_i / omega_1)^2 times 0.005: the same
+    /// weight per unit of modal kinetic energy at each mode's frequency, scaled so that the first
+    /// mode stays oscillatory (conf1 flutter set: zeta about 0.24, where a run identifies it) and
+    /// the least-damped mode is twice the 0.02 asked for. Larger weights overdamp modes 1-4 into
+    /// real poles and drive the surfaces harder, for no gain in the least-damped mode's ratio
+    /// (docs/control.md, Design, has the sweep). The rigid weight 4 leaves conf1's elevator
+    /// doublet with the peak q it has open loop (0.98 of it on the design model; 1.14 with
+    /// weight 1, 0.80 with 10).
+    pub fn of(objective: Objective, omega_rad_s: &[f64]) -> Weights {
+        let n_modes = omega_rad_s.len();
         let command_rad = 20f64.to_radians();
         match objective {
-            Objective::FlutterSuppression => {
-                Weights { eta_dot: vec![1.0; n_modes], eta: vec![0.0; n_modes], rigid: 1.0, command_rad, recovery: 1e8 }
-            }
+            Objective::FlutterSuppression => Weights {
+                eta_dot: omega_rad_s.iter().map(|w| 0.005 * (w / omega_rad_s[0]).powi(2)).collect(),
+                eta: vec![0.0; n_modes],
+                rigid: 4.0,
+                command_rad,
+                recovery: 1e8,
+            },
             Objective::GustAlleviation => {
                 let mut eta_dot = vec![0.0; n_modes];
                 let mut eta = vec![0.0; n_modes];

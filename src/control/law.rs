@@ -167,41 +167,53 @@ impl Law {
         Ok(Law { file, a, b, c, d, measurements, surfaces })
     }
 
-    /// Refuses a run the law was not designed for: another configuration, a mode it measures
-    /// that the configuration lacks, another frame time, other actuators.
-    pub fn check_fits(&self, conf: &str, n_modes: usize, dt_s: f64, actuators: &Actuators) -> Result<(), LawError> {
+    /// Refuses a run the law was not designed for: another configuration, or a mode it measures
+    /// that the configuration lacks.
+    pub fn check_conf(&self, conf: &str, n_modes: usize) -> Result<(), LawError> {
         let f = &self.file;
-        let mismatch = |expected: String, found: String, fix: &str| {
-            Err(LawError::Mismatch { expected, found, fix: fix.to_string() })
-        };
         if f.conf != conf {
-            return mismatch(
-                conf.into(),
-                f.conf.clone(),
-                "design one for this configuration with `flexsim control design --conf`",
-            );
+            return Err(LawError::Mismatch {
+                expected: conf.into(),
+                found: f.conf.clone(),
+                fix: "design one for this configuration with `flexsim control design --conf`".into(),
+            });
         }
         if let Some(k) = self.measurements.iter().find_map(|m| match m {
             Measurement::Eta(k) | Measurement::EtaDot(k) if *k >= n_modes => Some(k + 1),
             _ => None,
         }) {
-            return mismatch(format!("{n_modes} modes"), format!("mode {k}"), "design it again for these data files");
+            return Err(LawError::Mismatch {
+                expected: format!("{conf}'s {n_modes} modes"),
+                found: format!("a law measuring mode {k}"),
+                fix: "design it again for these data files".into(),
+            });
         }
-        if (dt_s - f.dt_s).abs() > 1e-9 * f.dt_s {
-            return mismatch(
-                format!("frame time {dt_s} s ({:.6} Hz)", 1.0 / dt_s),
-                format!("frame time {} s ({:.6} Hz)", f.dt_s, 1.0 / f.dt_s),
-                "design it at the script's rate with `flexsim control design --rate-hz`",
-            );
+        Ok(())
+    }
+
+    /// Refuses another frame time than the law's (its matrices hold for one step only).
+    pub fn check_dt(&self, dt_s: f64) -> Result<(), LawError> {
+        let f = &self.file;
+        if (dt_s - f.dt_s).abs() <= 1e-9 * f.dt_s {
+            return Ok(());
         }
-        for (s, designed) in self.surfaces.iter().zip(&f.condition.actuators) {
+        Err(LawError::Mismatch {
+            expected: format!("frame time {dt_s} s ({:.4} Hz)", 1.0 / dt_s),
+            found: format!("frame time {} s ({:.4} Hz)", f.dt_s, 1.0 / f.dt_s),
+            fix: "design it at the run's rate with `flexsim control design --rate-hz`".into(),
+        })
+    }
+
+    /// Refuses actuators other than those it was designed with (aircraft/actuators.toml).
+    pub fn check_actuators(&self, actuators: &Actuators) -> Result<(), LawError> {
+        for (s, designed) in self.surfaces.iter().zip(&self.file.condition.actuators) {
             let now = &actuators.0[*s];
             if now != designed {
-                return mismatch(
-                    format!("{}'s actuator {now:?} (aircraft/actuators.toml)", SURFACES[*s]),
-                    format!("{designed:?}"),
-                    "design it again with the aircraft's actuators",
-                );
+                return Err(LawError::Mismatch {
+                    expected: format!("{}'s actuator {now:?} (aircraft/actuators.toml)", SURFACES[*s]),
+                    found: format!("{designed:?}"),
+                    fix: "design it again with the aircraft's actuators".into(),
+                });
             }
         }
         Ok(())

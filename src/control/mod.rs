@@ -76,7 +76,8 @@ pub fn make_law(
     solver: &dyn Riccati,
 ) -> Result<(Law, DesignPlant), ControlError> {
     let (plant, trim) = design_plant(m, req.dampings.clone(), actuators, &req.surfaces, req.dt_s)?;
-    let weights = Weights::of(req.objective, m.n_modes());
+    let omega: Vec<f64> = m.modes.iter().map(|mode| mode.omega_rad_s).collect();
+    let weights = Weights::of(req.objective, &omega);
     let measured = design::measurements(&plant);
     let ctl = design::design(&plant, &measured, &weights, solver)?;
     let unit = |name: &str| plant.states[plant.state(name).expect("a measured state")].unit.clone();

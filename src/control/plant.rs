@@ -25,8 +25,7 @@ pub struct DesignPlant {
     pub dt_s: f64,
     pub a: DMatrix<f64>,
     pub b: DMatrix<f64>,
-    /// The airframe's own input matrix at the frame rate, zero-order hold (the process noise of
-    /// the estimator enters there: docs/control.md, Design).
+    /// How many of the states are the airframe's (the rest: the actuators, the last commands).
     pub n_airframe: usize,
 }
 

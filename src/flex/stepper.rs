@@ -243,13 +243,25 @@ impl FlexStepper {
         self.next.flow = flow;
         std::mem::swap(&mut self.now, &mut self.next);
         self.stepped = false;
-        Ok(self.output(self.now.loads))
+        Ok(self.output_of(&self.now, self.now.loads))
     }
 
     /// Frame k of a lockstep run: `dt_s` is the time from this frame to the next; the state is
     /// advanced from the last frame over the time that frame gave.
     pub fn step(&mut self, flow: FlowCondition, inputs: &RigidInputs, dt_s: f64) -> Result<FrameOutput, FlexError> {
-        self.frame(flow, inputs, None, dt_s)
+        self.frame(flow, inputs, None, dt_s, &mut |_| Ok(()))
+    }
+
+    /// [`FlexStepper::step`], committed only if `accept` takes the frame's output: what runs on
+    /// it (a control law) fails with the frame, and a refused frame changes nothing.
+    pub fn step_accepting(
+        &mut self,
+        flow: FlowCondition,
+        inputs: &RigidInputs,
+        dt_s: f64,
+        accept: &mut dyn FnMut(&FrameOutput) -> Result<(), FlexError>,
+    ) -> Result<FrameOutput, FlexError> {
+        self.frame(flow, inputs, None, dt_s, accept)
     }
 
     /// Starts a run at the static equilibrium of this frame, as its first frame: the next one
@@ -258,7 +270,7 @@ impl FlexStepper {
     pub fn start(&mut self, flow: FlowCondition, inputs: &RigidInputs) -> Result<FrameOutput, FlexError> {
         self.equilibrium(flow, inputs)?;
         // Nothing to advance from and no trend yet: neither time is used.
-        self.frame(flow, inputs, Some(1.0), 1.0)
+        self.frame(flow, inputs, Some(1.0), 1.0, &mut |_| Ok(()))
     }
 
     /// A frame `elapsed_s` after the last one, the next expected `dt_next_s` later (a real-time
@@ -270,8 +282,21 @@ impl FlexStepper {
         elapsed_s: f64,
         dt_next_s: f64,
     ) -> Result<FrameOutput, FlexError> {
+        self.step_after_accepting(flow, inputs, elapsed_s, dt_next_s, &mut |_| Ok(()))
+    }
+
+    /// [`FlexStepper::step_after`], committed only if `accept` takes the output (as
+    /// [`FlexStepper::step_accepting`]).
+    pub fn step_after_accepting(
+        &mut self,
+        flow: FlowCondition,
+        inputs: &RigidInputs,
+        elapsed_s: f64,
+        dt_next_s: f64,
+        accept: &mut dyn FnMut(&FrameOutput) -> Result<(), FlexError>,
+    ) -> Result<FrameOutput, FlexError> {
         check_time_step(elapsed_s)?;
-        self.frame(flow, inputs, Some(elapsed_s), dt_next_s)
+        self.frame(flow, inputs, Some(elapsed_s), dt_next_s, accept)
     }
 
     /// The static equilibrium eta of each half at this frame, into `next`.
@@ -313,6 +338,7 @@ impl FlexStepper {
         inputs: &RigidInputs,
         elapsed_s: Option<f64>,
         dt_next_s: f64,
+        accept: &mut dyn FnMut(&FrameOutput) -> Result<(), FlexError>,
     ) -> Result<FrameOutput, FlexError> {
         // Checked before anything changes, so that an error leaves the stepper as it was (the
         // flow and the inputs were checked when they were made).
@@ -320,12 +346,14 @@ impl FlexStepper {
         let u = inputs.to_array();
         let elapsed = elapsed_s.unwrap_or(self.now.dt_next_s);
         if self.level == Level::Rigid {
-            return Ok(FrameOutput {
+            let out = FrameOutput {
                 loads: Loads::default(),
                 loads_next: Loads::default(),
                 eta: vec![0.0; self.model.n_modes()],
                 eta_dot: vec![0.0; self.model.n_modes()],
-            });
+            };
+            accept(&out)?;
+            return Ok(out);
         }
         let s = Scalars::new(&self.model, flow.speed_m_s, flow.density_kg_m3);
         self.statics(&s, flow, &u)?;
@@ -418,6 +446,8 @@ impl FlexStepper {
         self.next.flow = flow;
         self.next.loads = loads;
         self.next.dt_next_s = dt_next_s;
+        let out = self.output_of(&self.next, ahead);
+        accept(&out)?;
         std::mem::swap(&mut self.now, &mut self.next);
         self.stepped = true;
         // Only a committed frame touches the cache: a refused one leaves its order as it was.
@@ -438,20 +468,20 @@ impl FlexStepper {
             }
             _ => {}
         }
-        Ok(self.output(ahead))
+        Ok(out)
     }
 
-    /// The committed frame's loads and modal state, with `ahead` the loads to apply next.
-    fn output(&self, ahead: [f64; 5]) -> FrameOutput {
+    /// A frame's loads and modal state, with `ahead` the loads to apply next.
+    fn output_of(&self, frame: &Snapshot, ahead: [f64; 5]) -> FrameOutput {
         let nm = self.model.n_modes();
         let (mut eta, mut eta_dot) = (vec![0.0; nm], vec![0.0; nm]);
-        for (p, x) in self.parts.iter().zip(&self.now.x) {
+        for (p, x) in self.parts.iter().zip(&frame.x) {
             for (k, &i) in p.modes.iter().enumerate() {
                 eta[i] = x[k];
                 eta_dot[i] = x[p.n_modes() + k];
             }
         }
-        FrameOutput { loads: Loads::from_slice(&self.now.loads), loads_next: Loads::from_slice(&ahead), eta, eta_dot }
+        FrameOutput { loads: Loads::from_slice(&frame.loads), loads_next: Loads::from_slice(&ahead), eta, eta_dot }
     }
 }
 

@@ -78,7 +78,8 @@ pub fn state_properties() -> Vec<&'static str> {
 }
 
 /// The properties of the generated aircraft's `<input>`, in the order of a reply's values
-/// (after its stamp): the host time answered, the five loads (lbf, lbf ft), eta_1..eta_n.
+/// (after its stamp): the host time answered, the five loads (lbf, lbf ft), eta_1..eta_n, and
+/// the control law's eight surface commands (rad, fcs/<s>-cmd-rad; zero without a law).
 pub fn loads_properties(n_modes: usize) -> Vec<String> {
     let loads = [
         property::FLEX_LIFT_LBF,
@@ -90,6 +91,7 @@ pub fn loads_properties(n_modes: usize) -> Vec<String> {
     std::iter::once(LOADS_TIME.to_string())
         .chain(loads.iter().map(|s| s.to_string()))
         .chain((1..=n_modes).map(eta_property))
+        .chain(crate::model::SURFACES.iter().map(|s| property::surface_cmd_rad(s)))
         .collect()
 }
 

@@ -98,6 +98,7 @@ impl Flood {
             damping,
             initial: 0,
             state: state(0),
+            control: 0,
         })));
         let mut buf = [0u8; wire::MAX_DATAGRAM + 1];
         let token = loop {

@@ -12,7 +12,7 @@ use crate::flex::ranges::Range;
 
 /// `b"FLXS"` read as a little-endian u32.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"FLXS");
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
 /// The largest datagram either side may send.
 pub const MAX_DATAGRAM: usize = 1024;
 /// magic u32, version u16, kind u32.
@@ -112,6 +112,9 @@ pub struct Hello {
     /// 0 zero flexible state, 1 the static equilibrium of `state`.
     pub initial: u8,
     pub state: FlightState,
+    /// 0 no control law, 1 the daemon's (`serve --control LAW.json`): its commands come back in
+    /// every StepReply.
+    pub control: u8,
 }
 
 /// Kinds 1 (Step) and 2 (Equilibrium): one frame of a session.
@@ -143,6 +146,9 @@ pub struct StepReply {
     pub loads_next: [f64; 5],
     pub eta: Vec<f64>,
     pub eta_dot: Vec<f64>,
+    /// The control law's command of each surface (rad, the paper's sign, dei deo dasi daso daai
+    /// daao drl dru), for fcs/<s>-cmd-rad; empty in a session without a law.
+    pub commands: Vec<f64>,
 }
 
 /// Kind 7: what was wrong and how to fix it.
@@ -330,6 +336,7 @@ mod tests {
                 damping: vec![0.01, 0.02],
                 initial: 1,
                 state: state(),
+                control: 0,
             }),
             Body::Step(frame),
             Body::Equilibrium(frame),
@@ -342,6 +349,7 @@ mod tests {
                 loads_next: [1.5, -2.5, 3.0, -4.0, 4e6],
                 eta: vec![0.1; 8],
                 eta_dot: vec![-0.2; 8],
+                commands: vec![],
             }),
             Body::Closed { token: 9 },
             Body::Error(ErrorReply { token: 9, seq: 3, code: 6, message: "sequence gap: expected seq 4".into() }),
@@ -351,7 +359,7 @@ mod tests {
     /// What Python's `struct.pack('<IHI', ...)` gives for the header.
     fn header(kind: u32) -> Vec<u8> {
         let mut b = b"FLXS".to_vec();
-        b.extend(2u16.to_le_bytes());
+        b.extend(VERSION.to_le_bytes());
         b.extend(kind.to_le_bytes());
         b
     }
@@ -412,6 +420,7 @@ mod tests {
             loads_next: [6.0, 7.0, 8.0, 9.0, 10.0],
             eta: vec![0.5],
             eta_dot: vec![-0.5, 0.25],
+            commands: vec![0.125],
         }));
         let mut expected = header(5);
         expected.extend(3u64.to_le_bytes());
@@ -423,6 +432,8 @@ mod tests {
         reals(&mut expected, &[0.5]);
         expected.extend(2u64.to_le_bytes());
         reals(&mut expected, &[-0.5, 0.25]);
+        expected.extend(1u64.to_le_bytes());
+        reals(&mut expected, &[0.125]);
         assert_eq!(encode(&d), expected);
     }
 
@@ -435,6 +446,7 @@ mod tests {
             damping: vec![0.01, 0.02],
             initial: 1,
             state: state(),
+            control: 1,
         }));
         let mut expected = header(0);
         expected.extend(7u64.to_le_bytes());
@@ -445,6 +457,7 @@ mod tests {
         reals(&mut expected, &[0.01, 0.02]);
         expected.push(1);
         state_bytes(&mut expected);
+        expected.push(1);
         assert_eq!(encode(&d), expected);
     }
 
@@ -458,7 +471,9 @@ mod tests {
         // Version 1 replied with the loads of the frame's start only: a client of it would
         // apply them a frame late.
         assert_eq!(decode(b"FLXS\x01\x00"), Err(WireError::BadVersion { found: 1 }));
-        assert_eq!(decode(b"FLXS\x02\x00\x03"), Err(WireError::TooShort { len: 7 }));
+        // Version 2 had no control law: its Hello and StepReply are a field shorter.
+        assert_eq!(decode(b"FLXS\x02\x00"), Err(WireError::BadVersion { found: 2 }));
+        assert_eq!(decode(b"FLXS\x03\x00\x03"), Err(WireError::TooShort { len: 7 }));
         assert_eq!(decode(&[]), Err(WireError::TooShort { len: 0 }));
         assert_eq!(WireError::BadVersion { found: 1 }.code(), ErrorCode::BadVersion);
     }
@@ -481,6 +496,7 @@ mod tests {
             damping: vec![],
             initial: 0,
             state: state(),
+            control: 0,
         }));
         let bytes = encode(&huge);
         assert!(bytes.len() > MAX_DATAGRAM);

@@ -49,39 +49,84 @@ pub struct Summary {
     pub levels: Vec<String>,
     /// (label, peak excursion from the first frame per level; None where the column is absent).
     pub peaks: Vec<(String, Vec<Option<f64>>)>,
+    /// (label, RMS of the excursion from the first frame per level), the same signals.
+    pub rms: Vec<(String, Vec<Option<f64>>)>,
+    /// Identified in the dynamic run (open loop).
     pub modes: Vec<ModeComparison>,
-    /// When the last control input moved: the free response starts there.
+    /// Identified in the closed-loop run, beside the closed loop's linear poles (empty without).
+    pub closed_loop_modes: Vec<ModeComparison>,
+    /// When the pilot's last input moved (in the first run, which has no law): the free response
+    /// starts there.
     pub free_from_s: f64,
 }
 
-/// Summarizes `runs` (label, recording); the last is the dynamic run. `poles` are the linear
+/// The label of the row of the control surfaces' activity: the largest of the eight actuator
+/// outputs (`<s>_act_rad`, present only in a run with a control law), in degrees.
+pub const SURFACE_ACTIVITY: &str = "largest control-law surface (deg)";
+
+/// Summarizes `runs` (label, recording). The first has no control law (its surfaces are the
+/// pilot's). Without `closed_loop_poles` the last run is the dynamic one; with them, the last is
+/// the closed-loop run and the one before it the dynamic run open loop. `poles` are the linear
 /// model's at trim.
-pub fn summarize(title: &str, runs: &[(&str, &Recording)], poles: &[Pole]) -> Result<Summary, ReplayError> {
-    let mut peaks = Vec::new();
+pub fn summarize(
+    title: &str,
+    runs: &[(&str, &Recording)],
+    poles: &[Pole],
+    closed_loop_poles: Option<&[Pole]>,
+) -> Result<Summary, ReplayError> {
+    let (mut peaks, mut rms) = (Vec::new(), Vec::new());
     for (column, label, factor) in PEAK_SIGNALS {
-        let per_level = runs.iter().map(|(_, r)| r.column(column).ok().map(|c| factor * peak_excursion(&c))).collect();
-        peaks.push((label.to_string(), per_level));
+        let of =
+            |f: fn(&[f64]) -> f64| runs.iter().map(|(_, r)| r.column(column).ok().map(|c| factor * f(&c))).collect();
+        peaks.push((label.to_string(), of(peak_excursion)));
+        rms.push((label.to_string(), of(rms_excursion)));
     }
-    let (_, dynamic) = runs.last().ok_or(ReplayError::TooShort)?;
-    let time = dynamic.column("time_s")?;
-    let free_from_s = last_input_change(dynamic, &time)?;
-    let linear =
-        |label: &str| poles.iter().find(|p| p.label == label && p.im > 0.0).map(|p| ModeEstimate::from(p.value()));
-    let modes = vec![
-        identify(dynamic, &time, free_from_s, "q_rad_s", "short period", 8.0, 20.0, linear("short period"))?,
-        identify(dynamic, &time, free_from_s, "eta1", "flexible mode 1", 6.0, 60.0, linear("flexible mode 1"))?,
-    ];
+    let activity = |f: fn(&[f64]) -> f64| -> Vec<Option<f64>> {
+        runs.iter()
+            .map(|(_, r)| {
+                let cols: Vec<Vec<f64>> =
+                    crate::model::SURFACES.iter().filter_map(|s| r.column(&format!("{s}_act_rad")).ok()).collect();
+                (!cols.is_empty()).then(|| cols.iter().map(|c| f(c).to_degrees()).fold(0.0, f64::max))
+            })
+            .collect()
+    };
+    if runs.iter().any(|(_, r)| r.columns.iter().any(|c| c.ends_with("_act_rad"))) {
+        peaks.push((SURFACE_ACTIVITY.to_string(), activity(peak_excursion)));
+        rms.push((SURFACE_ACTIVITY.to_string(), activity(rms_excursion)));
+    }
+    let (_, first) = runs.first().ok_or(ReplayError::TooShort)?;
+    let free_from_s = last_input_change(first, &first.column("time_s")?)?;
+    let modes_of = |run: &Recording, poles: &[Pole]| -> Result<Vec<ModeComparison>, ReplayError> {
+        let time = run.column("time_s")?;
+        let linear =
+            |label: &str| poles.iter().find(|p| p.label == label && p.im > 0.0).map(|p| ModeEstimate::from(p.value()));
+        Ok(vec![
+            identify(run, &time, free_from_s, "q_rad_s", "short period", 8.0, 20.0, linear("short period"))?,
+            identify(run, &time, free_from_s, "eta1", "flexible mode 1", 6.0, 60.0, linear("flexible mode 1"))?,
+        ])
+    };
+    let n = runs.len();
+    let (modes, closed_loop_modes) = match closed_loop_poles {
+        Some(closed) if n >= 2 => (modes_of(runs[n - 2].1, poles)?, modes_of(runs[n - 1].1, closed)?),
+        _ => (modes_of(runs[n - 1].1, poles)?, Vec::new()),
+    };
     Ok(Summary {
         title: title.to_string(),
         levels: runs.iter().map(|(l, _)| l.to_string()).collect(),
         peaks,
+        rms,
         modes,
+        closed_loop_modes,
         free_from_s,
     })
 }
 
 fn peak_excursion(c: &[f64]) -> f64 {
     c.iter().map(|v| (v - c[0]).abs()).fold(0.0, f64::max)
+}
+
+fn rms_excursion(c: &[f64]) -> f64 {
+    (c.iter().map(|v| (v - c[0]).powi(2)).sum::<f64>() / c.len().max(1) as f64).sqrt()
 }
 
 /// The time of the last frame at which a surface or the throttle changed.
@@ -135,30 +180,43 @@ fn identify(
 impl Summary {
     pub fn markdown(&self) -> String {
         let mut s = format!("# {}\n\n", self.title);
-        let _ = writeln!(s, "| peak excursion from trim | {} |", self.levels.join(" | "));
-        let _ = writeln!(s, "| --- |{}", " ---: |".repeat(self.levels.len()));
-        for (label, values) in &self.peaks {
-            let cells: Vec<String> = values.iter().map(|v| v.map_or("-".into(), |v| format!("{v:.4}"))).collect();
-            let _ = writeln!(s, "| {label} | {} |", cells.join(" | "));
+        for (what, rows) in [("peak excursion from trim", &self.peaks), ("RMS excursion from trim", &self.rms)] {
+            let _ = writeln!(s, "| {what} | {} |", self.levels.join(" | "));
+            let _ = writeln!(s, "| --- |{}", " ---: |".repeat(self.levels.len()));
+            for (label, values) in rows {
+                let cells: Vec<String> = values.iter().map(|v| v.map_or("-".into(), |v| format!("{v:.4}"))).collect();
+                let _ = writeln!(s, "| {label} | {} |", cells.join(" | "));
+            }
+            s.push('\n');
         }
-        let _ = writeln!(
-            s,
-            "\nModes of the dynamic run, identified (matrix pencil) in its free response from t = {:.2} s, beside the \
-                linear model at trim:\n",
-            self.free_from_s
-        );
-        let _ =
-            writeln!(s, "| mode | signal | identified w (rad/s) | identified zeta | linear w (rad/s) | linear zeta |");
-        let _ = writeln!(s, "| --- | --- | ---: | ---: | ---: | ---: |");
         let cell = |m: Option<ModeEstimate>| {
             m.map_or(("not excited".to_string(), "-".to_string()), |m| {
                 (format!("{:.3}", m.frequency_rad_s), format!("{:.3}", m.damping_ratio))
             })
         };
-        for m in &self.modes {
-            let (iw, iz) = cell(m.identified);
-            let (lw, lz) = cell(m.linear);
-            let _ = writeln!(s, "| {} | {} | {iw} | {iz} | {lw} | {lz} |", m.mode, m.signal);
+        for (run, model, modes) in
+            [("dynamic run", "linear model", &self.modes), ("closed-loop run", "closed loop", &self.closed_loop_modes)]
+        {
+            if modes.is_empty() {
+                continue;
+            }
+            let _ = writeln!(
+                s,
+                "Modes of the {run}, identified (matrix pencil) in its free response from t = {:.2} s, beside the \
+                    {model} at trim:\n",
+                self.free_from_s
+            );
+            let _ = writeln!(
+                s,
+                "| mode | signal | identified w (rad/s) | identified zeta | linear w (rad/s) | linear zeta |"
+            );
+            let _ = writeln!(s, "| --- | --- | ---: | ---: | ---: | ---: |");
+            for m in modes {
+                let (iw, iz) = cell(m.identified);
+                let (lw, lz) = cell(m.linear);
+                let _ = writeln!(s, "| {} | {} | {iw} | {iz} | {lw} | {lz} |", m.mode, m.signal);
+            }
+            s.push('\n');
         }
         s
     }

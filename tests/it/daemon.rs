@@ -80,7 +80,7 @@ impl Client {
     async fn hello(&self, conf: &str, level: u8, damping: Vec<f64>, initial: u8, state: FlightState) -> Body {
         thread_local!(static NONCE: std::cell::Cell<u64> = const { std::cell::Cell::new(77) });
         let nonce = NONCE.replace(NONCE.get() + 1);
-        self.ask(Body::Hello(Hello { nonce, conf: conf.into(), level, damping, initial, state })).await
+        self.ask(Body::Hello(Hello { nonce, conf: conf.into(), level, damping, initial, state, control: 0 })).await
     }
 
     async fn open(&self, conf: &str, level: u8) -> Welcome {
@@ -119,7 +119,7 @@ fn local_step(stepper: &mut FlexStepper, s: &FlightState) -> FrameOutput {
 
 /// Bit for bit: the daemon must compute exactly what the library computes.
 fn assert_same(reply: &Body, token: u64, seq: u64, expected: &FrameOutput) {
-    let Body::StepReply(StepReply { token: t, seq: s, loads, loads_next, eta, eta_dot }) = reply else {
+    let Body::StepReply(StepReply { token: t, seq: s, loads, loads_next, eta, eta_dot, commands }) = reply else {
         panic!("not a StepReply: {reply:?}")
     };
     assert_eq!((*t, *s), (token, seq));
@@ -127,6 +127,7 @@ fn assert_same(reply: &Body, token: u64, seq: u64, expected: &FrameOutput) {
     assert_eq!(bits(loads_next), bits(&expected.loads_next.to_array()), "loads to apply after frame {seq}");
     assert_eq!(bits(eta), bits(&expected.eta), "eta of frame {seq}");
     assert_eq!(bits(eta_dot), bits(&expected.eta_dot), "eta_dot of frame {seq}");
+    assert!(commands.is_empty(), "no control law, no commands: {commands:?}");
 }
 
 fn error(reply: Body) -> ErrorReply {
@@ -380,7 +381,15 @@ fn the_binary_serves_on_a_free_port() {
         let (n, _) = socket.recv_from(&mut buf).unwrap();
         wire::decode(&buf[..n]).unwrap().body
     };
-    let hello = Hello { nonce: 3, conf: "conf1".into(), level: 2, damping: vec![], initial: 0, state: cruise(0.02) };
+    let hello = Hello {
+        nonce: 3,
+        conf: "conf1".into(),
+        level: 2,
+        damping: vec![],
+        initial: 0,
+        state: cruise(0.02),
+        control: 0,
+    };
     let Body::Welcome(w) = ask(Body::Hello(hello)) else { panic!("not a Welcome") };
     let mut mine = local("conf1", Level::Dynamic);
     assert_same(
@@ -433,7 +442,7 @@ fn step_bytes(token: u64, seq: u64, state: FlightState) -> Vec<u8> {
 }
 
 fn hello_bytes(conf: &str, level: u8, damping: Vec<f64>, initial: u8, state: FlightState) -> Vec<u8> {
-    encode(Body::Hello(Hello { nonce: 5, conf: conf.into(), level, damping, initial, state }))
+    encode(Body::Hello(Hello { nonce: 5, conf: conf.into(), level, damping, initial, state, control: 0 }))
 }
 
 fn spoiled(spoil: impl Fn(&mut FlightState)) -> FlightState {
@@ -493,6 +502,7 @@ fn sessionless_cases() -> Vec<Case> {
         loads_next: [0.0; 5],
         eta: vec![0.0; 8],
         eta_dot: vec![0.0; 8],
+        commands: vec![],
     }));
     let nan_hello = hello_bytes("conf1", 2, vec![], 1, spoiled(|s| s.alpha_rad = f64::NAN));
     vec![

@@ -29,7 +29,7 @@ fn cruise(v_m_s: f64) -> FlightState {
 }
 
 fn open(s: &mut Sessions, now: Instant, nonce: u64, damping: Vec<f64>) -> u64 {
-    let hello = Hello { nonce, conf: "conf1".into(), level: 2, damping, initial: 0, state: cruise(224.6) };
+    let hello = Hello { nonce, conf: "conf1".into(), level: 2, damping, initial: 0, state: cruise(224.6), control: 0 };
     match s
         .handle(now, peer(), &wire::encode(&Datagram::new(Body::Hello(hello))))
         .map(|r| wire::decode(&r).unwrap().body)

@@ -112,7 +112,8 @@ fn fly(daemon: SocketAddr, i: usize, model: Arc<AircraftModel>) -> Outcome {
         Level::Dynamic => 2,
     };
     let nonce = i as u64 + 1;
-    let hello = Hello { nonce, conf: plan.conf.into(), level, damping: vec![], initial: 1, state: plan.state(0) };
+    let hello =
+        Hello { nonce, conf: plan.conf.into(), level, damping: vec![], initial: 1, state: plan.state(0), control: 0 };
     let (welcome, _) = ask(
         &socket,
         &wire::encode(&Datagram::new(Body::Hello(hello))),
@@ -222,7 +223,15 @@ fn lockstep(daemon: SocketAddr, nonce: u64) -> (Vec<Vec<u8>>, Vec<u32>) {
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     socket.connect(daemon).unwrap();
     socket.set_read_timeout(Some(RESEND)).unwrap();
-    let hello = Hello { nonce, conf: plan.conf.into(), level: 2, damping: vec![], initial: 1, state: plan.state(0) };
+    let hello = Hello {
+        nonce,
+        conf: plan.conf.into(),
+        level: 2,
+        damping: vec![],
+        initial: 1,
+        state: plan.state(0),
+        control: 0,
+    };
     let (welcome, _) = ask(
         &socket,
         &wire::encode(&Datagram::new(Body::Hello(hello))),

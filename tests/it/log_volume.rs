@@ -22,7 +22,15 @@ fn cruise() -> FlightState {
 }
 
 fn hello(nonce: u64, conf: &str) -> Vec<u8> {
-    encode(Body::Hello(Hello { nonce, conf: conf.into(), level: 2, damping: vec![], initial: 0, state: cruise() }))
+    encode(Body::Hello(Hello {
+        nonce,
+        conf: conf.into(),
+        level: 2,
+        damping: vec![],
+        initial: 0,
+        state: cruise(),
+        control: 0,
+    }))
 }
 
 #[test]

@@ -76,16 +76,16 @@ fn body(r: BoxedStrategy<f64>) -> BoxedStrategy<Body> {
     let st = state(r.clone());
     let frame = (any::<u64>(), any::<u64>(), st.clone()).prop_map(|(token, seq, state)| Frame { token, seq, state });
     prop_oneof![
-        (any::<u64>(), text(), any::<u8>(), prop::collection::vec(r.clone(), 0..140), any::<u8>(), st).prop_map(
-            |(nonce, conf, level, damping, initial, state)| Body::Hello(Hello {
+        (any::<u64>(), text(), any::<u8>(), prop::collection::vec(r.clone(), 0..140), any::<u8>(), st, any::<u8>())
+            .prop_map(|(nonce, conf, level, damping, initial, state, control)| Body::Hello(Hello {
                 nonce,
                 conf,
                 level,
                 damping,
                 initial,
-                state
-            })
-        ),
+                state,
+                control
+            })),
         frame.clone().prop_map(Body::Step),
         frame.prop_map(Body::Equilibrium),
         any::<u64>().prop_map(|token| Body::Close { token }),
@@ -98,15 +98,17 @@ fn body(r: BoxedStrategy<f64>) -> BoxedStrategy<Body> {
             prop::array::uniform5(r.clone()),
             prop::array::uniform5(r.clone()),
             prop::collection::vec(r.clone(), 0..70),
-            prop::collection::vec(r, 0..70)
+            prop::collection::vec(r.clone(), 0..70),
+            prop::collection::vec(r, 0..10)
         )
-            .prop_map(|(token, seq, loads, loads_next, eta, eta_dot)| Body::StepReply(StepReply {
+            .prop_map(|(token, seq, loads, loads_next, eta, eta_dot, commands)| Body::StepReply(StepReply {
                 token,
                 seq,
                 loads,
                 loads_next,
                 eta,
-                eta_dot
+                eta_dot,
+                commands
             })),
         any::<u64>().prop_map(|token| Body::Closed { token }),
         (any::<u64>(), any::<u64>(), any::<u16>(), text())
@@ -212,10 +214,12 @@ fn request() -> BoxedStrategy<Body> {
     let frame = (any::<u64>(), 0u64..4, st.clone()).prop_map(|(token, seq, state)| Frame { token, seq, state });
     let level = prop_oneof![3 => 0u8..3, 1 => any::<u8>()];
     let initial = prop_oneof![3 => 0u8..2, 1 => any::<u8>()];
-    let hello =
-        (any::<u64>(), conf, level, damping, initial, st).prop_map(|(nonce, conf, level, damping, initial, state)| {
-            Body::Hello(Hello { nonce, conf, level, damping, initial, state })
-        });
+    let control = prop_oneof![3 => Just(0u8), 1 => any::<u8>()];
+    let hello = (any::<u64>(), conf, level, damping, initial, st, control).prop_map(
+        |(nonce, conf, level, damping, initial, state, control)| {
+            Body::Hello(Hello { nonce, conf, level, damping, initial, state, control })
+        },
+    );
     prop_oneof![
         3 => hello,
         1 => frame.clone().prop_map(Body::Step),
@@ -394,7 +398,7 @@ proptest! {
     fn noise_between_frames_never_disturbs_a_session(noise in prop::collection::vec(between(), 0..60)) {
         let mut s = sessions();
         let now = Instant::now();
-        let hello = Hello { nonce: 1, conf: "conf1".into(), level: 2, damping: vec![], initial: 0, state: cruise(0) };
+        let hello = Hello { nonce: 1, conf: "conf1".into(), level: 2, damping: vec![], initial: 0, state: cruise(0), control: 0 };
         let opened = s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(hello)))).expect("a Welcome");
         let Body::Welcome(w) = wire::decode(&opened).expect("valid").body else {
             panic!("not a Welcome")
@@ -496,6 +500,7 @@ fn fixtures() -> Vec<(&'static str, Body)> {
                 damping: vec![0.02; 8],
                 initial: 1,
                 state: fixture_state(),
+                control: 1,
             }),
         ),
         ("step", Body::Step(frame)),
@@ -511,6 +516,7 @@ fn fixtures() -> Vec<(&'static str, Body)> {
                 loads_next: [-52011.5, 12.25, -2.9e6, -21924.25, -0.0],
                 eta: vec![-0.8414, 0.0125, -0.0, 1e-9, -2.5, 3.25, 0.0678, -1.0e-12],
                 eta_dot: vec![0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7, -0.8],
+                commands: vec![0.001, -0.002, 0.0, -0.0, 0.0125, -0.25, 1e-7, 0.349],
             }),
         ),
         ("closed", Body::Closed { token }),

@@ -171,6 +171,11 @@ pub struct FlyArgs {
     /// events keep their times.
     #[arg(long, value_parser = positive_f64)]
     pub rate_hz: Option<f64>,
+    /// A control law from `flexsim control design`, run every frame in the daemon (Rust), its
+    /// commands written into fcs/<s>-cmd-rad; the CSV gains the commanded and the actuators'
+    /// surface columns (docs/control.md).
+    #[arg(long, value_name = "LAW.json")]
+    pub control: Option<PathBuf>,
     #[command(flatten)]
     pub bridge: fly::BridgeArgs,
 }
@@ -235,6 +240,10 @@ pub struct CompareArgs {
     pub out: PathBuf,
     #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
     pub damping: DampingChoice,
+    /// A control law: the script is flown a fourth time, at the dynamic level with the law, and
+    /// the figure and the summary set open loop beside closed loop.
+    #[arg(long, value_name = "LAW.json")]
+    pub control: Option<PathBuf>,
     #[command(flatten)]
     pub bridge: fly::BridgeArgs,
 }
@@ -302,6 +311,10 @@ pub struct ServeArgs {
     pub idle: fly::WaitArgs,
     #[command(flatten)]
     pub cache: fly::CacheArgs,
+    /// A control law from `flexsim control design` that sessions may run (their Hello asks for
+    /// it; docs/protocol.md): its commands come back in every StepReply.
+    #[arg(long, value_name = "LAW.json")]
+    pub control: Option<PathBuf>,
 }
 
 /// The arguments of `flexsim bench`.
@@ -407,6 +420,10 @@ pub struct ServeNativeArgs {
     /// Write every frame (host time, wall time, state, loads, eta) to this CSV.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// A control law from `flexsim control design`, run every frame (the same code as the
+    /// lockstep daemon's); its commands go back in each reply, into fcs/<s>-cmd-rad.
+    #[arg(long, value_name = "LAW.json")]
+    pub control: Option<PathBuf>,
 }
 
 /// A number > 0, for clap.

@@ -20,7 +20,7 @@ use flexsim::serve::abuse::{Flood, FloodStats};
 use flexsim::serve::wait::WaitStrategy;
 use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
-use crate::fly::{BridgeSetup, ComputeBudget, bridge_args, with_daemon};
+use crate::fly::{BridgeSetup, ComputeBudget, InProcess, bridge_args, with_daemon};
 
 /// The comparison `flexsim bench` prints, with the keys the issue asked for.
 #[derive(Debug, Serialize)]
@@ -67,7 +67,9 @@ pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize, p
     };
     let fps = |out: &serde_json::Value| out["fps"].as_f64().unwrap_or(f64::NAN);
     let (mut alone, mut rigid, mut flex, mut flex_profile_us) = (Vec::new(), Vec::new(), Vec::new(), None);
-    with_daemon(&bridge.root.join("aircraft"), bridge.idle.daemon(), bridge.cache, ComputeBudget::Off, |port| {
+    let daemon =
+        InProcess { wait: bridge.idle.daemon(), cache: bridge.cache, budget: ComputeBudget::Off, control: None };
+    with_daemon(&bridge.root.join("aircraft"), daemon, |port| {
         for round in 1..=repeat {
             eprintln!("flexsim bench: round {round} of {repeat}: JSBSim alone, rigid, dynamic ({frames} frames each)");
             alone.push(fps(&bench(None, port)?));
@@ -188,7 +190,13 @@ pub fn hosts(aircraft_dir: &Path, idle: WaitStrategy, loads: &[(usize, Pace)]) -
             _ => {}
         }
     }
-    with_daemon(aircraft_dir, idle, flexsim::flex::CacheTolerance::default(), ComputeBudget::AsServe, |port| {
+    let daemon = InProcess {
+        wait: idle,
+        cache: flexsim::flex::CacheTolerance::default(),
+        budget: ComputeBudget::AsServe,
+        control: None,
+    };
+    with_daemon(aircraft_dir, daemon, |port| {
         let daemon = SocketAddr::from(([127, 0, 0, 1], port));
         loads
             .iter()
@@ -385,6 +393,7 @@ fn open(socket: &UdpSocket, n: usize) -> Result<Vec<Host>> {
                 damping: vec![],
                 initial: 1,
                 state: flight(i, 0),
+                control: 0,
             };
             let token =
                 ask(socket, &Datagram::new(Body::Hello(hello)), &format!("session {i}'s Hello"), |b| match b {

@@ -3,10 +3,12 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 
+use flexsim::control::law::Law;
 use flexsim::flex::{CacheTolerance, Level};
 use flexsim::serve::daemon::{self, DaemonConfig};
 use flexsim::serve::wait::{DEFAULT_SPIN, WaitStrategy};
@@ -158,7 +160,13 @@ impl BridgeSetup {
     /// Runs `python -m flexbridge --port PORT ARGS...` against a daemon started here, and
     /// returns what the bridge printed on stdout (one JSON line).
     pub fn run(&self, args: &[String]) -> Result<serde_json::Value> {
-        with_daemon(&self.root.join("aircraft"), self.idle.daemon(), self.cache, ComputeBudget::Off, |port| {
+        self.run_with(args, None)
+    }
+
+    /// [`BridgeSetup::run`] with a daemon that runs `control` for sessions that ask.
+    fn run_with(&self, args: &[String], control: Option<Arc<Law>>) -> Result<serde_json::Value> {
+        let daemon = InProcess { wait: self.idle.daemon(), cache: self.cache, budget: ComputeBudget::Off, control };
+        with_daemon(&self.root.join("aircraft"), daemon, |port| {
             let mut all = vec!["--port".to_string(), port.to_string()];
             all.extend_from_slice(args);
             self.bridge(&all)
@@ -179,13 +187,28 @@ impl BridgeSetup {
             .stderr(Stdio::inherit())
             .output()
             .with_context(|| format!("starting the bridge with {}", self.python.display()))?;
-        if !out.status.success() {
-            bail!("the bridge failed ({}); its message is above", out.status);
-        }
         let text = String::from_utf8_lossy(&out.stdout);
         let last = text.lines().last().unwrap_or_default();
+        if !out.status.success() {
+            // A run that stopped part way prints what it flew: a study may go on with it.
+            if let Ok(partial) = serde_json::from_str::<serde_json::Value>(last)
+                && partial.get("completed") == Some(&serde_json::Value::Bool(false))
+            {
+                return Err(anyhow::Error::new(RunStopped { result: partial })
+                    .context(format!("the bridge failed ({}); its message is above", out.status)));
+            }
+            bail!("the bridge failed ({}); its message is above", out.status);
+        }
         serde_json::from_str(last).with_context(|| format!("the bridge printed {last:?}, not its JSON result"))
     }
+}
+
+/// A run the bridge stopped part way (the daemon refused a frame, JSBSim left the model's range):
+/// its CSV holds every frame flown, and `result` says how many.
+#[derive(Debug, thiserror::Error)]
+#[error("the run stopped at frame {}: {}", .result["frames"], .result["error"].as_str().unwrap_or("see above"))]
+pub struct RunStopped {
+    pub result: serde_json::Value,
 }
 
 /// The bridge's options before its subcommand (level and dampings; empty: the stable set), then `rest`.
@@ -210,6 +233,9 @@ pub struct FlyOptions {
     pub eta_bound: Option<f64>,
     /// Frames per second instead of the script's (its events keep their times).
     pub rate_hz: Option<f64>,
+    /// A control law, checked for this run (`fly --control`): the daemon runs it, the bridge
+    /// writes its commands.
+    pub control: Option<Arc<Law>>,
 }
 
 impl BridgeSetup {
@@ -237,25 +263,23 @@ impl BridgeSetup {
             }
             args.extend(["--dt".to_string(), (1.0 / hz).to_string()]);
         }
-        self.run(&args)
+        if opts.control.is_some() {
+            args.push("--control".into());
+        }
+        self.run_with(&args, opts.control.clone())
     }
 }
 
 /// A daemon on 127.0.0.1 (a free port) for the duration of `f`. `ComputeBudget::Off` when its only
 /// client is this run's own bridge (no compute budget: with --cache-tolerance 0 every frame
 /// computes a transition, by the user's choice); `ComputeBudget::AsServe` to measure `flexsim serve`'s.
-pub fn with_daemon<T>(
-    aircraft_dir: &Path,
-    wait: WaitStrategy,
-    cache: CacheTolerance,
-    budget: ComputeBudget,
-    f: impl FnOnce(u16) -> Result<T>,
-) -> Result<T> {
+pub fn with_daemon<T>(aircraft_dir: &Path, d: InProcess, f: impl FnOnce(u16) -> Result<T>) -> Result<T> {
     let config = DaemonConfig {
         idle_timeout: Duration::from_secs(600),
-        wait,
-        cache,
-        compute_budget: budget == ComputeBudget::AsServe,
+        wait: d.wait,
+        cache: d.cache,
+        compute_budget: d.budget == ComputeBudget::AsServe,
+        control: d.control,
         ..DaemonConfig::new(aircraft_dir.to_path_buf())
     };
     let runtime =
@@ -279,6 +303,14 @@ pub fn with_daemon<T>(
     }
 }
 
+/// How an in-process daemon serves.
+pub struct InProcess {
+    pub wait: WaitStrategy,
+    pub cache: CacheTolerance,
+    pub budget: ComputeBudget,
+    pub control: Option<Arc<Law>>,
+}
+
 /// Whether an in-process daemon holds its sessions to `flexsim serve`'s compute budget.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ComputeBudget {
@@ -293,6 +325,19 @@ pub fn script_aircraft(script: &Path) -> Result<String> {
     match start.and_then(|s| text[s..].find('"').map(|e| text[s..s + e].to_string())) {
         Some(name) => Ok(name),
         None => bail!("{} has no <use aircraft=\"...\"/>: is it a JSBSim script?", script.display()),
+    }
+}
+
+/// The frame time of a JSBSim script (its `<run ... dt="...">`).
+pub fn script_dt(script: &Path) -> Result<f64> {
+    let text = std::fs::read_to_string(script).with_context(|| format!("reading the script {}", script.display()))?;
+    let run = text.find("<run ").map(|i| &text[i..]).and_then(|r| r.find('>').map(|e| &r[..e]));
+    let dt = run.and_then(|r| r.find("dt=\"").map(|i| &r[i + 4..])).and_then(|r| r.split('"').next());
+    match dt.and_then(|d| d.trim().parse::<f64>().ok()).filter(|d| d.is_finite() && *d > 0.0) {
+        Some(dt) => Ok(dt),
+        None => {
+            bail!("{} has no <run ... dt=\"...\"> with a positive time step: is it a JSBSim script?", script.display())
+        }
     }
 }
 

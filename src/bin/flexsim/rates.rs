@@ -51,6 +51,7 @@ pub fn convergence(aircraft_dir: &Path, bridge: &BridgeSetup, plan: &Plan, out: 
                         trim: false,
                         eta_bound: None,
                         rate_hz: Some(*hz),
+                        control: None,
                     },
                 )?;
                 replays.push(scope.spawn(move || -> Result<Vec<StateComparison>> {

@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
+use crate::control::law::Law;
 use crate::flex::CacheTolerance;
 use crate::serve::fair::FairQueue;
 use crate::serve::is_transient;
@@ -56,6 +57,9 @@ pub struct DaemonConfig {
     /// `flexsim serve` holds them; the daemon `flexsim fly` starts in-process serves only its own
     /// bridge on loopback, and with `--cache-tolerance 0` computes a transition every frame.
     pub compute_budget: bool,
+    /// The control law a session may ask for (`--control LAW.json`, checked against the
+    /// aircraft's actuators when loaded); its commands come back in each StepReply.
+    pub control: Option<Arc<Law>>,
 }
 
 impl DaemonConfig {
@@ -68,6 +72,7 @@ impl DaemonConfig {
             wait: WaitStrategy::default(),
             cache: CacheTolerance::default(),
             compute_budget: true,
+            control: None,
         }
     }
 

@@ -11,11 +11,12 @@ use std::time::Instant;
 use tracing::{info, warn};
 
 use super::DaemonConfig;
+use crate::control::law::{Law, LawState, Reading};
 use crate::flex::{
     FlexError, FlexStepper, FlowCondition, FrameOutput, InputOutOfRange, Level, RigidInputs, Surfaces, check_damping,
     ranges,
 };
-use crate::model::{AircraftModel, ModelError};
+use crate::model::{AircraftModel, ModelError, SURFACES};
 use crate::serve::fair::{Budget, Kind};
 use crate::serve::ratelimit::{WARN_INTERVAL, Warnings};
 use crate::serve::wire::{
@@ -53,6 +54,8 @@ struct Session {
     last_active: Instant,
     /// What its expensive frames may still cost (one session must not starve the others).
     budget: Budget,
+    /// The control law it runs, if its Hello asked for the daemon's.
+    law: Option<(Arc<Law>, LawState)>,
 }
 
 /// Why a request gets an Error reply. `in_session` marks requests with a valid token: only those
@@ -199,6 +202,16 @@ impl Sessions {
                 ));
             }
         }
+        let law = match hello.control {
+            0 => None,
+            1 => Some(self.session_law(&model, level)?),
+            other => {
+                return Err(Fault::new(
+                    ErrorCode::BadOption,
+                    format!("control {other} is not 0 (no law) or 1 (the daemon's --control law)"),
+                ));
+            }
+        };
         let token = self.new_token()?;
         let welcome = Welcome {
             nonce: hello.nonce,
@@ -225,6 +238,7 @@ impl Sessions {
             last_equilibrium: None,
             last_active: now,
             budget: Budget::new(now),
+            law,
         };
         self.sessions.insert(token, session);
         Ok(welcome)
@@ -274,13 +288,37 @@ impl Sessions {
                 .admit(now, Kind::Step, frame.seq, session.stepper.would_discretize(flow, None))
                 .map_err(|e| echo(over_budget(e)))?;
         }
+        if let Some((law, _)) = &session.law {
+            law.check_dt(frame.state.dt_s).map_err(|e| echo(Fault::new(ErrorCode::BadValue, e.to_string())))?;
+        }
         let before = session.stepper.discretizations();
-        let out = session.stepper.step(flow, &inputs, frame.state.dt_s);
+        // The law runs on the frame's output and is committed with it: a refused frame moves
+        // neither.
+        let mut law_frame = None;
+        let rigid = rigid_reading(&frame.state);
+        let out = session.stepper.step_accepting(flow, &inputs, frame.state.dt_s, &mut |out| {
+            if let Some((law, state)) = &session.law {
+                let f = state.frame(law, &Reading { rigid, eta: &out.eta, eta_dot: &out.eta_dot });
+                if !f.is_finite() {
+                    return Err(FlexError::Diverged { what: "the control law's commands" });
+                }
+                law_frame = Some(f);
+            }
+            Ok(())
+        });
         if budgeted {
             session.budget.settle(now, Kind::Step, frame.seq, session.stepper.discretizations() > before, out.is_err());
         }
         let out = out.map_err(|e| echo(flex_fault(e)))?;
-        let reply = step_reply(frame.token, frame.seq, out);
+        let commands = match (&mut session.law, law_frame) {
+            (Some((_, state)), Some(f)) => {
+                let c = f.commands.to_vec();
+                state.commit(f);
+                c
+            }
+            _ => Vec::new(),
+        };
+        let reply = step_reply(frame.token, frame.seq, out, commands);
         session.last_reply = Some((frame.seq, reply.clone()));
         session.next_seq += 1;
         Ok(reply)
@@ -333,7 +371,16 @@ impl Sessions {
             session.budget.settle(now, Kind::Equilibrium, frame.seq, false, out.is_err());
         }
         let out = out.map_err(|e| echo(flex_fault(e)))?;
-        let reply = step_reply(frame.token, frame.seq, out);
+        // At an equilibrium the law is at rest, and this is the trim it holds.
+        let commands = match &mut session.law {
+            Some((law, state)) => {
+                let reading = Reading { rigid: rigid_reading(&frame.state), eta: &out.eta, eta_dot: &out.eta_dot };
+                *state = LawState::at_trim(law, &reading);
+                vec![0.0; SURFACES.len()]
+            }
+            None => Vec::new(),
+        };
+        let reply = step_reply(frame.token, frame.seq, out, commands);
         session.last_equilibrium = Some((frame.seq, reply.clone()));
         Ok(reply)
     }
@@ -393,6 +440,22 @@ impl Sessions {
         let model = Arc::new(model);
         self.models.insert(conf.to_string(), model.clone());
         Ok(model)
+    }
+
+    /// The daemon's law for a session of `model` at `level` that asks for it.
+    fn session_law(&self, model: &AircraftModel, level: Level) -> Result<(Arc<Law>, LawState), Fault> {
+        let refuse = |m: String| Fault::new(ErrorCode::BadOption, m);
+        let Some(law) = &self.config.control else {
+            return Err(refuse("this daemon runs no control law: start it with --control LAW.json".into()));
+        };
+        if level != Level::Dynamic {
+            return Err(refuse(format!(
+                "a control law runs at the dynamic level (its measurements are the modes), not at {}",
+                level.name()
+            )));
+        }
+        law.check_conf(&model.name, model.n_modes()).map_err(|e| refuse(e.to_string()))?;
+        Ok((law.clone(), LawState::new(law)))
     }
 
     fn new_token(&self) -> Result<u64, Fault> {
@@ -470,7 +533,7 @@ fn checked_state(s: &FlightState, uses_dt: bool) -> Result<(FlowCondition, Rigid
     Ok((flow, inputs))
 }
 
-fn step_reply(token: u64, seq: u64, out: FrameOutput) -> Vec<u8> {
+fn step_reply(token: u64, seq: u64, out: FrameOutput, commands: Vec<f64>) -> Vec<u8> {
     let reply = StepReply {
         token,
         seq,
@@ -478,8 +541,14 @@ fn step_reply(token: u64, seq: u64, out: FrameOutput) -> Vec<u8> {
         loads_next: out.loads_next.to_array(),
         eta: out.eta,
         eta_dot: out.eta_dot,
+        commands,
     };
     wire::encode(&Datagram::new(Body::StepReply(reply)))
+}
+
+/// What a law reads of a frame's rigid body: V, alpha, beta, p, q, r.
+fn rigid_reading(s: &FlightState) -> [f64; 6] {
+    [s.v_m_s, s.alpha_rad, s.beta_rad, s.p_rad_s, s.q_rad_s, s.r_rad_s]
 }
 
 fn flex_fault(e: FlexError) -> Fault {
@@ -561,7 +630,7 @@ mod tests {
     }
 
     fn hello(nonce: u64, level: u8) -> Vec<u8> {
-        let h = Hello { nonce, conf: "conf1".into(), level, damping: vec![], initial: 0, state: cruise() };
+        let h = Hello { nonce, conf: "conf1".into(), level, damping: vec![], initial: 0, state: cruise(), control: 0 };
         wire::encode(&Datagram::new(Body::Hello(h)))
     }
 
@@ -655,7 +724,15 @@ mod tests {
         let mut s = sessions(4);
         let now = Instant::now();
         assert_eq!(code(s.handle(now, peer(1), &hello(1, 3))), 15);
-        let h = Hello { nonce: 1, conf: "conf1".into(), level: 2, damping: vec![], initial: 2, state: cruise() };
+        let h = Hello {
+            nonce: 1,
+            conf: "conf1".into(),
+            level: 2,
+            damping: vec![],
+            initial: 2,
+            state: cruise(),
+            control: 0,
+        };
         assert_eq!(code(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(h))))), 15);
         let welcome = Welcome { nonce: 1, token: 2, n_modes: 8, idle_timeout_s: 1.0 };
         assert_eq!(code(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Welcome(welcome))))), 10);
@@ -720,8 +797,15 @@ mod tests {
                 assert!(reply.len() <= bytes.len(), "{} bytes answered with {}", bytes.len(), reply.len());
             }
         }
-        let mut long_conf =
-            Hello { nonce: 1, conf: "x".repeat(100), level: 2, damping: vec![], initial: 0, state: cruise() };
+        let mut long_conf = Hello {
+            nonce: 1,
+            conf: "x".repeat(100),
+            level: 2,
+            damping: vec![],
+            initial: 0,
+            state: cruise(),
+            control: 0,
+        };
         long_conf.damping = vec![0.1; 3];
         let request = wire::encode(&Datagram::new(Body::Hello(long_conf)));
         let reply = s.handle(now, peer(3), &request).unwrap();
@@ -770,6 +854,7 @@ mod tests {
             damping: model.damping_flutter.unwrap(),
             initial: 0,
             state: cruise(),
+            control: 0,
         };
         let Body::Welcome(w) = body(s.handle(now, peer(1), &wire::encode(&Datagram::new(Body::Hello(h))))) else {
             panic!("no Welcome")

@@ -70,6 +70,8 @@ pub struct Stats {
     pub rejected: u64,
     /// Datagrams refused for coming from another address than the host's.
     pub other_host: u64,
+    /// Frames whose interval was not the control law's frame time (it stepped once all the same).
+    pub off_rate: u64,
 }
 
 /// What the listener serves.
@@ -81,6 +83,8 @@ pub struct NativeConfig {
     pub level: Level,
     /// Where replies go, for the messages.
     pub reply_to: SocketAddr,
+    /// The control law flown with the host (`--control`), its commands in every reply.
+    pub control: Option<Arc<Law>>,
 }
 
 /// A flight under way: the flexible state at the host time of the last frame, and that frame.
@@ -95,6 +99,8 @@ struct Flying {
     echo: Option<f64>,
     replies_since_echo: u32,
     warned_stuck: bool,
+    /// The control law's state, and the commands of the last frame.
+    law: Option<LawState>,
 }
 
 /// What a frame is, from its time stamp and the last frame's.
@@ -169,6 +175,15 @@ pub struct Exchange {
 impl Exchange {
     pub fn new(config: NativeConfig, now: Instant) -> Result<Self, NativeError> {
         crate::flex::check_damping(&config.model, &config.zeta)?;
+        if let Some(law) = &config.control {
+            law.check_conf(&config.model.name, config.model.n_modes()).map_err(|e| NativeError::Law(e.to_string()))?;
+            if config.level != Level::Dynamic {
+                return Err(NativeError::Law(format!(
+                    "a control law runs at the dynamic level (it measures the modes), not at {}",
+                    config.level.name()
+                )));
+            }
+        }
         let conf_number = conf_number(&config.model.name);
         Ok(Exchange {
             config,
@@ -453,6 +468,10 @@ impl Exchange {
             Phase::Flying(f) if why == Start::Gap => (f.held_in_row, f.last_sent_s, f.echo),
             _ => (0, None, None),
         };
+        // A flight starts at the static equilibrium of the host's state: the trim the law holds.
+        let law = self.config.control.as_ref().map(|law| {
+            LawState::at_trim(law, &Reading { rigid: rigid_reading(&frame), eta: &out.eta, eta_dot: &out.eta_dot })
+        });
         let flying = Flying {
             number,
             stepper,
@@ -462,9 +481,10 @@ impl Exchange {
             echo,
             replies_since_echo: 0,
             warned_stuck: false,
+            law,
         };
         self.phase = Phase::Flying(Box::new(flying));
-        self.answer(now, from, frame, out, Event::Started(why), false)
+        self.answer(now, from, frame, out, [0.0; 8], Event::Started(why), false)
     }
 
     fn step(&mut self, now: Instant, from: SocketAddr, frame: HostFrame) -> Result<Handled, NativeError> {
@@ -473,7 +493,27 @@ impl Exchange {
         // and those predicted for the next, which the host applies there (its step is fixed:
         // the next interval is this one's).
         let elapsed = frame.time_s - f.last.time_s;
-        let out = f.stepper.step_after(frame.flow, &frame.inputs, elapsed, elapsed)?;
+        // The law runs on the frame's output and is committed with it (as in the daemon).
+        let mut law_frame = None;
+        let rigid = rigid_reading(&frame);
+        let out = f.stepper.step_after_accepting(frame.flow, &frame.inputs, elapsed, elapsed, &mut |out| {
+            if let (Some(law), Some(state)) = (&self.config.control, &f.law) {
+                let next = state.frame(law, &Reading { rigid, eta: &out.eta, eta_dot: &out.eta_dot });
+                if !next.is_finite() {
+                    return Err(FlexError::Diverged { what: "the control law's commands" });
+                }
+                law_frame = Some(next);
+            }
+            Ok(())
+        })?;
+        let mut commands = [0.0; 8];
+        if let (Some(state), Some(next)) = (&mut f.law, law_frame) {
+            commands = next.commands;
+            state.commit(next);
+        }
+        // A law's matrices hold for its frame time; a host that skips a frame (a lost datagram)
+        // gets one law step for two frames, and a warning.
+        let off_rate = self.config.control.as_ref().is_some_and(|law| law.check_dt(elapsed).is_err());
         f.last = frame.clone();
         // The host reads one datagram per frame: when it has not applied the newest reply yet,
         // one more would wait behind it and every later one a frame longer, for good.
@@ -482,7 +522,17 @@ impl Exchange {
             _ => false,
         };
         let hold = unread && f.held_in_row < MAX_HELD_IN_ROW;
-        self.answer(now, from, frame, out, Event::Stepped { held: hold }, hold)
+        if off_rate {
+            self.stats.off_rate += 1;
+            if self.may_log(now, from, "law rate") {
+                let dt = self.config.control.as_ref().map_or(0.0, |l| l.file.dt_s);
+                warn!(
+                    elapsed,
+                    dt, "the host's frame interval is not the control law's frame time: the law stepped once"
+                );
+            }
+        }
+        self.answer(now, from, frame, out, commands, Event::Stepped { held: hold }, hold)
     }
 
     fn answer(
@@ -491,6 +541,7 @@ impl Exchange {
         from: SocketAddr,
         frame: HostFrame,
         out: FrameOutput,
+        commands: [f64; 8],
         event: Event,
         hold: bool,
     ) -> Result<Handled, NativeError> {
@@ -504,7 +555,7 @@ impl Exchange {
             None
         } else {
             let stamp = (self.stamp_offset_s + frame.time_s).max(self.last_stamp_s);
-            let text = reply_text(stamp, frame.time_s, &out)?;
+            let text = reply_text(stamp, frame.time_s, &out, &commands)?;
             self.last_stamp_s = stamp;
             f.held_in_row = 0;
             f.last_sent_s = Some(frame.time_s);
@@ -540,6 +591,12 @@ impl Exchange {
     }
 }
 
+/// What a law reads of a host frame's rigid body: V, alpha, beta, p, q, r.
+fn rigid_reading(frame: &HostFrame) -> [f64; 6] {
+    let [p, q, r] = frame.inputs.rates_rad_s();
+    [frame.flow.speed_m_s(), frame.inputs.alpha_rad(), frame.inputs.beta_rad(), p, q, r]
+}
+
 /// The echo, once per flight, when it stayed put while [`STUCK_REPLIES`] replies went out: they
 /// do not reach the host's input.
 fn watch_echo(f: &mut Flying, echo: Option<f64>) -> Option<f64> {
@@ -572,8 +629,13 @@ mod tests {
 
     fn exchange(now: Instant) -> Exchange {
         let m = model("conf1");
-        let config =
-            NativeConfig { zeta: m.damping_stable.clone(), model: m, level: Level::Dynamic, reply_to: host(9) };
+        let config = NativeConfig {
+            zeta: m.damping_stable.clone(),
+            model: m,
+            level: Level::Dynamic,
+            reply_to: host(9),
+            control: None,
+        };
         Exchange::new(config, now).unwrap()
     }
 
@@ -927,17 +989,27 @@ mod tests {
             eta: vec![-1.234_567_890_123_456_7e-300; 9],
             eta_dot: vec![],
         };
-        let reply = reply_text(123456.789, 123456.789, &out).unwrap();
-        assert!(reply.len() < 600, "{}", reply.len());
+        let commands = [-1.234_567_890_123_456_7e-3, 0.349, -0.0, 0.0, 1e-300, -1e-9, 0.25, -0.125];
+        let reply = reply_text(123456.789, 123456.789, &out, &commands).unwrap();
+        assert!(reply.len() < 900, "{}", reply.len());
         let v = jsbsim_reads(&reply);
-        assert_eq!(v.len(), 16);
+        assert_eq!(v.len(), 24);
         assert_eq!(
-            (v[2], v[3], v[7]),
-            (out.loads.lift_n / units::N_PER_LBF, out.loads.side_n / units::N_PER_LBF, out.eta[0]),
+            (v[2], v[3], v[7], v[16], v[23]),
+            (
+                out.loads.lift_n / units::N_PER_LBF,
+                out.loads.side_n / units::N_PER_LBF,
+                out.eta[0],
+                commands[0],
+                commands[7]
+            ),
             "read back exactly"
         );
-        let bad = FrameOutput { eta: vec![f64::NAN], ..out };
-        assert!(matches!(reply_text(1.0, 1.0, &bad), Err(NativeError::NotFinite(_))));
+        let bad = FrameOutput { eta: vec![f64::NAN], ..out.clone() };
+        assert!(matches!(reply_text(1.0, 1.0, &bad, &commands), Err(NativeError::NotFinite(_))));
+        let mut bad_command = commands;
+        bad_command[3] = f64::INFINITY;
+        assert!(matches!(reply_text(1.0, 1.0, &out, &bad_command), Err(NativeError::NotFinite(_))));
     }
 
     /// `labels()` with the labels `a` and `b` swapped: the same columns, two surfaces exchanged.

@@ -152,11 +152,12 @@ pub struct HostFrame {
     pub applied_loads: Option<[f64; 5]>,
 }
 
-/// The reply datagram for FGUDPInputSocket: `stamp,time,dL,dY,dRoll,dM,dN,eta_1,...,eta_n` (the
-/// loads to apply in the host's next frame, the modal state at this one) and
+/// The reply datagram for FGUDPInputSocket:
+/// `stamp,time,dL,dY,dRoll,dM,dN,eta_1,...,eta_n,cmd_dei,...,cmd_dru` (the loads to apply in the
+/// host's next frame, the modal state at this one, the control law's surface commands in rad) and
 /// a newline, loads in lbf and lbf ft. Every value is written so that JSBSim's number check
 /// (`[+-]?digits[.digits][e[+-]digits]`) accepts it and it reads back exactly.
-pub fn reply_text(stamp_s: f64, time_s: f64, out: &FrameOutput) -> Result<Vec<u8>, NativeError> {
+pub fn reply_text(stamp_s: f64, time_s: f64, out: &FrameOutput, commands: &[f64; 8]) -> Result<Vec<u8>, NativeError> {
     let l = out.loads_next;
     let loads = [
         l.lift_n / units::N_PER_LBF,
@@ -165,11 +166,12 @@ pub fn reply_text(stamp_s: f64, time_s: f64, out: &FrameOutput) -> Result<Vec<u8
         l.pitch_n_m / units::N_M_PER_LBF_FT,
         l.yaw_n_m / units::N_M_PER_LBF_FT,
     ];
-    if let Some(bad) = loads.iter().chain(out.eta.iter()).chain([stamp_s, time_s].iter()).find(|v| !v.is_finite()) {
+    let values = || loads.iter().chain(out.eta.iter()).chain(commands.iter());
+    if let Some(bad) = values().chain([stamp_s, time_s].iter()).find(|v| !v.is_finite()) {
         return Err(NativeError::NotFinite(*bad));
     }
     let mut text = format!("{stamp_s},{time_s}");
-    for v in loads.iter().chain(out.eta.iter()) {
+    for v in values() {
         let _ = write!(text, ",{v:e}");
     }
     text.push('\n');

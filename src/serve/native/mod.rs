@@ -22,6 +22,7 @@ use std::time::{Duration, Instant};
 use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
+use crate::control::law::{Law, LawState, Reading};
 use crate::flex::ranges::{self, Range};
 use crate::flex::{
     FlexError, FlexStepper, FlowCondition, FrameOutput, Input, InputOutOfRange, Level, RigidInputs, Surfaces,
@@ -98,6 +99,8 @@ pub enum NativeError {
     NotFinite(f64),
     #[error("the flexible model failed: {0}")]
     Model(#[from] FlexError),
+    #[error("{0}")]
+    Law(String),
     #[error("UDP socket failed: {0}")]
     Socket(std::io::Error),
     #[error("writing the record failed: {0}")]

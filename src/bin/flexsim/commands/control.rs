@@ -3,6 +3,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use nalgebra::DMatrix;
@@ -14,6 +15,7 @@ use flexsim::control::law::Law;
 use flexsim::control::plant::DesignPlant;
 use flexsim::control::summary::{self, Summary};
 use flexsim::control::{Request, design_plant, make_law};
+use flexsim::model::AircraftModel;
 use flexsim::reference::analysis::DampingChoice;
 use flexsim::reference::poles::Pole;
 
@@ -125,13 +127,34 @@ fn analyse(plant: &DesignPlant, law: &Law) -> Result<Summary> {
     Ok(summary::summarize(&closed, closed_loop::robustness(plant, law)?))
 }
 
+/// A law read from `path` and checked against the aircraft's actuators, and if given against the
+/// configuration `m` and the frame time `dt_s` of the run it is for.
+pub fn law_for(dir: &Path, path: &Path, m: Option<&AircraftModel>, dt_s: Option<f64>) -> Result<Arc<Law>> {
+    let law = Law::load(path)?;
+    law.check_actuators(&Actuators::load(dir)?).with_context(|| format!("the control law {}", path.display()))?;
+    if let Some(m) = m {
+        law.check_conf(&m.name, m.n_modes()).with_context(|| format!("the control law {}", path.display()))?;
+    }
+    if let Some(dt) = dt_s {
+        law.check_dt(dt).with_context(|| format!("the control law {}", path.display()))?;
+    }
+    Ok(Arc::new(law))
+}
+
+/// The closed loop's poles of `law` on the design model of `m` with dampings `zeta`.
+pub fn closed_loop_poles(dir: &Path, m: &AircraftModel, zeta: Vec<f64>, law: &Law) -> Result<Vec<Pole>> {
+    let surfaces: Vec<String> = law.surface_names().iter().map(|s| s.to_string()).collect();
+    let (plant, _) = design_plant(m, zeta, &Actuators::load(dir)?, &surfaces, law.file.dt_s)?;
+    let nominal = Perturbation { gains: vec![1.0; plant.n_inputs()], delay: false };
+    Ok(closed_loop::poles(&plant, law, &nominal)?)
+}
+
 /// `flexsim modes --conf C --damping D --control LAW.json`: the law on the design model of these
 /// dampings (the law's surfaces and frame time), and its pole map beside the law.
 pub fn modes(dir: &Path, conf: &str, damping: &DampingChoice, path: &Path, json: bool) -> Result<()> {
     let m = load(dir, conf)?;
-    let law = Law::load(path)?;
+    let law = law_for(dir, path, Some(&m), None)?;
     let actuators = Actuators::load(dir)?;
-    law.check_fits(&m.name, m.n_modes(), law.file.dt_s, &actuators)?;
     let dampings = damping.resolve(&m)?;
     let surfaces: Vec<String> = law.surface_names().iter().map(|s| s.to_string()).collect();
     let (plant, _) = design_plant(&m, dampings.clone(), &actuators, &surfaces, law.file.dt_s)?;

@@ -12,7 +12,7 @@ use crate::args::*;
 use crate::{compare, fly, rates};
 
 pub fn fly(dir: PathBuf, a: FlyArgs) -> Result<()> {
-    let FlyArgs { script, level, damping, out, trim, eta_bound, rate_hz, bridge } = a;
+    let FlyArgs { script, level, damping, out, trim, eta_bound, rate_hz, control, bridge } = a;
     let bridge = fly::BridgeSetup::find(&dir, bridge)?;
     let level: Level = level.into();
     let zeta = match &damping {
@@ -22,8 +22,12 @@ pub fn fly(dir: PathBuf, a: FlyArgs) -> Result<()> {
             choice.resolve(&load(&dir, &conf)?)?
         }
     };
+    let control = match &control {
+        Some(path) => Some(run_law(&dir, path, &script, level, rate_hz)?),
+        None => None,
+    };
     let out = out.unwrap_or_else(|| fly::default_csv(Path::new("runs"), &script, level));
-    let result = bridge.fly(&script, &out, &fly::FlyOptions { level, zeta, trim, eta_bound, rate_hz })?;
+    let result = bridge.fly(&script, &out, &fly::FlyOptions { level, zeta, trim, eta_bound, rate_hz, control })?;
     println!(
         "flexsim fly: {} frames of {} at the {} level: {}",
         result["frames"],
@@ -41,15 +45,42 @@ pub fn fly(dir: PathBuf, a: FlyArgs) -> Result<()> {
 }
 
 pub fn compare(dir: PathBuf, a: CompareArgs) -> Result<()> {
-    let CompareArgs { script, out, damping, bridge } = a;
+    let CompareArgs { script, out, damping, control, bridge } = a;
     let bridge = fly::BridgeSetup::find(&dir, bridge)?;
-    let w = compare::compare(&dir, &bridge, &script, &out, &damping)?;
+    let law = match &control {
+        Some(path) => Some(run_law(&dir, path, &script, Level::Dynamic, None)?),
+        None => None,
+    };
+    let w = compare::compare(&dir, &bridge, &script, &out, &damping, law)?;
     println!("{}", w.markdown);
     println!("figure:  {}\nsummary: {}", w.figure.display(), w.summary.display());
     for c in &w.csvs {
         println!("csv:     {}", c.display());
     }
     Ok(())
+}
+
+/// A law for flying `script` at `level` (and `rate_hz`, else the script's rate): the script's
+/// aircraft, the frame time and the actuators checked before anything flies.
+fn run_law(
+    dir: &Path,
+    path: &Path,
+    script: &Path,
+    level: Level,
+    rate_hz: Option<f64>,
+) -> Result<std::sync::Arc<flexsim::control::law::Law>> {
+    if level != Level::Dynamic {
+        anyhow::bail!(
+            "--control runs at the dynamic level (the law measures the modes), not at {}: drop --level",
+            level.name()
+        );
+    }
+    let m = load(dir, &fly::script_aircraft(script)?)?;
+    let dt = match rate_hz {
+        Some(hz) => 1.0 / hz,
+        None => fly::script_dt(script)?,
+    };
+    super::control::law_for(dir, path, Some(&m), Some(dt))
 }
 
 pub fn convergence(dir: PathBuf, a: ConvergenceArgs) -> Result<()> {

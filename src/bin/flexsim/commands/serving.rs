@@ -14,7 +14,11 @@ use super::load;
 use crate::args::*;
 
 pub fn serve(dir: PathBuf, a: ServeArgs) -> Result<()> {
-    let ServeArgs { bind, max_sessions, idle_timeout_s, idle, cache, .. } = a;
+    let ServeArgs { bind, max_sessions, idle_timeout_s, idle, cache, control, .. } = a;
+    let control = match &control {
+        Some(path) => Some(super::control::law_for(&dir, path, None, None)?),
+        None => None,
+    };
     let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s)
         .map_err(|_| anyhow::anyhow!("--idle-timeout-s {idle_timeout_s}: give a number of seconds > 0"))?;
     run_daemon(
@@ -26,6 +30,7 @@ pub fn serve(dir: PathBuf, a: ServeArgs) -> Result<()> {
             wait: idle.daemon(),
             cache: cache.tolerance()?,
             compute_budget: true,
+            control,
         },
     )?;
     Ok(())
@@ -62,11 +67,16 @@ fn run_daemon(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
 pub fn serve_native(dir: PathBuf, args: ServeNativeArgs) -> Result<()> {
     let m = load(&dir, &args.conf)?;
     let zeta = args.damping.resolve(&m)?;
+    let control = match &args.control {
+        Some(path) => Some(super::control::law_for(&dir, path, Some(&m), None)?),
+        None => None,
+    };
     let config = flexsim::serve::native::NativeConfig {
         model: std::sync::Arc::new(m),
         zeta,
         level: args.level.into(),
         reply_to: args.reply,
+        control,
     };
     let exchange = flexsim::serve::native::Exchange::new(config, std::time::Instant::now())?;
     let record: Option<Box<dyn std::io::Write + Send>> = match &args.record {
