@@ -128,14 +128,15 @@ pub enum DesignError {
     Riccati { which: &'static str, message: String },
     #[error("the {0} gain is singular or not finite: the design is ill-posed for these surfaces and weights")]
     Singular(&'static str),
-    #[error("{0} weights for {1} modes")]
+    #[error("{0} weights for a plant with modes up to {1}")]
     WeightCount(usize, usize),
 }
 
 /// The measured states of `plant`: the rigid ones of [`DESIGN_RIGID_MEASUREMENTS`] and every
 /// eta_i and eta_dot_i.
 pub fn measurements(plant: &DesignPlant) -> Vec<String> {
-    let mut out: Vec<String> = DESIGN_RIGID_MEASUREMENTS.iter().map(|s| s.to_string()).collect();
+    let mut out: Vec<String> =
+        DESIGN_RIGID_MEASUREMENTS.iter().filter(|s| plant.state(s).is_some()).map(|s| s.to_string()).collect();
     out.extend(plant.states.iter().filter(|s| s.name.starts_with("eta")).map(|s| s.name.clone()));
     out
 }
@@ -148,8 +149,14 @@ pub fn design(
     solver: &dyn Riccati,
 ) -> Result<Controller, DesignError> {
     let (n, m) = (plant.n_states(), plant.n_inputs());
-    let n_modes = plant.states.iter().filter(|s| s.name.starts_with("eta_dot")).count();
-    if w.eta_dot.len() != n_modes || w.eta.len() != n_modes {
+    // Weights are per mode of the configuration; the plant may hold one half of the modes.
+    let n_modes = plant
+        .states
+        .iter()
+        .filter_map(|s| s.name.strip_prefix("eta_dot").and_then(|k| k.parse::<usize>().ok()))
+        .max()
+        .unwrap_or(0);
+    if w.eta_dot.len() < n_modes || w.eta.len() < n_modes {
         return Err(DesignError::WeightCount(w.eta_dot.len().min(w.eta.len()), n_modes));
     }
     // The regulator.

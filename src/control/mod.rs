@@ -65,7 +65,8 @@ pub fn design_plant(
     let coupled = CoupledModel::as_jsbsim_flies(m, dampings, crate::flex::Level::Dynamic)?;
     let trim = trim_at_paper_condition(&coupled)?;
     let lin = linearize(&coupled, &trim)?;
-    Ok((DesignPlant::new(&lin, actuators, surfaces, dt_s)?, trim))
+    let symmetric: Vec<bool> = m.modes.iter().map(|mode| mode.symmetric).collect();
+    Ok((DesignPlant::new(&lin, actuators, surfaces, &symmetric, dt_s)?, trim))
 }
 
 /// Designs a law for `req` and returns it checked, with its design model.

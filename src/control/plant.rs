@@ -16,6 +16,22 @@ use crate::reference::linear::{LinearModel, Signal};
 /// the height mode (h, the density gradient: -0.001 1/s), which no law should hold.
 pub const LEFT_OUT: [&str; 2] = ["psi", "h"];
 
+/// The surfaces that move symmetrically (Table 5): a law of these alone acts on the symmetric
+/// half of the aircraft only (Table 9: the halves never couple at trim).
+pub const SYMMETRIC_SURFACES: [&str; 4] = ["dei", "deo", "dasi", "daso"];
+const LONGITUDINAL: [&str; 4] = ["V", "alpha", "q", "theta"];
+const LATERAL: [&str; 4] = ["beta", "p", "r", "phi"];
+
+/// The mode (from 1) a flexible state belongs to: eta3, eta_dot3, lag1_3, lag2_3 are mode 3's.
+fn mode_of(state: &str) -> Option<usize> {
+    let k = state
+        .strip_prefix("eta_dot")
+        .or_else(|| state.strip_prefix("eta"))
+        .or_else(|| state.strip_prefix("lag1_"))
+        .or_else(|| state.strip_prefix("lag2_"))?;
+    k.parse().ok()
+}
+
 /// `z_(k+1) = a z_k + b u_k` with `z = [x; a; u_prev]`.
 #[derive(Debug, Clone)]
 pub struct DesignPlant {
@@ -42,8 +58,18 @@ pub enum PlantError {
 }
 
 impl DesignPlant {
-    /// `lin` without [`LEFT_OUT`], sampled at `dt_s`, with the actuators of `surfaces`.
-    pub fn new(lin: &LinearModel, actuators: &Actuators, surfaces: &[String], dt_s: f64) -> Result<Self, PlantError> {
+    /// `lin` without [`LEFT_OUT`], sampled at `dt_s`, with the actuators of `surfaces`. When the
+    /// surfaces are all symmetric (or all anti-symmetric) the plant is that half alone: its
+    /// rigid states and its modes (`symmetric[i]`: mode i+1 is symmetric), since the law can
+    /// neither move nor need the other half (whose spiral, unstable open loop, it could not
+    /// stabilize).
+    pub fn new(
+        lin: &LinearModel,
+        actuators: &Actuators,
+        surfaces: &[String],
+        symmetric: &[bool],
+        dt_s: f64,
+    ) -> Result<Self, PlantError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(PlantError::BadDt(dt_s));
         }
@@ -58,7 +84,20 @@ impl DesignPlant {
             let j = lin.inputs.iter().position(|u| u.name == *s && s != "throttle");
             columns.push(j.ok_or_else(|| PlantError::UnknownSurface(s.clone()))?);
         }
-        let lin = lin.without_states(&LEFT_OUT);
+        let all_symmetric = surfaces.iter().all(|s| SYMMETRIC_SURFACES.contains(&s.as_str()));
+        let none_symmetric = surfaces.iter().all(|s| !SYMMETRIC_SURFACES.contains(&s.as_str()));
+        let other_half: Vec<&str> = lin
+            .states
+            .iter()
+            .map(|s| s.name.as_str())
+            .filter(|name| {
+                let mode_symmetric = mode_of(name).and_then(|k| symmetric.get(k - 1)).copied();
+                (all_symmetric && (LATERAL.contains(name) || mode_symmetric == Some(false)))
+                    || (none_symmetric && (LONGITUDINAL.contains(name) || mode_symmetric == Some(true)))
+            })
+            .collect();
+        let dropped: Vec<&str> = LEFT_OUT.iter().copied().chain(other_half).collect();
+        let lin = lin.without_states(&dropped);
         let (n, m) = (lin.a.nrows(), surfaces.len());
         let b = DMatrix::from_fn(n, m, |i, j| lin.b[(i, columns[j])]);
         let (phi, g0, g1) = triangle_hold(&lin.a, &b, dt_s);

@@ -484,7 +484,7 @@ impl Exchange {
             law,
         };
         self.phase = Phase::Flying(Box::new(flying));
-        self.answer(now, from, frame, out, [0.0; 8], Event::Started(why), false)
+        self.answer(now, from, frame, (out, [0.0; 8]), Event::Started(why), false)
     }
 
     fn step(&mut self, now: Instant, from: SocketAddr, frame: HostFrame) -> Result<Handled, NativeError> {
@@ -532,7 +532,7 @@ impl Exchange {
                 );
             }
         }
-        self.answer(now, from, frame, out, commands, Event::Stepped { held: hold }, hold)
+        self.answer(now, from, frame, (out, commands), Event::Stepped { held: hold }, hold)
     }
 
     fn answer(
@@ -540,8 +540,7 @@ impl Exchange {
         now: Instant,
         from: SocketAddr,
         frame: HostFrame,
-        out: FrameOutput,
-        commands: [f64; 8],
+        (out, commands): (FrameOutput, [f64; 8]),
         event: Event,
         hold: bool,
     ) -> Result<Handled, NativeError> {
