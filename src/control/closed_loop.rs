@@ -143,3 +143,51 @@ fn spectral_radius(a: &DMatrix<f64>) -> Result<f64, ClosedLoopError> {
         .ok_or(ClosedLoopError::Poles(PoleError::NoConvergence(a.nrows())))?;
     Ok(schur.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::law::testing::toy;
+    use crate::reference::linear::Signal;
+
+    /// z' = 1.02 z + 0.1 u (unstable), one surface, under the static law u = -k q.
+    fn scalar(k: f64) -> (DesignPlant, Law) {
+        let plant = DesignPlant {
+            states: vec![Signal { name: "q".into(), unit: "rad/s".into() }],
+            surfaces: vec!["dei".into()],
+            dt_s: 0.01,
+            a: DMatrix::from_element(1, 1, 1.02),
+            b: DMatrix::from_element(1, 1, 0.1),
+            n_airframe: 1,
+        };
+        let mut file = toy("conf1", 0.01);
+        file.inputs.truncate(1);
+        file.outputs.truncate(1);
+        file.condition.actuators.truncate(1);
+        (file.states, file.a, file.b, file.c, file.d) = (vec![], vec![], vec![], vec![vec![]], vec![vec![-k]]);
+        (plant, Law::new(file).unwrap())
+    }
+
+    fn case<'a>(cases: &'a [Case], name: &str) -> &'a Case {
+        cases.iter().find(|c| c.case == name).unwrap()
+    }
+
+    #[test]
+    fn each_perturbation_is_the_loop_it_names() {
+        let (plant, law) = scalar(4.0);
+        let cases = robustness(&plant, &law).unwrap();
+        let ln = |z: f64| z.abs().ln() / 0.01;
+        assert!((case(&cases, "dei loop x2").max_real_1_s - ln(1.02 - 0.8)).abs() < 1e-9);
+        assert!((case(&cases, "all loops x0.5").max_real_1_s - ln(1.02 - 0.2)).abs() < 1e-9);
+        // One frame of delay: z^2 - 1.02 z + 0.4 = 0, complex roots of modulus sqrt(0.4).
+        assert!((case(&cases, "one frame of delay").max_real_1_s - ln(0.4f64.sqrt())).abs() < 1e-9);
+        assert!(cases.iter().all(|c| c.stable));
+        let nominal = poles(&plant, &law, &Perturbation { gains: vec![1.0], delay: false }).unwrap();
+        assert!((nominal[0].re - ln(0.62)).abs() < 1e-9 && nominal[0].im == 0.0);
+
+        // A high gain: stable as designed (z = -0.88), unstable doubled (z = -2.78).
+        let (plant, law) = scalar(19.0);
+        let cases = robustness(&plant, &law).unwrap();
+        assert!(case(&cases, "dei loop x0.5").stable && !case(&cases, "all loops x2").stable);
+    }
+}

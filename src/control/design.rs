@@ -89,11 +89,13 @@ impl Weights {
                 recovery: 1e8,
             },
             Objective::GustAlleviation => {
+                // The first mode's rate alone: conf3's turbulence script loses 75 % of its eta1
+                // RMS, 29 % of its nz RMS and 14 % of eta4's, with 0.7 deg of surface RMS. Ten
+                // times the weight takes eta1 to 10 % but raises eta4's RMS by 15 % and needs
+                // 3.3 deg peaks (docs/control.md, Gust-load alleviation, has the sweep).
                 let mut eta_dot = vec![0.0; n_modes];
-                let mut eta = vec![0.0; n_modes];
-                eta_dot[0] = 10.0;
-                eta[0] = 1000.0;
-                Weights { eta_dot, eta, rigid: 1.0, command_rad, recovery: 1e8 }
+                eta_dot[0] = 0.001;
+                Weights { eta_dot, eta: vec![0.0; n_modes], rigid: 1.0, command_rad, recovery: 1e8 }
             }
         }
     }

@@ -296,3 +296,113 @@ impl LawFrame {
         self.commands.iter().all(|v| v.is_finite()) && self.next.xi.iter().all(|v| v.is_finite())
     }
 }
+
+/// Small laws for the services' tests.
+#[cfg(test)]
+pub(crate) mod testing {
+    use super::*;
+
+    /// A law of one state for `conf` at `dt_s`: xi' = 0.5 xi + dq, dei = 2 xi + 3 dq and
+    /// dasi = -eta_dot1 (dq, eta_dot1: deviations from the trim).
+    pub(crate) fn toy(conf: &str, dt_s: f64) -> ControlLaw {
+        let actuator = Actuator { lag_rad_s: 80.0, rate_limit_deg_s: 60.0, limit_deg: 20.0 };
+        let channel = |name: &str, unit: &str| Channel { name: name.into(), unit: unit.into() };
+        ControlLaw {
+            format: FORMAT.into(),
+            conf: conf.into(),
+            objective: Objective::FlutterSuppression,
+            dt_s,
+            method: "a test law".into(),
+            condition: DesignCondition {
+                speed_m_s: 224.6,
+                altitude_m: 10000.0,
+                alpha_rad: 0.008,
+                dampings: vec![],
+                actuators: vec![actuator, actuator],
+            },
+            inputs: vec![channel("q", "rad/s"), channel("eta_dot1", "1/s")],
+            outputs: vec![channel("dei", "rad"), channel("dasi", "rad")],
+            states: vec!["ctl".into()],
+            a: vec![vec![0.5]],
+            b: vec![vec![1.0, 0.0]],
+            c: vec![vec![2.0], vec![0.0]],
+            d: vec![vec![3.0, 0.0], vec![0.0, -1.0]],
+            weights: Weights::of(Objective::FlutterSuppression, &[10.0]),
+            closed_loop_poles: vec![],
+            open_loop_poles: vec![],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testing::toy;
+    use super::*;
+
+    fn reading(q: f64, eta_dot1: f64) -> ([f64; 6], Vec<f64>, Vec<f64>) {
+        ([224.6, 0.008, 0.0, 0.0, q, 0.0], vec![0.0; 8], std::iter::once(eta_dot1).chain([0.0; 7]).collect())
+    }
+
+    #[test]
+    fn a_law_runs_about_its_trim_and_moves_only_when_committed() {
+        let law = Law::new(toy("conf1", 1.0 / 120.0)).unwrap();
+        let (rigid, eta, eta_dot) = reading(0.01, 0.2);
+        let mut state = LawState::at_trim(&law, &Reading { rigid, eta: &eta, eta_dot: &eta_dot });
+        // At its trim: no command.
+        let f = state.frame(&law, &Reading { rigid, eta: &eta, eta_dot: &eta_dot });
+        assert_eq!(f.commands, [0.0; 8]);
+        // dq = 0.001, d(eta_dot1) = 0.1: dei = 3 dq, dasi = -0.1; xi' = dq.
+        let (rigid, eta, eta_dot) = reading(0.011, 0.3);
+        let r = Reading { rigid, eta: &eta, eta_dot: &eta_dot };
+        let f = state.frame(&law, &r);
+        assert!((f.commands[0] - 0.003).abs() < 1e-15 && (f.commands[2] + 0.1).abs() < 1e-15, "{:?}", f.commands);
+        assert_eq!(&f.commands[3..], &[0.0; 5]);
+        // Not committed: the same frame again gives the same commands.
+        assert_eq!(state.frame(&law, &r), f);
+        state.commit(f);
+        // Committed: xi = 0.001 now adds 2 xi to dei.
+        let g = state.frame(&law, &r);
+        assert!((g.commands[0] - 0.005).abs() < 1e-15, "{:?}", g.commands);
+        // Without a trim, the first frame is the point it holds.
+        let fresh = LawState::new(&law);
+        assert_eq!(fresh.frame(&law, &r).commands, [0.0; 8]);
+    }
+
+    #[test]
+    fn a_bad_law_is_refused_by_what_is_wrong() {
+        let bad = |edit: fn(&mut ControlLaw)| {
+            let mut l = toy("conf1", 1.0 / 120.0);
+            edit(&mut l);
+            Law::new(l).unwrap_err()
+        };
+        assert!(bad(|l| l.format = "other/1".into()).contains("is not \"flexsim-control-law/1\""));
+        assert!(bad(|l| l.dt_s = f64::NAN).contains("dt_s = NaN"));
+        assert!(bad(|l| l.outputs[1].name = "flap".into()).contains("\"flap\" is not a surface"));
+        assert!(bad(|l| l.outputs[1].name = "dei".into()).contains("named twice"));
+        assert!(bad(|l| l.inputs[0].name = "nz".into()).contains("\"nz\" is not a measurement"));
+        assert!(bad(|l| l.a = vec![vec![0.5, 0.0]]).contains("A must be 1 x 1"));
+        assert!(bad(|l| l.d[1][1] = f64::INFINITY).contains("D[1][1] = inf is not finite"));
+        assert!(bad(|l| l.condition.actuators.pop().map(|_| ()).unwrap_or(())).contains("1 actuators for 2 outputs"));
+    }
+
+    #[test]
+    fn a_law_fits_its_own_run_only() {
+        let law = Law::new(toy("conf1", 1.0 / 120.0)).unwrap();
+        assert!(law.check_conf("conf1", 8).is_ok() && law.check_dt(1.0 / 120.0).is_ok());
+        let e = law.check_conf("conf3", 9).unwrap_err().to_string();
+        assert!(e.contains("designed for conf1, not for this run's conf3"), "{e}");
+        let e = law.check_dt(1.0 / 240.0).unwrap_err().to_string();
+        assert!(e.contains("120.0000 Hz") && e.contains("240.0000 Hz"), "{e}");
+        let shipped = Actuators::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft")).unwrap();
+        assert!(law.check_actuators(&shipped).is_ok());
+        let mut slower = shipped.clone();
+        slower.0[2].lag_rad_s = 40.0;
+        let e = law.check_actuators(&slower).unwrap_err().to_string();
+        assert!(e.contains("dasi's actuator"), "{e}");
+        // A law measuring a mode the configuration lacks.
+        let mut file = toy("conf1", 1.0 / 120.0);
+        file.inputs[1].name = "eta_dot9".into();
+        let e = Law::new(file).unwrap().check_conf("conf1", 8).unwrap_err().to_string();
+        assert!(e.contains("mode 9"), "{e}");
+    }
+}

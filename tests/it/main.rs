@@ -6,6 +6,7 @@ mod support;
 
 mod aircraft_xml;
 mod cli;
+mod control;
 mod daemon;
 mod fair;
 mod jsbsim;

@@ -668,6 +668,80 @@ mod tests {
         }
     }
 
+    fn error_text(reply: Option<Vec<u8>>) -> (u16, String) {
+        match body(reply) {
+            Body::Error(e) => (e.code, e.message),
+            other => panic!("not an Error: {other:?}"),
+        }
+    }
+
+    /// The toy law of `control::law::testing`: dei = 3 dq + 2 xi, dasi = -d(eta_dot1).
+    #[test]
+    fn a_session_runs_the_daemon_s_law_on_each_frame_and_restarts_it_at_an_equilibrium() {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft");
+        let law = Arc::new(Law::new(crate::control::law::testing::toy("conf1", 1.0 / 120.0)).unwrap());
+        let mut s = Sessions::new(DaemonConfig { control: Some(law.clone()), ..DaemonConfig::new(dir) });
+        let now = Instant::now();
+        let ask = |nonce: u64, level: u8, control: u8| {
+            let h = Hello { nonce, conf: "conf1".into(), level, damping: vec![], initial: 1, state: cruise(), control };
+            wire::encode(&Datagram::new(Body::Hello(h)))
+        };
+        let (code, message) = error_text(s.handle(now, peer(1), &ask(1, 0, 1)));
+        assert!(code == 15 && message.contains("dynamic level"), "{message}");
+        let (code, message) = error_text(s.handle(now, peer(1), &ask(1, 2, 2)));
+        assert!(code == 15 && message.contains("control 2"), "{message}");
+        let Body::Welcome(w) = body(s.handle(now, peer(1), &ask(1, 2, 1))) else { panic!("no Welcome") };
+
+        // What the law should say, from the stepper of the session and the law by hand.
+        let model = Arc::new(
+            AircraftModel::load_named(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("aircraft"), "conf1").unwrap(),
+        );
+        let mut mine = FlexStepper::new(model.clone(), model.damping_stable.clone(), Level::Dynamic).unwrap();
+        let (flow, inputs) = checked_state(&cruise(), false).unwrap();
+        mine.set_equilibrium(flow, &inputs).unwrap();
+        let mut state = LawState::new(&law);
+        let mut pitched = cruise();
+        for seq in 0..5u64 {
+            pitched.q_rad_s = 0.001 * seq as f64;
+            let (flow, inputs) = checked_state(&pitched, true).unwrap();
+            let out = mine.step(flow, &inputs, pitched.dt_s).unwrap();
+            let expected =
+                state.frame(&law, &Reading { rigid: rigid_reading(&pitched), eta: &out.eta, eta_dot: &out.eta_dot });
+            let Body::StepReply(r) = body(s.handle(now, peer(1), &frame(Body::Step, w.token, seq, pitched))) else {
+                panic!("no StepReply")
+            };
+            assert_eq!(r.commands, expected.commands.to_vec(), "frame {seq}");
+            state.commit(expected);
+        }
+        assert!(
+            state.frame(&law, &Reading { rigid: rigid_reading(&pitched), eta: &[0.0; 8], eta_dot: &[0.0; 8] }).commands
+                [0]
+                != 0.0
+        );
+
+        // Another frame time is refused, and changes nothing.
+        let (code, message) = error_text(s.handle(
+            now,
+            peer(1),
+            &frame(Body::Step, w.token, 5, FlightState { dt_s: 1.0 / 60.0, ..pitched }),
+        ));
+        assert!(code == 5 && message.contains("frame time"), "{message}");
+
+        // An Equilibrium answers no command and restarts the law at its state.
+        let eq = frame(Body::Equilibrium, w.token, 1 << 63, pitched);
+        let Body::StepReply(r) = body(s.handle(now, peer(1), &eq)) else { panic!("no StepReply") };
+        assert_eq!(r.commands, vec![0.0; 8]);
+        let Body::StepReply(r) = body(s.handle(now, peer(1), &frame(Body::Step, w.token, 5, pitched))) else {
+            panic!("no StepReply")
+        };
+        assert!(r.commands[0].abs() < 1e-12, "at the equilibrium's own state, the law is at rest: {:?}", r.commands);
+
+        // A daemon without a law says how to give it one.
+        let mut plain = sessions(4);
+        let (code, message) = error_text(plain.handle(now, peer(1), &ask(2, 2, 1)));
+        assert!(code == 15 && message.contains("--control LAW.json"), "{message}");
+    }
+
     #[test]
     fn idle_sessions_expire_and_active_ones_do_not() {
         let mut s = sessions(4);

@@ -512,8 +512,9 @@ impl Exchange {
             state.commit(next);
         }
         // A law's matrices hold for its frame time; a host that skips a frame (a lost datagram)
-        // gets one law step for two frames, and a warning.
-        let off_rate = self.config.control.as_ref().is_some_and(|law| law.check_dt(elapsed).is_err());
+        // gets one law step for two frames, and a warning. (1 %: the host's time stamps carry 12
+        // digits, 1e-9 s of an hour's flight.)
+        let off_rate = self.config.control.as_ref().is_some_and(|law| (elapsed / law.file.dt_s - 1.0).abs() > 0.01);
         f.last = frame.clone();
         // The host reads one datagram per frame: when it has not applied the newest reply yet,
         // one more would wait behind it and every later one a frame longer, for good.
@@ -843,6 +844,67 @@ mod tests {
         }
         assert_eq!(x.stats().replies, 240);
         assert!(x.stats().held == 0 && x.stats().flights == 1);
+    }
+
+    /// With a law (the toy of `control::law::testing`), each reply ends with its eight commands:
+    /// those of the law run by hand on the same frames, zero at the flight's start.
+    #[test]
+    fn a_flight_with_a_law_answers_its_commands() {
+        let t0 = Instant::now();
+        let m = model("conf1");
+        let law = Arc::new(Law::new(crate::control::law::testing::toy("conf1", DT_S)).unwrap());
+        let config = NativeConfig {
+            zeta: m.damping_stable.clone(),
+            model: m.clone(),
+            level: Level::Dynamic,
+            reply_to: host(9),
+            control: Some(law.clone()),
+        };
+        let mut x = Exchange::new(config.clone(), t0).unwrap();
+        x.handle(t0, host(1), labels().as_bytes());
+        fly(&mut x, t0, &Host { alpha_rad: 0.0, ..Host::at(0) });
+        let mut mine = FlexStepper::new(m.clone(), m.damping_stable.clone(), Level::Dynamic).unwrap();
+        let (mut state, mut last_s) = (None, 0.0);
+        let layout = Layout::generated();
+        let mut moved = false;
+        for k in 1..=60 {
+            let h = Host::at(k);
+            let got = jsbsim_reads(fly(&mut x, t0 + Duration::from_secs_f64(h.time_s), &h).reply.as_deref().unwrap());
+            let f = layout.parse(&h.line()).unwrap();
+            let reading = |out: &FrameOutput| {
+                LawState::frame(
+                    state.as_ref().unwrap(),
+                    &law,
+                    &Reading { rigid: rigid_reading(&f), eta: &out.eta, eta_dot: &out.eta_dot },
+                )
+            };
+            let expected = if k == 1 {
+                let out = mine.start(f.flow, &f.inputs).unwrap();
+                state = Some(LawState::at_trim(
+                    &law,
+                    &Reading { rigid: rigid_reading(&f), eta: &out.eta, eta_dot: &out.eta_dot },
+                ));
+                [0.0; 8]
+            } else {
+                let elapsed = f.time_s - last_s;
+                let out = mine.step_after(f.flow, &f.inputs, elapsed, elapsed).unwrap();
+                let next = reading(&out);
+                let c = next.commands;
+                state.as_mut().unwrap().commit(next);
+                c
+            };
+            last_s = f.time_s;
+            assert_eq!(got.len(), 1 + loads_properties(8).len());
+            assert_eq!(&got[15..], &expected[..], "frame {k}");
+            moved |= expected[0] != 0.0;
+        }
+        assert!(moved, "the host's q moves: the law answers");
+        // A law for another configuration, or at another level, is refused up front.
+        let other =
+            NativeConfig { model: model("conf3"), zeta: model("conf3").damping_stable.clone(), ..config.clone() };
+        assert!(matches!(Exchange::new(other, t0), Err(NativeError::Law(e)) if e.contains("designed for conf1")));
+        let rigid = NativeConfig { level: Level::Rigid, ..config };
+        assert!(matches!(Exchange::new(rigid, t0), Err(NativeError::Law(e)) if e.contains("dynamic level")));
     }
 
     #[test]
