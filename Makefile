@@ -5,7 +5,7 @@ PYTHON ?= python3
 FLEXSIM := target/release/flexsim
 VENV := .venv
 
-.PHONY: all build venv lint test demo gen-aircraft fuzz clean
+.PHONY: all build venv lint test demo control-demo gen-aircraft fuzz clean
 
 all: build
 
@@ -40,6 +40,16 @@ gen-aircraft: build
 demo: venv build
 	$(FLEXSIM) compare scripts/conf3_elevator_doublet.xml --out runs
 	$(FLEXSIM) compare scripts/conf1_elevator_doublet.xml --out runs
+
+# The control studies (docs/control.md): conf1's flutter suppressed and conf3's gust loads alleviated,
+# each law designed on the linear model, analysed, and flown through JSBSim open and closed loop; the
+# laws, pole maps, figures, CSVs and summaries land in runs/control/.
+control-demo: venv build
+	$(FLEXSIM) control design --conf conf1 --damping flutter --objective flutter-suppression --out runs/control/conf1-flutter.json
+	$(FLEXSIM) modes --conf conf1 --damping flutter --control runs/control/conf1-flutter.json
+	$(FLEXSIM) compare scripts/conf1_elevator_doublet.xml --damping flutter --control runs/control/conf1-flutter.json --out runs/control
+	$(FLEXSIM) control design --conf conf3 --objective gust-alleviation --out runs/control/conf3-gust.json
+	$(FLEXSIM) compare scripts/conf3_turbulence.xml --control runs/control/conf3-gust.json --out runs/control
 
 # Coverage-guided fuzzing of one target in fuzz/ (decode, sessions) for FUZZ_SECONDS, on the stable
 # toolchain: libFuzzer with SanitizerCoverage instrumentation (the flags cargo-fuzz passes, less the

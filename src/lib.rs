@@ -6,6 +6,8 @@
 //!   JSBSim's frames drive.
 //! - [`reference`]: the standalone rigid-body model coupled with the flexibility, and the
 //!   analyses control engineers use (trim, linear models, poles).
+//! - [`control`]: control studies: the actuators, the design model, the law (designed, checked,
+//!   run a frame at a time), its closed loop and robustness.
 //! - [`study`]: what is made of JSBSim runs (replay against the reference, identification,
 //!   convergence, the rigid-versus-flexible summary, the report).
 //! - [`jsbsim`]: the JSBSim aircraft and scripts generated from a configuration, and the names of

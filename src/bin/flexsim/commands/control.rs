@@ -94,6 +94,9 @@ fn design(dir: PathBuf, a: ControlDesignArgs) -> Result<()> {
     let (law, plant) = make_law(&m, &actuators, &req, &SciPy { root, python })
         .with_context(|| format!("designing a {} law for {}", a.objective.name(), m.name))?;
     let text = serde_json::to_string_pretty(&law.file)?;
+    if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    }
     std::fs::write(&a.out, text + "\n").with_context(|| format!("writing {}", a.out.display()))?;
     let s = analyse(&plant, &law)?;
     if a.json {
