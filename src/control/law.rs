@@ -22,7 +22,7 @@ pub enum LawError {
     Parse { path: String, message: String },
     #[error("the control law {path} is inconsistent: {message}; make it again with `flexsim control design`")]
     Invalid { path: String, message: String },
-    #[error("the control law was designed for {found}, not for this run's {expected}: {fix}")]
+    #[error("designed for {found}, not for this run's {expected}: {fix}")]
     Mismatch { expected: String, found: String, fix: String },
 }
 

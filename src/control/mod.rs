@@ -115,3 +115,18 @@ pub fn make_law(
     law.file.closed_loop_poles = closed_loop::poles(&plant, &law, &nominal)?;
     Ok((law, plant))
 }
+
+/// The closed loop's poles of `law` on the design model of `m` with dampings `zeta` (the law's
+/// surfaces and frame time): a law checked on another damping set than its own.
+pub fn closed_loop_poles(
+    m: &AircraftModel,
+    zeta: Vec<f64>,
+    actuators: &Actuators,
+    law: &Law,
+) -> Result<(DesignPlant, Vec<crate::reference::poles::Pole>), ControlError> {
+    let surfaces: Vec<String> = law.surface_names().iter().map(|s| s.to_string()).collect();
+    let (plant, _) = design_plant(m, zeta, actuators, &surfaces, law.file.dt_s)?;
+    let nominal = closed_loop::Perturbation { gains: vec![1.0; plant.n_inputs()], delay: false };
+    let poles = closed_loop::poles(&plant, law, &nominal)?;
+    Ok((plant, poles))
+}

@@ -9,7 +9,7 @@ use std::sync::OnceLock;
 
 use serde_json::Value;
 
-use crate::support::{flexsim_cmd, python};
+use crate::support::{columns, flexsim_cmd, python};
 
 fn run(args: &[&str]) -> Output {
     flexsim_cmd().args(args).env("FLEXSIM_PYTHON", python()).output().unwrap()
@@ -123,20 +123,6 @@ fn the_flutter_law_stabilizes_table_12_on_the_linear_model() {
     robust(&j["summary"]);
     let png = std::fs::read(j["pole_map"].as_str().unwrap()).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-}
-
-/// A CSV as columns by name.
-fn columns(path: &Path) -> HashMap<String, Vec<f64>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let names: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
-    for line in lines {
-        for (c, v) in cols.iter_mut().zip(line.split(',')) {
-            c.push(v.parse().unwrap());
-        }
-    }
-    names.into_iter().zip(cols).collect()
 }
 
 const SURFACES: [&str; 8] = ["dei", "deo", "dasi", "daso", "daai", "daao", "drl", "dru"];

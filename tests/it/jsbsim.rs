@@ -7,7 +7,7 @@ use std::process::Command;
 
 use serde_json::Value;
 
-use crate::support::{flexsim_cmd, num, python, root};
+use crate::support::{columns, flexsim_cmd, num, python, root};
 
 fn flexsim(args: &[&str]) -> String {
     let out = flexsim_cmd().args(args).env("FLEXSIM_PYTHON", python()).output().unwrap();
@@ -19,20 +19,6 @@ fn temp_csv(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("flexsim-jsbsim-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
-}
-
-/// A CSV as columns by name.
-fn columns(path: &Path) -> std::collections::HashMap<String, Vec<f64>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let names: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
-    for line in lines {
-        for (c, v) in cols.iter_mut().zip(line.split(',')) {
-            c.push(v.parse().unwrap());
-        }
-    }
-    names.into_iter().zip(cols).collect()
 }
 
 fn fly(script: &str, level: &str, out: &Path) {

@@ -2,7 +2,7 @@
 //! `flexsim` binary, a few conversions, and the daemon's log captured in-process per test.
 
 use std::cell::RefCell;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Arc, Mutex, Once};
 
@@ -40,6 +40,20 @@ pub fn flexsim_cmd() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_flexsim"));
     c.current_dir(root());
     c
+}
+
+/// A CSV as columns by name.
+pub fn columns(path: &Path) -> std::collections::HashMap<String, Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let names: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
+    for line in lines {
+        for (c, v) in cols.iter_mut().zip(line.split(',')) {
+            c.push(v.parse().unwrap());
+        }
+    }
+    names.into_iter().zip(cols).collect()
 }
 
 /// A number of a data file, written as a float or an integer.

@@ -87,7 +87,10 @@ pub fn compare(
     coupled.thrust = ThrustCoupling::BodyAxis;
     let poles = analyse(&coupled)?.poles;
     let closed = match &law {
-        Some(law) => Some(crate::commands::closed_loop_poles(aircraft_dir, &m, zeta, law)?),
+        Some(law) => {
+            let actuators = flexsim::control::actuator::Actuators::load(aircraft_dir)?;
+            Some(flexsim::control::closed_loop_poles(&m, zeta, &actuators, law)?.1)
+        }
         None => None,
     };
     let stem = script.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());

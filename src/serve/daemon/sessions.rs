@@ -454,7 +454,8 @@ impl Sessions {
                 level.name()
             )));
         }
-        law.check_conf(&model.name, model.n_modes()).map_err(|e| refuse(e.to_string()))?;
+        law.check_conf(&model.name, model.n_modes())
+            .map_err(|e| refuse(format!("the daemon's control law (--control): {e}")))?;
         Ok((law.clone(), LawState::new(law)))
     }
 

@@ -176,7 +176,8 @@ impl Exchange {
     pub fn new(config: NativeConfig, now: Instant) -> Result<Self, NativeError> {
         crate::flex::check_damping(&config.model, &config.zeta)?;
         if let Some(law) = &config.control {
-            law.check_conf(&config.model.name, config.model.n_modes()).map_err(|e| NativeError::Law(e.to_string()))?;
+            law.check_conf(&config.model.name, config.model.n_modes())
+                .map_err(|e| NativeError::Law(format!("the control law (--control): {e}")))?;
             if config.level != Level::Dynamic {
                 return Err(NativeError::Law(format!(
                     "a control law runs at the dynamic level (it measures the modes), not at {}",

@@ -14,7 +14,7 @@ use flexsim::control::design::{Objective, Riccati};
 use flexsim::control::law::Law;
 use flexsim::control::plant::DesignPlant;
 use flexsim::control::summary::{self, Summary};
-use flexsim::control::{Request, design_plant, make_law};
+use flexsim::control::{Request, make_law};
 use flexsim::model::AircraftModel;
 use flexsim::reference::analysis::DampingChoice;
 use flexsim::reference::poles::Pole;
@@ -144,14 +144,6 @@ pub fn law_for(dir: &Path, path: &Path, m: Option<&AircraftModel>, dt_s: Option<
     Ok(Arc::new(law))
 }
 
-/// The closed loop's poles of `law` on the design model of `m` with dampings `zeta`.
-pub fn closed_loop_poles(dir: &Path, m: &AircraftModel, zeta: Vec<f64>, law: &Law) -> Result<Vec<Pole>> {
-    let surfaces: Vec<String> = law.surface_names().iter().map(|s| s.to_string()).collect();
-    let (plant, _) = design_plant(m, zeta, &Actuators::load(dir)?, &surfaces, law.file.dt_s)?;
-    let nominal = Perturbation { gains: vec![1.0; plant.n_inputs()], delay: false };
-    Ok(closed_loop::poles(&plant, law, &nominal)?)
-}
-
 /// `flexsim modes --conf C --damping D --control LAW.json`: the law on the design model of these
 /// dampings (the law's surfaces and frame time), and its pole map beside the law.
 pub fn modes(dir: &Path, conf: &str, damping: &DampingChoice, path: &Path, json: bool) -> Result<()> {
@@ -159,12 +151,9 @@ pub fn modes(dir: &Path, conf: &str, damping: &DampingChoice, path: &Path, json:
     let law = law_for(dir, path, Some(&m), None)?;
     let actuators = Actuators::load(dir)?;
     let dampings = damping.resolve(&m)?;
-    let surfaces: Vec<String> = law.surface_names().iter().map(|s| s.to_string()).collect();
-    let (plant, _) = design_plant(&m, dampings.clone(), &actuators, &surfaces, law.file.dt_s)?;
+    let (plant, closed) = flexsim::control::closed_loop_poles(&m, dampings.clone(), &actuators, &law)?;
     let names: Vec<&str> = plant.states.iter().map(|s| s.name.as_str()).collect();
     let open = flexsim::reference::poles::discrete_poles(&plant.a, &names, plant.dt_s)?;
-    let nominal = Perturbation { gains: vec![1.0; plant.n_inputs()], delay: false };
-    let closed = closed_loop::poles(&plant, &law, &nominal)?;
     let s = summary::summarize(&closed, closed_loop::robustness(&plant, &law)?);
     let png = path.with_extension("poles.png");
     let title = format!("{} with {} (dampings {dampings:?})", m.name, path.display());

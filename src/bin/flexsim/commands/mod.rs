@@ -10,8 +10,6 @@ use crate::args::{Cli, Command};
 
 mod analyses;
 mod control;
-
-pub use control::closed_loop_poles;
 mod runs;
 mod serving;
 mod tools;
