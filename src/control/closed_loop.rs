@@ -158,7 +158,6 @@ mod tests {
             dt_s: 0.01,
             a: DMatrix::from_element(1, 1, 1.02),
             b: DMatrix::from_element(1, 1, 0.1),
-            n_airframe: 1,
         };
         let mut file = toy("conf1", 0.01);
         file.inputs.truncate(1);

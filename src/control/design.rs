@@ -235,3 +235,93 @@ pub fn design(
     states.extend(plant.surfaces.iter().map(|s| format!("cmd_prev_{s}")));
     Ok(Controller { a: ax, b: bx, c: cx, d: dx, states })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::actuator::Actuators;
+    use crate::reference::linear::{LinearModel, Signal};
+
+    /// The Riccati equation by its own recursion, to convergence: slow, and enough for a small
+    /// plant (the command line hands the real ones to SciPy).
+    struct Recursion;
+
+    impl Riccati for Recursion {
+        fn dare(
+            &self,
+            a: &DMatrix<f64>,
+            b: &DMatrix<f64>,
+            q: &DMatrix<f64>,
+            r: &DMatrix<f64>,
+        ) -> Result<DMatrix<f64>, String> {
+            let mut x = q.clone();
+            for _ in 0..200_000 {
+                let gain = (r + b.transpose() * &x * b).lu().solve(&(b.transpose() * &x * a)).ok_or("singular")?;
+                let next = a.transpose() * &x * a - a.transpose() * &x * b * gain + q;
+                if (&next - &x).norm() <= 1e-13 * next.norm() {
+                    return Ok(next);
+                }
+                x = next;
+            }
+            Err("no convergence".into())
+        }
+    }
+
+    /// A pitch rate and one wing mode at 10 rad/s with negative damping (it flutters), moved by
+    /// the inboard elevator.
+    fn fluttering() -> DesignPlant {
+        let signal = |n: &str, u: &str| Signal { name: n.into(), unit: u.into() };
+        let lin = LinearModel {
+            states: vec![signal("q", "rad/s"), signal("eta1", "1"), signal("eta_dot1", "1/s")],
+            inputs: vec![signal("dei", "rad")],
+            outputs: vec![],
+            a: DMatrix::from_row_slice(3, 3, &[-1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.5, -100.0, 0.4]),
+            b: DMatrix::from_row_slice(3, 1, &[-2.0, 0.0, 5.0]),
+            c: DMatrix::zeros(0, 3),
+            d: DMatrix::zeros(0, 1),
+            x0: vec![0.0; 3],
+            u0: vec![0.0],
+            y0: vec![],
+        };
+        let actuators = Actuators::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft")).unwrap();
+        DesignPlant::new(&lin, &actuators, &["dei".into()], &[true], 1.0 / 120.0).unwrap()
+    }
+
+    fn spectral_radius(a: &DMatrix<f64>) -> f64 {
+        a.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max)
+    }
+
+    /// The law stabilizes the fluttering mode, and keeps its last command in its state.
+    #[test]
+    fn the_law_stabilizes_a_fluttering_mode_and_holds_its_last_command() {
+        let plant = fluttering();
+        assert!(spectral_radius(&plant.a) > 1.0, "the plant flutters");
+        let measured = measurements(&plant);
+        assert_eq!(measured, ["q", "eta1", "eta_dot1"]);
+        let w = Weights::of(Objective::FlutterSuppression, &[10.0]);
+        let ctl = design(&plant, &measured, &w, &Recursion).unwrap();
+        let (n, m, p) = (plant.n_states(), plant.n_inputs(), measured.len());
+        let mut cm = DMatrix::zeros(p, n);
+        for (row, name) in measured.iter().enumerate() {
+            cm[(row, plant.state(name).unwrap())] = 1.0;
+        }
+        let nc = ctl.a.nrows();
+        let mut closed = DMatrix::zeros(n + nc, n + nc);
+        closed.view_mut((0, 0), (n, n)).copy_from(&(&plant.a + &plant.b * &ctl.d * &cm));
+        closed.view_mut((0, n), (n, nc)).copy_from(&(&plant.b * &ctl.c));
+        closed.view_mut((n, 0), (nc, n)).copy_from(&(&ctl.b * &cm));
+        closed.view_mut((n, n), (nc, nc)).copy_from(&ctl.a);
+        assert!(spectral_radius(&closed) < 1.0, "closed loop {}", spectral_radius(&closed));
+
+        // The folded law's state is [x_(k|k-1); u_(k-1)]: whatever it is fed, its last rows hold
+        // the command it just gave (the filter's exact knowledge of its own output).
+        assert_eq!(ctl.states.last().map(String::as_str), Some("cmd_prev_dei"));
+        let mut xi = nalgebra::DVector::zeros(nc);
+        for k in 0..50 {
+            let y = nalgebra::DVector::from_fn(p, |i, _| ((k * (i + 3)) as f64 * 0.37).sin());
+            let u = &ctl.c * &xi + &ctl.d * &y;
+            xi = &ctl.a * &xi + &ctl.b * &y;
+            assert!((xi.rows(n, m) - &u).norm() <= 1e-12 * u.norm().max(1.0), "frame {k}");
+        }
+    }
+}

@@ -41,8 +41,6 @@ pub struct DesignPlant {
     pub dt_s: f64,
     pub a: DMatrix<f64>,
     pub b: DMatrix<f64>,
-    /// How many of the states are the airframe's (the rest: the actuators, the last commands).
-    pub n_airframe: usize,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -91,7 +89,7 @@ impl DesignPlant {
             .iter()
             .map(|s| s.name.as_str())
             .filter(|name| {
-                let mode_symmetric = mode_of(name).and_then(|k| symmetric.get(k - 1)).copied();
+                let mode_symmetric = mode_of(name).and_then(|k| symmetric.get(k.checked_sub(1)?)).copied();
                 (all_symmetric && (LATERAL.contains(name) || mode_symmetric == Some(false)))
                     || (none_symmetric && (LONGITUDINAL.contains(name) || mode_symmetric == Some(true)))
             })
@@ -123,7 +121,7 @@ impl DesignPlant {
         let mut states = lin.states.clone();
         states.extend(surfaces.iter().map(|s| Signal { name: format!("act_{s}"), unit: "rad".into() }));
         states.extend(surfaces.iter().map(|s| Signal { name: format!("cmd_prev_{s}"), unit: "rad".into() }));
-        Ok(DesignPlant { states, surfaces: surfaces.to_vec(), dt_s, a, b: bd, n_airframe: n })
+        Ok(DesignPlant { states, surfaces: surfaces.to_vec(), dt_s, a, b: bd })
     }
 
     pub fn n_states(&self) -> usize {

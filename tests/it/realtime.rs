@@ -69,6 +69,11 @@ struct Listener {
 
 impl Listener {
     fn start(dir: &Path, name: &str, listen_port: u16, reply_port: u16) -> Listener {
+        Listener::start_with(dir, name, listen_port, reply_port, &[])
+    }
+
+    /// [`Listener::start`] with more arguments for `serve-native`.
+    fn start_with(dir: &Path, name: &str, listen_port: u16, reply_port: u16, extra: &[&str]) -> Listener {
         let (log, record) = (dir.join(format!("{name}.log")), dir.join(format!("{name}.csv")));
         let mut child = flexsim_cmd()
             .args([
@@ -82,6 +87,7 @@ impl Listener {
                 "--record",
             ])
             .arg(&record)
+            .args(extra)
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
@@ -445,6 +451,44 @@ fn the_host_flies_on_through_a_listener_restart_and_takes_the_new_replies() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// conf1 with Table 12's dampings in real time, the listener running a flutter-suppression law:
+/// JSBSim takes its commands through the real-time aircraft's `<input>`, and the modes stay put
+/// (open loop, the doublet's wing bending grows to 3.0 by t = 10 s, 27 times its peak during the
+/// doublet).
+#[test]
+fn a_real_time_host_flies_table_12_held_by_the_listener_s_law() {
+    let _one = ONE_HOST_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("control");
+    let law = dir.join("conf1-flutter.json");
+    let design = flexsim_cmd()
+        .args(["control", "design", "--conf", "conf1", "--damping", "flutter", "--objective", "flutter-suppression"])
+        .arg("--out")
+        .arg(&law)
+        .env("FLEXSIM_PYTHON", python())
+        .output()
+        .unwrap();
+    assert!(design.status.success(), "{}", String::from_utf8_lossy(&design.stderr));
+    let extra = ["--damping", "flutter", "--control", law.to_str().unwrap()];
+    let (listener, consoles) = fly_with_free_ports_and(&dir, &extra, |root, d| {
+        vec![Host::start(root, "conf1-rt_elevator_doublet.xml", DOUBLET_S, d.join("host.txt")).finish()]
+    });
+    assert_no_socket_trouble(&consoles[0], false);
+    let record = listener.record.clone();
+    let log = listener.stop();
+    let all = rows(&record);
+    let flight: Vec<&HashMap<String, String>> = all.iter().filter(|r| num(r, "flight") == 1.0).collect();
+    assert!(flight.len() as f64 >= 0.99 * DOUBLET_S / FRAME_S, "the listener saw only {} frames:\n{log}", flight.len());
+    assert_applied(&flight, "the host");
+    for i in 1..=8 {
+        let trim = num(flight[0], &format!("eta{i}"));
+        let moved = flight.iter().map(|r| (num(r, &format!("eta{i}")) - trim).abs()).fold(0.0, f64::max);
+        assert!(moved < 0.5, "eta{i} moved {moved} from trim");
+    }
+    let commanded = flight.iter().map(|r| num(r, "dei_cmd_rad").abs()).fold(0.0, f64::max);
+    assert!(commanded > 1e-4, "the law commanded nothing (largest dei command {commanded} rad)");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The port the listener replies to, from its log line.
 fn reply_port_of(log: &Path) -> u16 {
     let text = std::fs::read_to_string(log).unwrap();
@@ -472,9 +516,17 @@ fn fly_with_free_ports<T>(dir: &Path, fly: impl Fn(&Path, &Path) -> T) -> (Liste
 where
     T: Consoles,
 {
+    fly_with_free_ports_and(dir, &[], fly)
+}
+
+/// [`fly_with_free_ports`] with more arguments for the listener.
+fn fly_with_free_ports_and<T>(dir: &Path, extra: &[&str], fly: impl Fn(&Path, &Path) -> T) -> (Listener, T)
+where
+    T: Consoles,
+{
     for attempt in 1..=3 {
         let loads_port = free_port();
-        let listener = Listener::start(dir, &format!("listener{attempt}"), 0, loads_port);
+        let listener = Listener::start_with(dir, &format!("listener{attempt}"), 0, loads_port, extra);
         let root = real_time_root(&dir.join(format!("attempt{attempt}")), listener.addr.port(), loads_port);
         let result = fly(&root, dir);
         if !result.could_not_bind() || attempt == 3 {

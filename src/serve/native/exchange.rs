@@ -579,6 +579,7 @@ impl Exchange {
             replied: reply.is_some(),
             frame,
             out,
+            commands,
         };
         Ok(Handled { event, reply, row: Some(row) })
     }

@@ -11,6 +11,8 @@ pub struct Row {
     pub replied: bool,
     pub frame: HostFrame,
     pub out: FrameOutput,
+    /// The control law's commands in the reply (zero without a law).
+    pub commands: [f64; 8],
 }
 
 /// The record's header; units in the names, rates air-relative.
@@ -48,6 +50,10 @@ pub fn record_header(n_modes: usize) -> String {
     }
     for i in 1..=n_modes {
         let _ = write!(h, ",eta_dot{i}_1_s");
+    }
+    // The control law's command of each surface (`--control`; zero without one).
+    for s in crate::model::SURFACES {
+        let _ = write!(h, ",{s}_cmd_rad");
     }
     h
 }
@@ -91,6 +97,7 @@ impl Row {
             .chain(&self.out.loads_next.to_array())
             .chain(&self.out.eta)
             .chain(&self.out.eta_dot)
+            .chain(&self.commands)
         {
             let _ = write!(t, ",{}", number(*v));
         }

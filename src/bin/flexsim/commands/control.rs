@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use nalgebra::DMatrix;
 
 use flexsim::control::actuator::Actuators;
-use flexsim::control::closed_loop::{self, Perturbation};
+use flexsim::control::closed_loop;
 use flexsim::control::design::{Objective, Riccati};
 use flexsim::control::law::Law;
 use flexsim::control::plant::DesignPlant;
@@ -124,10 +124,9 @@ fn default_surfaces(o: Objective) -> Vec<String> {
     names.iter().map(|s| s.to_string()).collect()
 }
 
+/// The figures of a law just designed (its closed-loop poles are in its file).
 fn analyse(plant: &DesignPlant, law: &Law) -> Result<Summary> {
-    let nominal = Perturbation { gains: vec![1.0; plant.n_inputs()], delay: false };
-    let closed = closed_loop::poles(plant, law, &nominal)?;
-    Ok(summary::summarize(&closed, closed_loop::robustness(plant, law)?))
+    Ok(summary::summarize(&law.file.closed_loop_poles, closed_loop::robustness(plant, law)?))
 }
 
 /// A law read from `path` and checked against the aircraft's actuators, and if given against the
