@@ -1,8 +1,9 @@
 //! `flexsim control design` and `flexsim modes --control`: the law's design and its closed loop.
 
+use std::ffi::OsStr;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
@@ -45,21 +46,8 @@ impl Riccati for SciPy {
     ) -> Result<DMatrix<f64>, String> {
         let rows = |m: &DMatrix<f64>| m.row_iter().map(|r| r.iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>();
         let problem = serde_json::json!({ "a": rows(a), "b": rows(b), "q": rows(q), "r": rows(r) }).to_string();
-        let mut child = Command::new(&self.python)
-            .args(["-m", "flexbridge.riccati"])
-            .env("PYTHONPATH", self.root.join("bridge"))
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .map_err(|e| format!("starting {}: {e}", self.python.display()))?;
-        child
-            .stdin
-            .take()
-            .expect("piped")
-            .write_all(problem.as_bytes())
-            .map_err(|e| format!("writing to {}: {e}", self.python.display()))?;
-        let out = child.wait_with_output().map_err(|e| e.to_string())?;
+        let out = python_module(&self.root, &self.python, "riccati", &[], &problem)
+            .map_err(|e| format!("running {} -m flexbridge.riccati: {e}", self.python.display()))?;
         if !out.status.success() {
             return Err(format!(
                 "{} -m flexbridge.riccati failed ({}): is SciPy installed? `make venv` installs bridge/requirements.txt",
@@ -173,18 +161,27 @@ pub fn modes(dir: &Path, conf: &str, damping: &DampingChoice, path: &Path, json:
 fn pole_map(dir: &Path, open: &[Pole], closed: &[Pole], dt_s: f64, title: &str, png: &Path) -> Result<()> {
     let (root, python) = find_python(dir, None)?;
     let doc = serde_json::json!({ "open": open, "closed": closed, "dt_s": dt_s, "title": title }).to_string();
-    let mut child = Command::new(&python)
-        .args(["-m", "flexbridge.polemap"])
-        .arg(png)
-        .env("PYTHONPATH", root.join("bridge"))
-        .stdin(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .with_context(|| format!("starting {}", python.display()))?;
-    child.stdin.take().expect("piped").write_all(doc.as_bytes())?;
-    let status = child.wait()?;
+    let status = python_module(&root, &python, "polemap", &[png.as_os_str()], &doc)
+        .with_context(|| format!("running {} -m flexbridge.polemap", python.display()))?
+        .status;
     if !status.success() {
         bail!("drawing the pole map {} failed ({status}); the message is above", png.display());
     }
     Ok(())
+}
+
+/// `python -m flexbridge.<module> ARGS` with `input` on its standard input: its exit status and
+/// standard output (its standard error goes to ours).
+fn python_module(root: &Path, python: &Path, module: &str, args: &[&OsStr], input: &str) -> std::io::Result<Output> {
+    let mut child = Command::new(python)
+        .arg("-m")
+        .arg(format!("flexbridge.{module}"))
+        .args(args)
+        .env("PYTHONPATH", root.join("bridge"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()?;
+    child.stdin.take().expect("piped").write_all(input.as_bytes())?;
+    child.wait_with_output()
 }
