@@ -34,14 +34,15 @@ pub fn matrix(
     if names != plant.surfaces {
         return Err(ClosedLoopError::Surface(names.join(", ")));
     }
-    let (n, m, nc) = (plant.n_states(), plant.n_inputs(), law.a.nrows());
+    let f = &law.file;
+    let (n, m, nc) = (plant.n_states(), plant.n_inputs(), f.a.nrows());
     let mut cm = DMatrix::zeros(law.file.inputs.len(), n);
     for (row, c) in law.file.inputs.iter().enumerate() {
         let j = plant.state(&c.name).ok_or_else(|| ClosedLoopError::Unmeasurable(c.name.clone()))?;
         cm[(row, j)] = 1.0;
     }
     let bg = &plant.b * DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&p.gains));
-    let (dcm, bcm) = (&law.d * &cm, &law.b * &cm);
+    let (dcm, bcm) = (&f.d * &cm, &f.b * &cm);
     let size = n + nc + if p.delay { m } else { 0 };
     let mut a = DMatrix::zeros(size, size);
     if p.delay {
@@ -49,13 +50,13 @@ pub fn matrix(
         a.view_mut((0, 0), (n, n)).copy_from(&plant.a);
         a.view_mut((0, n + nc), (n, m)).copy_from(&bg);
         a.view_mut((n + nc, 0), (m, n)).copy_from(&dcm);
-        a.view_mut((n + nc, n), (m, nc)).copy_from(&law.c);
+        a.view_mut((n + nc, n), (m, nc)).copy_from(&f.c);
     } else {
         a.view_mut((0, 0), (n, n)).copy_from(&(&plant.a + &bg * &dcm));
-        a.view_mut((0, n), (n, nc)).copy_from(&(&bg * &law.c));
+        a.view_mut((0, n), (n, nc)).copy_from(&(&bg * &f.c));
     }
     a.view_mut((n, 0), (nc, n)).copy_from(&bcm);
-    a.view_mut((n, n), (nc, nc)).copy_from(&law.a);
+    a.view_mut((n, n), (nc, nc)).copy_from(&f.a);
     let mut states: Vec<String> = plant.states.iter().map(|s| s.name.clone()).collect();
     states.extend(law.file.states.iter().map(|s| format!("ctl_{s}")));
     if p.delay {
@@ -163,7 +164,8 @@ mod tests {
         file.inputs.truncate(1);
         file.outputs.truncate(1);
         file.condition.actuators.truncate(1);
-        (file.states, file.a, file.b, file.c, file.d) = (vec![], vec![], vec![], vec![vec![]], vec![vec![-k]]);
+        (file.states, file.a, file.b, file.c, file.d) =
+            (vec![], DMatrix::zeros(0, 0), DMatrix::zeros(0, 1), DMatrix::zeros(1, 0), DMatrix::from_element(1, 1, -k));
         (plant, Law::new(file).unwrap())
     }
 

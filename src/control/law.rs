@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::actuator::{Actuator, Actuators};
 use crate::control::design::{Objective, Weights};
 use crate::model::SURFACES;
+use crate::reference::linear::{from_rows, rows};
 use crate::reference::poles::Pole;
 
 /// The file format's name and version, first in every law file.
@@ -61,14 +62,14 @@ pub struct ControlLaw {
     pub outputs: Vec<Channel>,
     /// xi_(k+1) = A xi_k + B y_k, u_k = C xi_k + D y_k.
     pub states: Vec<String>,
-    #[serde(rename = "A")]
-    pub a: Vec<Vec<f64>>,
-    #[serde(rename = "B")]
-    pub b: Vec<Vec<f64>>,
-    #[serde(rename = "C")]
-    pub c: Vec<Vec<f64>>,
-    #[serde(rename = "D")]
-    pub d: Vec<Vec<f64>>,
+    #[serde(rename = "A", serialize_with = "rows", deserialize_with = "from_rows")]
+    pub a: DMatrix<f64>,
+    #[serde(rename = "B", serialize_with = "rows", deserialize_with = "from_rows")]
+    pub b: DMatrix<f64>,
+    #[serde(rename = "C", serialize_with = "rows", deserialize_with = "from_rows")]
+    pub c: DMatrix<f64>,
+    #[serde(rename = "D", serialize_with = "rows", deserialize_with = "from_rows")]
+    pub d: DMatrix<f64>,
     pub weights: Weights,
     /// The closed loop on the design model (1/s, s = ln z / dt).
     pub closed_loop_poles: Vec<Pole>,
@@ -94,26 +95,25 @@ impl Measurement {
     }
 }
 
-fn matrix(rows: &[Vec<f64>], nrows: usize, ncols: usize, name: &str) -> Result<DMatrix<f64>, String> {
-    if rows.len() != nrows || rows.iter().any(|r| r.len() != ncols) {
+/// `m` checked as `nrows x ncols`, every number finite. A matrix without rows is read as 0 x 0 (its
+/// row length unknown): with `nrows` 0 it takes its `ncols`.
+fn fit(m: &mut DMatrix<f64>, nrows: usize, ncols: usize, name: &str) -> Result<(), String> {
+    if m.nrows() == 0 && nrows == 0 {
+        *m = DMatrix::zeros(0, ncols);
+    }
+    if m.shape() != (nrows, ncols) {
         return Err(format!("{name} must be {nrows} x {ncols}"));
     }
-    if let Some((i, j)) =
-        (0..nrows).flat_map(|i| (0..ncols).map(move |j| (i, j))).find(|(i, j)| !rows[*i][*j].is_finite())
-    {
-        return Err(format!("{name}[{i}][{j}] = {} is not finite", rows[i][j]));
+    if let Some((i, j)) = (0..nrows).flat_map(|i| (0..ncols).map(move |j| (i, j))).find(|&ij| !m[ij].is_finite()) {
+        return Err(format!("{name}[{i}][{j}] = {} is not finite", m[(i, j)]));
     }
-    Ok(DMatrix::from_fn(nrows, ncols, |i, j| rows[i][j]))
+    Ok(())
 }
 
-/// A law checked and ready to run: its matrices, and where each input and output goes.
+/// A law checked and ready to run: the file, and where each input and output goes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Law {
     pub file: ControlLaw,
-    pub a: DMatrix<f64>,
-    pub b: DMatrix<f64>,
-    pub c: DMatrix<f64>,
-    pub d: DMatrix<f64>,
     pub measurements: Vec<Measurement>,
     /// Index into [`SURFACES`] of each output.
     pub surfaces: Vec<usize>,
@@ -130,7 +130,7 @@ impl Law {
     }
 
     /// Checks a law: its format, its matrices' shapes and numbers, its channels' names.
-    pub fn new(file: ControlLaw) -> Result<Law, String> {
+    pub fn new(mut file: ControlLaw) -> Result<Law, String> {
         if file.format != FORMAT {
             return Err(format!("format {:?} is not {FORMAT:?}", file.format));
         }
@@ -160,11 +160,11 @@ impl Law {
         if file.condition.actuators.len() != nu {
             return Err(format!("{} actuators for {nu} outputs", file.condition.actuators.len()));
         }
-        let a = matrix(&file.a, nx, nx, "A")?;
-        let b = matrix(&file.b, nx, ny, "B")?;
-        let c = matrix(&file.c, nu, nx, "C")?;
-        let d = matrix(&file.d, nu, ny, "D")?;
-        Ok(Law { file, a, b, c, d, measurements, surfaces })
+        fit(&mut file.a, nx, nx, "A")?;
+        fit(&mut file.b, nx, ny, "B")?;
+        fit(&mut file.c, nu, nx, "C")?;
+        fit(&mut file.d, nu, ny, "D")?;
+        Ok(Law { file, measurements, surfaces })
     }
 
     /// Refuses a run the law was not designed for: another configuration, or a mode it measures
@@ -252,7 +252,7 @@ pub struct LawFrame {
 
 impl LawState {
     pub fn new(law: &Law) -> LawState {
-        LawState { xi: DVector::zeros(law.a.nrows()), trim: None }
+        LawState { xi: DVector::zeros(law.file.a.nrows()), trim: None }
     }
 
     fn measure(law: &Law, r: &Reading) -> DVector<f64> {
@@ -268,7 +268,7 @@ impl LawState {
 
     /// At rest at this reading's trim: the state zero, the reading the point the law holds.
     pub fn at_trim(law: &Law, r: &Reading) -> LawState {
-        LawState { xi: DVector::zeros(law.a.nrows()), trim: Some(Self::measure(law, r)) }
+        LawState { xi: DVector::zeros(law.file.a.nrows()), trim: Some(Self::measure(law, r)) }
     }
 
     /// The commands of a frame; the state is left as it was until [`LawState::commit`].
@@ -276,8 +276,9 @@ impl LawState {
         let y = Self::measure(law, r);
         let trim = self.trim.clone().unwrap_or_else(|| y.clone());
         let dy = &y - &trim;
-        let u = &law.c * &self.xi + &law.d * &dy;
-        let xi = &law.a * &self.xi + &law.b * &dy;
+        let f = &law.file;
+        let u = &f.c * &self.xi + &f.d * &dy;
+        let xi = &f.a * &self.xi + &f.b * &dy;
         let mut commands = [0.0; 8];
         for (s, v) in law.surfaces.iter().zip(u.iter()) {
             commands[*s] = *v;
@@ -323,10 +324,10 @@ pub(crate) mod testing {
             inputs: vec![channel("q", "rad/s"), channel("eta_dot1", "1/s")],
             outputs: vec![channel("dei", "rad"), channel("dasi", "rad")],
             states: vec!["ctl".into()],
-            a: vec![vec![0.5]],
-            b: vec![vec![1.0, 0.0]],
-            c: vec![vec![2.0], vec![0.0]],
-            d: vec![vec![3.0, 0.0], vec![0.0, -1.0]],
+            a: DMatrix::from_element(1, 1, 0.5),
+            b: DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+            c: DMatrix::from_row_slice(2, 1, &[2.0, 0.0]),
+            d: DMatrix::from_row_slice(2, 2, &[3.0, 0.0, 0.0, -1.0]),
             weights: Weights::of(Objective::FlutterSuppression, &[10.0]),
             closed_loop_poles: vec![],
             open_loop_poles: vec![],
@@ -380,8 +381,8 @@ mod tests {
         assert!(bad(|l| l.outputs[1].name = "flap".into()).contains("\"flap\" is not a surface"));
         assert!(bad(|l| l.outputs[1].name = "dei".into()).contains("named twice"));
         assert!(bad(|l| l.inputs[0].name = "nz".into()).contains("\"nz\" is not a measurement"));
-        assert!(bad(|l| l.a = vec![vec![0.5, 0.0]]).contains("A must be 1 x 1"));
-        assert!(bad(|l| l.d[1][1] = f64::INFINITY).contains("D[1][1] = inf is not finite"));
+        assert!(bad(|l| l.a = DMatrix::from_row_slice(1, 2, &[0.5, 0.0])).contains("A must be 1 x 1"));
+        assert!(bad(|l| l.d[(1, 1)] = f64::INFINITY).contains("D[1][1] = inf is not finite"));
         assert!(bad(|l| l.condition.actuators.pop().map(|_| ()).unwrap_or(())).contains("1 actuators for 2 outputs"));
     }
 

@@ -82,7 +82,6 @@ pub fn make_law(
     let measured = design::measurements(&plant);
     let ctl = design::design(&plant, &measured, &weights, solver)?;
     let unit = |name: &str| plant.states[plant.state(name).expect("a measured state")].unit.clone();
-    let rows = |a: &nalgebra::DMatrix<f64>| a.row_iter().map(|r| r.iter().copied().collect()).collect();
     let names: Vec<&str> = plant.states.iter().map(|s| s.name.as_str()).collect();
     let file = ControlLaw {
         format: law::FORMAT.into(),
@@ -102,10 +101,10 @@ pub fn make_law(
         inputs: measured.iter().map(|n| Channel { name: n.clone(), unit: unit(n) }).collect(),
         outputs: req.surfaces.iter().map(|s| Channel { name: s.clone(), unit: "rad".into() }).collect(),
         states: ctl.states.clone(),
-        a: rows(&ctl.a),
-        b: rows(&ctl.b),
-        c: rows(&ctl.c),
-        d: rows(&ctl.d),
+        a: ctl.a,
+        b: ctl.b,
+        c: ctl.c,
+        d: ctl.d,
         weights,
         closed_loop_poles: Vec::new(),
         open_loop_poles: discrete_poles(&plant.a, &names, plant.dt_s).map_err(closed_loop::ClosedLoopError::from)?,

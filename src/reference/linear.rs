@@ -35,13 +35,24 @@ pub struct Signal {
     pub unit: String,
 }
 
-fn rows<S: serde::Serializer>(m: &DMatrix<f64>, s: S) -> Result<S::Ok, S::Error> {
+/// A matrix as its rows, the layout of every matrix in flexsim's JSON (`serialize_with`).
+pub fn rows<S: serde::Serializer>(m: &DMatrix<f64>, s: S) -> Result<S::Ok, S::Error> {
     use serde::ser::SerializeSeq;
     let mut seq = s.serialize_seq(Some(m.nrows()))?;
     for r in m.row_iter() {
         seq.serialize_element(&r.iter().copied().collect::<Vec<f64>>())?;
     }
     seq.end()
+}
+
+/// [`rows`]'s inverse (`deserialize_with`): rows of one length; no rows is a 0 x 0 matrix.
+pub fn from_rows<'de, D: serde::Deserializer<'de>>(d: D) -> Result<DMatrix<f64>, D::Error> {
+    let rows: Vec<Vec<f64>> = serde::Deserialize::deserialize(d)?;
+    let ncols = rows.first().map_or(0, Vec::len);
+    if let Some(i) = rows.iter().position(|r| r.len() != ncols) {
+        return Err(serde::de::Error::custom(format!("row {i} has {} values, row 0 {ncols}", rows[i].len())));
+    }
+    Ok(DMatrix::from_fn(rows.len(), ncols, |i, j| rows[i][j]))
 }
 
 fn signals<'a>(names: impl IntoIterator<Item = (&'a str, &'a str)>) -> Vec<Signal> {

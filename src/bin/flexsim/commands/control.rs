@@ -18,6 +18,7 @@ use flexsim::control::summary::{self, Summary};
 use flexsim::control::{Request, make_law};
 use flexsim::model::AircraftModel;
 use flexsim::reference::analysis::DampingChoice;
+use flexsim::reference::linear::{from_rows, rows};
 use flexsim::reference::poles::Pole;
 
 use super::{load, print_json};
@@ -44,8 +45,19 @@ impl Riccati for SciPy {
         q: &DMatrix<f64>,
         r: &DMatrix<f64>,
     ) -> Result<DMatrix<f64>, String> {
-        let rows = |m: &DMatrix<f64>| m.row_iter().map(|r| r.iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>();
-        let problem = serde_json::json!({ "a": rows(a), "b": rows(b), "q": rows(q), "r": rows(r) }).to_string();
+        #[derive(serde::Serialize)]
+        struct Problem {
+            #[serde(serialize_with = "rows")]
+            a: DMatrix<f64>,
+            #[serde(serialize_with = "rows")]
+            b: DMatrix<f64>,
+            #[serde(serialize_with = "rows")]
+            q: DMatrix<f64>,
+            #[serde(serialize_with = "rows")]
+            r: DMatrix<f64>,
+        }
+        let problem = Problem { a: a.clone(), b: b.clone(), q: q.clone(), r: r.clone() };
+        let problem = serde_json::to_string(&problem).map_err(|e| e.to_string())?;
         let out = python_module(&self.root, &self.python, "riccati", &[], &problem)
             .map_err(|e| format!("running {} -m flexbridge.riccati: {e}", self.python.display()))?;
         if !out.status.success() {
@@ -59,13 +71,12 @@ impl Riccati for SciPy {
         if let Some(e) = reply.get("error") {
             return Err(e.as_str().unwrap_or("no message").to_string());
         }
-        let x: Vec<Vec<f64>> =
-            serde_json::from_value(reply["x"].clone()).map_err(|e| format!("its solution is not a matrix: {e}"))?;
+        let x = from_rows(reply["x"].clone()).map_err(|e| format!("its solution is not a matrix: {e}"))?;
         let n = a.nrows();
-        if x.len() != n || x.iter().any(|r| r.len() != n) {
+        if x.shape() != (n, n) {
             return Err(format!("its solution is not {n} x {n}"));
         }
-        Ok(DMatrix::from_fn(n, n, |i, j| x[i][j]))
+        Ok(x)
     }
 }
 
