@@ -128,11 +128,11 @@ fn analyse(plant: &DesignPlant, law: &Law) -> Result<Summary> {
     Ok(summary::summarize(&law.file.closed_loop_poles, closed_loop::robustness(plant, law)?))
 }
 
-/// A law read from `path` and checked against the aircraft's actuators, and if given against the
+/// A law read from `path` and checked against the aircraft's `actuators`, and if given against the
 /// configuration `m` and the frame time `dt_s` of the run it is for.
-pub fn law_for(dir: &Path, path: &Path, m: Option<&AircraftModel>, dt_s: Option<f64>) -> Result<Arc<Law>> {
+pub fn law_for(actuators: &Actuators, path: &Path, m: Option<&AircraftModel>, dt_s: Option<f64>) -> Result<Arc<Law>> {
     let law = Law::load(path)?;
-    law.check_actuators(&Actuators::load(dir)?).with_context(|| format!("the control law {}", path.display()))?;
+    law.check_actuators(actuators).with_context(|| format!("the control law {}", path.display()))?;
     if let Some(m) = m {
         law.check_conf(&m.name, m.n_modes()).with_context(|| format!("the control law {}", path.display()))?;
     }
@@ -146,8 +146,8 @@ pub fn law_for(dir: &Path, path: &Path, m: Option<&AircraftModel>, dt_s: Option<
 /// dampings (the law's surfaces and frame time), and its pole map beside the law.
 pub fn modes(dir: &Path, conf: &str, damping: &DampingChoice, path: &Path, json: bool) -> Result<()> {
     let m = load(dir, conf)?;
-    let law = law_for(dir, path, Some(&m), None)?;
     let actuators = Actuators::load(dir)?;
+    let law = law_for(&actuators, path, Some(&m), None)?;
     let dampings = damping.resolve(&m)?;
     let (plant, closed) = flexsim::control::closed_loop_poles(&m, dampings.clone(), &actuators, &law)?;
     let names: Vec<&str> = plant.states.iter().map(|s| s.name.as_str()).collect();

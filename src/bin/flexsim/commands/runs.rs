@@ -80,7 +80,7 @@ fn run_law(
         Some(hz) => 1.0 / hz,
         None => fly::script_dt(script)?,
     };
-    super::control::law_for(dir, path, Some(&m), Some(dt))
+    super::control::law_for(&flexsim::control::actuator::Actuators::load(dir)?, path, Some(&m), Some(dt))
 }
 
 pub fn convergence(dir: PathBuf, a: ConvergenceArgs) -> Result<()> {

@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 
+use flexsim::control::actuator::Actuators;
 use flexsim::model::AircraftModel;
 use flexsim::serve::daemon::{self, DaemonConfig};
 
@@ -16,7 +17,7 @@ use crate::args::*;
 pub fn serve(dir: PathBuf, a: ServeArgs) -> Result<()> {
     let ServeArgs { bind, max_sessions, idle_timeout_s, idle, cache, control, .. } = a;
     let control = match &control {
-        Some(path) => Some(super::control::law_for(&dir, path, None, None)?),
+        Some(path) => Some(super::control::law_for(&Actuators::load(&dir)?, path, None, None)?),
         None => None,
     };
     let idle_timeout = Duration::try_from_secs_f64(idle_timeout_s)
@@ -68,7 +69,7 @@ pub fn serve_native(dir: PathBuf, args: ServeNativeArgs) -> Result<()> {
     let m = load(&dir, &args.conf)?;
     let zeta = args.damping.resolve(&m)?;
     let control = match &args.control {
-        Some(path) => Some(super::control::law_for(&dir, path, Some(&m), None)?),
+        Some(path) => Some(super::control::law_for(&Actuators::load(&dir)?, path, Some(&m), None)?),
         None => None,
     };
     let config = flexsim::serve::native::NativeConfig {
