@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::actuator::{Actuator, Actuators};
 use crate::control::design::{Objective, Weights};
+use crate::flex::{FlexError, FrameOutput, Level};
 use crate::model::SURFACES;
 use crate::reference::linear::{from_rows, rows};
 use crate::reference::poles::Pole;
@@ -25,6 +26,8 @@ pub enum LawError {
     Invalid { path: String, message: String },
     #[error("designed for {found}, not for this run's {expected}: {fix}")]
     Mismatch { expected: String, found: String, fix: String },
+    #[error("a control law runs at the dynamic level (it measures the modes), not at {0}")]
+    NotDynamic(&'static str),
 }
 
 /// A named signal of the law with its value at the design trim.
@@ -191,6 +194,15 @@ impl Law {
         Ok(())
     }
 
+    /// Refuses a session (of the daemon, or the native listener's flight) the law cannot run in:
+    /// [`Law::check_conf`], and any level but dynamic.
+    pub fn check_session(&self, conf: &str, n_modes: usize, level: Level) -> Result<(), LawError> {
+        if level != Level::Dynamic {
+            return Err(LawError::NotDynamic(level.name()));
+        }
+        self.check_conf(conf, n_modes)
+    }
+
     /// Refuses another frame time than the law's (its matrices hold for one step only).
     pub fn check_dt(&self, dt_s: f64) -> Result<(), LawError> {
         let f = &self.file;
@@ -296,6 +308,32 @@ impl LawFrame {
     pub fn is_finite(&self) -> bool {
         self.commands.iter().all(|v| v.is_finite()) && self.next.xi.iter().all(|v| v.is_finite())
     }
+}
+
+/// One frame of a stepper with a law on its output, as both services run it: `step` runs the
+/// stepper's frame with the hook it is given (`FlexStepper::step_accepting`,
+/// `step_after_accepting`), the law reads the frame's output there, and the law is committed only
+/// when the frame is (a non-finite command refuses the frame, as a non-finite load does). The
+/// output, and the law's commands when there is one.
+pub fn run_frame(
+    law: Option<(&Law, &mut LawState)>,
+    rigid: [f64; 6],
+    step: impl FnOnce(&mut dyn FnMut(&FrameOutput) -> Result<(), FlexError>) -> Result<FrameOutput, FlexError>,
+) -> Result<(FrameOutput, Option<[f64; 8]>), FlexError> {
+    let Some((law, state)) = law else { return Ok((step(&mut |_| Ok(()))?, None)) };
+    let mut next = None;
+    let out = step(&mut |out| {
+        let f = state.frame(law, &Reading { rigid, eta: &out.eta, eta_dot: &out.eta_dot });
+        if !f.is_finite() {
+            return Err(FlexError::Diverged { what: "the control law's commands" });
+        }
+        next = Some(f);
+        Ok(())
+    })?;
+    let f = next.expect("a committed frame ran its hook");
+    let commands = f.commands;
+    state.commit(f);
+    Ok((out, Some(commands)))
 }
 
 /// Small laws for the services' tests.

@@ -11,7 +11,7 @@ use std::time::Instant;
 use tracing::{info, warn};
 
 use super::DaemonConfig;
-use crate::control::law::{Law, LawState, Reading};
+use crate::control::law::{Law, LawState, Reading, run_frame};
 use crate::flex::{
     FlexError, FlexStepper, FlowCondition, FrameOutput, InputOutOfRange, Level, RigidInputs, Surfaces, check_damping,
     ranges,
@@ -292,32 +292,15 @@ impl Sessions {
             law.check_dt(frame.state.dt_s).map_err(|e| echo(Fault::new(ErrorCode::BadValue, e.to_string())))?;
         }
         let before = session.stepper.discretizations();
-        // The law runs on the frame's output and is committed with it: a refused frame moves
-        // neither.
-        let mut law_frame = None;
-        let rigid = rigid_reading(&frame.state);
-        let out = session.stepper.step_accepting(flow, &inputs, frame.state.dt_s, &mut |out| {
-            if let Some((law, state)) = &session.law {
-                let f = state.frame(law, &Reading { rigid, eta: &out.eta, eta_dot: &out.eta_dot });
-                if !f.is_finite() {
-                    return Err(FlexError::Diverged { what: "the control law's commands" });
-                }
-                law_frame = Some(f);
-            }
-            Ok(())
+        let law = session.law.as_mut().map(|(law, state)| (&**law, state));
+        let out = run_frame(law, rigid_reading(&frame.state), |accept| {
+            session.stepper.step_accepting(flow, &inputs, frame.state.dt_s, accept)
         });
         if budgeted {
             session.budget.settle(now, Kind::Step, frame.seq, session.stepper.discretizations() > before, out.is_err());
         }
-        let out = out.map_err(|e| echo(flex_fault(e)))?;
-        let commands = match (&mut session.law, law_frame) {
-            (Some((_, state)), Some(f)) => {
-                let c = f.commands.to_vec();
-                state.commit(f);
-                c
-            }
-            _ => Vec::new(),
-        };
+        let (out, commands) = out.map_err(|e| echo(flex_fault(e)))?;
+        let commands = commands.map(|c| c.to_vec()).unwrap_or_default();
         let reply = step_reply(frame.token, frame.seq, out, commands);
         session.last_reply = Some((frame.seq, reply.clone()));
         session.next_seq += 1;
@@ -448,13 +431,7 @@ impl Sessions {
         let Some(law) = &self.config.control else {
             return Err(refuse("this daemon runs no control law: start it with --control LAW.json".into()));
         };
-        if level != Level::Dynamic {
-            return Err(refuse(format!(
-                "a control law runs at the dynamic level (its measurements are the modes), not at {}",
-                level.name()
-            )));
-        }
-        law.check_conf(&model.name, model.n_modes())
+        law.check_session(&model.name, model.n_modes(), level)
             .map_err(|e| refuse(format!("the daemon's control law (--control): {e}")))?;
         Ok((law.clone(), LawState::new(law)))
     }

@@ -176,14 +176,8 @@ impl Exchange {
     pub fn new(config: NativeConfig, now: Instant) -> Result<Self, NativeError> {
         crate::flex::check_damping(&config.model, &config.zeta)?;
         if let Some(law) = &config.control {
-            law.check_conf(&config.model.name, config.model.n_modes())
+            law.check_session(&config.model.name, config.model.n_modes(), config.level)
                 .map_err(|e| NativeError::Law(format!("the control law (--control): {e}")))?;
-            if config.level != Level::Dynamic {
-                return Err(NativeError::Law(format!(
-                    "a control law runs at the dynamic level (it measures the modes), not at {}",
-                    config.level.name()
-                )));
-            }
         }
         let conf_number = conf_number(&config.model.name);
         Ok(Exchange {
@@ -494,24 +488,14 @@ impl Exchange {
         // and those predicted for the next, which the host applies there (its step is fixed:
         // the next interval is this one's).
         let elapsed = frame.time_s - f.last.time_s;
-        // The law runs on the frame's output and is committed with it (as in the daemon).
-        let mut law_frame = None;
-        let rigid = rigid_reading(&frame);
-        let out = f.stepper.step_after_accepting(frame.flow, &frame.inputs, elapsed, elapsed, &mut |out| {
-            if let (Some(law), Some(state)) = (&self.config.control, &f.law) {
-                let next = state.frame(law, &Reading { rigid, eta: &out.eta, eta_dot: &out.eta_dot });
-                if !next.is_finite() {
-                    return Err(FlexError::Diverged { what: "the control law's commands" });
-                }
-                law_frame = Some(next);
-            }
-            Ok(())
+        let law = match (&self.config.control, &mut f.law) {
+            (Some(law), Some(state)) => Some((&**law, state)),
+            _ => None,
+        };
+        let (out, commands) = run_frame(law, rigid_reading(&frame), |accept| {
+            f.stepper.step_after_accepting(frame.flow, &frame.inputs, elapsed, elapsed, accept)
         })?;
-        let mut commands = [0.0; 8];
-        if let (Some(state), Some(next)) = (&mut f.law, law_frame) {
-            commands = next.commands;
-            state.commit(next);
-        }
+        let commands = commands.unwrap_or([0.0; 8]);
         // A law's matrices hold for its frame time; a host that skips a frame (a lost datagram)
         // gets one law step for two frames, and a warning. (1 %: the host's time stamps carry 12
         // digits, 1e-9 s of an hour's flight.)

@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 use tokio::net::UdpSocket;
 use tracing::{debug, info, warn};
 
-use crate::control::law::{Law, LawState, Reading};
+use crate::control::law::{Law, LawState, Reading, run_frame};
 use crate::flex::ranges::{self, Range};
 use crate::flex::{
     FlexError, FlexStepper, FlowCondition, FrameOutput, Input, InputOutOfRange, Level, RigidInputs, Surfaces,
