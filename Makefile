@@ -12,16 +12,23 @@ all: build
 build:
 	$(CARGO) build --release --locked
 
-# The project's Python with the pinned jsbsim and pytest; redone only when the pins change.
-venv: $(VENV)/.installed
+# The project's Python with the pinned jsbsim, pytest and maturin, and the bridge installed in it as
+# an editable package with its Rust core compiled in place (bridge/flexbridge/_core.abi3.so, what
+# `pip install ./bridge` builds into a wheel); the pins redone when they change, the core when the
+# Rust does.
+CORE := bridge/flexbridge/_core.abi3.so
+venv: $(VENV)/.installed $(CORE)
 $(VENV)/.installed: bridge/requirements.txt
 	$(PYTHON) -m venv $(VENV) && $(VENV)/bin/pip install -r bridge/requirements.txt
+	touch $@
+$(CORE): $(VENV)/.installed bridge/pyproject.toml bridge/Cargo.toml Cargo.toml Cargo.lock $(shell find src bridge/src -name '*.rs')
+	PATH="$(abspath $(VENV))/bin:$$PATH" $(VENV)/bin/pip install --no-build-isolation --no-deps -e ./bridge
 	touch $@
 
 # The code's habits: rustfmt's layout (rustfmt.toml) and no clippy warning, tests included.
 lint:
 	$(CARGO) fmt --check
-	$(CARGO) clippy --release --all-targets --locked -- -D warnings
+	$(CARGO) clippy --release --all-targets --locked --workspace -- -D warnings
 
 # Every test (after lint): unit tests, the paper's Tables 10-12, the command line end to end, the committed
 # JSBSim aircraft not stale; then the aircraft in the real JSBSim against the reference model.

@@ -15,6 +15,7 @@ from .client import (DEFAULT_IDLE, DEFAULT_RESEND_S, DEFAULT_SPIN_US, DEFAULT_TI
                      ClientOptions, DaemonError)
 from .errors import BridgeError
 from .lockstep import run
+from .transport import TRANSPORTS, CoreOptions
 from .trim import trim_only
 from .watch import DEFAULT_ETA_BOUND
 
@@ -99,6 +100,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--spin-us", type=non_negative, default=DEFAULT_SPIN_US, metavar="US",
                    help=f"spin-then-block's spin budget after each send, in microseconds "
                         f"(default {DEFAULT_SPIN_US:g})")
+    p.add_argument("--transport", choices=TRANSPORTS, default="udp",
+                   help="udp: the daemon at --host/--port (run, bench: none flies JSBSim alone); "
+                        "inprocess: the daemon's core in this process, no socket")
+    p.add_argument("--cache-tolerance", type=float, metavar="REL",
+                   help="inprocess: the daemon's --cache-tolerance (default its own)")
+    p.add_argument("--cached-flows", type=int, metavar="N",
+                   help="inprocess: the daemon's --cached-flows (default its own)")
+    p.add_argument("--control-law", metavar="LAW.json",
+                   help="inprocess: the control law sessions may run (flexsim serve --control)")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="fly a JSBSim script (or an aircraft) in lockstep")
     r.add_argument("script", nargs="?", help="a JSBSim script, e.g. scripts/conf1_doublet.xml")
@@ -140,24 +150,27 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                 spin_us=a.spin_us)
     except ValueError as e:
         p.error(str(e))
+    core = CoreOptions(cache_tolerance=a.cache_tolerance, cached_flows=a.cached_flows,
+                       control_law=a.control_law)
+    connection = dict(port=a.port, host=a.host, options=options, transport=a.transport, core=core)
     try:
         if a.command == "run":
             if not a.script and not a.aircraft:
                 p.error("give a script or --aircraft")
-            result = run(a.root, port=a.port, host=a.host, script=a.script, aircraft=a.aircraft,
-                         duration_s=a.duration, level=a.level, damping=a.damping, out_csv=a.out,
-                         trim=a.trim, eta_bound=a.eta_bound, dt_s=a.dt, options=options,
-                         control=a.control)
+            result = run(a.root, script=a.script, aircraft=a.aircraft, duration_s=a.duration,
+                         level=a.level, damping=a.damping, out_csv=a.out, trim=a.trim,
+                         eta_bound=a.eta_bound, dt_s=a.dt, control=a.control, **connection)
         elif a.command == "bench":
-            if a.profile and a.port is None:
-                p.error("bench --profile times the parts of a lockstep frame: give --port")
-            result = bench(a.root, port=a.port, host=a.host, script=a.script, frames=a.frames,
-                           level=a.level, damping=a.damping, profile=a.profile, options=options)
+            if a.profile and a.port is None and a.transport == "udp":
+                p.error("bench --profile times the parts of a lockstep frame: give --port or "
+                        "--transport inprocess")
+            result = bench(a.root, script=a.script, frames=a.frames, level=a.level,
+                           damping=a.damping, profile=a.profile, **connection)
         else:
-            if a.port is None:
-                p.error("trim needs --port")
-            result = trim_only(a.root, port=a.port, host=a.host, aircraft=a.aircraft, level=a.level,
-                               damping=a.damping, options=options)
+            if a.port is None and a.transport == "udp":
+                p.error("trim needs --port or --transport inprocess")
+            result = trim_only(a.root, aircraft=a.aircraft, level=a.level, damping=a.damping,
+                               **connection)
     except (BridgeError, DaemonError) as e:
         print(f"flexbridge: error: {e}", file=sys.stderr)
         partial = getattr(e, "result", None)

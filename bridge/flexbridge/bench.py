@@ -2,15 +2,17 @@
 daemon) and `profile_frames` (where a lockstep frame's time goes). The timings are what `python -m
 flexbridge bench` prints; no test asserts them."""
 
+import os
 import time
 from typing import TYPE_CHECKING, Dict, Optional, Sequence
 
 from . import wire
 from .aircraft import Aircraft
-from .client import Client, ClientOptions, DaemonError
+from .client import Client, ClientOptions, DaemonError, Session
 from .errors import BridgeError
 from .fdm import load_fdm
 from .lockstep import Lockstep, set_up
+from .transport import CoreOptions, connect
 from .watch import DEFAULT_ETA_BOUND, EtaWatch
 
 if TYPE_CHECKING:
@@ -22,19 +24,20 @@ DEFAULT_BENCH_FRAMES = 20000
 PROFILE_PARTS = ("read_and_pack", "round_trip", "set_loads", "jsbsim_run")
 
 
-def profile_frames(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Client, first_seq: int,
+def profile_frames(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Session, first_seq: int,
                    frames: int) -> Dict[str, float]:
     """Where a lockstep frame's time goes, in microseconds (means over `frames` frames, flown on
     from `first_seq`): the frame loop's four parts, each between two clock readings (the readings
     add some 0.1 us to each). Apart from Lockstep.fly, so that the loop a run flies has no clock."""
     clock = time.perf_counter_ns
-    step_datagram, step, set_loads, run_jsbsim = (plane.step_datagram, client.step_datagram,
-                                                  plane.set_loads, fdm.run)
+    # The request as the transport takes it: the packed Step, or (in-process) the state values.
+    request = plane.state_values if client.takes_values else plane.step_datagram
+    step, set_loads, run_jsbsim = client.step_datagram, plane.set_loads, fdm.run
     token = client.token
     spent = [0, 0, 0, 0]
     for seq in range(first_seq, first_seq + frames):
         t0 = clock()
-        sent = step_datagram(token, seq)
+        sent = request() if client.takes_values else request(token, seq)
         t1 = clock()
         reply = step(seq, sent)
         t2 = clock()
@@ -51,7 +54,8 @@ def profile_frames(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Client, fir
 
 def bench(root: str, *, port: Optional[int], script: str, host: str = "127.0.0.1",
           frames: int = DEFAULT_BENCH_FRAMES, level: str = "dynamic", damping: Sequence[float] = (),
-          options: ClientOptions = ClientOptions(), profile: bool = False) -> dict:
+          options: ClientOptions = ClientOptions(), profile: bool = False, transport: str = "udp",
+          core: CoreOptions = CoreOptions()) -> dict:
     """Times `frames` frames of the script, as `bench` prints them. Without a daemon, `frames`
     plain fdm.run() calls: the floor, what JSBSim costs with no bridge at all. With one, the frame
     loop of `run` (Lockstep) after the same set-up (session, trim), no CSV and no progress bar;
@@ -63,7 +67,8 @@ def bench(root: str, *, port: Optional[int], script: str, host: str = "127.0.0.1
         raise BridgeError(f"--frames {frames}: give at least 1")
     fdm = load_fdm(root, script, None)
     plane = Aircraft(fdm)
-    client = Client(host, port, options) if port is not None else None
+    client = connect(transport, os.path.join(root, "aircraft"), port=port, host=host, options=options,
+                     core=core)
     result = {"conf": fdm.get_model_name(), "trim_iterations": 0}
     loop = Lockstep(fdm, plane, client, result)
     try:
@@ -91,6 +96,7 @@ def bench(root: str, *, port: Optional[int], script: str, host: str = "127.0.0.1
     flown = loop.frames if client else frames
     return {"what": level if client else "jsbsim alone", "conf": result["conf"], "frames": flown,
             "seconds": seconds, "fps": flown / seconds if seconds > 0 else None,
-            "idle": options.idle if client else None,
-            "spin_us": options.spin_us if client and options.idle == "spin-then-block" else None,
+            "transport": transport if client else None,
+            "idle": options.idle if isinstance(client, Client) else None,
+            "spin_us": options.spin_us if isinstance(client, Client) and options.idle == "spin-then-block" else None,
             **({"profile_us": result["profile_us"]} if "profile_us" in result else {})}

@@ -88,11 +88,84 @@ class DaemonGone(DaemonError):
     """No reply within the timeout: the daemon stopped, or the network between is down."""
 
 
-class Client:
-    """One session with the daemon at (host, port): `open` it, then `step` (or `step_datagram`,
-    the per-frame path) and `equilibrium`, then `close`."""
+class Session:
+    """One session with a flexsim daemon, whatever carries its datagrams: `open` it, then `step`
+    (or `step_datagram`, the per-frame path) and `equilibrium`, then `close`. A transport is a
+    subclass that sends a request and returns its reply (`_request`): Client over UDP,
+    inprocess.InProcessClient to the daemon's core in this process. Both send the same bytes and
+    take the same replies, so a run's numbers do not depend on the transport."""
+
+    # Whether step_datagram takes the frame's state values (Aircraft.state_values) instead of
+    # their datagram (Aircraft.step_datagram).
+    takes_values = False
+
+    def __init__(self) -> None:
+        self.token = 0
+        self.n_modes = 0
+        self.level: Optional[str] = None  # the open session's
+        self._replies: Optional[wire.StepReplyReader] = None
+        self.next_equilibrium_seq = EQUILIBRIUM_SEQ_BASE
+
+    def _request(self, payload: bytes, accept: Optional[Callable[[wire.Reply], bool]],
+                 what: Optional[str], step_seq: Optional[int] = None,
+                 while_waiting: Optional[Callable[[], None]] = None) -> object:
+        """The reply to `payload` that `accept` recognizes (see Client._request)."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def open(self, conf: str, level: str, damping: Sequence[float], initial_equilibrium: bool,
+             state: wire.FlightState, control: bool = False) -> wire.Welcome:
+        """Opens the session (Hello, Welcome): aircraft `conf` at `level` with the modal dampings
+        `damping` (none: the model's stable ones), its flexible state at zero or, with
+        `initial_equilibrium`, at the static equilibrium of `state`; with `control`, the daemon's
+        control law runs in it and every reply carries its surface commands."""
+        nonce = random.getrandbits(64)
+        msg = wire.hello(nonce, conf, level, damping, initial_equilibrium, state, control)
+        welcome = self._request(msg, lambda r: getattr(r, "nonce", None) == nonce
+                                or (isinstance(r, wire.Error) and r.token == 0), "the Hello")
+        self.token, self.n_modes, self.level = welcome.token, welcome.n_modes, level
+        self._replies = wire.StepReplyReader(welcome.n_modes, wire.N_SURFACES if control else 0)
+        return welcome
+
+    def _for_me(self, seq: int) -> Callable[[wire.Reply], bool]:
+        return lambda r: getattr(r, "token", None) == self.token and getattr(r, "seq", None) == seq
+
+    def step(self, seq: int, state: wire.FlightState) -> wire.StepReply:
+        """Step `seq` of the session with the rigid state `state`: the loads at its time and those
+        to apply over the coming frame. A seq already answered gets the same reply again."""
+        if seq >= EQUILIBRIUM_SEQ_BASE:
+            raise ValueError(f"Step seq {seq} is in the Equilibrium range (>= 2^63)")
+        return self._request(wire.step(self.token, seq, state), self._for_me(seq), f"Step {seq}")
+
+    def step_datagram(self, seq: int, datagram: bytes,
+                      while_waiting: Optional[Callable[[], None]] = None) -> tuple:
+        """Step `seq`, already packed by the caller (aircraft.Aircraft.step_datagram: the bytes of
+        wire.step), with the reply flat, as wire.StepReplyReader.read returns it: the per-frame
+        path, one pack and one unpack. `while_waiting` is called once the Step is sent."""
+        if seq >= EQUILIBRIUM_SEQ_BASE:
+            raise ValueError(f"Step seq {seq} is in the Equilibrium range (>= 2^63)")
+        return self._request(datagram, None, None, seq, while_waiting)
+
+    def equilibrium(self, state: wire.FlightState) -> wire.StepReply:
+        """The static equilibrium of `state`; each call takes the session's next Equilibrium seq."""
+        seq = self.next_equilibrium_seq
+        self.next_equilibrium_seq += 1
+        return self._request(wire.equilibrium(self.token, seq, state), self._for_me(seq),
+                             f"Equilibrium {seq - EQUILIBRIUM_SEQ_BASE}")
+
+
+def error_of(reply: "wire.Error") -> DaemonError:
+    """The exception of a daemon's Error reply, worded as the command line prints it."""
+    return DaemonError(f"flexsim daemon: {reply.message} (error {reply.code})")
+
+
+class Client(Session):
+    """One session with the daemon at (host, port) over UDP."""
 
     def __init__(self, host: str, port: int, options: ClientOptions = ClientOptions()) -> None:
+        super().__init__()
         self.address = (host, port)
         self.options = options
         # A timeout shorter than one resend interval would never resend.
@@ -109,11 +182,6 @@ class Client:
         # Every reply is read into this one buffer: no allocation for a reply the fast path takes.
         self._buf = bytearray(wire.MAX_DATAGRAM)
         self._view = memoryview(self._buf)
-        self.token = 0
-        self.n_modes = 0
-        self.level: Optional[str] = None  # the open session's
-        self._replies: Optional[wire.StepReplyReader] = None
-        self.next_equilibrium_seq = EQUILIBRIUM_SEQ_BASE
         self.gone = False
 
     def _request(self, payload: bytes, accept: Optional[Callable[[wire.Reply], bool]],
@@ -183,7 +251,7 @@ class Client:
                 if not accept(reply):
                     continue
                 if isinstance(reply, wire.Error):
-                    raise DaemonError(f"flexsim daemon: {reply.message} (error {reply.code})")
+                    raise error_of(reply)
                 return reply if step_seq is None else wire.step_reply_tuple(reply)
         self.gone = True
         host, port = self.address
@@ -197,46 +265,6 @@ class Client:
         raise DaemonGone(
             f"flexsim daemon at {host}:{port} stopped answering: no reply to {what} in "
             f"{self.timeout_s:g} s (resent every {self.resend_s:g} s); was it stopped or killed?")
-
-    def open(self, conf: str, level: str, damping: Sequence[float], initial_equilibrium: bool,
-             state: wire.FlightState, control: bool = False) -> wire.Welcome:
-        """Opens the session (Hello, Welcome): aircraft `conf` at `level` with the modal dampings
-        `damping` (none: the model's stable ones), its flexible state at zero or, with
-        `initial_equilibrium`, at the static equilibrium of `state`; with `control`, the daemon's
-        control law runs in it and every reply carries its surface commands."""
-        nonce = random.getrandbits(64)
-        msg = wire.hello(nonce, conf, level, damping, initial_equilibrium, state, control)
-        welcome = self._request(msg, lambda r: getattr(r, "nonce", None) == nonce
-                                or (isinstance(r, wire.Error) and r.token == 0), "the Hello")
-        self.token, self.n_modes, self.level = welcome.token, welcome.n_modes, level
-        self._replies = wire.StepReplyReader(welcome.n_modes, wire.N_SURFACES if control else 0)
-        return welcome
-
-    def _for_me(self, seq: int) -> Callable[[wire.Reply], bool]:
-        return lambda r: getattr(r, "token", None) == self.token and getattr(r, "seq", None) == seq
-
-    def step(self, seq: int, state: wire.FlightState) -> wire.StepReply:
-        """Step `seq` of the session with the rigid state `state`: the loads at its time and those
-        to apply over the coming frame. A seq already answered gets the same reply again."""
-        if seq >= EQUILIBRIUM_SEQ_BASE:
-            raise ValueError(f"Step seq {seq} is in the Equilibrium range (>= 2^63)")
-        return self._request(wire.step(self.token, seq, state), self._for_me(seq), f"Step {seq}")
-
-    def step_datagram(self, seq: int, datagram: bytes,
-                      while_waiting: Optional[Callable[[], None]] = None) -> tuple:
-        """Step `seq`, already packed by the caller (aircraft.Aircraft.step_datagram: the bytes of
-        wire.step), with the reply flat, as wire.StepReplyReader.read returns it: the per-frame
-        path, one pack and one unpack. `while_waiting` is called once the Step is sent."""
-        if seq >= EQUILIBRIUM_SEQ_BASE:
-            raise ValueError(f"Step seq {seq} is in the Equilibrium range (>= 2^63)")
-        return self._request(datagram, None, None, seq, while_waiting)
-
-    def equilibrium(self, state: wire.FlightState) -> wire.StepReply:
-        """The static equilibrium of `state`; each call takes the session's next Equilibrium seq."""
-        seq = self.next_equilibrium_seq
-        self.next_equilibrium_seq += 1
-        return self._request(wire.equilibrium(self.token, seq, state), self._for_me(seq),
-                             f"Equilibrium {seq - EQUILIBRIUM_SEQ_BASE}")
 
     def close(self) -> None:
         """Best effort, one interval at most: the daemon expires an idle session by itself, and a

@@ -10,6 +10,9 @@ from typing import Callable, Optional
 
 # JSBSim prints a banner when an executive is built, before any set_debug_level can stop it.
 os.environ.setdefault("JSBSIM_DEBUG", "0")
+# jsbsim imports numpy, whose OpenBLAS starts a worker thread per core that wakes now and then
+# (some 2,000 instructions a frame under callgrind) for work a run never gives it: one thread.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import jsbsim  # noqa: E402
 
 from .errors import BridgeError  # noqa: E402

@@ -15,15 +15,17 @@ dampings) goes on; watch.EtaWatch flags the first frame whose |eta_i| passes a b
 """
 
 import math
-from typing import TYPE_CHECKING, Optional, Sequence, TextIO
+import os
+from typing import TYPE_CHECKING, Callable, Optional, Sequence, TextIO, Tuple
 
 from . import wire
 from .aircraft import Aircraft
-from .client import Client, ClientOptions, DaemonError
+from .client import ClientOptions, DaemonError, Session
 from .errors import BridgeError, RunStopped
 from .fdm import load_fdm, script_end_s
 from .progress import Progress
 from .record import control_text, open_csv, row_text
+from .transport import CoreOptions, connect
 from .trim import TRIM_FULL, TRIM_NONE, trim_jsbsim
 from .watch import DEFAULT_ETA_BOUND, EtaWatch
 
@@ -36,33 +38,35 @@ NO_COMMANDS = [0.0] * wire.N_SURFACES
 
 
 class Lockstep:
-    """The frame loop, one for `run` and `bench`, so that the benchmark times what a run does.
+    """The frame loop, one for `run`, `bench` and flexible.Flexible, so that the benchmark times
+    what a run does and a user's own loop flies what `flexsim fly` flies.
 
     Each frame k: the state as Step k (one pack), its reply (one unpack), the loads into JSBSim,
     the CSV line, `fdm.run()`; a trim the script asked for mid-run becomes a coupled trim.
     `frames` counts the frames flown, also when one raises (the run's error names the frame).
 
-    With a daemon, frame k's CSV line is formatted and written while the daemon computes frame
-    k+1 (the client calls back once Step k+1 is sent): its reprs cost more than the reply takes
-    to come, and would otherwise add to every frame. The line holds the values read in frame k;
-    a stop writes every line of the frames flown, as before (the last one in `finally`)."""
+    With a daemon over UDP, frame k's CSV line is formatted and written while the daemon computes
+    frame k+1 (the client calls back once Step k+1 is sent): its reprs cost more than the reply
+    takes to come, and would otherwise add to every frame. The line holds the values read in
+    frame k; a stop writes every line of the frames flown, as before (`flush`)."""
 
-    def __init__(self, fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Client],
+    def __init__(self, fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Session],
                  result: dict, control: bool = False) -> None:
         """`control`: the session runs the daemon's control law; each reply's commands go into
         fcs/<s>-cmd-rad before JSBSim's next step, and the CSV gains record.control_columns."""
         self.fdm, self.plane, self.client, self.result = fdm, plane, client, result
         self.control = control and client is not None
         self.frames = 0
+        # The reply of the last frame flown (flat, wire.REPLY_*), for a caller's own loop.
+        self.last = [NO_REPLY]
 
-    def fly(self, *, frames: Optional[int] = None, to_script_end: bool = True,
-            duration_s: Optional[float] = None, out: Optional[TextIO] = None,
-            watch: Optional[EtaWatch] = None, progress: Optional[Progress] = None) -> None:
-        """Flies until the script's end (with `to_script_end`; else JSBSim flies on hands-off,
-        as it does after a script ends), `duration_s` of simulated time or `frames` frames in all,
-        whichever comes first. Everything a frame uses is a local name: at JSBSim's 10 us a
-        frame, each attribute lookup saved is measurable."""
-        fdm, plane, client = self.fdm, self.plane, self.client
+    def frame_function(self, out: Optional[TextIO], watch: EtaWatch) -> Tuple[Callable[[int], bool],
+                                                                             Callable[[], None]]:
+        """(frame, flush): `frame(seq)` flies frame `seq` and returns what `fdm.run()` did (False
+        once the script has ended); `flush()` writes the CSV line still pending. Everything a
+        frame uses is a local name of the closure: at JSBSim's 10 us a frame, each attribute
+        lookup saved is measurable."""
+        fdm, plane, client, last = self.fdm, self.plane, self.client, self.last
         now_s = plane.time.get_double_value
         clear_trim = plane.trim_completed.set_double_value
         trimmed = plane.trim_completed.get_double_value
@@ -73,22 +77,66 @@ class Lockstep:
         loads_next, eta_of = wire.REPLY_LOADS_NEXT, wire.reply_eta
         control, set_commands, actuator_reads = self.control, plane.set_commands, plane.actuator_reads
         commands_of = wire.reply_commands
+        result = self.result
         # (datagram, row reads, reply, actuator reads or None) of the frame whose line is not written yet
         pending = None
 
-        def write_pending() -> None:
+        def flush() -> None:
             nonlocal pending
+            if pending is None:
+                return
             (sent, reads, reply, acts), pending = pending, None
-            line = line_of(step_state(sent), reads, reply)
+            line = line_of(sent if values else step_state(sent), reads, reply)
             out.write(line if acts is None else line[:-2] + control_text(reply, acts) + "\r\n")
 
         step = client.step_datagram if client is not None else None
         token = client.token if client is not None else 0
-        watch = watch if watch is not None else EtaWatch(None)
+        values = client is not None and client.takes_values
         bound = watch.bound if watch.bound is not None else math.inf
+
+        def frame(seq: int) -> bool:
+            nonlocal pending
+            if step is not None:
+                sent = state_values() if values else step_datagram(token, seq)
+                reply = step(seq, sent, flush if pending is not None else None)
+                set_loads(reply[loads_next])
+                if control:
+                    set_commands(commands_of(reply))
+                eta = eta_of(reply)
+                # Not max |eta_i| <= bound (as check has it, NaN included), without a call
+                # per frame; check then flags the frame, once.
+                if eta and not (max(eta) <= bound and min(eta) >= -bound):
+                    watch.check(seq, now_s(), eta)
+                last[0] = reply
+            else:
+                reply = NO_REPLY
+            if out is not None:
+                if step is not None:
+                    pending = (sent, row_reads(), reply, actuator_reads() if control else None)
+                else:
+                    out.write(line_of(state_values(), row_reads(), reply))
+            clear_trim(0)
+            running = run_jsbsim()
+            if step is not None and trimmed() == 1:
+                # The script trimmed JSBSim with stale loads: redo it with the flexibility,
+                # the law at rest (the daemon restarts it at the trim's Equilibrium).
+                if control:
+                    set_commands(NO_COMMANDS)
+                result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL)
+            return running
+
+        return frame, flush
+
+    def fly(self, *, frames: Optional[int] = None, to_script_end: bool = True,
+            duration_s: Optional[float] = None, out: Optional[TextIO] = None,
+            watch: Optional[EtaWatch] = None, progress: Optional[Progress] = None) -> None:
+        """Flies until the script's end (with `to_script_end`; else JSBSim flies on hands-off,
+        as it does after a script ends), `duration_s` of simulated time or `frames` frames in all,
+        whichever comes first."""
+        now_s = self.plane.time.get_double_value
+        frame, flush = self.frame_function(out, watch if watch is not None else EtaWatch(None))
         stop_at = -1 if frames is None else frames
         every = Progress.EVERY
-        reply = NO_REPLY
         seq = self.frames
         try:
             while seq != stop_at:
@@ -96,40 +144,16 @@ class Lockstep:
                     progress.update(seq, now_s())
                 if duration_s is not None and now_s() > duration_s + 1e-9:
                     break
-                if step is not None:
-                    sent = step_datagram(token, seq)
-                    reply = step(seq, sent, write_pending if pending is not None else None)
-                    set_loads(reply[loads_next])
-                    if control:
-                        set_commands(commands_of(reply))
-                    eta = eta_of(reply)
-                    # Not max |eta_i| <= bound (as check has it, NaN included), without a call
-                    # per frame; check then flags the frame, once.
-                    if eta and not (max(eta) <= bound and min(eta) >= -bound):
-                        watch.check(seq, now_s(), eta)
-                if out is not None:
-                    if step is not None:
-                        pending = (sent, row_reads(), reply, actuator_reads() if control else None)
-                    else:
-                        out.write(line_of(state_values(), row_reads(), reply))
-                clear_trim(0)
-                running = run_jsbsim()
-                if step is not None and trimmed() == 1:
-                    # The script trimmed JSBSim with stale loads: redo it with the flexibility,
-                    # the law at rest (the daemon restarts it at the trim's Equilibrium).
-                    if control:
-                        set_commands(NO_COMMANDS)
-                    self.result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL)
+                running = frame(seq)
                 seq += 1
                 if not running and to_script_end:
                     break
         finally:
             self.frames = seq
-            if pending is not None:
-                write_pending()
+            flush()
 
 
-def set_up(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Client], result: dict,
+def set_up(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Session], result: dict,
            level: str, damping: Sequence[float], trim: bool, control: bool = False) -> int:
     """Opens the session (with the daemon's control law if `control`) and trims as asked
     (`trim`, or the initialization file's <trim>), the same for `run` and `bench`; the number of
@@ -148,18 +172,22 @@ def run(root: str, *, port: Optional[int], host: str = "127.0.0.1", script: Opti
         aircraft: Optional[str] = None, duration_s: Optional[float] = None, level: str = "dynamic",
         damping: Sequence[float] = (), out_csv: Optional[str] = None, trim: bool = False,
         eta_bound: Optional[float] = DEFAULT_ETA_BOUND, options: ClientOptions = ClientOptions(),
-        dt_s: Optional[float] = None, control: bool = False) -> dict:
+        dt_s: Optional[float] = None, control: bool = False, transport: str = "udp",
+        core: CoreOptions = CoreOptions()) -> dict:
     """Flies the script (or `aircraft` from its generated initial condition, for `duration_s` or
     until stopped) frame by frame, every `dt_s` instead of the script's step if given, with the
     daemon at host:port at `level` (modal dampings `damping`, none: the model's stable ones);
     `trim` trims first, as the initialization file's <trim> does. `port=None` flies JSBSim alone
     (no daemon, no loads set), the reference for the rigid level. Writes every frame to `out_csv`
     if given; flags the first |eta_i| past `eta_bound`. With `control`, the daemon's control law
-    flies too (Lockstep). The result JSON; raises RunStopped when it cannot finish."""
+    flies too (Lockstep). `transport` "inprocess" flies with the daemon's core in this process
+    (`core` its options) instead of one at a port. The result JSON; raises RunStopped when it
+    cannot finish."""
     watch = EtaWatch(eta_bound)
     fdm = load_fdm(root, script, aircraft, dt_s)
     plane = Aircraft(fdm)
-    client = Client(host, port, options) if port is not None else None
+    client = connect(transport, os.path.join(root, "aircraft"), port=port, host=host, options=options,
+                     core=core)
     progress, out = None, None
     result = {"frames": 0, "conf": fdm.get_model_name(), "level": level if client else "jsbsim alone",
               "csv": out_csv, "trim_iterations": 0, "eta_bound": eta_bound, "eta_bound_passed": None,

@@ -4,13 +4,15 @@ refinement of a level trim to the rounding floor; `trim_only`, the trim `flexsim
 prints."""
 
 import math
+import os
 from typing import TYPE_CHECKING, List, Optional, Sequence
 
 from .aircraft import Aircraft
-from .client import Client, ClientOptions
+from .client import ClientOptions, Session
 from .errors import BridgeError
 from .fdm import load_fdm
 from .conversions import FT_M
+from .transport import CoreOptions, connect
 
 if TYPE_CHECKING:
     import jsbsim
@@ -18,7 +20,7 @@ if TYPE_CHECKING:
 TRIM_FULL, TRIM_NONE = 1, 6  # JSBSim's TrimMode: tFull, tNone
 
 
-def coupled_trim(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Client, mode: int = TRIM_FULL,
+def coupled_trim(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Session, mode: int = TRIM_FULL,
                  tolerance_n: float = 1e-3, max_iterations: int = 30) -> int:
     """JSBSim trims with the current loads (its trim never reads sockets); the daemon returns the
     static aeroelastic equilibrium of the trimmed state; repeat until the loads settle. Leaves the
@@ -42,7 +44,7 @@ def coupled_trim(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Client, mode:
                       f"(last load change {change:.3g})")
 
 
-def trim_jsbsim(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Client], mode: int) -> int:
+def trim_jsbsim(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Session], mode: int) -> int:
     """The coupled trim, or JSBSim's own when there are no loads (no daemon, or the rigid level,
     whose loads are zero: the same steps as JSBSim alone, so that the rigid level stays JSBSim
     alone bit for bit); a full trim (straight and level) is then refined to the last bit
@@ -65,7 +67,7 @@ LEVEL_TRIM_CONTROLS = ("ic/alpha-rad", "fcs/throttle-cmd-norm", "fcs/pitch-trim-
 _QDOT_LENGTH_M = 10.0
 
 
-def refine_level_trim(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Client],
+def refine_level_trim(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Optional[Session],
                       max_iterations: int = 12, step: float = 1e-6) -> int:
     """Newton's method on alpha, throttle and pitch trim until udot, wdot and qdot stop falling.
 
@@ -139,13 +141,19 @@ def _solve3(a: List[List[float]], b: List[float]) -> List[float]:
     return out
 
 
-def trim_only(root: str, *, port: int, host: str = "127.0.0.1", aircraft: str, level: str = "dynamic",
-              damping: Sequence[float] = (), options: ClientOptions = ClientOptions()) -> dict:
+def trim_only(root: str, *, port: Optional[int], host: str = "127.0.0.1", aircraft: str,
+              level: str = "dynamic", damping: Sequence[float] = (),
+              options: ClientOptions = ClientOptions(), transport: str = "udp",
+              core: CoreOptions = CoreOptions()) -> dict:
     """The coupled trim of `aircraft` at its generated initial condition (the paper's flight
-    condition), with the daemon at host:port, in the JSON of `flexsim trim`."""
+    condition), with the daemon at host:port (or in this process: `transport`), in the JSON of
+    `flexsim trim`."""
     fdm = load_fdm(root, None, aircraft)
     plane = Aircraft(fdm)
-    client = Client(host, port, options)
+    client = connect(transport, os.path.join(root, "aircraft"), port=port, host=host, options=options,
+                     core=core)
+    if client is None:
+        raise BridgeError("the coupled trim needs a daemon: give --port, or --transport inprocess")
     try:
         client.open(aircraft, level, damping, True, plane.flight_state())
         iterations = trim_jsbsim(fdm, plane, client, TRIM_FULL)

@@ -17,7 +17,7 @@ from flexbridge.lockstep import run
 from test_faults import FakeDaemon
 
 DOUBLET = os.path.join("scripts", "conf1_elevator_doublet.xml")
-KEYS = {"what", "conf", "frames", "seconds", "fps", "idle", "spin_us"}
+KEYS = {"what", "conf", "frames", "seconds", "fps", "transport", "idle", "spin_us"}
 ENV = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "bridge"))
 # The fake daemon answers at once; a long timeout, so that a busy machine is never taken for a
 # daemon gone.
@@ -51,7 +51,7 @@ def check_shape(result, what, frames):
 def test_jsbsim_alone_is_the_floor():
     result = bench_cli("bench", DOUBLET, "--frames", 300)
     check_shape(result, "jsbsim alone", 300)
-    assert result["idle"] is None and result["spin_us"] is None
+    assert result["idle"] is None and result["spin_us"] is None and result["transport"] is None
 
 
 @pytest.mark.parametrize("level, idle", [("rigid", "block"), ("quasi-static", "spin"),
@@ -60,7 +60,7 @@ def test_the_lockstep_loop_with_a_daemon(daemon, level, idle):
     result = bench_cli("--port", daemon, "--level", level, "--idle", idle, "--spin-us", 250,
                        "bench", DOUBLET, "--frames", 300)
     check_shape(result, level, 300)
-    assert result["idle"] == idle
+    assert result["idle"] == idle and result["transport"] == "udp"
     assert result["spin_us"] == (250 if idle == "spin-then-block" else None)
 
 
@@ -102,7 +102,17 @@ def test_the_profile_names_each_part_of_a_frame(daemon):
     assert all(us > 0 for us in profile.values()), profile
 
 
+def test_the_in_process_loop_and_its_profile():
+    result = bench_cli("--transport", "inprocess", "bench", DOUBLET, "--frames", 200, "--profile")
+    profile = result.pop("profile_us")
+    check_shape(result, "dynamic", 200)
+    # No socket: no idle strategy, and the exchange is a call into the core.
+    assert result["transport"] == "inprocess" and result["idle"] is None and result["spin_us"] is None
+    assert set(profile) == {"read_and_pack", "round_trip", "set_loads", "jsbsim_run"}
+    assert all(us > 0 for us in profile.values()), profile
+
+
 def test_a_profile_needs_a_daemon():
     p = subprocess.run([sys.executable, "-m", "flexbridge", "bench", DOUBLET, "--profile"], cwd=ROOT,
                        env=ENV, capture_output=True, text=True, timeout=HANG_S)
-    assert p.returncode == 2 and "give --port" in p.stderr
+    assert p.returncode == 2 and "give --port or --transport inprocess" in p.stderr

@@ -402,10 +402,41 @@ pub struct CacheTolerance {
 /// (least recently used out) 63 times in 7201 frames.
 pub const DEFAULT_CACHED_FLOWS: usize = 16;
 
+/// Bounds a session's memory at some 1 MB (conf3).
+pub const MAX_CACHED_FLOWS: usize = 64;
+
+/// A cache setting no stepper takes; the message names the option (`--cache-tolerance`,
+/// `--cached-flows`, the same in the Python API) and the range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CacheOptionError {
+    #[error("--cache-tolerance {0}: give a relative change of V and rho from 0 (no reuse) to below 0.1")]
+    Tolerance(f64),
+    #[error("--cached-flows {0}: keep at most {MAX_CACHED_FLOWS} flow conditions a session (each some 16 kB)")]
+    Flows(usize),
+}
+
 impl CacheTolerance {
     /// Reuse only for the very same flow condition and time step: no approximation at all.
     pub const EXACT: CacheTolerance =
         CacheTolerance { relative_flow: 0.0, relative_dt: 0.0, flows: DEFAULT_CACHED_FLOWS };
+
+    /// The default with a user's relative tolerance and number of flow conditions, if given,
+    /// checked: what the command line's `--cache-tolerance` and `--cached-flows` and the Python
+    /// in-process transport take.
+    pub fn with_options(relative_flow: Option<f64>, flows: Option<usize>) -> Result<Self, CacheOptionError> {
+        let default = CacheTolerance::default();
+        let relative_flow = match relative_flow {
+            None => default.relative_flow,
+            Some(t) if t.is_finite() && (0.0..0.1).contains(&t) => t,
+            Some(t) => return Err(CacheOptionError::Tolerance(t)),
+        };
+        let flows = match flows {
+            None => default.flows,
+            Some(n) if n <= MAX_CACHED_FLOWS => n,
+            Some(n) => return Err(CacheOptionError::Flows(n)),
+        };
+        Ok(CacheTolerance { relative_flow, flows, ..default })
+    }
 }
 
 impl Default for CacheTolerance {

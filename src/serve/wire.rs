@@ -41,6 +41,23 @@ pub struct FlightState {
 }
 
 impl FlightState {
+    /// The state of its values in wire order (as [`Self::named_fields`] lists them).
+    pub fn from_values(v: [f64; FLIGHT_STATE_REALS]) -> Self {
+        FlightState {
+            v_m_s: v[0],
+            rho_kg_m3: v[1],
+            alpha_rad: v[2],
+            beta_rad: v[3],
+            p_rad_s: v[4],
+            q_rad_s: v[5],
+            r_rad_s: v[6],
+            alpha_dot_rad_s: v[7],
+            beta_dot_rad_s: v[8],
+            surfaces_rad: [v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16]],
+            dt_s: v[17],
+        }
+    }
+
     /// Every field with its wire name, so that a bad value can be reported by name.
     pub fn named_fields(&self) -> [(&'static str, f64); FLIGHT_STATE_REALS] {
         let s = self.surfaces_rad;

@@ -35,6 +35,9 @@ fn paper_trim(conf: &str) -> toml::Value {
 fn the_coupled_trim_matches_table_10() {
     for conf in ["conf1", "conf2", "conf3"] {
         let j: Value = serde_json::from_str(&flexsim(&["trim", "--conf", conf, "--jsbsim", "--json"])).unwrap();
+        // In-process (the default) and over UDP: the same trim to the last bit.
+        let udp = flexsim(&["trim", "--conf", conf, "--jsbsim", "--transport", "udp", "--json"]);
+        assert_eq!(serde_json::from_str::<Value>(&udp).unwrap(), j, "{conf}: over UDP {udp}");
         let p = paper_trim(conf);
         let got = |k: &str| j[k].as_f64().unwrap();
         let report = format!("{conf}: JSBSim {j}\npaper {p}");
@@ -305,11 +308,16 @@ fn compare_flies_a_modified_script_at_three_levels() {
     assert_ne!(bigger, original);
     let script = dir.join("my_doublet.xml");
     std::fs::write(&script, bigger).unwrap();
+    // Over UDP first, then in-process (the default) over it: the same three CSVs and summary.
+    flexsim(&["compare", script.to_str().unwrap(), "--transport", "udp", "--out", dir.to_str().unwrap()]);
+    let files =
+        ["my_doublet-rigid.csv", "my_doublet-quasi-static.csv", "my_doublet-dynamic.csv", "my_doublet-summary.json"];
+    let over_udp: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(dir.join(f)).unwrap()).collect();
     flexsim(&["compare", script.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
-    for f in ["my_doublet-rigid.csv", "my_doublet-quasi-static.csv", "my_doublet-dynamic.csv", "my_doublet-summary.md"]
-    {
-        assert!(dir.join(f).is_file(), "{f} missing");
+    for (f, udp) in files.iter().zip(&over_udp) {
+        assert!(std::fs::read(dir.join(f)).unwrap() == *udp, "{f} differs between the transports");
     }
+    assert!(dir.join("my_doublet-summary.md").is_file(), "the summary is missing");
     let png = std::fs::read(dir.join("my_doublet.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG") && png.len() > 50_000, "not a figure");
     let s: Value =
@@ -356,14 +364,43 @@ fn bench_flies_the_script_three_ways_and_reports_the_ratios() {
             (Some("conf3"), Some(3000), Some(idle))
         );
         let f = |k: &str| b[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {b}"));
-        for k in ["jsbsim_fps", "rigid_bridge_fps", "flex_fps"] {
+        for k in ["jsbsim_fps", "rigid_bridge_fps", "flex_fps", "inprocess_fps"] {
             assert!(f(k) > 0.0, "{k}: {b}");
         }
         assert!((f("flex_over_jsbsim") - f("flex_fps") / f("jsbsim_fps")).abs() < 1e-12, "{b}");
+        assert!((f("inprocess_over_jsbsim") - f("inprocess_fps") / f("jsbsim_fps")).abs() < 1e-12, "{b}");
         assert!((f("rigid_over_jsbsim") - f("rigid_bridge_fps") / f("jsbsim_fps")).abs() < 1e-12, "{b}");
-        let parts = b.get("flex_profile_us").and_then(Value::as_object).map(|p| p.keys().cloned().collect::<Vec<_>>());
         let expected =
             profile.map(|_| ["read_and_pack", "round_trip", "set_loads", "jsbsim_run"].map(String::from).to_vec());
-        assert_eq!(parts, expected, "{b}");
+        for key in ["flex_profile_us", "inprocess_profile_us"] {
+            let parts = b.get(key).and_then(Value::as_object).map(|p| p.keys().cloned().collect::<Vec<_>>());
+            assert_eq!(parts, expected, "{key}: {b}");
+        }
     }
+}
+
+/// `--transport` times one way only; the other's keys are null. `--side-by-side` adds two
+/// in-process runs at once.
+#[test]
+fn bench_over_one_transport_leaves_the_other_s_figures_null() {
+    for (transport, timed, null) in [("udp", "flex_fps", "inprocess_fps"), ("inprocess", "inprocess_fps", "flex_fps")] {
+        let mut args = vec!["bench", "--conf", "conf1", "--frames", "500", "--repeat", "1", "--transport", transport];
+        if transport == "inprocess" {
+            args.push("--side-by-side");
+        }
+        args.push("--json");
+        let b: Value = serde_json::from_str(&flexsim(&args)).unwrap();
+        assert!(b[timed].as_f64().is_some_and(|f| f > 0.0), "{b}");
+        assert!(b[null].is_null(), "{b}");
+        let pair = b.get("side_by_side_fps").and_then(Value::as_f64);
+        assert_eq!(pair.is_some(), transport == "inprocess", "{b}");
+        if let Some(pair) = pair {
+            let ratio = b["side_by_side_over_one"].as_f64().unwrap();
+            assert!((ratio - pair / b["inprocess_fps"].as_f64().unwrap()).abs() < 1e-12, "{b}");
+        }
+    }
+    let out =
+        flexsim_cmd().args(["bench", "--conf", "conf1", "--transport", "udp", "--side-by-side"]).output().unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && e.contains("--side-by-side flies in-process runs"), "{e}");
 }

@@ -47,21 +47,7 @@ fn any_bits() -> BoxedStrategy<f64> {
 }
 
 fn state(r: BoxedStrategy<f64>) -> BoxedStrategy<FlightState> {
-    prop::collection::vec(r, 18)
-        .prop_map(|v| FlightState {
-            v_m_s: v[0],
-            rho_kg_m3: v[1],
-            alpha_rad: v[2],
-            beta_rad: v[3],
-            p_rad_s: v[4],
-            q_rad_s: v[5],
-            r_rad_s: v[6],
-            alpha_dot_rad_s: v[7],
-            beta_dot_rad_s: v[8],
-            surfaces_rad: [v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16]],
-            dt_s: v[17],
-        })
-        .boxed()
+    prop::collection::vec(r, 18).prop_map(|v| FlightState::from_values(v.try_into().expect("18 values"))).boxed()
 }
 
 /// Any Unicode, up to about 1200 bytes: long enough to push a Hello or an Error past the limit.

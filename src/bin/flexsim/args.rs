@@ -336,6 +336,10 @@ pub struct BenchArgs {
     /// fdm.run) over as many frames again.
     #[arg(long)]
     pub profile: bool,
+    /// Also fly two in-process runs at once each round (two processes, one per core): what
+    /// running cases side by side gains over one.
+    #[arg(long)]
+    pub side_by_side: bool,
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]

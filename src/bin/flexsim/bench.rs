@@ -20,9 +20,10 @@ use flexsim::serve::abuse::{Flood, FloodStats};
 use flexsim::serve::wait::WaitStrategy;
 use flexsim::serve::wire::{self, Body, Datagram, FlightState, Frame, Hello};
 
-use crate::fly::{BridgeSetup, ComputeBudget, InProcess, bridge_args, with_daemon};
+use crate::fly::{BridgeSetup, ComputeBudget, InProcess, Transport, bridge_args, with_daemon};
 
-/// The comparison `flexsim bench` prints, with the keys the issue asked for.
+/// The comparison `flexsim bench` prints, with the keys the issues asked for. A transport not
+/// timed (`--transport` the other one) has its keys null.
 #[derive(Debug, Serialize)]
 pub struct JsbsimBench {
     pub conf: String,
@@ -31,56 +32,132 @@ pub struct JsbsimBench {
     pub repeat: usize,
     pub idle: String,
     pub jsbsim_fps: f64,
+    /// The rigid level over the first transport timed (UDP unless `--transport inprocess`).
     pub rigid_bridge_fps: f64,
-    pub flex_fps: f64,
-    pub flex_over_jsbsim: f64,
     pub rigid_over_jsbsim: f64,
+    /// The dynamic level over UDP.
+    pub flex_fps: Option<f64>,
+    pub flex_over_jsbsim: Option<f64>,
+    /// The dynamic level in-process.
+    pub inprocess_fps: Option<f64>,
+    pub inprocess_over_jsbsim: Option<f64>,
     /// With `--profile`: where a dynamic-level frame's time goes, microseconds per part (the
-    /// bridge's `bench --profile`, last round).
+    /// bridge's `bench --profile`, last round), over UDP and in-process (its "round_trip" is the
+    /// call into the core).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub flex_profile_us: Option<serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inprocess_profile_us: Option<serde_json::Value>,
+    /// With `--side-by-side`: two in-process runs at once, their frames per second summed, and
+    /// that over one run's (`inprocess_fps`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub side_by_side_fps: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub side_by_side_over_one: Option<f64>,
 }
 
-/// Flies `script` `frames` frames (on past its end, hands-off) `repeat` times each way, the three
-/// ways interleaved so that a slow moment of the machine does not fall on one of them; the median
-/// of each. Only the frame loop is timed (the bridge's `bench`): not Python's start, not the load.
-pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize, profile: bool) -> Result<JsbsimBench> {
+/// What a bench measures beyond the frames per second of each way.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Extras {
+    /// Each part of a dynamic-level frame, timed over as many frames again.
+    pub profile: bool,
+    /// Two in-process runs at once.
+    pub side_by_side: bool,
+}
+
+/// The frames per second of each round, and the profile of the last.
+#[derive(Default)]
+struct Timings {
+    fps: Vec<f64>,
+    profile: Option<serde_json::Value>,
+}
+
+impl Timings {
+    fn push(&mut self, out: serde_json::Value) {
+        self.fps.push(out["fps"].as_f64().unwrap_or(f64::NAN));
+        self.profile = out.get("profile_us").cloned();
+    }
+
+    fn median(&mut self) -> Option<f64> {
+        (!self.fps.is_empty()).then(|| median(&mut self.fps))
+    }
+}
+
+/// Flies `script` `frames` frames (on past its end, hands-off) `repeat` times each way (JSBSim
+/// alone, the rigid level, the dynamic level over each transport timed), the ways interleaved so
+/// that a slow moment of the machine does not fall on one of them; the median of each. Only the
+/// frame loop is timed (the bridge's `bench`): not Python's start, not the load.
+pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize, extras: Extras) -> Result<JsbsimBench> {
+    let Extras { profile, side_by_side } = extras;
     if frames == 0 || repeat == 0 {
         bail!("--frames and --repeat must be at least 1");
     }
     let script = script.canonicalize().with_context(|| format!("no script at {}", script.display()))?;
     let conf = crate::fly::script_aircraft(&script)?;
-    let bench = |level: Option<Level>, port: u16| -> Result<serde_json::Value> {
+    let transports = match bridge.transport_arg {
+        Some(t) => vec![t],
+        None => vec![Transport::Udp, Transport::Inprocess],
+    };
+    // One run of the bridge's bench: JSBSim alone (no level), or at `level` over `transport`
+    // (over UDP to the daemon at `port`).
+    let bench = |level: Option<Level>, transport: Transport, port: u16| -> Result<serde_json::Value> {
         let mut rest = vec!["bench".to_string(), script.display().to_string(), "--frames".into(), frames.to_string()];
         if profile && level == Some(Level::Dynamic) {
             rest.push("--profile".into());
         }
-        let args = match level {
-            None => rest,
-            Some(level) => [vec!["--port".to_string(), port.to_string()], bridge_args(level, &[], &rest)].concat(),
+        let out = match (level, transport) {
+            (None, _) => bridge.bridge(&rest)?,
+            (Some(level), Transport::Udp) => bridge
+                .bridge(&[vec!["--port".to_string(), port.to_string()], bridge_args(level, &[], &rest)].concat())?,
+            (Some(level), Transport::Inprocess) => {
+                bridge.run_with(Transport::Inprocess, &bridge_args(level, &[], &rest), None)?
+            }
         };
-        let out = bridge.bridge(&args)?;
         if out["frames"].as_u64() != Some(frames) || !out["fps"].is_f64() {
             bail!("the bridge's bench was asked for {frames} frames and printed {out}");
         }
         Ok(out)
     };
-    let fps = |out: &serde_json::Value| out["fps"].as_f64().unwrap_or(f64::NAN);
-    let (mut alone, mut rigid, mut flex, mut flex_profile_us) = (Vec::new(), Vec::new(), Vec::new(), None);
+    if side_by_side && !transports.contains(&Transport::Inprocess) {
+        bail!("--side-by-side flies in-process runs: drop --transport udp");
+    }
+    let (mut alone, mut rigid, mut udp, mut inprocess) =
+        (Timings::default(), Timings::default(), Timings::default(), Timings::default());
+    let mut pairs = Vec::new();
     let daemon =
         InProcess { wait: bridge.idle.daemon(), cache: bridge.cache, budget: ComputeBudget::Off, control: None };
     with_daemon(&bridge.root.join("aircraft"), daemon, |port| {
         for round in 1..=repeat {
-            eprintln!("flexsim bench: round {round} of {repeat}: JSBSim alone, rigid, dynamic ({frames} frames each)");
-            alone.push(fps(&bench(None, port)?));
-            rigid.push(fps(&bench(Some(Level::Rigid), port)?));
-            let dynamic = bench(Some(Level::Dynamic), port)?;
-            flex.push(fps(&dynamic));
-            flex_profile_us = dynamic.get("profile_us").cloned();
+            let ways: Vec<&str> = transports.iter().map(|t| t.name()).collect();
+            eprintln!(
+                "flexsim bench: round {round} of {repeat}: JSBSim alone, rigid, dynamic over {} ({frames} frames each)",
+                ways.join(" and ")
+            );
+            alone.push(bench(None, transports[0], port)?);
+            rigid.push(bench(Some(Level::Rigid), transports[0], port)?);
+            for t in &transports {
+                let out = bench(Some(Level::Dynamic), *t, port)?;
+                match t {
+                    Transport::Udp => udp.push(out),
+                    Transport::Inprocess => inprocess.push(out),
+                }
+            }
+            if side_by_side {
+                let pair = std::thread::scope(|scope| {
+                    let runs: Vec<_> = (0..2)
+                        .map(|_| scope.spawn(|| bench(Some(Level::Dynamic), Transport::Inprocess, port)))
+                        .collect();
+                    runs.into_iter().map(|r| r.join().expect("a bench thread")).collect::<Result<Vec<_>>>()
+                })?;
+                pairs.push(pair.iter().map(|out| out["fps"].as_f64().unwrap_or(f64::NAN)).sum::<f64>());
+            }
         }
         Ok(())
     })?;
-    let (jsbsim_fps, rigid_bridge_fps, flex_fps) = (median(&mut alone), median(&mut rigid), median(&mut flex));
+    let jsbsim_fps = alone.median().unwrap_or(f64::NAN);
+    let rigid_bridge_fps = rigid.median().unwrap_or(f64::NAN);
+    let (flex_fps, inprocess_fps) = (udp.median(), inprocess.median());
+    let side_by_side_fps = (!pairs.is_empty()).then(|| median(&mut pairs));
     Ok(JsbsimBench {
         conf,
         script: script.display().to_string(),
@@ -89,24 +166,29 @@ pub fn jsbsim(bridge: &BridgeSetup, script: &Path, frames: u64, repeat: usize, p
         idle: bridge.idle.describe(),
         jsbsim_fps,
         rigid_bridge_fps,
-        flex_fps,
-        flex_over_jsbsim: flex_fps / jsbsim_fps,
         rigid_over_jsbsim: rigid_bridge_fps / jsbsim_fps,
-        flex_profile_us,
+        flex_fps,
+        flex_over_jsbsim: flex_fps.map(|f| f / jsbsim_fps),
+        inprocess_fps,
+        inprocess_over_jsbsim: inprocess_fps.map(|f| f / jsbsim_fps),
+        flex_profile_us: udp.profile,
+        inprocess_profile_us: inprocess.profile,
+        side_by_side_fps,
+        side_by_side_over_one: side_by_side_fps.zip(inprocess_fps).map(|(two, one)| two / one),
     })
 }
 
 pub fn jsbsim_table(b: &JsbsimBench) -> String {
     let line = |what: &str, fps: f64, ratio: Option<f64>| {
         let ratio = ratio.map(|r| format!("  {r:.2} of JSBSim alone")).unwrap_or_default();
-        format!("  {what:<24}{fps:>10.0} frames/s  {:>6.1} us/frame{ratio}\n", 1e6 / fps)
+        format!("  {what:<32}{fps:>10.0} frames/s  {:>6.1} us/frame{ratio}\n", 1e6 / fps)
     };
-    let profile = match &b.flex_profile_us {
+    let profile = |what: &str, p: &Option<serde_json::Value>| match p {
         Some(p) => {
             let us = |k: &str| p[k].as_f64().unwrap_or(f64::NAN);
             format!(
-                "  a dynamic frame, by part: read and pack {:.1} us, round trip {:.1} us, set loads {:.1} us, fdm.run \
-                    {:.1} us\n",
+                "  a dynamic frame {what}, by part: read and pack {:.1} us, exchange {:.1} us, set loads {:.1} us, \
+                 fdm.run {:.1} us\n",
                 us("read_and_pack"),
                 us("round_trip"),
                 us("set_loads"),
@@ -115,8 +197,8 @@ pub fn jsbsim_table(b: &JsbsimBench) -> String {
         }
         None => String::new(),
     };
-    format!(
-        "flexsim bench: {} ({}), {} frames, median of {}, idle {}\n{}{}{}{profile}",
+    let mut text = format!(
+        "flexsim bench: {} ({}), {} frames, median of {}, idle {}\n{}{}",
         b.conf,
         b.script,
         b.frames,
@@ -124,8 +206,17 @@ pub fn jsbsim_table(b: &JsbsimBench) -> String {
         b.idle,
         line("JSBSim alone", b.jsbsim_fps, None),
         line("bridge, rigid level", b.rigid_bridge_fps, Some(b.rigid_over_jsbsim)),
-        line("bridge, dynamic level", b.flex_fps, Some(b.flex_over_jsbsim)),
-    )
+    );
+    if let Some(fps) = b.flex_fps {
+        text += &line("bridge, dynamic level, udp", fps, b.flex_over_jsbsim);
+    }
+    if let Some(fps) = b.inprocess_fps {
+        text += &line("bridge, dynamic level, inprocess", fps, b.inprocess_over_jsbsim);
+    }
+    if let (Some(fps), Some(ratio)) = (b.side_by_side_fps, b.side_by_side_over_one) {
+        text += &format!("  two in-process runs at once       {fps:>10.0} frames/s in all  {ratio:.2} of one\n");
+    }
+    text + &profile("over udp", &b.flex_profile_us) + &profile("in-process", &b.inprocess_profile_us)
 }
 
 fn median(values: &mut [f64]) -> f64 {

@@ -3,11 +3,9 @@
 //! model's poles.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 use anyhow::{Context, Result};
 
-use flexsim::control::law::Law;
 use flexsim::flex::Level;
 use flexsim::model::AircraftModel;
 use flexsim::reference::analysis::{DampingChoice, analyse};
@@ -16,7 +14,7 @@ use flexsim::reference::rigid::ThrustCoupling;
 use flexsim::study::replay::Recording;
 use flexsim::study::summary;
 
-use crate::fly::{BridgeSetup, FlyOptions, RunStopped, default_csv, script_aircraft};
+use crate::fly::{BridgeSetup, FlyOptions, RunLaw, RunStopped, default_csv, script_aircraft};
 
 /// `<stem>-dynamic-control.csv` beside `<stem>-dynamic.csv`.
 fn closed_loop_csv(dynamic: &Path) -> String {
@@ -38,14 +36,14 @@ pub fn compare(
     script: &Path,
     out_dir: &Path,
     damping: &DampingChoice,
-    law: Option<Arc<Law>>,
+    law: Option<RunLaw>,
 ) -> Result<Written> {
     let conf = script_aircraft(script)?;
     let m = AircraftModel::load_named(aircraft_dir, &conf)
         .with_context(|| format!("loading {conf}, the aircraft of {}", script.display()))?;
     let zeta = damping.resolve(&m)?;
     let levels = [Level::Rigid, Level::QuasiStatic, Level::Dynamic];
-    let mut runs: Vec<(String, PathBuf, Level, Option<Arc<Law>>)> =
+    let mut runs: Vec<(String, PathBuf, Level, Option<RunLaw>)> =
         levels.iter().map(|l| (l.name().to_string(), default_csv(out_dir, script, *l), *l, None)).collect();
     if let Some(law) = &law {
         let stem = default_csv(out_dir, script, Level::Dynamic);
@@ -89,7 +87,7 @@ pub fn compare(
     let closed = match &law {
         Some(law) => {
             let actuators = flexsim::control::actuator::Actuators::load(aircraft_dir)?;
-            Some(flexsim::control::closed_loop_poles(&m, zeta, &actuators, law)?.1)
+            Some(flexsim::control::closed_loop_poles(&m, zeta, &actuators, &law.law)?.1)
         }
         None => None,
     };

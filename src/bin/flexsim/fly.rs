@@ -66,12 +66,37 @@ impl WaitArgs {
     }
 }
 
+/// How the bridge reaches the flexible model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Transport {
+    /// A daemon here on a loopback UDP port (the design for daemons and hosts: docs/protocol.md).
+    Udp,
+    /// The same daemon core compiled into the bridge's Python package (flexbridge._core): no
+    /// socket, the same numbers, some twice the frames a second (README, Performance).
+    Inprocess,
+}
+
+impl Transport {
+    pub fn name(self) -> &'static str {
+        match self {
+            Transport::Udp => "udp",
+            Transport::Inprocess => "inprocess",
+        }
+    }
+}
+
 /// The options of every command that runs the bridge.
 #[derive(Clone, clap::Args)]
 pub struct BridgeArgs {
     /// The Python that has jsbsim (default: $FLEXSIM_PYTHON, else .venv/bin/python).
     #[arg(long)]
     pub python: Option<PathBuf>,
+    /// How the bridge reaches the flexible model: inprocess (the daemon's core in the bridge's
+    /// Python, no socket: the default, the faster by measurement, README Performance) or udp (a
+    /// daemon on a loopback port, as a host or a remote client has it). The numbers are the same.
+    /// `bench` times both unless one is given.
+    #[arg(long, value_enum)]
+    pub transport: Option<Transport>,
     #[command(flatten)]
     pub idle: WaitArgs,
     #[command(flatten)]
@@ -98,26 +123,9 @@ pub struct CacheArgs {
 
 impl CacheArgs {
     pub fn tolerance(&self) -> Result<CacheTolerance> {
-        let relative_flow = match self.cache_tolerance {
-            None => CacheTolerance::default().relative_flow,
-            Some(t) if t.is_finite() && (0.0..0.1).contains(&t) => t,
-            Some(t) => {
-                bail!("--cache-tolerance {t}: give a relative change of V and rho from 0 (no reuse) to below 0.1")
-            }
-        };
-        let flows = match self.cached_flows {
-            None => CacheTolerance::default().flows,
-            Some(n) if n <= MAX_CACHED_FLOWS => n,
-            Some(n) => {
-                bail!("--cached-flows {n}: keep at most {MAX_CACHED_FLOWS} flow conditions a session (each some 16 kB)")
-            }
-        };
-        Ok(CacheTolerance { relative_flow, flows, ..CacheTolerance::default() })
+        Ok(CacheTolerance::with_options(self.cache_tolerance, self.cached_flows)?)
     }
 }
-
-/// Bounds a session's memory at some 1 MB (conf3).
-const MAX_CACHED_FLOWS: usize = 64;
 
 /// The JSBSim root (holding aircraft/ and scripts/) and the project's Python: an explicit
 /// interpreter, else $FLEXSIM_PYTHON, else the root's venv.
@@ -146,31 +154,65 @@ pub struct BridgeSetup {
     pub python: PathBuf,
     pub idle: WaitArgs,
     pub cache: CacheTolerance,
+    /// As given (None: the command's default, [`BridgeSetup::transport`]).
+    pub transport_arg: Option<Transport>,
 }
 
 impl BridgeSetup {
     /// `python`: an explicit interpreter, else $FLEXSIM_PYTHON, else the project venv.
     pub fn find(aircraft_dir: &Path, args: BridgeArgs) -> Result<Self> {
-        let BridgeArgs { python, idle, cache } = args;
+        let BridgeArgs { python, transport, idle, cache } = args;
         let cache = cache.tolerance()?;
         let (root, python) = find_python(aircraft_dir, python)?;
-        Ok(BridgeSetup { root, python, idle, cache })
+        Ok(BridgeSetup { root, python, idle, cache, transport_arg: transport })
     }
 
-    /// Runs `python -m flexbridge --port PORT ARGS...` against a daemon started here, and
-    /// returns what the bridge printed on stdout (one JSON line).
+    /// The transport of a run: as given, else in-process (the faster; the same numbers).
+    pub fn transport(&self) -> Transport {
+        self.transport_arg.unwrap_or(Transport::Inprocess)
+    }
+
+    /// Runs `python -m flexbridge ARGS...` with the daemon's core in it, or against a daemon
+    /// started here (`--port PORT`), as [`BridgeSetup::transport`] says, and returns what the
+    /// bridge printed on stdout (one JSON line).
     pub fn run(&self, args: &[String]) -> Result<serde_json::Value> {
-        self.run_with(args, None)
+        self.run_with(self.transport(), args, None)
     }
 
-    /// [`BridgeSetup::run`] with a daemon that runs `control` for sessions that ask.
-    fn run_with(&self, args: &[String], control: Option<Arc<Law>>) -> Result<serde_json::Value> {
-        let daemon = InProcess { wait: self.idle.daemon(), cache: self.cache, budget: ComputeBudget::Off, control };
-        with_daemon(&self.root.join("aircraft"), daemon, |port| {
-            let mut all = vec!["--port".to_string(), port.to_string()];
-            all.extend_from_slice(args);
-            self.bridge(&all)
-        })
+    /// [`BridgeSetup::run`] over `transport`, with a daemon that runs `control` for sessions that ask.
+    pub fn run_with(
+        &self,
+        transport: Transport,
+        args: &[String],
+        control: Option<&RunLaw>,
+    ) -> Result<serde_json::Value> {
+        match transport {
+            Transport::Inprocess => {
+                let mut all = vec![
+                    "--transport".to_string(),
+                    "inprocess".into(),
+                    "--cache-tolerance".into(),
+                    self.cache.relative_flow.to_string(),
+                    "--cached-flows".into(),
+                    self.cache.flows.to_string(),
+                ];
+                if let Some(law) = control {
+                    all.extend(["--control-law".to_string(), law.file.display().to_string()]);
+                }
+                all.extend_from_slice(args);
+                self.bridge(&all)
+            }
+            Transport::Udp => {
+                let control = control.map(|c| c.law.clone());
+                let daemon =
+                    InProcess { wait: self.idle.daemon(), cache: self.cache, budget: ComputeBudget::Off, control };
+                with_daemon(&self.root.join("aircraft"), daemon, |port| {
+                    let mut all = vec!["--port".to_string(), port.to_string()];
+                    all.extend_from_slice(args);
+                    self.bridge(&all)
+                })
+            }
+        }
     }
 
     /// `python -m flexbridge --root ROOT ARGS...`, its JSON result line.
@@ -235,7 +277,14 @@ pub struct FlyOptions {
     pub rate_hz: Option<f64>,
     /// A control law, checked for this run (`fly --control`): the daemon runs it, the bridge
     /// writes its commands.
-    pub control: Option<Arc<Law>>,
+    pub control: Option<RunLaw>,
+}
+
+/// A control law checked for a run, and its file (which an in-process core loads itself).
+#[derive(Clone)]
+pub struct RunLaw {
+    pub law: Arc<Law>,
+    pub file: PathBuf,
 }
 
 impl BridgeSetup {
@@ -266,7 +315,7 @@ impl BridgeSetup {
         if opts.control.is_some() {
             args.push("--control".into());
         }
-        self.run_with(&args, opts.control.clone())
+        self.run_with(self.transport(), &args, opts.control.as_ref())
     }
 }
 

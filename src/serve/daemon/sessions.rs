@@ -494,11 +494,12 @@ fn checked_state(s: &FlightState, uses_dt: bool) -> Result<(FlowCondition, Rigid
         Surfaces::from_array(s.surfaces_rad),
     )
     .map_err(named)?;
+    // Names spelled out: a name formatted here would cost an allocation every frame.
     for (name, v, range) in [
-        ("alpha_dot_rad_s", s.alpha_dot_rad_s, ranges::FLOW_ANGLE_RATE_RAD_S),
-        ("beta_dot_rad_s", s.beta_dot_rad_s, ranges::FLOW_ANGLE_RATE_RAD_S),
+        ("state.alpha_dot_rad_s", s.alpha_dot_rad_s, ranges::FLOW_ANGLE_RATE_RAD_S),
+        ("state.beta_dot_rad_s", s.beta_dot_rad_s, ranges::FLOW_ANGLE_RATE_RAD_S),
     ] {
-        range.check(&format!("state.{name}"), v).map_err(|e| bad(e.to_string()))?;
+        range.check(name, v).map_err(|e| bad(e.to_string()))?;
     }
     if uses_dt {
         ranges::DT_S.check("state.dt_s", s.dt_s).map_err(|e| bad(e.to_string()))?;

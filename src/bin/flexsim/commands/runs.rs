@@ -62,13 +62,7 @@ pub fn compare(dir: PathBuf, a: CompareArgs) -> Result<()> {
 
 /// A law for flying `script` at `level` (and `rate_hz`, else the script's rate): the script's
 /// aircraft, the frame time and the actuators checked before anything flies.
-fn run_law(
-    dir: &Path,
-    path: &Path,
-    script: &Path,
-    level: Level,
-    rate_hz: Option<f64>,
-) -> Result<std::sync::Arc<flexsim::control::law::Law>> {
+fn run_law(dir: &Path, path: &Path, script: &Path, level: Level, rate_hz: Option<f64>) -> Result<fly::RunLaw> {
     if level != Level::Dynamic {
         anyhow::bail!(
             "--control runs at the dynamic level (the law measures the modes), not at {}: drop --level",
@@ -80,7 +74,8 @@ fn run_law(
         Some(hz) => 1.0 / hz,
         None => fly::script_dt(script)?,
     };
-    super::control::law_for(&flexsim::control::actuator::Actuators::load(dir)?, path, Some(&m), Some(dt))
+    let law = super::control::law_for(&flexsim::control::actuator::Actuators::load(dir)?, path, Some(&m), Some(dt))?;
+    Ok(fly::RunLaw { law, file: std::path::absolute(path)? })
 }
 
 pub fn convergence(dir: PathBuf, a: ConvergenceArgs) -> Result<()> {

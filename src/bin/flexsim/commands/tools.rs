@@ -9,11 +9,11 @@ use crate::args::*;
 use crate::{bench, devtools, fly};
 
 pub fn bench(dir: PathBuf, a: BenchArgs) -> Result<()> {
-    let BenchArgs { conf, script, frames, repeat, profile, json, bridge } = a;
+    let BenchArgs { conf, script, frames, repeat, profile, side_by_side, json, bridge } = a;
     let m = load(&dir, &conf)?;
     let bridge = fly::BridgeSetup::find(&dir, bridge)?;
     let script = script.unwrap_or_else(|| bridge.root.join("scripts").join(format!("{}_elevator_doublet.xml", m.name)));
-    let b = bench::jsbsim(&bridge, &script, frames, repeat, profile)?;
+    let b = bench::jsbsim(&bridge, &script, frames, repeat, bench::Extras { profile, side_by_side })?;
     if json {
         print_json(&b)?;
     } else {
