@@ -76,6 +76,17 @@ def test_a_control_law_flies_the_same_in_process(flexsim_bin, tmp_path):
     udp = (tmp_path / "udp.csv").read_bytes()
     assert b"dei_cmd_rad" in udp.split(b"\r\n", 1)[0]
     assert (tmp_path / "in.csv").read_bytes() == udp
+    # A running `flexsim serve --control LAW`'s own law: control=True.
+    serve = subprocess.Popen([flexsim_bin, "serve", "--bind", "127.0.0.1:0", "--control", str(law)], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        port = int(serve.stdout.readline().rsplit(":", 1)[1])
+        fly_own_loop(str(tmp_path / "served.csv"), script=script, transport="udp", daemon=("127.0.0.1", port),
+                     control=True)
+    finally:
+        serve.terminate()
+        serve.wait(timeout=HANG_S)
+    assert (tmp_path / "served.csv").read_bytes() == udp
 
 
 def test_flexsim_fly_in_process_writes_the_same_csv_as_over_udp(flexsim_bin, tmp_path):
