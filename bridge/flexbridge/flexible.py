@@ -26,10 +26,9 @@ from . import wire
 from .aircraft import SURFACES, Aircraft
 from .client import ClientOptions, Session
 from .errors import BridgeError
-from .lockstep import NO_COMMANDS, Lockstep, set_up
+from .lockstep import Lockstep, set_up
 from .record import open_csv
 from .transport import TRANSPORTS, CoreOptions, connect
-from .trim import TRIM_FULL, trim_jsbsim
 from .watch import DEFAULT_ETA_BOUND, EtaWatch
 
 if TYPE_CHECKING:
@@ -139,11 +138,7 @@ class Flexible:
         follows at its static equilibrium, until the loads settle); the iterations it took. The
         rigid level is JSBSim's own trim."""
         self._check_open()
-        if self._loop.control:
-            self._plane.set_commands(NO_COMMANDS)  # the law at rest: it restarts at the trim
-        iterations = trim_jsbsim(self.fdm, self._plane, self._client, TRIM_FULL)
-        self.result["trim_iterations"] += iterations
-        return iterations
+        return self._loop.trim()
 
     @property
     def plane(self) -> Aircraft:

@@ -60,24 +60,33 @@ class Lockstep:
         # The reply of the last frame flown (flat, wire.REPLY_*), for a caller's own loop.
         self.last = [NO_REPLY]
 
+    def trim(self) -> int:
+        """The coupled trim of the current state, the law at rest (the daemon restarts it at the
+        trim's Equilibrium), counted in the result; the iterations it took."""
+        if self.control:
+            self.plane.set_commands(NO_COMMANDS)
+        iterations = trim_jsbsim(self.fdm, self.plane, self.client, TRIM_FULL)
+        self.result["trim_iterations"] += iterations
+        return iterations
+
     def frame_function(self, out: Optional[TextIO], watch: EtaWatch) -> Tuple[Callable[[int], bool],
                                                                              Callable[[], None]]:
         """(frame, flush): `frame(seq)` flies frame `seq` and returns what `fdm.run()` did (False
         once the script has ended); `flush()` writes the CSV line still pending. Everything a
         frame uses is a local name of the closure: at JSBSim's 10 us a frame, each attribute
         lookup saved is measurable."""
-        fdm, plane, client, last = self.fdm, self.plane, self.client, self.last
+        plane, client, last = self.plane, self.client, self.last
         now_s = plane.time.get_double_value
         clear_trim = plane.trim_completed.set_double_value
         trimmed = plane.trim_completed.get_double_value
-        run_jsbsim = fdm.run
+        run_jsbsim = self.fdm.run
         step_datagram, set_loads = plane.step_datagram, plane.set_loads
         state_values, row_reads, line_of = plane.state_values, plane.row_reads, row_text
         step_state = wire.step_state
         loads_next, eta_of = wire.REPLY_LOADS_NEXT, wire.reply_eta
         control, set_commands, actuator_reads = self.control, plane.set_commands, plane.actuator_reads
         commands_of = wire.reply_commands
-        result = self.result
+        coupled_trim = self.trim
         # (datagram, row reads, reply, actuator reads or None) of the frame whose line is not written yet
         pending = None
 
@@ -118,11 +127,8 @@ class Lockstep:
             clear_trim(0)
             running = run_jsbsim()
             if step is not None and trimmed() == 1:
-                # The script trimmed JSBSim with stale loads: redo it with the flexibility,
-                # the law at rest (the daemon restarts it at the trim's Equilibrium).
-                if control:
-                    set_commands(NO_COMMANDS)
-                result["trim_iterations"] += trim_jsbsim(fdm, plane, client, TRIM_FULL)
+                # The script trimmed JSBSim with stale loads: redo it with the flexibility.
+                coupled_trim()
             return running
 
         return frame, flush

@@ -25,16 +25,21 @@ def flexsim_bin():
     return FLEXSIM
 
 
-@pytest.fixture()
-def daemon(flexsim_bin):
-    """A `flexsim serve` on a free loopback port; yields the port."""
-    proc = subprocess.Popen([flexsim_bin, "serve", "--bind", "127.0.0.1:0"], cwd=ROOT,
+def start_serve(flexsim_bin, *args):
+    """`flexsim serve ARGS` on a free loopback port: (the process, its port)."""
+    proc = subprocess.Popen([flexsim_bin, "serve", "--bind", "127.0.0.1:0", *args], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     line = proc.stdout.readline()
     if "listening on" not in line:
         proc.kill()
         pytest.fail(f"flexsim serve did not start: {line!r}")
-    port = int(line.rsplit(":", 1)[1])
+    return proc, int(line.rsplit(":", 1)[1])
+
+
+@pytest.fixture()
+def daemon(flexsim_bin):
+    """A `flexsim serve` on a free loopback port; yields the port."""
+    proc, port = start_serve(flexsim_bin)
     yield port
     proc.terminate()
     proc.wait(timeout=HANG_S)

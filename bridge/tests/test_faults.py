@@ -24,7 +24,7 @@ import tomllib
 
 import pytest
 
-from conftest import HANG_S, ROOT
+from conftest import HANG_S, ROOT, start_serve
 from flexbridge import wire
 from flexbridge.client import ClientOptions
 from flexbridge.errors import RunStopped
@@ -153,11 +153,8 @@ def test_a_lossy_network_changes_nothing_in_the_csv(daemon, tmp_path, idle):
 
 @pytest.fixture()
 def killable_daemon(flexsim_bin):
-    proc = subprocess.Popen([flexsim_bin, "serve", "--bind", "127.0.0.1:0"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    line = proc.stdout.readline()
-    assert "listening on" in line, line
-    yield proc, int(line.rsplit(":", 1)[1])
+    proc, port = start_serve(flexsim_bin)
+    yield proc, port
     if proc.poll() is None:
         proc.kill()
     proc.wait(timeout=HANG_S)

@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from conftest import HANG_S, ROOT
+from conftest import HANG_S, ROOT, start_serve
 from flexbridge import BridgeError, ClientOptions, DaemonError, Flexible
 from flexbridge.fdm import jsbsim
 
@@ -77,10 +77,8 @@ def test_a_control_law_flies_the_same_in_process(flexsim_bin, tmp_path):
     assert b"dei_cmd_rad" in udp.split(b"\r\n", 1)[0]
     assert (tmp_path / "in.csv").read_bytes() == udp
     # A running `flexsim serve --control LAW`'s own law: control=True.
-    serve = subprocess.Popen([flexsim_bin, "serve", "--bind", "127.0.0.1:0", "--control", str(law)], cwd=ROOT,
-                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    serve, port = start_serve(flexsim_bin, "--control", str(law))
     try:
-        port = int(serve.stdout.readline().rsplit(":", 1)[1])
         fly_own_loop(str(tmp_path / "served.csv"), script=script, transport="udp", daemon=("127.0.0.1", port),
                      control=True)
     finally:
