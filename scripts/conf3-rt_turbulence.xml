@@ -12,5 +12,13 @@
     <property value="3"> atmosphere/turb-type </property>
     <property value="50"> atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps </property>
     <property value="4"> atmosphere/turbulence/milspec/severity </property>
+    <!-- The turbulence's axes pinned to north: the steady wind exactly zero, then the wind azimuth 0 (JSBSim turns the turbulence by it, and it follows the steady wind, which the initialization leaves at round-off). -->
+    <event name="calm wind">
+      <condition> simulation/sim-time-sec ge -0.000001 </condition>
+      <set name="atmosphere/wind-north-fps" value="0"/>
+      <set name="atmosphere/wind-east-fps" value="0"/>
+      <set name="atmosphere/wind-down-fps" value="0"/>
+      <set name="atmosphere/psiw-rad" value="0"/>
+    </event>
   </run>
 </runscript>

@@ -18,6 +18,7 @@
 //! Everything below [`serve`] does no I/O beyond reading the data files.
 
 pub mod atmosphere;
+pub mod campaign;
 pub mod control;
 pub mod flex;
 pub mod jsbsim;

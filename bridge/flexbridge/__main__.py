@@ -1,4 +1,4 @@
-"""`python -m flexbridge run|trim|bench|plot ...`: run and trim are normally started by `flexsim fly`
+"""`python -m flexbridge run|trim|bench|plot|campaign ...`: run and trim are normally started by `flexsim fly`
 and `flexsim trim --jsbsim`; bench times the frame loop (JSBSim alone, or in lockstep with a
 daemon); plot draws the CSVs run writes (plot.py). The command line only: it parses, calls
 lockstep.run, trim.trim_only, bench.bench or plot.plot, and prints their JSON."""
@@ -80,6 +80,22 @@ def plot_command(a: argparse.Namespace) -> int:
     return 0
 
 
+def campaign_command(a: argparse.Namespace) -> int:
+    # pandas, pyarrow and dask are imported here only: `run` and `trim` start without them.
+    from .campaign.run import run_campaign
+    try:
+        result = run_campaign(a.dir, workers=a.workers, dask=a.dask, resume=a.resume)
+    except BridgeError as e:
+        print(f"flexsim campaign: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    with open(result["summary"]) as f:
+        print(f.read())
+    print(json.dumps(result))
+    return 0
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """The command line; its exit status."""
     p = argparse.ArgumentParser(prog="flexbridge", description=__doc__)
@@ -142,9 +158,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     f.add_argument("--labels", type=labels, metavar="A,B,...",
                    help="one legend label per CSV (default: rigid,quasi-static,dynamic for three "
                         "CSVs, else the file names)")
+    c = sub.add_parser("campaign", help="fly a campaign's plan (flexsim campaign writes DIR/plan.json) "
+                                        "and write its results in DIR")
+    c.add_argument("dir", metavar="DIR", help="the campaign's folder, holding plan.json")
+    c.add_argument("--workers", type=count, help="local worker processes (default: the cores)")
+    c.add_argument("--dask", metavar="ADDRESS", help="a dask.distributed scheduler, e.g. tcp://host:8786")
+    c.add_argument("--resume", action="store_true", help="keep the finished cases in DIR, run the rest")
     a = p.parse_args(argv)
     if a.command == "plot":
         return plot_command(a)
+    if a.command == "campaign":
+        return campaign_command(a)
     try:
         options = ClientOptions(resend_s=a.resend_s, timeout_s=a.timeout_s, idle=a.idle,
                                 spin_us=a.spin_us)

@@ -6,7 +6,7 @@ import math
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Callable, Mapping, Optional
 
 # JSBSim prints a banner when an executive is built, before any set_debug_level can stop it.
 os.environ.setdefault("JSBSIM_DEBUG", "0")
@@ -81,10 +81,13 @@ def aircraft_condition(fdm: "jsbsim.FGFDMExec") -> InitialCondition:
 
 
 def load_fdm(root: str, script: Optional[str], aircraft: Optional[str],
-             dt_s: Optional[float] = None) -> "jsbsim.FGFDMExec":
+             dt_s: Optional[float] = None,
+             properties: Mapping[str, float] = {}) -> "jsbsim.FGFDMExec":
     """JSBSim with the script (or the aircraft at its generated initial condition's altitude,
     speed and flight path, no trim requested) loaded and initialized; `dt_s` replaces the
-    script's time step (its events are in time, they fire at the same times)."""
+    script's time step (its events are in time, they fire at the same times); `properties` are
+    set after the script's own and before the initialization (a campaign's seed:
+    simulation/randomseed then seeds the turbulence the script turns on)."""
     if dt_s is not None and not (math.isfinite(dt_s) and 0 < dt_s <= 0.1):
         raise BridgeError(f"--dt {dt_s}: give a frame time step in seconds, above 0 and at most 0.1 "
                           f"(JSBSim's 120 Hz is 0.008333...)")
@@ -103,6 +106,8 @@ def load_fdm(root: str, script: Optional[str], aircraft: Optional[str],
         fdm["ic/gamma-deg"] = condition.gamma_deg
     if dt_s is not None:
         fdm.set_dt(dt_s)
+    for name, value in properties.items():
+        fdm[name] = value
     fdm.run_ic()
     return fdm
 

@@ -63,7 +63,7 @@ class Flexible:
     history of every frame (`flexsim fly --out`'s columns). `eta_bound`: warn once when a |eta_i|
     first passes it (None: never). `cache_tolerance`, `cached_flows`: the transition cache, as
     `flexsim fly --cache-tolerance --cached-flows`. `options`: the UDP client's resend, timeout
-    and idle settings.
+    and idle settings (a daemon started here waits the same way).
 
     The session opens (and an initialization file's <trim> becomes the coupled trim) before
     anything of the FDM is written: a bad configuration, level, damping count, a missing
@@ -102,7 +102,7 @@ class Flexible:
         core = CoreOptions(cache_tolerance, cached_flows, law)
         try:
             if transport == "udp" and daemon is None:
-                self._serve, daemon = _start_serve(aircraft_dir, core, flexsim_bin)
+                self._serve, daemon = _start_serve(aircraft_dir, core, flexsim_bin, options)
             host, port = daemon if daemon is not None else ("127.0.0.1", None)
             self._client = connect(transport, aircraft_dir, port=port, host=host, options=options, core=core)
             self.result = {"frames": 0, "conf": name, "level": level, "trim_iterations": 0,
@@ -264,10 +264,12 @@ def _flexsim(aircraft_dir: str, given: Optional[PathLike]) -> str:
                       "flexsim_bin=; or use transport=\"inprocess\"")
 
 
-def _start_serve(aircraft_dir: str, core: CoreOptions,
-                 flexsim_bin: Optional[PathLike]) -> Tuple[subprocess.Popen, Tuple[str, int]]:
-    """`flexsim serve` on a free loopback port for these aircraft, and its address."""
-    args = [_flexsim(aircraft_dir, flexsim_bin), "serve", "--bind", "127.0.0.1:0", "--aircraft-dir", aircraft_dir]
+def _start_serve(aircraft_dir: str, core: CoreOptions, flexsim_bin: Optional[PathLike],
+                 options: ClientOptions) -> Tuple[subprocess.Popen, Tuple[str, int]]:
+    """`flexsim serve` on a free loopback port for these aircraft, waiting for datagrams by the
+    client's strategy (`options.idle`; its spin budget the daemon's own), and its address."""
+    args = [_flexsim(aircraft_dir, flexsim_bin), "serve", "--bind", "127.0.0.1:0", "--aircraft-dir", aircraft_dir,
+            "--idle", options.idle]
     if core.cache_tolerance is not None:
         args += ["--cache-tolerance", repr(core.cache_tolerance)]
     if core.cached_flows is not None:

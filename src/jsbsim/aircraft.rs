@@ -61,6 +61,9 @@ pub const PLANET_RADIUS_M: f64 = 1.0e10;
 /// The initial-condition file (without `.xml`), for `JSBSim --initfile` and `fdm.load_ic`.
 pub const CRUISE_IC: &str = "cruise";
 
+/// The heading of the cruise initial condition (north).
+pub const CRUISE_HEADING_DEG: f64 = 0.0;
+
 /// One generated file: its path under the JSBSim root (the repository root) and its text.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AircraftFile {
@@ -623,7 +626,7 @@ fn cruise_xml(m: &AircraftModel) -> String {
     x.num("altitudeMSL", Some("FT"), h_m / units::M_PER_FT);
     x.num("vt", Some("FT/SEC"), f.speed_m_s / units::M_PER_FT);
     x.num("gamma", Some("DEG"), 0.0);
-    x.num("psi", Some("DEG"), 0.0);
+    x.num("psi", Some("DEG"), CRUISE_HEADING_DEG);
     x.num("phi", Some("DEG"), 0.0);
     x.num("beta", Some("DEG"), 0.0);
     // "full" is do_simple_trim = 1; an initfile's "1" would mean the ground trim.

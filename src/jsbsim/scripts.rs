@@ -16,6 +16,7 @@ use crate::model::AircraftModel;
 use crate::reference::analysis::{AnalysisError, trim_at_paper_condition};
 use crate::reference::coupled::CoupledModel;
 use crate::reference::rigid::ThrustCoupling;
+use crate::study::gust::{DesignGust, GustDirection};
 use crate::units;
 
 /// JSBSim's default rate, and the frame rate of every script.
@@ -51,7 +52,21 @@ struct Manoeuvre {
     /// which holds until the next change of the property.
     changes: &'static [(f64, &'static str, f64)],
     setup: &'static [(&'static str, f64)],
+    /// Turbulence: its axes pinned to north at the first frame (see [`CALM_WIND`]).
+    turbulence: bool,
 }
+
+/// What the first frame of a turbulence script sets, in order: the steady wind to exactly zero,
+/// then the wind azimuth psiw to 0. JSBSim turns the turbulence's u, v, p and q by psiw, which
+/// follows the steady wind's direction; the initialization leaves some 1e-12 ft/s of round-off
+/// there, whose sign made psiw 0 or pi by configuration and level, and at pi the pitch gust acts
+/// against the vertical one (docs/turbulence.md). With the wind zero, psiw keeps the 0 given.
+const CALM_WIND: [(&str, f64); 4] = [
+    ("atmosphere/wind-north-fps", 0.0),
+    ("atmosphere/wind-east-fps", 0.0),
+    ("atmosphere/wind-down-fps", 0.0),
+    ("atmosphere/psiw-rad", 0.0),
+];
 
 const MANOEUVRES: [Manoeuvre; 5] = [
     Manoeuvre {
@@ -60,6 +75,7 @@ const MANOEUVRES: [Manoeuvre; 5] = [
         duration_s: 60.0,
         changes: &[],
         setup: &[],
+        turbulence: false,
     },
     Manoeuvre {
         file: "elevator_doublet",
@@ -71,6 +87,7 @@ const MANOEUVRES: [Manoeuvre; 5] = [
             (3.0, "fcs/elevator-cmd-norm", 0.0),
         ],
         setup: &[],
+        turbulence: false,
     },
     Manoeuvre {
         file: "aileron_pulse",
@@ -78,6 +95,7 @@ const MANOEUVRES: [Manoeuvre; 5] = [
         duration_s: 20.0,
         changes: &[(1.0, "fcs/aileron-cmd-norm", 0.1), (2.0, "fcs/aileron-cmd-norm", 0.0)],
         setup: &[],
+        turbulence: false,
     },
     Manoeuvre {
         file: "rudder_doublet",
@@ -89,6 +107,7 @@ const MANOEUVRES: [Manoeuvre; 5] = [
             (3.0, "fcs/rudder-cmd-norm", 0.0),
         ],
         setup: &[],
+        turbulence: false,
     },
     Manoeuvre {
         file: "turbulence",
@@ -101,6 +120,7 @@ const MANOEUVRES: [Manoeuvre; 5] = [
             ("atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps", 50.0),
             ("atmosphere/turbulence/milspec/severity", 4.0),
         ],
+        turbulence: true,
     },
 ];
 
@@ -183,6 +203,20 @@ fn script(m: &AircraftModel, man: &Manoeuvre, native: Option<&Loads>) -> Aircraf
              model's linear interpolation between frames reproduces it. -->"
         );
     }
+    if man.turbulence {
+        let _ = writeln!(
+            t,
+            "    <!-- The turbulence's axes pinned to north: the steady wind exactly zero, then the wind azimuth 0 \
+             (JSBSim turns the turbulence by it, and it follows the steady wind, which the initialization leaves \
+             at round-off). -->\n    <event name=\"calm wind\">\n      <condition> simulation/sim-time-sec ge {} \
+             </condition>",
+            -EVENT_EARLY_S
+        );
+        for (property, value) in CALM_WIND {
+            let _ = writeln!(t, "      <set name=\"{property}\" value=\"{value}\"/>");
+        }
+        t.push_str("    </event>\n");
+    }
     for (i, (time, property, value)) in man.changes.iter().enumerate() {
         let _ = writeln!(
             t,
@@ -194,6 +228,69 @@ fn script(m: &AircraftModel, man: &Manoeuvre, native: Option<&Loads>) -> Aircraf
     }
     t.push_str("  </run>\n</runscript>\n");
     AircraftFile { relative_path: PathBuf::from("scripts").join(format!("{name}.xml")), text: t }
+}
+
+/// A script flying the design gust `gust` from the `cruise` initial condition: hands-off, the
+/// gust's edge at `onset_s` (a whole frame), the run ending at `end_s`. `what` names the
+/// campaign that wrote it, in the header.
+///
+/// The wind is JSBSim's gust velocity (atmosphere/gust-*-fps), set every frame by a continuous
+/// event to the rule's U(t - onset_s) (docs/campaigns.md). JSBSim's own one-minus-cosine gust
+/// (atmosphere/cosine-gust/*) has the rule's shape with equal ramps and no steady part, but it
+/// zeroes its last sample before the end: a tenth of U_ds for a frame of a 30 ft gust at 120 Hz.
+/// JSBSim's frame advances its clock, then runs the script, then computes the forces at the
+/// state it started the frame with: the event fires a frame after the onset, so that the
+/// state at time t meets U(t - onset_s), the first sample zero at the onset.
+pub fn gust_script(m: &AircraftModel, gust: &DesignGust, onset_s: f64, end_s: f64, what: &str) -> String {
+    let title = format!(
+        "{} gust of gradient {} ft (U_ds {:.4} m/s EAS, {:.4} m/s TAS) from {onset_s} s, CS 25.341(a)",
+        gust.direction.name(),
+        gust.gradient_ft,
+        gust.u_ds_eas_m_s,
+        gust.u_ds_tas_m_s
+    );
+    let heading = crate::jsbsim::aircraft::CRUISE_HEADING_DEG.to_radians();
+    // The air's velocity per unit of U, (north, east, down): up is -down; lateral is toward the
+    // right wing of the cruise heading.
+    let direction = match gust.direction {
+        GustDirection::Up => [0.0, 0.0, -1.0],
+        GustDirection::Down => [0.0, 0.0, 1.0],
+        GustDirection::Lateral => [-heading.sin(), heading.cos(), 0.0],
+    };
+    let frame_s = 1.0 / FRAME_HZ;
+    let mut t =
+        format!("<!-- Generated by {what} from aircraft/{}/flex-model.toml: do not edit. {title}. -->\n", m.name);
+    let _ = writeln!(t, "<runscript name=\"{}: {title}\">", m.name);
+    let _ = writeln!(t, "  <use aircraft=\"{}\" initialize=\"{}\"/>", m.name, crate::jsbsim::aircraft::CRUISE_IC);
+    let _ = writeln!(t, "  <run start=\"0\" end=\"{end_s}\" dt=\"{frame_s}\">");
+    let _ = writeln!(
+        t,
+        "    <!-- U = (U_ds / 2)(1 - cos(pi min(tau, 2 H / V) V / H)), tau = sim-time-sec - onset - one frame: the \
+         clock has advanced when the script runs, the forces are those of the frame's start. -->"
+    );
+    let _ = writeln!(t, "    <event name=\"design gust\" continuous=\"true\">");
+    let _ =
+        writeln!(t, "      <condition> simulation/sim-time-sec ge {} </condition>", onset_s + frame_s - EVENT_EARLY_S);
+    let axes = ["north", "east", "down"];
+    for (axis, unit) in axes.iter().zip(direction) {
+        if unit == 0.0 {
+            continue;
+        }
+        let _ = writeln!(t, "      <set name=\"atmosphere/gust-{axis}-fps\">");
+        let _ = writeln!(
+            t,
+            "        <function><product><value>{}</value><difference><value>1</value><cos><product><value>{}</value>\
+             <min><difference><property>simulation/sim-time-sec</property><value>{}</value></difference><value>{}</value>\
+             </min></product></cos></difference></product></function>",
+            0.5 * unit * gust.u_ds_tas_m_s / units::M_PER_FT,
+            std::f64::consts::PI / gust.ramp_s,
+            onset_s + frame_s,
+            gust.duration_s()
+        );
+        let _ = writeln!(t, "      </set>");
+    }
+    t.push_str("    </event>\n  </run>\n</runscript>\n");
+    t
 }
 
 #[cfg(test)]
@@ -225,7 +322,9 @@ mod tests {
         let m = AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), "conf1").unwrap();
         for file in scripts(&m).iter().chain(native_scripts(&m).unwrap().iter()) {
             let doc = roxmltree::Document::parse(&file.text).unwrap();
-            for set in doc.descendants().filter(|n| n.has_tag_name("set")) {
+            let ramps =
+                doc.descendants().filter(|n| n.has_tag_name("event") && n.attribute("name") != Some("calm wind"));
+            for set in ramps.flat_map(|e| e.descendants().filter(|n| n.has_tag_name("set"))) {
                 assert_eq!(
                     (set.attribute("action"), set.attribute("tc")),
                     (Some("FG_RAMP"), Some("0.1")),
@@ -249,6 +348,49 @@ mod tests {
             doublet.contains("simulation/sim-time-sec ge 0.999999 <") && doublet.contains("ge 2.999999 <"),
             "{doublet}"
         );
+    }
+
+    #[test]
+    fn a_gust_script_sets_the_gust_velocity_every_frame_from_a_frame_after_the_onset() {
+        let m = AircraftModel::load_named(&Path::new(env!("CARGO_MANIFEST_DIR")).join("aircraft"), "conf1").unwrap();
+        for (direction, axis, sign) in [
+            (GustDirection::Up, "down", -1.0),
+            (GustDirection::Down, "down", 1.0),
+            (GustDirection::Lateral, "east", 1.0),
+        ] {
+            let gust = DesignGust::new(100.0, direction, 1.0, m.flight.altitude_m, m.flight.speed_m_s).unwrap();
+            let text = gust_script(&m, &gust, 1.0, 6.0, "a test");
+            let doc = roxmltree::Document::parse(&text).unwrap();
+            let event = doc.descendants().find(|n| n.has_tag_name("event")).unwrap();
+            assert_eq!(event.attribute("continuous"), Some("true"));
+            let threshold: f64 = event
+                .descendants()
+                .find(|n| n.has_tag_name("condition"))
+                .and_then(|c| c.text())
+                .and_then(|t| t.split_whitespace().last())
+                .unwrap()
+                .parse()
+                .unwrap();
+            assert!((threshold - (1.0 + 1.0 / FRAME_HZ - EVENT_EARLY_S)).abs() < 1e-12, "{threshold}");
+            let sets: Vec<_> = event.descendants().filter(|n| n.has_tag_name("set")).collect();
+            assert_eq!(sets.len(), 1, "{text}");
+            assert_eq!(sets[0].attribute("name"), Some(format!("atmosphere/gust-{axis}-fps").as_str()));
+            let values: Vec<f64> = sets[0]
+                .descendants()
+                .filter(|n| n.has_tag_name("value"))
+                .map(|v| v.text().unwrap().parse().unwrap())
+                .collect();
+            // U_ds / 2 with its sign (ft/s), 1, pi V / H, the onset a frame late, 2 H / V.
+            let expected = [
+                sign * gust.u_ds_tas_m_s / units::M_PER_FT / 2.0,
+                1.0,
+                std::f64::consts::PI / gust.ramp_s,
+                1.0 + 1.0 / FRAME_HZ,
+                2.0 * gust.ramp_s,
+            ];
+            assert_eq!(values, expected, "{text}");
+            assert!(text.contains("<run start=\"0\" end=\"6\""), "{text}");
+        }
     }
 
     #[test]

@@ -94,6 +94,11 @@ pub enum Command {
     Results,
     /// Flies a script rigid, quasi-static and dynamic: three CSVs, a figure and a summary.
     Compare(CompareArgs),
+    /// Runs a campaign: the product of a spec's configurations, levels, dampings, laws and
+    /// disturbances (CS-25 gusts, turbulence seeds, scripts), one lockstep run a case, on this
+    /// machine's cores or a Dask cluster; a Parquet row per case, a summary and figures
+    /// (docs/campaigns.md).
+    Campaign(CampaignArgs),
     /// Flies one script per configuration at several frame rates and replays each: how the
     /// difference from the reference model falls (README, Fidelity).
     Convergence(ConvergenceArgs),
@@ -112,6 +117,9 @@ pub enum Command {
     /// Frames per second of one script flown by JSBSim alone, and through the bridge at the rigid
     /// and the dynamic level (README, Performance).
     Bench(BenchArgs),
+    /// A campaign's frames per second over all its cases with each worker count and transport,
+    /// and the scaling over one worker (README, Performance).
+    BenchCampaign(BenchCampaignArgs),
     /// Aggregate frames per second and reply latency of many sessions on one daemon: lockstep
     /// for each --sessions count, then --paced-sessions at --rate-hz (README, Performance).
     BenchHosts(BenchHostsArgs),
@@ -244,6 +252,52 @@ pub struct CompareArgs {
     /// the figure and the summary set open loop beside closed loop.
     #[arg(long, value_name = "LAW.json")]
     pub control: Option<PathBuf>,
+    #[command(flatten)]
+    pub bridge: fly::BridgeArgs,
+}
+
+/// The arguments of `flexsim campaign`.
+#[derive(clap::Args)]
+pub struct CampaignArgs {
+    /// The campaign file, e.g. campaigns/cs25-gusts.toml (docs/campaigns.md).
+    pub spec: PathBuf,
+    /// Local worker processes (default: the cores). Without --dask only.
+    #[arg(long, value_name = "N", conflicts_with = "dask")]
+    pub workers: Option<usize>,
+    /// An existing dask.distributed scheduler, e.g. tcp://10.0.0.5:8786: its workers fly the
+    /// cases (each needs flexsim: README, Campaigns).
+    #[arg(long, value_name = "ADDRESS")]
+    pub dask: Option<String>,
+    /// Folder for the results (default: runs/campaign-<spec name>/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Keep the cases already finished in --out and run the rest.
+    #[arg(long)]
+    pub resume: bool,
+    /// Check the spec and write --out/plan.json (every case with its script), flying nothing.
+    #[arg(long)]
+    pub plan_only: bool,
+    #[command(flatten)]
+    pub bridge: fly::BridgeArgs,
+}
+
+/// The arguments of `flexsim bench-campaign`.
+#[derive(clap::Args)]
+pub struct BenchCampaignArgs {
+    /// The campaign file, e.g. campaigns/cs25-gusts.toml.
+    pub spec: PathBuf,
+    /// The local worker counts to fly it with; the first is the scaling's base.
+    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    pub workers: Vec<usize>,
+    /// The transports to fly it over.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "inprocess,udp")]
+    pub transports: Vec<fly::Transport>,
+    /// Folder for the runs, one sub-folder each, flown afresh, and bench.json (default:
+    /// runs/bench-campaign-<spec name>/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
     #[command(flatten)]
     pub bridge: fly::BridgeArgs,
 }

@@ -34,7 +34,7 @@ pub struct WaitArgs {
 }
 
 impl WaitArgs {
-    fn name(&self) -> &'static str {
+    pub fn name(&self) -> &'static str {
         self.daemon().name()
     }
 
@@ -215,16 +215,31 @@ impl BridgeSetup {
         }
     }
 
-    /// `python -m flexbridge --root ROOT ARGS...`, its JSON result line.
-    pub fn bridge(&self, args: &[String]) -> Result<serde_json::Value> {
-        let out = Command::new(&self.python)
-            .arg("-m")
+    /// `python -m flexbridge --root ROOT ARGS...` in this process's place (its output, its exit
+    /// status and Ctrl-C are the bridge's); returns only if it could not start.
+    pub fn exec(&self, args: &[String]) -> std::io::Error {
+        use std::io::Write;
+        use std::os::unix::process::CommandExt;
+        let _ = std::io::stdout().flush();
+        self.command(args).exec()
+    }
+
+    fn command(&self, args: &[String]) -> Command {
+        let mut c = Command::new(&self.python);
+        c.arg("-m")
             .arg("flexbridge")
             .arg("--root")
             .arg(&self.root)
             .args(self.idle.bridge())
             .args(args)
-            .env("PYTHONPATH", self.root.join("bridge"))
+            .env("PYTHONPATH", self.root.join("bridge"));
+        c
+    }
+
+    /// `python -m flexbridge --root ROOT ARGS...`, its JSON result line.
+    pub fn bridge(&self, args: &[String]) -> Result<serde_json::Value> {
+        let out = self
+            .command(args)
             .stdin(Stdio::null())
             .stderr(Stdio::inherit())
             .output()

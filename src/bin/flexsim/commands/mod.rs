@@ -9,6 +9,7 @@ use flexsim::model::AircraftModel;
 use crate::args::{Cli, Command};
 
 mod analyses;
+mod campaign;
 mod control;
 mod runs;
 mod serving;
@@ -25,12 +26,14 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Control(c) => control::run(dir, c),
         Command::Results => analyses::results(dir),
         Command::Compare(a) => runs::compare(dir, a),
+        Command::Campaign(a) => campaign::campaign(dir, a),
         Command::Convergence(a) => runs::convergence(dir, a),
         Command::Replay(a) => analyses::replay(dir, a),
         Command::Linearize(a) => analyses::linearize(dir, a),
         Command::Serve(a) => serving::serve(dir, a),
         Command::ServeNative(a) => serving::serve_native(dir, a),
         Command::Bench(a) => tools::bench(dir, a),
+        Command::BenchCampaign(a) => campaign::bench_campaign(dir, a),
         Command::BenchHosts(a) => tools::bench_hosts(dir, a),
         Command::GenAircraft(a) => tools::gen_aircraft(dir, a),
         Command::RigidForces(a) => tools::rigid_forces(dir, a),

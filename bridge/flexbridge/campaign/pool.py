@@ -1,0 +1,137 @@
+"""Where a campaign's cases run: a pool of local worker processes (`--workers N`), or the workers
+of an existing dask.distributed scheduler (`--dask ADDRESS`). Both take the same cases and give
+back the same (case, row, history) as each ends, in the order they end: a case's numbers depend
+on the case alone, never on where or beside what it ran."""
+
+import multiprocessing
+import signal
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Dict, Iterator, List, Optional, Tuple
+
+import pandas as pd
+
+from ..errors import BridgeError
+from .case import Row, factors, run_case
+
+Result = Tuple[dict, Row, Optional[pd.DataFrame]]
+
+# How many times a local pool is rebuilt after a worker process died (JSBSim crashed) before
+# the cases still to run are recorded as failed.
+POOL_REBUILDS = 2
+
+
+def failed_row(case: dict, error: str) -> Row:
+    """The row of a case that never returned: its factors and the error."""
+    row = factors(case)
+    row.update(completed=False, error=error, frames=0, sim_s=0.0, wall_s=0.0)
+    return row
+
+
+def _worker_init() -> None:
+    # Ctrl-C reaches the whole process group: the campaign itself stops the workers, after
+    # keeping every finished case.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Stopped (LocalPool.stop), a worker unwinds its case: a UDP case's `flexsim serve` stops
+    # with it instead of living on.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
+
+
+def _exit_on_sigterm(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
+class LocalPool:
+    """`workers` processes of this machine (spawned: each its own JSBSim and core)."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._executor = self._start()
+
+    def _start(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_worker_init)
+
+    def run(self, cases: List[dict], settings: dict) -> Iterator[Result]:
+        todo = list(cases)
+        rebuilds = 0
+        while todo:
+            running: Dict[Future, dict] = {self._executor.submit(run_case, c, settings): c for c in todo}
+            broken = False
+            while running:
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    case = running.pop(f)
+                    try:
+                        row, history = f.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        continue
+                    todo.remove(case)
+                    yield case, row, history
+            if broken:
+                self._executor.shutdown(wait=False, cancel_futures=True)
+                if rebuilds == POOL_REBUILDS:
+                    for case in todo:
+                        yield case, failed_row(case, "a worker process died running this case or one beside it "
+                                                     f"({POOL_REBUILDS + 1} times): run it alone with --workers 1 "
+                                                     "to see which"), None
+                    return
+                rebuilds += 1
+                self._executor = self._start()
+
+    def stop(self) -> None:
+        """Stops at once: nothing waits for the cases still running."""
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        for child in multiprocessing.active_children():
+            child.terminate()
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=True)
+
+    def describe(self) -> str:
+        return f"{self.workers} local worker{'s' if self.workers != 1 else ''}"
+
+
+class DaskPool:
+    """The workers of the dask.distributed scheduler at `address`. A worker that dies takes its
+    cases with it; the scheduler runs them again on another (a case that kills three workers is
+    recorded as failed, Dask's KilledWorker)."""
+
+    def __init__(self, address: str, timeout_s: float = 10.0) -> None:
+        try:
+            from distributed import Client
+        except ImportError as e:
+            raise BridgeError(f"--dask needs dask.distributed in this Python ({e}): `make venv` "
+                              f"installs it (bridge/requirements.txt)") from e
+        self.address = address
+        try:
+            self.client = Client(address, timeout=f"{timeout_s}s")
+        except (OSError, TimeoutError, ValueError) as e:
+            raise BridgeError(f"--dask {address}: no Dask scheduler answers there ({e}): start one "
+                              f"(`dask scheduler`, README Campaigns) and give the address it prints, or "
+                              f"drop --dask to run on this machine's cores") from e
+
+    def run(self, cases: List[dict], settings: dict) -> Iterator[Result]:
+        from distributed import as_completed
+        futures = {self.client.submit(run_case, c, settings, pure=False): c for c in cases}
+        self._futures = list(futures)
+        for f in as_completed(futures):
+            case = futures[f]
+            try:
+                row, history = f.result()
+            except Exception as e:  # KilledWorker, a worker without flexbridge: the case's error
+                row, history = failed_row(case, f"on the Dask cluster: {type(e).__name__}: {e}"), None
+            f.release()
+            yield case, row, history
+
+    def stop(self) -> None:
+        self.client.cancel(getattr(self, "_futures", []))
+        self.client.close()
+
+    def close(self) -> None:
+        self.client.close()
+
+    def describe(self) -> str:
+        workers = len(self.client.scheduler_info().get("workers", {}))
+        return f"the Dask scheduler at {self.address} ({workers} worker{'s' if workers != 1 else ''})"

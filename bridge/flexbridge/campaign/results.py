@@ -1,0 +1,70 @@
+"""A campaign's results on disk, in its folder DIR: one Parquet file a case (cases/<id>.parquet,
+written whole by a rename as the case ends, so a stopped campaign keeps every finished case),
+the kept histories (histories/<id>.parquet), and results.parquet, every row of the plan's cases
+in plan order (pandas and polars read both the folder and the file)."""
+
+import hashlib
+import json
+import os
+from typing import Dict, List, Optional
+
+import pandas as pd
+
+from .case import Row
+
+
+def case_hash(case: dict) -> str:
+    """What identifies a case's numbers: its plan entry, every field (the script's text
+    included), so that --resume reuses a row only for the very same case."""
+    return hashlib.sha256(json.dumps(case, sort_keys=True).encode()).hexdigest()
+
+
+def _write(frame: pd.DataFrame, path: str) -> None:
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = path + ".part"
+    frame.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def write_case(out_dir: str, row: Row, history: Optional[pd.DataFrame]) -> None:
+    """The case's history first, then its row: a row on disk means the case is whole."""
+    if history is not None:
+        _write(history, os.path.join(out_dir, "histories", f"{row['id']}.parquet"))
+    _write(pd.DataFrame([row]), os.path.join(out_dir, "cases", f"{row['id']}.parquet"))
+
+
+def finished(out_dir: str) -> Dict[str, str]:
+    """The cases in DIR already: id -> the hash of the case it was. A file that does not read
+    (a copy cut short by hand) is not a finished case."""
+    folder = os.path.join(out_dir, "cases")
+    done: Dict[str, str] = {}
+    if not os.path.isdir(folder):
+        return done
+    for name in sorted(os.listdir(folder)):
+        if not name.endswith(".parquet"):
+            continue
+        try:
+            row = pd.read_parquet(os.path.join(folder, name), columns=["id", "case_hash"])
+        except Exception:
+            continue
+        if len(row):
+            done[str(row["id"].iloc[0])] = str(row["case_hash"].iloc[0])
+    return done
+
+
+def gather(out_dir: str, cases: List[dict]) -> pd.DataFrame:
+    """Every row of `cases` that DIR holds, in plan order, as results.parquet (written)."""
+    frames = []
+    for case in cases:
+        path = os.path.join(out_dir, "cases", f"{case['id']}.parquet")
+        if os.path.exists(path):
+            frames.append(pd.read_parquet(path))
+    table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+    _write(table, os.path.join(out_dir, "results.parquet"))
+    return table
+
+
+def history(out_dir: str, case_id: str) -> Optional[pd.DataFrame]:
+    """A kept history, or None."""
+    path = os.path.join(out_dir, "histories", f"{case_id}.parquet")
+    return pd.read_parquet(path) if os.path.exists(path) else None

@@ -1,0 +1,111 @@
+"""A campaign from its folder's plan.json (`flexsim campaign` writes it): the cases not already
+finished flown on a pool, each case's row written as it ends, a bar over the cases, then
+results.parquet, the summary and the figures. Ctrl-C stops at once, every finished case kept;
+`--resume` then runs the rest."""
+
+import json
+import os
+import sys
+import time
+from typing import Optional, TextIO
+
+from ..errors import BridgeError
+from . import report, results
+from .pool import DaskPool, LocalPool
+
+
+def default_workers() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def load_plan(out_dir: str) -> dict:
+    path = os.path.join(out_dir, "plan.json")
+    try:
+        with open(path) as f:
+            plan = json.load(f)
+    except (OSError, ValueError) as e:
+        raise BridgeError(f"no campaign plan at {path} ({e}): run `flexsim campaign SPEC.toml --out "
+                          f"{out_dir}`, which writes it") from e
+    if not isinstance(plan.get("cases"), list):
+        raise BridgeError(f"{path} has no list of cases: write it again with `flexsim campaign`")
+    return plan
+
+
+def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[str] = None,
+                 resume: bool = False, stream: TextIO = sys.stderr) -> dict:
+    """Flies the plan in `out_dir` and writes its results there; what it did (campaign.json).
+    Raises BridgeError before any case runs when the folder holds finished cases and `resume`
+    is not given, or the Dask scheduler does not answer; KeyboardInterrupt after stopping."""
+    plan = load_plan(out_dir)
+    cases = plan["cases"]
+    settings = {k: plan.get(k) for k in ("root", "transport", "cache_tolerance", "cached_flows", "histories", "idle")}
+    hashes = {c["id"]: results.case_hash(c) for c in cases}
+    done = results.finished(out_dir)
+    kept = [c for c in cases if done.get(c["id"]) == hashes[c["id"]]]
+    if done and not resume:
+        raise BridgeError(f"{out_dir} holds {len(done)} finished case(s) already: give --resume to keep "
+                          f"them and run the rest, or another --out")
+    todo = [c for c in cases if done.get(c["id"]) != hashes[c["id"]]]
+    pool = DaskPool(dask) if dask else LocalPool(workers or default_workers())
+    where = pool.describe()
+    print(f"flexsim campaign: {len(cases)} cases, {len(kept)} kept from before, {len(todo)} to fly "
+          f"on {where}", file=stream, flush=True)
+    bar = _bar(len(cases), len(kept), stream)
+    started, frames, failed = time.perf_counter(), 0, 0
+    try:
+        for case, row, history in pool.run(todo, settings):
+            row["case_hash"] = hashes[case["id"]]
+            results.write_case(out_dir, row, history)
+            frames += int(row["frames"])
+            if not row["completed"]:
+                failed += 1
+                _note(bar, stream, f"flexsim campaign: case {case['id']} failed: {row['error']}")
+            if bar is not None:
+                bar.update(1)
+    except KeyboardInterrupt:
+        pool.stop()
+        if bar is not None:
+            bar.close()
+        held = len(results.finished(out_dir))
+        print(f"\nflexsim campaign: stopped; {held} of {len(cases)} cases are kept in {out_dir}: "
+              f"`flexsim campaign SPEC --out {out_dir} --resume` runs the rest", file=stream, flush=True)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    wall_s = time.perf_counter() - started
+    pool.close()
+    table = results.gather(out_dir, cases)
+    summary = {"cases": len(cases), "flown": len(todo), "kept": len(kept), "failed": failed,
+               "where": where, "transport": settings["transport"],
+               "workers": None if dask else (workers or default_workers()), "dask": dask,
+               "frames": frames, "wall_s": wall_s, "frames_per_s": frames / wall_s if wall_s > 0 and frames else None}
+    files = report.write(out_dir, plan, table, summary)
+    summary.update(files)
+    with open(os.path.join(out_dir, "campaign.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+        f.write("\n")
+    return summary
+
+
+def _bar(total: int, initial: int, stream: TextIO):
+    """A bar over the cases on a terminal (tqdm), None elsewhere."""
+    try:
+        tty = stream.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    if not tty:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, initial=initial, unit="case", file=stream, dynamic_ncols=True)
+
+
+def _note(bar, stream: TextIO, text: str) -> None:
+    if bar is not None:
+        bar.write(text, file=stream)
+    else:
+        print(text, file=stream, flush=True)

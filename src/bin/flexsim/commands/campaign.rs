@@ -1,0 +1,247 @@
+//! `flexsim campaign SPEC.toml`: every file the spec names read and checked, its cases planned
+//! (`flexsim::campaign`) and written to DIR/plan.json, then the Python bridge's campaign runner
+//! (flexbridge.campaign) in this process's place: it flies the cases and writes the results.
+
+use std::collections::BTreeMap;
+use std::net::{TcpStream, ToSocketAddrs};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+
+use flexsim::campaign::plan::{self, Case, Resolved};
+use flexsim::campaign::spec::{NO_LAW, Spec, for_conf};
+use flexsim::campaign::theory::Prediction;
+use flexsim::control::actuator::Actuators;
+use flexsim::model::AircraftModel;
+
+use super::control::law_for;
+use crate::args::{BenchCampaignArgs, CampaignArgs};
+use crate::fly;
+
+/// How long a Dask scheduler has to accept a connection before the campaign says nobody answers.
+const DASK_CONNECT: Duration = Duration::from_secs(5);
+
+pub fn campaign(dir: PathBuf, a: CampaignArgs) -> Result<()> {
+    let CampaignArgs { spec: spec_path, workers, dask, out, resume, plan_only, bridge } = a;
+    let bridge = fly::BridgeSetup::find(&dir, bridge)?;
+    let prepared = Prepared::read(&dir, &bridge.root, &spec_path)?;
+    if let Some(address) = dask.as_deref().filter(|_| !plan_only) {
+        check_dask(address)?;
+    }
+    if workers == Some(0) {
+        bail!("--workers 0: give at least one worker process (default: the cores)");
+    }
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("campaign-{}", prepared.stem)));
+    let (out, plan_file) = prepared.write(&out, &bridge, bridge.transport())?;
+    if plan_only {
+        println!("flexsim campaign: {} cases planned in {}", prepared.cases.len(), plan_file.display());
+        return Ok(());
+    }
+    let mut args = vec!["campaign".to_string(), out.display().to_string()];
+    match (&dask, workers) {
+        (Some(address), _) => args.extend(["--dask".to_string(), address.clone()]),
+        (None, Some(n)) => args.extend(["--workers".to_string(), n.to_string()]),
+        (None, None) => {}
+    }
+    if resume {
+        args.push("--resume".into());
+    }
+    Err(bridge.exec(&args)).context("the campaign runner could not start")
+}
+
+/// `flexsim bench-campaign SPEC`: the whole campaign flown afresh for every transport and worker
+/// count; its frames per second and the scaling over one worker (README, Performance).
+pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
+    let BenchCampaignArgs { spec: spec_path, workers, transports, out, json, bridge } = a;
+    let bridge = fly::BridgeSetup::find(&dir, bridge)?;
+    let prepared = Prepared::read(&dir, &bridge.root, &spec_path)?;
+    if workers.contains(&0) {
+        bail!("--workers has 0: give worker counts of 1 or more, e.g. 1,2");
+    }
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("bench-campaign-{}", prepared.stem)));
+    let mut rows = Vec::new();
+    for &transport in &transports {
+        let mut one = None;
+        for &n in &workers {
+            let folder = out.join(format!("{}-{n}w", transport.name()));
+            if folder.exists() {
+                std::fs::remove_dir_all(&folder).with_context(|| format!("clearing {}", folder.display()))?;
+            }
+            let (folder, _) = prepared.write(&folder, &bridge, transport)?;
+            let r = bridge.bridge(&[
+                "campaign".to_string(),
+                folder.display().to_string(),
+                "--workers".into(),
+                n.to_string(),
+            ])?;
+            let fps = r["frames_per_s"].as_f64().context("the campaign reported no frames per second")?;
+            let base = *one.get_or_insert(fps);
+            rows.push(serde_json::json!({
+                "transport": transport.name(), "workers": n, "cases": r["cases"], "failed": r["failed"],
+                "frames": r["frames"], "wall_s": r["wall_s"], "frames_per_s": fps, "scaling": fps / base,
+            }));
+        }
+    }
+    let report = serde_json::json!({ "spec": spec_path, "cores": std::thread::available_parallelism().map_or(1, |n| n.get()), "runs": rows });
+    std::fs::write(out.join("bench.json"), serde_json::to_string_pretty(&report)? + "\n")?;
+    if json {
+        return super::print_json(&report);
+    }
+    println!(
+        "| transport | workers | cases | frames | wall (s) | frames/s | over 1 worker |\n|---|---:|---:|---:|---:|---:|---:|"
+    );
+    for r in &rows {
+        println!(
+            "| {} | {} | {} | {} | {:.1} | {:.0} | {:.2} |",
+            r["transport"].as_str().unwrap_or("?"),
+            r["workers"],
+            r["cases"],
+            r["frames"],
+            r["wall_s"].as_f64().unwrap_or(f64::NAN),
+            r["frames_per_s"].as_f64().unwrap_or(f64::NAN),
+            r["scaling"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    Ok(())
+}
+
+/// A campaign file read, checked and planned: its cases and the turbulence predictions.
+struct Prepared {
+    spec_path: PathBuf,
+    spec: Spec,
+    stem: String,
+    cases: Vec<Case>,
+    theory: Vec<Prediction>,
+}
+
+impl Prepared {
+    fn read(dir: &Path, root: &Path, spec_path: &Path) -> Result<Prepared> {
+        let text = std::fs::read_to_string(spec_path).with_context(|| {
+            format!("no campaign file at {}: give its path (e.g. campaigns/smoke.toml)", spec_path.display())
+        })?;
+        let what = || format!("the campaign file {}", spec_path.display());
+        let spec = Spec::parse(&text).with_context(what)?;
+        let (cases, models) = plan_cases(dir, root, &spec).with_context(what)?;
+        let theory = flexsim::campaign::theory::predictions(&cases, &models)
+            .context("predicting the turbulence cases' RMS from the linear model")?;
+        let stem = spec_path.file_stem().map_or_else(|| "campaign".into(), |s| s.to_string_lossy().into_owned());
+        Ok(Prepared { spec_path: spec_path.to_path_buf(), spec, stem, cases, theory })
+    }
+    /// `out`/plan.json for flying over `transport` (the folder made); the folder, absolute, and the file.
+    fn write(&self, out: &Path, bridge: &fly::BridgeSetup, transport: fly::Transport) -> Result<(PathBuf, PathBuf)> {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        let out = out.canonicalize()?;
+        let plan = serde_json::json!({
+            "spec": std::path::absolute(&self.spec_path)?,
+            "title": if self.spec.title.is_empty() { self.stem.clone() } else { self.spec.title.clone() },
+            "root": bridge.root,
+            "transport": transport.name(),
+            "cache_tolerance": bridge.cache.relative_flow,
+            "cached_flows": bridge.cache.flows,
+            "histories": self.spec.histories,
+            "idle": { "strategy": bridge.idle.name(), "spin_us": bridge.idle.spin_us },
+            "theory": self.theory,
+            "cases": self.cases,
+        });
+        let plan_file = out.join("plan.json");
+        std::fs::write(&plan_file, serde_json::to_string_pretty(&plan)? + "\n")
+            .with_context(|| format!("writing {}", plan_file.display()))?;
+        Ok((out, plan_file))
+    }
+}
+
+/// The spec's cases, every file it names read and checked first: each configuration loaded,
+/// each script read (relative paths from the flexsim root) and flying its configuration, each
+/// law checked against its configuration and its script's frame time.
+fn plan_cases(dir: &Path, root: &Path, spec: &Spec) -> Result<(Vec<Case>, BTreeMap<String, AircraftModel>)> {
+    let mut models = BTreeMap::new();
+    for conf in &spec.confs {
+        let m = AircraftModel::load_named(dir, conf).map_err(|e| {
+            anyhow::anyhow!(
+                "`confs` has {conf:?}, which {} cannot load ({e}): the configurations are {}",
+                dir.display(),
+                configurations(dir)
+            )
+        })?;
+        models.insert(conf.clone(), m);
+    }
+    let mut scripts = BTreeMap::new();
+    let named = spec
+        .turbulence
+        .iter()
+        .map(|t| ("turbulence.script", t.script.clone()))
+        .chain(spec.scripts.iter().flat_map(|s| s.files.iter().map(|f| ("scripts.files", f.clone()))));
+    for (entry, path) in named {
+        for conf in &spec.confs {
+            let resolved = for_conf(&path, conf);
+            let file = root.join(&resolved);
+            let text = std::fs::read_to_string(&file).map_err(|e| {
+                anyhow::anyhow!(
+                    "`{entry}` {path:?} is {} for {conf}, which cannot be read ({e}): paths are from the flexsim root \
+                     {}; fix the path (with {{conf}} where the configuration's name goes)",
+                    file.display(),
+                    root.display()
+                )
+            })?;
+            let flies = fly::script_aircraft(&file)?;
+            if flies != *conf {
+                bail!(
+                    "`{entry}` {path:?} is {} for {conf}, but that script flies {flies}: write {{conf}} in the path \
+                     where the configuration's name goes",
+                    file.display()
+                );
+            }
+            scripts.insert(resolved, text);
+        }
+    }
+    let mut laws = BTreeMap::new();
+    let actuators = if spec.laws.iter().any(|l| l != NO_LAW) { Some(Actuators::load(dir)?) } else { None };
+    for law in spec.laws.iter().filter(|l| l.as_str() != NO_LAW) {
+        for (conf, m) in &models {
+            let resolved = for_conf(law, conf);
+            let file = root.join(&resolved);
+            let checked = law_for(actuators.as_ref().expect("loaded for a law"), &file, Some(m), Some(1.0 / 120.0))
+                .with_context(|| format!("`laws` has {law:?}, which is {} for {conf}", file.display()))?;
+            drop(checked);
+            laws.insert(resolved, file.canonicalize()?);
+        }
+    }
+    let cases = plan::cases(spec, &Resolved { models: &models, scripts: &scripts, laws: &laws })?;
+    Ok((cases, models))
+}
+
+/// The configurations in the aircraft folder (those with a flex-model.toml).
+fn configurations(dir: &Path) -> String {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.path().join("flex-model.toml").is_file())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    if names.is_empty() { "none (is this the flexsim root?)".to_string() } else { names.join(", ") }
+}
+
+/// A scheduler answers at `address` (tcp://HOST:PORT), or the campaign stops before any case.
+fn check_dask(address: &str) -> Result<()> {
+    let hostport = address.strip_prefix("tcp://").unwrap_or(address);
+    let fix = "start a scheduler (`dask scheduler`, README Campaigns) and give the address it prints, or drop --dask \
+               to run on this machine's cores";
+    let addrs: Vec<_> = hostport
+        .to_socket_addrs()
+        .map_err(|e| anyhow::anyhow!("--dask {address}: not an address of the form tcp://HOST:PORT ({e}): {fix}"))?
+        .collect();
+    let mut last = None;
+    for a in &addrs {
+        match TcpStream::connect_timeout(a, DASK_CONNECT) {
+            Ok(_) => return Ok(()),
+            Err(e) => last = Some(e),
+        }
+    }
+    match last {
+        Some(e) => bail!("--dask {address}: nobody answers there ({e}): {fix}"),
+        None => bail!("--dask {address}: the name resolves to no address: {fix}"),
+    }
+}
