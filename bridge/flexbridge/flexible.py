@@ -20,14 +20,14 @@ import math
 import os
 import shutil
 import subprocess
-from typing import TYPE_CHECKING, Any, List, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Callable, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 from . import wire
 from .aircraft import SURFACES, Aircraft
 from .client import ClientOptions, Session
 from .errors import BridgeError
 from .lockstep import Lockstep, set_up
-from .record import open_csv
+from .record import csv_header, open_csv
 from .transport import TRANSPORTS, CoreOptions, connect
 from .watch import DEFAULT_ETA_BOUND, EtaWatch
 
@@ -60,7 +60,9 @@ class Flexible:
     `flexsim_bin`, $FLEXSIM_BIN, on PATH, or the repository's target/release). `control`: a
     control law file (`flexsim control design`) the session runs, its commands added to the
     surfaces; with `daemon=`, True runs that daemon's own --control law. `record`: a CSV time
-    history of every frame (`flexsim fly --out`'s columns). `eta_bound`: warn once when a |eta_i|
+    history of every frame (`flexsim fly --out`'s columns); `rows`, instead, a function given each
+    frame's values in those columns (`columns`) as a tuple, unformatted (a campaign's histories).
+    `eta_bound`: warn once when a |eta_i|
     first passes it (None: never). `cache_tolerance`, `cached_flows`: the transition cache, as
     `flexsim fly --cache-tolerance --cached-flows`. `options`: the UDP client's resend, timeout
     and idle settings (a daemon started here waits the same way).
@@ -76,7 +78,8 @@ class Flexible:
                  daemon: Optional[Tuple[str, int]] = None, control: Union[PathLike, bool, None] = None,
                  record: Optional[PathLike] = None, eta_bound: Optional[float] = DEFAULT_ETA_BOUND,
                  cache_tolerance: Optional[float] = None, cached_flows: Optional[int] = None,
-                 options: ClientOptions = ClientOptions(), flexsim_bin: Optional[PathLike] = None) -> None:
+                 options: ClientOptions = ClientOptions(), flexsim_bin: Optional[PathLike] = None,
+                 rows: Optional[Callable[[tuple], None]] = None) -> None:
         self._closed = True  # until the session is open: close() then has nothing to undo
         self._serve: Optional[subprocess.Popen] = None
         self._client: Optional[Session] = None
@@ -85,6 +88,8 @@ class Flexible:
             raise BridgeError(f"level {level!r}: expected one of {', '.join(wire.LEVELS)}")
         if transport not in TRANSPORTS:
             raise BridgeError(f"transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
+        if record is not None and rows is not None:
+            raise BridgeError("give record= (a CSV) or rows= (each frame's values), not both")
         if daemon is not None and transport != "udp":
             raise BridgeError("daemon=(host, port) is a UDP daemon's address: give transport=\"udp\"")
         zeta = _dampings(damping)
@@ -116,7 +121,8 @@ class Flexible:
             raise
         self.fdm, self._plane, self._watch = fdm, plane, watch
         self.conf, self.level, self.transport, self.n_modes = name, level, transport, n_modes
-        self._frame, self._flush = self._loop.frame_function(self._out, watch)
+        self.columns: List[str] = csv_header(n_modes, law_flag)
+        self._frame, self._flush = self._loop.frame_function(self._out, watch, rows)
         self._closed = False
 
     def _check_open(self) -> None:

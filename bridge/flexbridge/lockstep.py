@@ -24,7 +24,7 @@ from .client import ClientOptions, DaemonError, Session
 from .errors import BridgeError, RunStopped
 from .fdm import load_fdm, script_end_s
 from .progress import Progress
-from .record import control_text, open_csv, row_text
+from .record import control_text, control_values, open_csv, row_text, row_values
 from .transport import CoreOptions, connect
 from .trim import TRIM_FULL, TRIM_NONE, trim_jsbsim
 from .watch import DEFAULT_ETA_BOUND, EtaWatch
@@ -69,12 +69,15 @@ class Lockstep:
         self.result["trim_iterations"] += iterations
         return iterations
 
-    def frame_function(self, out: Optional[TextIO], watch: EtaWatch) -> Tuple[Callable[[int], bool],
-                                                                             Callable[[], None]]:
+    def frame_function(self, out: Optional[TextIO], watch: EtaWatch,
+                       rows: Optional[Callable[[tuple], None]] = None) -> Tuple[Callable[[int], bool],
+                                                                                Callable[[], None]]:
         """(frame, flush): `frame(seq)` flies frame `seq` and returns what `fdm.run()` did (False
-        once the script has ended); `flush()` writes the CSV line still pending. Everything a
-        frame uses is a local name of the closure: at JSBSim's 10 us a frame, each attribute
-        lookup saved is measurable."""
+        once the script has ended); `flush()` writes the CSV line still pending. With `rows`
+        (lockstep runs only), each frame's values in the CSV's columns go to it instead, as a
+        tuple: what the line would hold, without the 45 us of formatting. Everything a frame uses
+        is a local name of the closure: at JSBSim's 10 us a frame, each attribute lookup saved
+        is measurable."""
         plane, client, last = self.plane, self.client, self.last
         now_s = plane.time.get_double_value
         clear_trim = plane.trim_completed.set_double_value
@@ -95,7 +98,12 @@ class Lockstep:
             if pending is None:
                 return
             (sent, reads, reply, acts), pending = pending, None
-            line = line_of(sent if values else step_state(sent), reads, reply)
+            state = sent if values else step_state(sent)
+            if rows is not None:
+                row = row_values(state, reads, reply)
+                rows(row if acts is None else row + control_values(reply, acts))
+                return
+            line = line_of(state, reads, reply)
             out.write(line if acts is None else line[:-2] + control_text(reply, acts) + "\r\n")
 
         step = client.step_datagram if client is not None else None
@@ -119,7 +127,7 @@ class Lockstep:
                 last[0] = reply
             else:
                 reply = NO_REPLY
-            if out is not None:
+            if out is not None or rows is not None:
                 if step is not None:
                     pending = (sent, row_reads(), reply, actuator_reads() if control else None)
                 else:

@@ -34,30 +34,37 @@ def open_csv(path: str, n_modes: int, control: bool = False) -> TextIO:
     return out
 
 
-def _row_text() -> Callable[[Sequence[float], Sequence[float], tuple], str]:
-    """row_text, with everything it uses a local of the closure: it runs once a frame."""
+def _row_values() -> Callable[[Sequence[float], Sequence[float], tuple], tuple]:
+    """row_values, with everything it uses a local of the closure: it runs once a frame."""
     at_time, rates_to_nz, at_throttle = READ_TIME, READ_RATES_TO_NZ, READ_THROTTLE
     at_v, at_alpha, at_beta, surfaces = wire.STATE_V, wire.STATE_ALPHA, wire.STATE_BETA, wire.STATE_SURFACES
     loads_now, eta_of, eta_dot_of = wire.REPLY_LOADS, wire.reply_eta, wire.reply_eta_dot
-    text = repr
 
-    def row_text(state: Sequence[float], reads: Sequence[float], reply: tuple) -> str:
-        """The CSV line of a frame (csv_header's columns): `state` as sent (wire order, STATE_*),
+    def row_values(state: Sequence[float], reads: Sequence[float], reply: tuple) -> tuple:
+        """A frame's values in csv_header's columns: `state` as sent (wire order, STATE_*),
         `reads` from Aircraft.row_reads (aircraft.ROW_READS), `reply` flat (wire.REPLY_*): the
-        modal state and the loads at the frame's time. Exactly the bytes csv.writer wrote for
-        these floats (each is its repr, none needs quoting), without its per-field checks; the
-        reprs still cost some 45 us a line."""
-        return ",".join(map(text, (
-            reads[at_time], state[at_v], state[at_alpha], state[at_beta], *reads[rates_to_nz],
-            *state[surfaces], reads[at_throttle], *eta_of(reply), *eta_dot_of(reply),
-            *reply[loads_now]))) + "\r\n"
+        modal state and the loads at the frame's time."""
+        return (reads[at_time], state[at_v], state[at_alpha], state[at_beta], *reads[rates_to_nz],
+                *state[surfaces], reads[at_throttle], *eta_of(reply), *eta_dot_of(reply), *reply[loads_now])
 
-    return row_text
+    return row_values
 
 
-row_text = _row_text()
+row_values = _row_values()
+
+
+def row_text(state: Sequence[float], reads: Sequence[float], reply: tuple) -> str:
+    """The CSV line of a frame: row_values, each its repr. Exactly the bytes csv.writer wrote for
+    these floats (none needs quoting), without its per-field checks; the reprs still cost some
+    45 us a line."""
+    return ",".join(map(repr, row_values(state, reads, reply))) + "\r\n"
+
+
+def control_values(reply: tuple, actuators: Sequence[float]) -> tuple:
+    """What a frame's row gains with a control law, in control_columns' order."""
+    return (*wire.reply_commands(reply), *actuators)
 
 
 def control_text(reply: tuple, actuators: Sequence[float]) -> str:
     """What a frame's CSV line gains with a control law (control_columns), with its leading comma."""
-    return "," + ",".join(map(repr, (*wire.reply_commands(reply), *actuators)))
+    return "," + ",".join(map(repr, control_values(reply, actuators)))

@@ -341,3 +341,33 @@ def test_the_turbulence_monte_carlo_agrees_with_the_linear_model_within_ten_perc
             measured, se = monte_carlo_rms(runs[f"{name}_rms"].to_numpy())
             assert abs(measured / t[key] - 1) < 0.10, (t["conf"], t["level"], name, measured, se, t[key])
             assert f"{t[key]:.4g}" in p.stdout and f"{measured:.4g} ± {se:.2g}" in p.stdout, p.stdout
+
+
+def test_bench_campaign_flies_every_count_and_transport_afresh(flexsim_bin, tmp_path):
+    spec = write_spec(tmp_path, 'confs = ["conf1"]\nlevels = ["dynamic"]\n[gusts]\ngradients_ft = [30, 350]\n'
+                                'directions = ["up"]\nafter_s = 0.5\n')
+    out = tmp_path / "bench"
+    p = subprocess.run([flexsim_bin, "bench-campaign", spec, "--workers", "1,2", "--transports", "inprocess,udp",
+                        "--repeat", "1", "--out", str(out), "--json"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=HANG_S)
+    assert p.returncode == 0, p.stderr
+    report = json.loads(p.stdout)
+    assert report == json.loads((out / "bench.json").read_text())
+    assert [(r["transport"], r["workers"]) for r in report["runs"]] == [
+        ("inprocess", 1), ("inprocess", 2), ("udp", 1), ("udp", 2)]
+    for r in report["runs"]:
+        # Every case of every round flown: 2 gusts of 1.5 s at 120 Hz, 181 frames each; no speed asserted.
+        assert (r["cases"], r["failed"], r["frames"], len(r["frames_per_s_rounds"])) == (2, 0, 362, 1)
+    refused = subprocess.run([flexsim_bin, "bench-campaign", spec, "--workers", "0,1"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=HANG_S)
+    assert refused.returncode == 1 and "--workers has 0" in refused.stderr
+
+
+def test_a_flexible_takes_a_csv_or_rows_not_both(tmp_path):
+    from flexbridge import Flexible
+    from flexbridge.errors import BridgeError
+    from flexbridge.fdm import load_fdm
+    fdm = load_fdm(ROOT, "scripts/conf1_cruise.xml", None)
+    with pytest.raises(BridgeError, match="not both"):
+        Flexible(fdm, record=tmp_path / "x.csv", rows=[].append)
+    assert not (tmp_path / "x.csv").exists()

@@ -67,6 +67,8 @@ pub enum PlanError {
     Script(String),
     #[error("the control law {0} was not checked")]
     Law(String),
+    #[error("`dampings` has {value:?}: {message}")]
+    DampingText { value: String, message: String },
     #[error("`dampings` has {value:?} for {conf}: {source}")]
     Damping { conf: String, value: String, source: AnalysisError },
     #[error("a gust for {conf}: {source}")]
@@ -88,14 +90,16 @@ pub fn cases(spec: &Spec, files: &Resolved) -> Result<Vec<Case>, PlanError> {
         let disturbances = disturbances(spec, m, files)?;
         for level in spec.levels() {
             for damping in &spec.dampings {
-                let zeta = match damping.parse::<DampingChoice>() {
-                    Ok(DampingChoice::Stable) => Vec::new(),
-                    Ok(choice) => choice.resolve(m).map_err(|source| PlanError::Damping {
+                let choice = damping
+                    .parse::<DampingChoice>()
+                    .map_err(|message| PlanError::DampingText { value: damping.clone(), message })?;
+                let zeta = match choice {
+                    DampingChoice::Stable => Vec::new(),
+                    choice => choice.resolve(m).map_err(|source| PlanError::Damping {
                         conf: conf.clone(),
                         value: damping.clone(),
                         source,
                     })?,
-                    Err(_) => unreachable!("Spec::parse checked every damping"),
                 };
                 let damping_tag = damping_tag(spec, damping);
                 for law in &spec.laws {

@@ -20,7 +20,7 @@ use crate::study::gust::{DesignGust, GustDirection};
 use crate::units;
 
 /// JSBSim's default rate, and the frame rate of every script.
-const FRAME_HZ: f64 = 120.0;
+pub const FRAME_HZ: f64 = 120.0;
 
 /// Every time condition fires this much before its time. JSBSim's clock adds dt every frame, so
 /// at frame 120 of a 1/120 s run `simulation/sim-time-sec` is 0.9999999999999989 and `ge 1`

@@ -83,7 +83,8 @@ def run_case(case: dict, settings: dict) -> Tuple[Row, Optional[pd.DataFrame]]:
         script = os.path.join(tmp, f"{case['id']}.xml")
         with open(script, "w") as f:
             f.write(case["script_text"])
-        csv = os.path.join(tmp, "history.csv")
+        frames: List[tuple] = []
+        columns: List[str] = []
         try:
             seed = {} if case["seed"] is None else {"simulation/randomseed": float(case["seed"])}
             fdm = load_fdm(root, script, None, properties=seed)
@@ -91,9 +92,10 @@ def run_case(case: dict, settings: dict) -> Tuple[Row, Optional[pd.DataFrame]]:
             if law is not None and not os.path.isabs(law):
                 law = os.path.join(root, law)
             with Flexible(fdm, conf=case["conf"], level=case["level"], damping=case["zeta"] or None,
-                          transport=settings["transport"], control=law, record=csv, eta_bound=None,
+                          transport=settings["transport"], control=law, rows=frames.append, eta_bound=None,
                           cache_tolerance=settings.get("cache_tolerance"),
                           cached_flows=settings.get("cached_flows"), options=_options(settings)) as flex:
+                columns = flex.columns
                 now_s = fdm.get_property_manager().get_node("simulation/sim-time-sec", False).get_double_value
                 end_s = math.inf if case["end_s"] is None else case["end_s"] - 1e-9
                 try:
@@ -106,8 +108,8 @@ def run_case(case: dict, settings: dict) -> Tuple[Row, Optional[pd.DataFrame]]:
             row["error"] = str(e)
         except Exception as e:  # JSBSim's own exceptions, a bad file: recorded, the campaign goes on
             row["error"] = f"{type(e).__name__}: {e}"
-        if os.path.exists(csv):
-            history = pd.read_csv(csv)
+        if columns:
+            history = pd.DataFrame(frames, columns=columns)
     row["wall_s"] = time.perf_counter() - started
     if history is not None and len(history):
         row["sim_s"] = float(history["time_s"].iloc[-1])

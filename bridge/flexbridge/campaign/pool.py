@@ -105,6 +105,7 @@ class DaskPool:
             raise BridgeError(f"--dask needs dask.distributed in this Python ({e}): `make venv` "
                               f"installs it (bridge/requirements.txt)") from e
         self.address = address
+        self._futures: List = []
         try:
             self.client = Client(address, timeout=f"{timeout_s}s")
         except (OSError, TimeoutError, ValueError) as e:
@@ -126,7 +127,7 @@ class DaskPool:
             yield case, row, history
 
     def stop(self) -> None:
-        self.client.cancel(getattr(self, "_futures", []))
+        self.client.cancel(self._futures)
         self.client.close()
 
     def close(self) -> None:

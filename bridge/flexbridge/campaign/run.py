@@ -70,6 +70,7 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
         pool.stop()
         if bar is not None:
             bar.close()
+            bar = None
         held = len(results.finished(out_dir))
         print(f"\nflexsim campaign: stopped; {held} of {len(cases)} cases are kept in {out_dir}: "
               f"`flexsim campaign SPEC --out {out_dir} --resume` runs the rest", file=stream, flush=True)

@@ -292,6 +292,9 @@ pub struct BenchCampaignArgs {
     /// The transports to fly it over.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "inprocess,udp")]
     pub transports: Vec<fly::Transport>,
+    /// Rounds, each through every transport and worker count in turn; the medians are reported.
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
     /// Folder for the runs, one sub-folder each, flown afresh, and bench.json (default:
     /// runs/bench-campaign-<spec name>/).
     #[arg(long)]

@@ -53,53 +53,81 @@ pub fn campaign(dir: PathBuf, a: CampaignArgs) -> Result<()> {
 /// `flexsim bench-campaign SPEC`: the whole campaign flown afresh for every transport and worker
 /// count; its frames per second and the scaling over one worker (README, Performance).
 pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
-    let BenchCampaignArgs { spec: spec_path, workers, transports, out, json, bridge } = a;
+    let BenchCampaignArgs { spec: spec_path, workers, transports, repeat, out, json, bridge } = a;
     let bridge = fly::BridgeSetup::find(&dir, bridge)?;
     let prepared = Prepared::read(&dir, &bridge.root, &spec_path)?;
-    if workers.contains(&0) {
-        bail!("--workers has 0: give worker counts of 1 or more, e.g. 1,2");
+    if workers.contains(&0) || repeat == 0 {
+        bail!(
+            "--workers has 0 or --repeat is 0: give worker counts and a repeat of 1 or more, e.g. --workers 1,2 --repeat 3"
+        );
     }
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("bench-campaign-{}", prepared.stem)));
-    let mut rows = Vec::new();
-    for &transport in &transports {
-        let mut one = None;
-        for &n in &workers {
-            let folder = out.join(format!("{}-{n}w", transport.name()));
-            if folder.exists() {
-                std::fs::remove_dir_all(&folder).with_context(|| format!("clearing {}", folder.display()))?;
+    // Rounds go through every count in turn, so that a slow minute of the machine falls on
+    // each alike; each count's figure is its median over the rounds.
+    let mut fps: BTreeMap<(usize, usize), Vec<f64>> = BTreeMap::new();
+    let mut last = BTreeMap::new();
+    for _ in 0..repeat {
+        for (t, &transport) in transports.iter().enumerate() {
+            for (w, &n) in workers.iter().enumerate() {
+                let folder = out.join(format!("{}-{n}w", transport.name()));
+                if folder.exists() {
+                    std::fs::remove_dir_all(&folder).with_context(|| format!("clearing {}", folder.display()))?;
+                }
+                let (folder, _) = prepared.write(&folder, &bridge, transport)?;
+                let r = bridge.bridge(&[
+                    "campaign".to_string(),
+                    folder.display().to_string(),
+                    "--workers".into(),
+                    n.to_string(),
+                ])?;
+                fps.entry((t, w))
+                    .or_default()
+                    .push(r["frames_per_s"].as_f64().context("the campaign reported no frames per second")?);
+                last.insert((t, w), r);
             }
-            let (folder, _) = prepared.write(&folder, &bridge, transport)?;
-            let r = bridge.bridge(&[
-                "campaign".to_string(),
-                folder.display().to_string(),
-                "--workers".into(),
-                n.to_string(),
-            ])?;
-            let fps = r["frames_per_s"].as_f64().context("the campaign reported no frames per second")?;
-            let base = *one.get_or_insert(fps);
-            rows.push(serde_json::json!({
-                "transport": transport.name(), "workers": n, "cases": r["cases"], "failed": r["failed"],
-                "frames": r["frames"], "wall_s": r["wall_s"], "frames_per_s": fps, "scaling": fps / base,
-            }));
         }
     }
-    let report = serde_json::json!({ "spec": spec_path, "cores": std::thread::available_parallelism().map_or(1, |n| n.get()), "runs": rows });
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let mut rows = Vec::new();
+    for ((t, w), runs) in &fps {
+        let r = &last[&(*t, *w)];
+        let base = median(&fps[&(*t, 0)]);
+        rows.push(serde_json::json!({
+            "transport": transports[*t].name(), "workers": workers[*w], "cases": r["cases"], "failed": r["failed"],
+            "frames": r["frames"], "frames_per_s": median(runs), "frames_per_s_rounds": runs,
+            "scaling": median(runs) / base,
+        }));
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let report = serde_json::json!({ "spec": spec_path, "cores": cores, "repeat": repeat, "runs": rows });
     std::fs::write(out.join("bench.json"), serde_json::to_string_pretty(&report)? + "\n")?;
     if json {
         return super::print_json(&report);
     }
     println!(
-        "| transport | workers | cases | frames | wall (s) | frames/s | over 1 worker |\n|---|---:|---:|---:|---:|---:|---:|"
+        "| transport | workers | cases | frames | frames/s (median of {repeat}) | each round | over {} worker(s) |\n\
+         |---|---:|---:|---:|---:|---|---:|",
+        workers[0]
     );
     for r in &rows {
+        let rounds: Vec<String> = r["frames_per_s_rounds"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|v| format!("{:.0}", v.as_f64().unwrap_or(f64::NAN)))
+            .collect();
         println!(
-            "| {} | {} | {} | {} | {:.1} | {:.0} | {:.2} |",
+            "| {} | {} | {} | {} | {:.0} | {} | {:.2} |",
             r["transport"].as_str().unwrap_or("?"),
             r["workers"],
             r["cases"],
             r["frames"],
-            r["wall_s"].as_f64().unwrap_or(f64::NAN),
             r["frames_per_s"].as_f64().unwrap_or(f64::NAN),
+            rounds.join(", "),
             r["scaling"].as_f64().unwrap_or(f64::NAN)
         );
     }
@@ -196,15 +224,27 @@ fn plan_cases(dir: &Path, root: &Path, spec: &Spec) -> Result<(Vec<Case>, BTreeM
         }
     }
     let mut laws = BTreeMap::new();
-    let actuators = if spec.laws.iter().any(|l| l != NO_LAW) { Some(Actuators::load(dir)?) } else { None };
-    for law in spec.laws.iter().filter(|l| l.as_str() != NO_LAW) {
-        for (conf, m) in &models {
-            let resolved = for_conf(law, conf);
-            let file = root.join(&resolved);
-            let checked = law_for(actuators.as_ref().expect("loaded for a law"), &file, Some(m), Some(1.0 / 120.0))
-                .with_context(|| format!("`laws` has {law:?}, which is {} for {conf}", file.display()))?;
-            drop(checked);
-            laws.insert(resolved, file.canonicalize()?);
+    let with_laws: Vec<&String> = spec.laws.iter().filter(|l| l.as_str() != NO_LAW).collect();
+    if !with_laws.is_empty() {
+        let actuators = Actuators::load(dir)?;
+        for law in with_laws {
+            for (conf, m) in &models {
+                let resolved = for_conf(law, conf);
+                let file = root.join(&resolved);
+                // The law runs at every frame time its configuration's cases fly.
+                let mut frame_times = Vec::new();
+                if spec.gusts.is_some() {
+                    frame_times.push(1.0 / flexsim::jsbsim::scripts::FRAME_HZ);
+                }
+                for path in scripts.keys().filter(|p| fly::script_aircraft(&root.join(p)).ok().as_ref() == Some(conf)) {
+                    frame_times.push(fly::script_dt(&root.join(path))?);
+                }
+                for dt in frame_times {
+                    law_for(&actuators, &file, Some(m), Some(dt))
+                        .with_context(|| format!("`laws` has {law:?}, which is {} for {conf}", file.display()))?;
+                }
+                laws.insert(resolved, file.canonicalize()?);
+            }
         }
     }
     let cases = plan::cases(spec, &Resolved { models: &models, scripts: &scripts, laws: &laws })?;
