@@ -5,7 +5,7 @@ PYTHON ?= python3
 FLEXSIM := target/release/flexsim
 VENV := .venv
 
-.PHONY: all build venv lint test demo control-demo gen-aircraft fuzz clean
+.PHONY: all build venv lint test demo control-demo campaign-demo gen-aircraft fuzz clean
 
 all: build
 
@@ -35,6 +35,13 @@ lint:
 test: venv build lint
 	$(CARGO) test --release --locked
 	$(VENV)/bin/pytest -q bridge/tests
+
+# The campaigns (docs/campaigns.md): the 120 CS-25 gust cases, rigid vs flexible, and the turbulence
+# Monte Carlo beside the linear model; rows, summaries and figures land in runs/campaign-*/ (run again,
+# it flies only what is missing).
+campaign-demo: venv build
+	$(FLEXSIM) campaign campaigns/cs25-gusts.toml --resume
+	$(FLEXSIM) campaign campaigns/turbulence-mc.toml --resume
 
 # Rewrites aircraft/confN/ and the real-time aircraft/confN-rt/ (aircraft, Engines/, cruise.xml) and
 # scripts/ from the data files.

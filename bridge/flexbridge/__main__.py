@@ -7,6 +7,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
 from typing import Callable, List, Optional, Sequence
 
@@ -83,6 +84,10 @@ def plot_command(a: argparse.Namespace) -> int:
 def campaign_command(a: argparse.Namespace) -> int:
     # pandas, pyarrow and dask are imported here only: `run` and `trim` start without them.
     from .campaign.run import run_campaign
+    # A process started in the background by a shell without job control inherits SIGINT
+    # ignored, and Python then never raises KeyboardInterrupt: the campaign's Ctrl-C (or a
+    # `kill -INT`) must stop it cleanly wherever it was started.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         result = run_campaign(a.dir, workers=a.workers, dask=a.dask, resume=a.resume)
     except BridgeError as e:

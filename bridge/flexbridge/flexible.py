@@ -62,8 +62,7 @@ class Flexible:
     surfaces; with `daemon=`, True runs that daemon's own --control law. `record`: a CSV time
     history of every frame (`flexsim fly --out`'s columns); `rows`, instead, a function given each
     frame's values in those columns (`columns`) as a tuple, unformatted (a campaign's histories).
-    `eta_bound`: warn once when a |eta_i|
-    first passes it (None: never). `cache_tolerance`, `cached_flows`: the transition cache, as
+    `eta_bound`: warn once when a |eta_i| first passes it (None: never). `cache_tolerance`, `cached_flows`: the transition cache, as
     `flexsim fly --cache-tolerance --cached-flows`. `options`: the UDP client's resend, timeout
     and idle settings (a daemon started here waits the same way).
 

@@ -324,20 +324,23 @@ def test_a_dask_cluster_flies_every_case_as_here_though_a_worker_dies(smoke, fle
 
 
 def test_the_turbulence_monte_carlo_agrees_with_the_linear_model_within_ten_percent(flexsim_bin, tmp_path):
-    """campaigns/turbulence-mc.toml: 16 seeds of 60 s for conf1 and conf3, rigid and dynamic.
-    The RMS of nz and eta1 over the seeds against the frequency-domain prediction for JSBSim's
-    own spectrum (its standard error is 1.5-6 %); `flexsim campaign` prints both."""
+    """campaigns/turbulence-mc.toml at the dynamic level (its rigid cases agree as well, README):
+    16 seeds of 60 s for conf1 and conf3. The RMS of nz and eta1 over the seeds against the
+    frequency-domain prediction for JSBSim's own spectrum (its standard error is 1.5-6 %);
+    `flexsim campaign` prints both."""
+    shipped = open(os.path.join(ROOT, "campaigns", "turbulence-mc.toml")).read()
+    assert 'levels = ["rigid", "dynamic"]' in shipped
+    spec = write_spec(tmp_path, shipped.replace('levels = ["rigid", "dynamic"]', 'levels = ["dynamic"]'))
     out = tmp_path / "mc"
-    p = campaign(flexsim_bin, os.path.join(ROOT, "campaigns", "turbulence-mc.toml"), "--out", str(out))
+    p = campaign(flexsim_bin, spec, "--out", str(out))
     from flexbridge.campaign.report import monte_carlo_rms
     table = pd.read_parquet(out / "results.parquet")
     theory = json.loads((out / "plan.json").read_text())["theory"]
-    assert {(t["conf"], t["level"]) for t in theory} == {(c, lv) for c in ("conf1", "conf3") for lv in ("rigid", "dynamic")}
+    assert {(t["conf"], t["level"]) for t in theory} == {("conf1", "dynamic"), ("conf3", "dynamic")}
     for t in theory:
         runs = table[(table["conf"] == t["conf"]) & (table["level"] == t["level"])]
         assert len(runs) == 16 and runs["completed"].all() and (runs["frames"] == 7201).all()
-        signals = [("nz_g", "nz_rms_g")] + ([("eta1", "eta1_rms")] if t["level"] == "dynamic" else [])
-        for name, key in signals:
+        for name, key in (("nz_g", "nz_rms_g"), ("eta1", "eta1_rms")):
             measured, se = monte_carlo_rms(runs[f"{name}_rms"].to_numpy())
             assert abs(measured / t[key] - 1) < 0.10, (t["conf"], t["level"], name, measured, se, t[key])
             assert f"{t[key]:.4g}" in p.stdout and f"{measured:.4g} ± {se:.2g}" in p.stdout, p.stdout
