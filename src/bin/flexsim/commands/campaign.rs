@@ -195,6 +195,14 @@ fn plan_cases(dir: &Path, root: &Path, spec: &Spec) -> Result<(Vec<Case>, BTreeM
         models.insert(conf.clone(), m);
     }
     let mut scripts = BTreeMap::new();
+    // The frame times each configuration's cases fly at, which its laws are checked against.
+    let has_laws = spec.laws.iter().any(|l| l != NO_LAW);
+    let mut frame_times: BTreeMap<&String, Vec<f64>> = BTreeMap::new();
+    if has_laws && spec.gusts.is_some() {
+        for conf in &spec.confs {
+            frame_times.entry(conf).or_default().push(1.0 / flexsim::jsbsim::scripts::FRAME_HZ);
+        }
+    }
     let named = spec
         .turbulence
         .iter()
@@ -220,26 +228,20 @@ fn plan_cases(dir: &Path, root: &Path, spec: &Spec) -> Result<(Vec<Case>, BTreeM
                     file.display()
                 );
             }
+            if has_laws {
+                frame_times.entry(conf).or_default().push(fly::script_dt(&file)?);
+            }
             scripts.insert(resolved, text);
         }
     }
     let mut laws = BTreeMap::new();
-    let with_laws: Vec<&String> = spec.laws.iter().filter(|l| l.as_str() != NO_LAW).collect();
-    if !with_laws.is_empty() {
+    if has_laws {
         let actuators = Actuators::load(dir)?;
-        for law in with_laws {
+        for law in spec.laws.iter().filter(|l| l.as_str() != NO_LAW) {
             for (conf, m) in &models {
                 let resolved = for_conf(law, conf);
                 let file = root.join(&resolved);
-                // The law runs at every frame time its configuration's cases fly.
-                let mut frame_times = Vec::new();
-                if spec.gusts.is_some() {
-                    frame_times.push(1.0 / flexsim::jsbsim::scripts::FRAME_HZ);
-                }
-                for path in scripts.keys().filter(|p| fly::script_aircraft(&root.join(p)).ok().as_ref() == Some(conf)) {
-                    frame_times.push(fly::script_dt(&root.join(path))?);
-                }
-                for dt in frame_times {
+                for &dt in frame_times.get(conf).into_iter().flatten() {
                     law_for(&actuators, &file, Some(m), Some(dt))
                         .with_context(|| format!("`laws` has {law:?}, which is {} for {conf}", file.display()))?;
                 }
