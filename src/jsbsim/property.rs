@@ -52,3 +52,10 @@ pub fn surface_cmd_rad(surface: &str) -> String {
 pub fn surface_act_rad(surface: &str) -> String {
     format!("fcs/{surface}-act-rad")
 }
+
+/// The right wing tip's upward deflection (m) that FlightGear's 3D model bends the wing by: the
+/// real-time aircraft computes it from the modal coordinates (a visual approximation,
+/// docs/flightgear.md).
+pub const WING_TIP_UP_RIGHT_M: &str = "flexsim/wing-tip-up-right-m";
+/// The left wing tip's upward deflection (m), as [`WING_TIP_UP_RIGHT_M`].
+pub const WING_TIP_UP_LEFT_M: &str = "flexsim/wing-tip-up-left-m";
