@@ -5,7 +5,7 @@ PYTHON ?= python3
 FLEXSIM := target/release/flexsim
 VENV := .venv
 
-.PHONY: all build venv lint test demo control-demo campaign-demo gen-aircraft fuzz clean
+.PHONY: all build venv lint test test-flightgear demo control-demo campaign-demo gen-aircraft fuzz clean
 
 all: build
 
@@ -35,6 +35,19 @@ lint:
 test: venv build lint
 	$(CARGO) test --release --locked
 	$(VENV)/bin/pytest -q bridge/tests
+
+# FlightGear flies it (docs/flightgear.md): installs FlightGear if it is missing (Debian's, with apt:
+# about 1.3 GB, a few minutes), then two headless 60 s flights of conf3 through `flexsim flightgear`,
+# checked against the listener's record and FlightGear's property server, and a screenshot in
+# runs/flightgear/. Not part of `make test` (the install); FLEXSIM_FG_CONF=conf1 flies another.
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+FG_PACKAGES := flightgear xvfb libgl1-mesa-dri
+test-flightgear: venv build
+	@if ! command -v fgfs >/dev/null && ! test -x /usr/games/fgfs || ! command -v xvfb-run >/dev/null; then \
+		echo "installing FlightGear: apt-get install $(FG_PACKAGES)"; \
+		$(SUDO) apt-get update && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y $(FG_PACKAGES); \
+	fi
+	$(VENV)/bin/pytest -q tests/flightgear
 
 # The campaigns (docs/campaigns.md): the 120 CS-25 gust cases, rigid vs flexible, and the turbulence
 # Monte Carlo beside the linear model; rows, summaries and figures land in runs/campaign-*/ (run again,

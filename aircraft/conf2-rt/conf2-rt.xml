@@ -45,7 +45,18 @@
     </location>
   </mass_balance>
   <ground_reactions>
-    <!-- None: the paper models the aircraft in flight only. -->
+    <!-- Not from the paper: FlightGear refuses an aircraft without a contact point. One structural point 4m below the fuselage axis, under the cg; it touches nothing in flight. -->
+    <contact type="STRUCTURE" name="belly">
+      <location unit="M">
+        <x>15.58</x>
+        <y>0</y>
+        <z>-4</z>
+      </location>
+      <static_friction>0.8</static_friction>
+      <dynamic_friction>0.5</dynamic_friction>
+      <spring_coeff unit="LBS/FT">992080</spring_coeff>
+      <damping_coeff unit="LBS/FT/SEC">99208</damping_coeff>
+    </contact>
   </ground_reactions>
   <propulsion>
     <!-- Not from the paper (docs/thrust.md): T = throttle * 70000 N * (rho / 0.41271 kg/m^3)^0.75 along body x, on the thrust line z = -2 m. The electric engine and direct thruster give power-proportional thrust, exactly linear in the throttle position; the Throttle channel below sets that position to throttle-cmd times the density lapse. -->
@@ -898,7 +909,7 @@
       </function>
     </axis>
   </aerodynamics>
-  <!-- The real-time exchange with the flexsim listener (`flexsim serve-native`, docs/protocol.md): each frame JSBSim sends its state to 127.0.0.1:5491 and reads the loads the listener sends to port 5492. flexsim/loads-time-sec carries back the host time of the state each applied reply answers; flexsim/conf-number names the configuration. -->
+  <!-- The real-time exchange with the flexsim listener (`flexsim serve-native`, docs/protocol.md): each frame JSBSim sends its state to localhost:5491 and reads the loads the listener sends to port 5492. flexsim/loads-time-sec carries back the host time of the state each applied reply answers; flexsim/conf-number names the configuration. -->
   <system name="flexsim native exchange">
     <property value="-1">flexsim/loads-time-sec</property>
     <property value="2">flexsim/conf-number</property>
@@ -911,9 +922,34 @@
     <property value="0">flexsim/eta-7</property>
     <property value="0">flexsim/eta-8</property>
     <property value="0">flexsim/eta-9</property>
+    <!-- For display (FlightGear's wing bending, docs/flightgear-model.md): the tips' upward deflections in metres, from the first symmetric mode (eta-1) and the first anti-symmetric one (eta-2). -->
+    <channel name="Wing tips for display">
+      <fcs_function name="flexsim/wing-tip-up-right-m">
+        <function>
+          <difference>
+            <product>
+              <value>-1</value>
+              <property>flexsim/eta-2</property>
+            </product>
+            <property>flexsim/eta-1</property>
+          </difference>
+        </function>
+      </fcs_function>
+      <fcs_function name="flexsim/wing-tip-up-left-m">
+        <function>
+          <difference>
+            <product>
+              <value>1</value>
+              <property>flexsim/eta-2</property>
+            </product>
+            <property>flexsim/eta-1</property>
+          </difference>
+        </function>
+      </fcs_function>
+    </channel>
   </system>
   <!-- Captions are the property names: JSBSim's own labels keep only the last part of a name. -->
-  <output type="SOCKET" protocol="UDP" name="127.0.0.1" port="5491" rate="120" precision="12">
+  <output type="SOCKET" protocol="UDP" name="localhost" port="5491" rate="120" precision="12">
     <property caption="velocities/vt-fps">velocities/vt-fps</property>
     <property caption="atmosphere/rho-slugs_ft3">atmosphere/rho-slugs_ft3</property>
     <property caption="aero/alpha-rad">aero/alpha-rad</property>
@@ -938,6 +974,7 @@
     <property caption="external_reactions/flex-roll/magnitude-lbsft">external_reactions/flex-roll/magnitude-lbsft</property>
     <property caption="external_reactions/flex-pitch/magnitude-lbsft">external_reactions/flex-pitch/magnitude-lbsft</property>
     <property caption="external_reactions/flex-yaw/magnitude-lbsft">external_reactions/flex-yaw/magnitude-lbsft</property>
+    <property caption="simulation/dt">simulation/dt</property>
   </output>
   <!-- JSBSim's UDP input (FGUDPInputSocket): one `stamp,value,...` datagram a frame, older stamps dropped. -->
   <input type="QTJSBSIM" port="5492" rate="120">

@@ -112,9 +112,13 @@ pub(super) fn aircraft_xml(m: &AircraftModel, actuators: &Actuators, realtime: O
     planet(&mut x, m);
     metrics(&mut x, m);
     mass_balance(&mut x, m);
-    // JSBSim requires the section; the paper's aircraft only flies (no gear, no contact points).
+    // JSBSim requires the section; the paper's aircraft only flies (no gear).
     x.open("ground_reactions", &[]);
-    x.comment("None: the paper models the aircraft in flight only.");
+    if realtime.is_some() {
+        structural_contact(&mut x, m);
+    } else {
+        x.comment("None: the paper models the aircraft in flight only.");
+    }
     x.close("ground_reactions");
     propulsion(&mut x, m);
     external_reactions(&mut x, m);
@@ -127,6 +131,34 @@ pub(super) fn aircraft_xml(m: &AircraftModel, actuators: &Actuators, realtime: O
     x.close("fdm_config");
     x.text
 }
+
+/// FlightGear halts a JSBSim aircraft without a contact point ("num gear units = 0"): one
+/// structural point well below the fuselage, which touches nothing in flight.
+fn structural_contact(x: &mut Xml, m: &AircraftModel) {
+    let g = &m.geometry;
+    let below = -(g.fuselage_radius_m + STRUCTURE_CLEARANCE_M);
+    x.comment(&format!(
+        "Not from the paper: FlightGear refuses an aircraft without a contact point. One structural point {}m \
+         below the fuselage axis, under the cg; it touches nothing in flight.",
+        -below
+    ));
+    x.open("contact", &[("type", "STRUCTURE"), ("name", "belly")]);
+    x.open("location", &[("unit", "M")]);
+    x.leaf("x", &[], &m.mass.xcg_m.to_string());
+    x.leaf("y", &[], "0");
+    x.leaf("z", &[], &below.to_string());
+    x.close("location");
+    x.leaf("static_friction", &[], "0.8");
+    x.leaf("dynamic_friction", &[], "0.5");
+    // Stiff enough to hold the aircraft's weight within centimetres, damped, should it ever land.
+    let weight_lbf = m.mass.mass_kg * crate::atmosphere::G0_M_S2 / crate::units::N_PER_LBF;
+    x.leaf("spring_coeff", &[("unit", "LBS/FT")], &format!("{:.0}", weight_lbf * 10.0));
+    x.leaf("damping_coeff", &[("unit", "LBS/FT/SEC")], &format!("{:.0}", weight_lbf));
+    x.close("contact");
+}
+
+/// How far below the fuselage's skin the structural contact sits (m).
+const STRUCTURE_CLEARANCE_M: f64 = 2.5;
 
 fn fileheader(x: &mut Xml, m: &AircraftModel, native: bool) {
     x.open("fileheader", &[]);

@@ -14,8 +14,13 @@ pub const DEFAULT_LOADS_PORT: u16 = 5492;
 /// or two.
 pub const SOCKET_RATE_HZ: u32 = 120;
 /// Significant digits of the state lines. JSBSim's default of 7 leaves a time stamp of 1000 s
-/// with 1 ms of resolution and 10000 s with 10 ms: frames would share stamps.
+/// with 1 ms of resolution and 10000 s with 10 ms: frames would share stamps. (FlightGear's older
+/// JSBSim ignores the attribute and prints 7: the listener then puts each stamp on the host's
+/// frame grid, [`FRAME_DT`].)
 pub const STATE_PRECISION: u32 = 12;
+/// The host's frame time, sent in the state line so that the listener can put a coarsely printed
+/// time stamp (7 digits) back on the grid of whole frames that JSBSim's clock runs on.
+pub const FRAME_DT: &str = "simulation/dt";
 /// JSBSim reads at most this many bytes of one input datagram (`char buf[1024]` in FGfdmSocket).
 pub const MAX_REPLY_BYTES: usize = 1024;
 
@@ -53,9 +58,9 @@ pub const REQUIRED_STATE: [&str; 15] = [
 ];
 
 /// Sent after the required state and used when present: alpha_dot and beta_dot (recorded),
-/// the reply the host last applied (the hold-back), the configuration (checked) and the five
-/// loads the host is applying (recorded).
-pub const OPTIONAL_STATE: [&str; 9] = [
+/// the reply the host last applied (the hold-back), the configuration (checked), the five
+/// loads the host is applying (recorded) and the host's frame time (the stamps' grid).
+pub const OPTIONAL_STATE: [&str; 10] = [
     property::ALPHA_DOT_RAD_SEC,
     property::BETA_DOT_RAD_SEC,
     LOADS_TIME,
@@ -65,12 +70,14 @@ pub const OPTIONAL_STATE: [&str; 9] = [
     property::FLEX_ROLL_LBFFT,
     property::FLEX_PITCH_LBFFT,
     property::FLEX_YAW_LBFFT,
+    FRAME_DT,
 ];
 pub(crate) const ALPHA_DOT: usize = 0;
 pub(crate) const BETA_DOT: usize = 1;
 pub(crate) const ECHO: usize = 2;
 pub(crate) const CONF: usize = 3;
 pub(crate) const APPLIED: usize = 4;
+pub(crate) const DT: usize = 9;
 
 /// Every state property of the generated aircraft's `<output>`, in order.
 pub fn state_properties() -> Vec<&'static str> {

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use super::aircraft::{AircraftFile, aircraft_xml, beside_the_aircraft};
 use super::exchange;
+use super::property;
 use super::xml::Xml;
 use crate::control::actuator::Actuators;
 use crate::model::AircraftModel;
@@ -24,7 +25,7 @@ pub struct NativeSockets {
 impl Default for NativeSockets {
     fn default() -> Self {
         NativeSockets {
-            listener_host: "127.0.0.1".into(),
+            listener_host: "localhost".into(),
             state_port: exchange::DEFAULT_STATE_PORT,
             loads_port: exchange::DEFAULT_LOADS_PORT,
         }
@@ -47,7 +48,8 @@ pub fn generate_native(model: &AircraftModel, actuators: &Actuators, sockets: &N
     };
     let set =
         AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) };
-    std::iter::once(main).chain(beside_the_aircraft(model, &dir)).chain([set]).collect()
+    let silence = AircraftFile { relative_path: dir.join(SILENCE), text: silence_xml(model) };
+    std::iter::once(main).chain(beside_the_aircraft(model, &dir)).chain([set, silence]).collect()
 }
 
 /// JSBSim's own sockets in place of the lockstep bridge: the state out every frame, the five
@@ -71,6 +73,7 @@ fn native_exchange(x: &mut Xml, m: &AircraftModel, s: &NativeSockets) {
     for i in 1..=m.n_modes() {
         x.leaf("property", &[("value", "0")], &exchange::eta_property(i));
     }
+    wing_tips(x, m);
     x.close("system");
     let rate = exchange::SOCKET_RATE_HZ.to_string();
     let (state_port, loads_port, precision) =
@@ -99,8 +102,43 @@ fn native_exchange(x: &mut Xml, m: &AircraftModel, s: &NativeSockets) {
     x.close("input");
 }
 
-/// A minimal FlightGear aircraft: the flight model is JSBSim's, from `confN-rt.xml` beside it.
-/// No 3D model or panel: FlightGear shows the property browser and HUD.
+/// The first symmetric and the first anti-symmetric mode (from 1): the wing's first bending
+/// modes, which FlightGear's model shows (docs/flightgear-model.md).
+pub fn bending_modes(m: &AircraftModel) -> (usize, usize) {
+    let first = |symmetric: bool| m.modes.iter().position(|mode| mode.symmetric == symmetric).map_or(0, |i| i + 1);
+    (first(true), first(false))
+}
+
+/// The wing tips' upward deflections for FlightGear's model: the paper's modal coordinates are
+/// each mode's largest deflection in metres (its Table 10 eta_1 is the first mode's "maximum
+/// deflection" it quotes), and its trim's eta_1 < 0 lifts the wing, so the right tip rises by
+/// -(eta_S + eta_A) and the left by -(eta_S - eta_A), S and A the first bending modes.
+fn wing_tips(x: &mut Xml, m: &AircraftModel) {
+    let (s, a) = bending_modes(m);
+    x.comment(&format!(
+        "For display (FlightGear's wing bending, docs/flightgear-model.md): the tips' upward deflections in metres, \
+         from the first symmetric mode (eta-{s}) and the first anti-symmetric one (eta-{a})."
+    ));
+    x.open("channel", &[("name", "Wing tips for display")]);
+    for (name, sign) in [(property::WING_TIP_UP_RIGHT_M, "-1"), (property::WING_TIP_UP_LEFT_M, "1")] {
+        x.open("fcs_function", &[("name", name)]);
+        x.open("function", &[]);
+        x.open("difference", &[]);
+        x.open("product", &[]);
+        x.leaf("value", &[], sign);
+        x.leaf("property", &[], &exchange::eta_property(a));
+        x.close("product");
+        x.leaf("property", &[], &exchange::eta_property(s));
+        x.close("difference");
+        x.close("function");
+        x.close("fcs_function");
+    }
+    x.close("channel");
+}
+
+/// The FlightGear aircraft: the flight model is JSBSim's, from `confN-rt.xml` beside it, the 3D
+/// model `Models/confN-rt.xml` (src/flightgear/), no sound (FlightGear asks for a path, an empty
+/// file silences it), the eye in the cockpit.
 fn flightgear_set_xml(m: &AircraftModel, s: &NativeSockets) -> String {
     let mut x = Xml::new(m);
     let name = native_name(m);
@@ -110,15 +148,46 @@ fn flightgear_set_xml(m: &AircraftModel, s: &NativeSockets) -> String {
         "description",
         &[],
         &format!(
-            "{}: the flexible aircraft of da Silva, Paglione and Yoneyama; run `flexsim serve-native --conf {}` \
-         (state lines to {}:{}, loads to port {})",
-            name, m.name, s.listener_host, s.state_port, s.loads_port
+            "{}: the flexible aircraft of da Silva, Paglione and Yoneyama; run `flexsim flightgear --conf {}`, or \
+             `flexsim serve-native --conf {}` (state lines to {}:{}, loads to port {}) and FlightGear",
+            name, m.name, m.name, s.listener_host, s.state_port, s.loads_port
         ),
     );
     x.leaf("author", &[], "flexsim gen-aircraft");
+    x.comment("The FlightGear this aircraft was made for and flown in (Debian's 2020.3.16).");
+    x.leaf("minimum-fg-version", &[], MINIMUM_FG_VERSION);
     x.leaf("flight-model", &[], "jsb");
     x.leaf("aero", &[], &name);
+    x.open("model", &[]);
+    x.leaf("path", &[], &format!("Aircraft/{name}/Models/{name}.xml"));
+    x.close("model");
+    x.open("sound", &[]);
+    x.leaf("path", &[], &format!("Aircraft/{name}/{SILENCE}"));
+    x.close("sound");
+    x.comment("The pilot's eye: FlightGear's view offsets are x right, y up, z aft of the model's origin (the nose).");
+    x.open("view", &[("n", "0")]);
+    x.leaf("internal", &[("archive", "y")], "true");
+    x.open("config", &[]);
+    x.leaf("x-offset-m", &[("archive", "y")], "0");
+    x.leaf("y-offset-m", &[("archive", "y")], &format!("{}", 0.5 * m.geometry.fuselage_radius_m));
+    x.leaf("z-offset-m", &[("archive", "y")], &format!("{}", 2.0 * m.geometry.fuselage_radius_m));
+    x.leaf("pitch-offset-deg", &[], "-5");
+    x.close("config");
+    x.close("view");
     x.close("sim");
+    x.close("PropertyList");
+    x.text
+}
+
+/// The oldest FlightGear the real-time aircraft is known to fly in.
+pub const MINIMUM_FG_VERSION: &str = "2020.3";
+/// The empty sound configuration, beside the set file.
+const SILENCE: &str = "silence.xml";
+
+fn silence_xml(m: &AircraftModel) -> String {
+    let mut x = Xml::new(m);
+    x.comment("No sound: the paper's aircraft has no engine noise model, and FlightGear wants a path.");
+    x.open("PropertyList", &[]);
     x.close("PropertyList");
     x.text
 }

@@ -78,7 +78,7 @@ fn every_file_is_well_formed_and_says_it_is_generated() {
         let root = doc.root_element().tag_name().name();
         let expected = if name.starts_with("scripts/") {
             "runscript"
-        } else if name.ends_with("-set.xml") {
+        } else if name.ends_with("-set.xml") || name.ends_with("silence.xml") {
             "PropertyList"
         } else if name.ends_with("cruise.xml") {
             "initialize"
@@ -101,10 +101,18 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
         let files = realtime::generate_native(&m, &actuators(), &sockets);
         let rt = &files[0].text;
         assert!(files[0].relative_path.ends_with(format!("{0}-rt/{0}-rt.xml", m.name)));
-        // Without its exchange block and under the plain name, only the description differs.
+        // Without its exchange block, with the plain aircraft's ground reactions (none; FlightGear's
+        // contact point is checked below) and under the plain name, only the description differs.
         let start = rt.find("  <!-- The real-time exchange").unwrap();
         let end = rt.find("  </input>\n").unwrap() + "  </input>\n".len();
-        let stripped = format!("{}{}", &rt[..start], &rt[end..]).replacen(
+        let block = |text: &str| {
+            let a = text.find("  <ground_reactions>").unwrap();
+            let b = text.find("  </ground_reactions>\n").unwrap() + "  </ground_reactions>\n".len();
+            (a, b)
+        };
+        let rt_exchanged = format!("{}{}", &rt[..start], &rt[end..]);
+        let ((a, b), (pa, pb)) = (block(&rt_exchanged), block(&plain));
+        let stripped = format!("{}{}{}", &rt_exchanged[..a], &plain[pa..pb], &rt_exchanged[b..]).replacen(
             &format!("name=\"{}-rt\"", m.name),
             &format!("name=\"{}\"", m.name),
             1,
@@ -115,6 +123,11 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
         let doc = roxmltree::Document::parse(rt).unwrap();
         let root = doc.root_element();
         assert_eq!(root.attribute("name"), Some(format!("{}-rt", m.name).as_str()));
+        let contacts: Vec<_> = root.descendants().filter(|c| c.has_tag_name("contact")).collect();
+        assert_eq!(contacts.len(), 1, "FlightGear halts without a contact point");
+        assert_eq!(contacts[0].attribute("type"), Some("STRUCTURE"));
+        let z: f64 = contacts[0].descendants().find(|c| c.has_tag_name("z")).unwrap().text().unwrap().parse().unwrap();
+        assert!(z < -m.geometry.fuselage_radius_m, "below the fuselage: z = {z} m");
         let output = root.children().find(|c| c.has_tag_name("output")).unwrap();
         assert_eq!(
             (
@@ -143,6 +156,8 @@ fn the_real_time_variant_is_the_aircraft_plus_its_sockets() {
         let set = roxmltree::Document::parse(&files[5].text).unwrap();
         let aero = set.descendants().find(|n| n.has_tag_name("aero")).and_then(|n| n.text());
         assert_eq!(aero, Some(format!("{}-rt", m.name).as_str()), "FlightGear loads <aircraft-dir>/<aero>.xml");
+        let text = |tag: &str| set.descendants().find(|n| n.has_tag_name(tag)).and_then(|n| n.text());
+        assert_eq!(text("minimum-fg-version"), Some(realtime::MINIMUM_FG_VERSION));
     }
 }
 

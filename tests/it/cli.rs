@@ -140,6 +140,18 @@ fn an_unknown_configuration_is_a_clear_error() {
 }
 
 #[test]
+fn flightgear_names_what_is_missing_before_starting_anything() {
+    let dir = std::env::temp_dir().join(format!("flexsim-fg-cli-{}", std::process::id()));
+    let out = dir.to_str().unwrap();
+    let err = failure(&["flightgear", "--conf", "conf1", "--fgfs", "/no/such/fgfs", "--out", out]);
+    assert!(err.contains("--fgfs /no/such/fgfs: no such program"), "{err}");
+    let err = failure(&["flightgear", "--conf", "conf7", "--out", out]);
+    assert!(err.contains("conf7"), "{err}");
+    assert!(!dir.join("flightgear.json").exists(), "nothing started");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_wrong_damping_count_is_a_clear_error() {
     let err = failure(&["modes", "--conf", "conf1", "--damping", "0.1,0.1"]);
     assert!(err.contains("2 dampings given for 8 modes"), "{err}");

@@ -114,6 +114,11 @@ pub enum Command {
     /// aircraft/<conf>-rt through JSBSim's own UDP sockets (docs/protocol.md, "The native JSBSim
     /// exchange"); Ctrl-C stops it.
     ServeNative(ServeNativeArgs),
+    /// Fly a configuration in FlightGear: its real-time aircraft and 3D model written into the
+    /// run's folder, the listener, and FlightGear trimmed at the paper's condition with the
+    /// coupled trim's loads; Ctrl-C (or closing FlightGear) stops both (docs/flightgear.md).
+    #[command(name = "flightgear")]
+    FlightGear(FlightGearArgs),
     /// Frames per second of one script flown by JSBSim alone, and through the bridge at the rigid
     /// and the dynamic level (README, Performance).
     Bench(BenchArgs),
@@ -438,8 +443,9 @@ pub struct GenAircraftArgs {
     /// The JSBSim root to write into (default: the one holding the aircraft folder).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// The address the real-time aircraft send their state lines to (the listener's).
-    #[arg(long, default_value = "127.0.0.1")]
+    /// The address the real-time aircraft send their state lines to (the listener's). A name:
+    /// FlightGear's JSBSim cannot open a numeric address ("Could not get host net address").
+    #[arg(long, default_value = "localhost")]
     pub native_listener_host: String,
     /// The real-time aircraft's <output> port: `serve-native --listen`.
     #[arg(long, default_value_t = flexsim::jsbsim::exchange::DEFAULT_STATE_PORT)]
@@ -493,4 +499,58 @@ pub fn positive_f64(text: &str) -> Result<f64, String> {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(format!("{text:?}: give a number > 0")),
     }
+}
+
+/// Where FlightGear's flexible loads come from.
+#[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
+pub enum LoadsArg {
+    /// The listener answers every frame with the flexible model's loads.
+    Live,
+    /// No listener: JSBSim keeps the coupled trim's loads for the whole flight (the reference a
+    /// live flight's drift is measured against).
+    Held,
+}
+
+/// The arguments of `flexsim flightgear`.
+#[derive(clap::Args)]
+pub struct FlightGearArgs {
+    /// The configuration to fly (its real-time aircraft, <conf>-rt).
+    #[arg(long)]
+    pub conf: String,
+    #[arg(long, value_enum, default_value = "dynamic")]
+    pub level: LevelArg,
+    /// Generalized dampings: stable, flutter (conf1) or z1,z2,...
+    #[arg(long, default_value = "stable", value_parser = clap::value_parser!(DampingChoice))]
+    pub damping: DampingChoice,
+    #[arg(long, value_enum, default_value = "live")]
+    pub loads: LoadsArg,
+    /// At most this many trim passes before the flight (each starts FlightGear, some 20 s): they
+    /// stop once the flexible loads at FlightGear's trim agree with those it trimmed with. 0
+    /// trims with the reference model's loads, which then differ from the listener's first ones
+    /// (0.75 % in pitching moment for conf3) and the aircraft leaves its trim a little more.
+    #[arg(long, default_value_t = 4)]
+    pub trim_passes: u32,
+    /// The run's folder: the aircraft FlightGear loads, the listener's record (listener.csv),
+    /// FlightGear's log (fgfs.log) and the run's ports (flightgear.json).
+    #[arg(long, default_value = "runs/flightgear")]
+    pub out: PathBuf,
+    /// FlightGear's home, its caches (the first start builds a navigation cache, some 25 s)
+    /// [default: OUT/fg-home].
+    #[arg(long)]
+    pub fg_home: Option<PathBuf>,
+    /// FlightGear's program [default: fgfs on the PATH, else /usr/games/fgfs].
+    #[arg(long)]
+    pub fgfs: Option<PathBuf>,
+    /// Run FlightGear on a virtual display (xvfb-run), for a machine without a screen.
+    #[arg(long)]
+    pub headless: bool,
+    /// The TCP port of FlightGear's property server (its --telnet; 0 picks a free one).
+    #[arg(long, default_value_t = 0)]
+    pub telnet: u16,
+    /// FlightGear's window size.
+    #[arg(long, default_value = "1280x800")]
+    pub geometry: String,
+    /// More options for fgfs, after `--` (they come last, so they override ours).
+    #[arg(last = true)]
+    pub fgfs_args: Vec<String>,
 }

@@ -656,7 +656,7 @@ mod tests {
             let mut v =
                 vec![736.8766, 0.412708 / units::KG_M3_PER_SLUG_FT3, self.alpha_rad, 0.0, 0.0, self.q_rad_s, 0.0];
             v.extend(surfaces);
-            v.extend([0.001, 0.0, self.echo_s, self.conf, 726.5, 0.0, 0.0, -16170.0, 0.0]);
+            v.extend([0.001, 0.0, self.echo_s, self.conf, 726.5, 0.0, 0.0, -16170.0, 0.0, DT_S]);
             v
         }
 
@@ -784,7 +784,7 @@ mod tests {
         let text = std::iter::once(0.1).chain(values).map(|v| v.to_string()).collect::<Vec<_>>().join(",");
         assert!(layout.parse(&text).unwrap_err().to_string().contains("atmosphere/rho-slugs_ft3 = NaN"));
         let e = layout.parse("0.1,oops").unwrap_err().to_string();
-        assert!(e.contains("2 values") && e.contains("25 columns"), "{e}");
+        assert!(e.contains("2 values") && e.contains("26 columns"), "{e}");
         let e = layout.parse(&Host::at(1).line().replacen("736.8766", "x7", 1)).unwrap_err().to_string();
         assert!(e.contains("velocities/vt-fps") && e.contains("x7"), "{e}");
     }
@@ -912,6 +912,36 @@ mod tests {
         assert_eq!(fly(&mut x, t0, &Host::at(0)).event, Event::InitialCondition);
         assert_eq!(fly(&mut x, t0, &Host::at(1)).event, Event::Started(Start::NewFlight));
         assert_eq!((x.stats().duplicates, x.stats().stale, x.stats().flights), (1, 1, 3));
+    }
+
+    #[test]
+    fn a_host_printing_seven_digits_flies_as_one_printing_twelve() {
+        // FlightGear's JSBSim ignores precision="12": at 5000 s its stamps are 1 ms apart, an
+        // eighth of a frame, and its echo of a reply's time is as coarse.
+        let seven = |v: f64| -> String {
+            let r: f64 = format!("{v:.6e}").parse().unwrap();
+            format!("{r}")
+        };
+        let t0 = Instant::now();
+        let (mut fine, mut coarse) = (exchange(t0), exchange(t0));
+        let start = 600_000;
+        for k in start..start + 600 {
+            let h = Host::at(k);
+            let a = fly(&mut fine, t0, &h);
+            let line = std::iter::once(h.time_s).chain(h.values()).map(seven).collect::<Vec<_>>().join(",") + "\n";
+            let b = coarse.handle(t0, host(1), line.as_bytes());
+            assert_eq!(a.event, b.event, "frame {k}");
+            assert!(b.reply.is_some(), "frame {k}: no reply held back for a coarse echo");
+            let (ra, rb) = (a.row.unwrap(), b.row.unwrap());
+            // On the grid of the printed frame time, whose own rounding (4e-8) is all that is left.
+            assert!((ra.frame.time_s - rb.frame.time_s).abs() < 1e-7 * ra.frame.time_s, "frame {k}: off the grid");
+            let (la, lb) = (ra.out.loads_next.to_array(), rb.out.loads_next.to_array());
+            for (x, y) in la.iter().zip(lb) {
+                // The state itself arrives rounded to 7 digits: that, not the time, is the difference.
+                assert!((x - y).abs() <= 1e-5 * x.abs().max(1.0), "frame {k}: {la:?} against {lb:?}");
+            }
+        }
+        assert_eq!((coarse.stats().held, coarse.stats().duplicates), (0, 0));
     }
 
     #[test]

@@ -81,9 +81,13 @@ impl Layout {
         }
         let req = |i: usize| values[self.required[i]];
         let opt = |i: usize| self.optional[i].map(|c| values[c]);
-        let time_s = values[0];
-        if !(time_s.is_finite() && time_s >= 0.0) {
-            return Err(NativeError::BadValue { label: "Time", value: time_s, problem: "s must be finite and >= 0" });
+        let printed_s = values[0];
+        if !(printed_s.is_finite() && printed_s >= 0.0) {
+            return Err(NativeError::BadValue {
+                label: "Time",
+                value: printed_s,
+                problem: "s must be finite and >= 0",
+            });
         }
         // In SI, by the core's constructors, so that both daemons refuse the same states; named
         // by the host's label, with the number it sent where its unit is not SI.
@@ -106,6 +110,16 @@ impl Layout {
                 None => {}
             }
         }
+        // JSBSim's clock is a whole number of frames (each Run adds dt; a trim adds none): a
+        // stamp printed with fewer digits than that needs goes back onto the grid, and so does
+        // the echo of a reply's time, so that the hold-back compares exact values.
+        // dt is 0 while JSBSim suspends its integration (its initial-condition line): no grid then.
+        let grid = match opt(DT) {
+            Some(dt) if dt != 0.0 => Some(FrameGrid::new(dt)?),
+            _ => None,
+        };
+        let on_grid = |t: f64| grid.as_ref().map_or(t, |g| g.snap(t));
+        let time_s = on_grid(printed_s);
         let applied = match (opt(APPLIED), opt(APPLIED + 1), opt(APPLIED + 2), opt(APPLIED + 3), opt(APPLIED + 4)) {
             (Some(l), Some(y), Some(roll), Some(m), Some(n)) => Some([
                 l * units::N_PER_LBF,
@@ -122,10 +136,26 @@ impl Layout {
             inputs,
             alpha_dot_rad_s: opt(ALPHA_DOT),
             beta_dot_rad_s: opt(BETA_DOT),
-            loads_time_s: opt(ECHO),
+            loads_time_s: opt(ECHO).map(|echo| if echo < 0.0 { echo } else { on_grid(echo) }),
             conf_number: opt(CONF),
             applied_loads: applied,
         })
+    }
+}
+
+/// The host's frame grid: its frame time.
+struct FrameGrid {
+    dt_s: f64,
+}
+
+impl FrameGrid {
+    fn new(dt_s: f64) -> Result<FrameGrid, NativeError> {
+        in_range(FRAME_DT, dt_s, ranges::DT_S, None)?;
+        Ok(FrameGrid { dt_s })
+    }
+
+    fn snap(&self, t: f64) -> f64 {
+        (t / self.dt_s).round() * self.dt_s
     }
 }
 

@@ -28,8 +28,8 @@ use crate::flex::{
     FlexError, FlexStepper, FlowCondition, FrameOutput, Input, InputOutOfRange, Level, RigidInputs, Surfaces,
 };
 use crate::jsbsim::exchange::{
-    ALPHA_DOT, APPLIED, BETA_DOT, CONF, CONF_NUMBER, ECHO, LOADS_TIME, MAX_REPLY_BYTES, OPTIONAL_STATE, REQUIRED_STATE,
-    conf_number, state_properties,
+    ALPHA_DOT, APPLIED, BETA_DOT, CONF, CONF_NUMBER, DT, ECHO, FRAME_DT, LOADS_TIME, MAX_REPLY_BYTES, OPTIONAL_STATE,
+    REQUIRED_STATE, conf_number, state_properties,
 };
 use crate::model::AircraftModel;
 use crate::serve::is_transient;

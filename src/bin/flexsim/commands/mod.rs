@@ -11,6 +11,7 @@ use crate::args::{Cli, Command};
 mod analyses;
 mod campaign;
 mod control;
+mod flightgear;
 mod runs;
 mod serving;
 mod tools;
@@ -32,6 +33,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Linearize(a) => analyses::linearize(dir, a),
         Command::Serve(a) => serving::serve(dir, a),
         Command::ServeNative(a) => serving::serve_native(dir, a),
+        Command::FlightGear(a) => flightgear::flightgear(dir, a),
         Command::Bench(a) => tools::bench(dir, a),
         Command::BenchCampaign(a) => campaign::bench_campaign(dir, a),
         Command::BenchHosts(a) => tools::bench_hosts(dir, a),

@@ -66,10 +66,21 @@ fn run_daemon(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
 
 /// The native listener on its own tokio runtime.
 pub fn serve_native(dir: PathBuf, args: ServeNativeArgs) -> Result<()> {
-    let m = load(&dir, &args.conf)?;
+    let (exchange, record) = native_exchange(&dir, &args)?;
+    let runtime =
+        tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    runtime.block_on(listen_native(args.listen, args.reply, exchange, record, ctrl_c()))
+}
+
+/// The listener's state and its record file, as `serve-native` sets them up.
+pub fn native_exchange(
+    dir: &std::path::Path,
+    args: &ServeNativeArgs,
+) -> Result<(flexsim::serve::native::Exchange, Option<Box<dyn std::io::Write + Send>>)> {
+    let m = load(dir, &args.conf)?;
     let zeta = args.damping.resolve(&m)?;
     let control = match &args.control {
-        Some(path) => Some(super::control::law_for(&Actuators::load(&dir)?, path, Some(&m), None)?),
+        Some(path) => Some(super::control::law_for(&Actuators::load(dir)?, path, Some(&m), None)?),
         None => None,
     };
     let config = flexsim::serve::native::NativeConfig {
@@ -95,25 +106,31 @@ pub fn serve_native(dir: PathBuf, args: ServeNativeArgs) -> Result<()> {
         tracing::warn!(listen = %args.listen, "listening beyond loopback: anyone who can reach this address can feed \
             the flexible model");
     }
-    let runtime =
-        tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
-    runtime.block_on(async {
-        let socket = tokio::net::UdpSocket::bind(args.listen).await.with_context(|| {
-            format!(
-                "cannot listen on UDP {}: is another listener using it? pass --listen \
-                127.0.0.1:PORT with the port of the host's <output>",
-                args.listen
-            )
-        })?;
-        println!("flexsim serve-native: listening on {}, replying to {}", socket.local_addr()?, args.reply);
-        flexsim::serve::native::run(socket, exchange, record, ctrl_c()).await?;
-        Ok(())
-    })
+    Ok((exchange, record))
+}
+
+/// Serves the host on `listen` until `shutdown` resolves.
+pub async fn listen_native(
+    listen: SocketAddr,
+    reply: SocketAddr,
+    exchange: flexsim::serve::native::Exchange,
+    record: Option<Box<dyn std::io::Write + Send>>,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<()> {
+    let socket = tokio::net::UdpSocket::bind(listen).await.with_context(|| {
+        format!(
+            "cannot listen on UDP {listen}: is another listener using it? pass --listen \
+            127.0.0.1:PORT with the port of the host's <output>"
+        )
+    })?;
+    println!("flexsim serve-native: listening on {}, replying to {reply}", socket.local_addr()?);
+    flexsim::serve::native::run(socket, exchange, record, shutdown).await?;
+    Ok(())
 }
 
 /// Resolves on Ctrl-C. If the handler cannot be installed the daemon runs on (until killed)
 /// rather than stopping at once.
-async fn ctrl_c() {
+pub async fn ctrl_c() {
     if let Err(e) = tokio::signal::ctrl_c().await {
         tracing::warn!(error = %e, "no Ctrl-C handler; stop the daemon with a signal");
         std::future::pending::<()>().await;
