@@ -91,6 +91,7 @@ pub mod raw {
         pub geometry: Geometry,
         pub mass: Mass,
         pub propulsion: Propulsion,
+        pub control_surfaces: ControlSurfaces,
         pub rigid: Table,
         pub modes: Modes,
         pub damping: Damping,
@@ -167,6 +168,26 @@ pub mod raw {
         pub thrust_line_z_m: f64,
     }
 
+    /// Table 2: the control surfaces' spans, the same for the three variants. Each pair of
+    /// surfaces (inboard and outboard aileron, inboard and outboard elevator, lower and upper
+    /// rudder) sits side by side, the outer one `*_tip_gap_m` from the tip.
+    #[derive(Debug, Clone, Deserialize, serde::Serialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct ControlSurfaces {
+        pub aileron_tip_gap_m: f64,
+        pub aileron_span_ratio: f64,
+        pub inboard_aileron_ratio: f64,
+        pub outboard_aileron_ratio: f64,
+        pub elevator_tip_gap_m: f64,
+        pub elevator_span_ratio: f64,
+        pub inboard_elevator_ratio: f64,
+        pub outboard_elevator_ratio: f64,
+        pub rudder_tip_gap_m: f64,
+        pub rudder_span_ratio: f64,
+        pub lower_rudder_ratio: f64,
+        pub upper_rudder_ratio: f64,
+    }
+
     /// A table with named columns and named rows (`columns = [...]`, then `ROW = [...]`).
     #[derive(Debug, Deserialize)]
     pub struct Table {
@@ -226,7 +247,57 @@ pub mod raw {
     }
 }
 
-pub use raw::{FlightCondition, Geometry, Mass, Pole, Propulsion, TrimValues};
+pub use raw::{ControlSurfaces, FlightCondition, Geometry, Mass, Pole, Propulsion, TrimValues};
+
+/// A NACA 4-digit profile (Table 3), `NACA MPTT`: maximum camber M % of the chord at P tenths of
+/// the chord, thickness TT % of the chord.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Naca4 {
+    /// Maximum camber, a fraction of the chord (M / 100).
+    pub max_camber: f64,
+    /// Where the maximum camber is, a fraction of the chord (P / 10); 0 when there is no camber.
+    pub camber_position: f64,
+    /// Maximum thickness, a fraction of the chord (TT / 100).
+    pub thickness: f64,
+}
+
+impl Naca4 {
+    /// Reads `NACA MPTT` (the prefix in any case, a space or a hyphen or nothing before the four
+    /// digits). Refuses anything else, a cambered profile with P = 0 and a zero thickness.
+    pub fn parse(designation: &str) -> Result<Naca4, String> {
+        let refuse =
+            |why: &str| Err(format!("{designation:?} {why}; expected a NACA 4-digit profile such as \"NACA 2412\""));
+        let s = designation.trim();
+        let digits = match s.get(..4) {
+            Some(prefix) if prefix.eq_ignore_ascii_case("naca") => s[4..].trim_start_matches([' ', '-']),
+            _ => return refuse("does not start with NACA"),
+        };
+        let d: Vec<u32> = digits.chars().filter_map(|c| c.to_digit(10)).collect();
+        if d.len() != 4 || digits.len() != 4 {
+            return refuse("does not end in exactly four digits");
+        }
+        let (m, p, tt) = (d[0], d[1], 10 * d[2] + d[3]);
+        if m > 0 && p == 0 {
+            return refuse("has camber but no camber position (P = 0)");
+        }
+        if tt == 0 {
+            return refuse("has zero thickness");
+        }
+        Ok(Naca4 {
+            max_camber: f64::from(m) / 100.0,
+            camber_position: if m == 0 { 0.0 } else { f64::from(p) / 10.0 },
+            thickness: f64::from(tt) / 100.0,
+        })
+    }
+}
+
+/// The Table 3 profiles, read from [`Geometry`]'s `*_profile` strings.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Profiles {
+    pub wing: Naca4,
+    pub ht: Naca4,
+    pub vt: Naca4,
+}
 
 /// One flexible mode of Table 9.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -252,6 +323,10 @@ pub struct AircraftModel {
     pub source: PathBuf,
     pub flight: FlightCondition,
     pub geometry: Geometry,
+    /// Table 3, the profiles of [`Geometry`] parsed.
+    pub profiles: Profiles,
+    /// Table 2.
+    pub control_surfaces: ControlSurfaces,
     pub mass: Mass,
     pub propulsion: Propulsion,
     /// 6 x 16: rows [`RIGID_ROWS`], columns [`RIGID_COLUMNS`].
@@ -347,10 +422,8 @@ impl Validator<'_> {
         if fc.lag_roots.len() != 2 || fc.lag_roots.iter().any(|b| *b <= 0.0) {
             return Err(self.err("flight_condition", "lag_roots", "must be two positive numbers"));
         }
-        self.positive(
-            "geometry",
-            &[("sw_m2", f.geometry.sw_m2), ("bw_m", f.geometry.bw_m), ("cw_m", f.geometry.cw_m)],
-        )?;
+        let profiles = self.geometry(&f.geometry)?;
+        self.control_surfaces(&f.control_surfaces)?;
         let m = &f.mass;
         self.positive(
             "mass",
@@ -386,6 +459,8 @@ impl Validator<'_> {
             source: self.path.to_path_buf(),
             flight: f.flight_condition,
             geometry: f.geometry,
+            profiles,
+            control_surfaces: f.control_surfaces,
             mass: f.mass,
             propulsion: f.propulsion,
             rigid,
@@ -416,6 +491,99 @@ impl Validator<'_> {
                         ));
                     }
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// Table 1's lengths, areas and taper ratios positive, its angles finite, Table 3's profiles
+    /// NACA 4-digit.
+    fn geometry(&self, g: &Geometry) -> Result<Profiles, ModelError> {
+        self.positive(
+            "geometry",
+            &[
+                ("length_m", g.length_m),
+                ("fuselage_radius_m", g.fuselage_radius_m),
+                ("sw_m2", g.sw_m2),
+                ("bw_m", g.bw_m),
+                ("cw_m", g.cw_m),
+                ("wing_taper_ratio", g.wing_taper_ratio),
+                ("sh_m2", g.sh_m2),
+                ("bh_m", g.bh_m),
+                ("ch_m", g.ch_m),
+                ("ht_taper_ratio", g.ht_taper_ratio),
+                ("sv_m2", g.sv_m2),
+                ("bv_m", g.bv_m),
+                ("cv_m", g.cv_m),
+                ("vt_taper_ratio", g.vt_taper_ratio),
+            ],
+        )?;
+        let angles = [
+            ("wing_sweep_c4_deg", g.wing_sweep_c4_deg),
+            ("wing_dihedral_deg", g.wing_dihedral_deg),
+            ("wing_incidence_deg", g.wing_incidence_deg),
+            ("ht_sweep_c4_deg", g.ht_sweep_c4_deg),
+            ("ht_dihedral_deg", g.ht_dihedral_deg),
+            ("ht_incidence_deg", g.ht_incidence_deg),
+            ("vt_sweep_c4_deg", g.vt_sweep_c4_deg),
+        ];
+        for (name, v) in angles {
+            if !(v.is_finite() && v.abs() < 80.0) {
+                return Err(self.err("geometry", name, format!("{v} must be a finite angle below 80 degrees")));
+            }
+        }
+        for (name, v) in [
+            ("wing_root_c4_z_m", g.wing_root_c4_z_m),
+            ("ht_arm_m", g.ht_arm_m),
+            ("ht_root_c4_z_m", g.ht_root_c4_z_m),
+            ("vt_arm_m", g.vt_arm_m),
+        ] {
+            if !v.is_finite() {
+                return Err(self.err("geometry", name, format!("{v} is not a finite number")));
+            }
+        }
+        let profile = |name: &str, s: &str| Naca4::parse(s).map_err(|problem| self.err("geometry", name, problem));
+        Ok(Profiles {
+            wing: profile("wing_profile", &g.wing_profile)?,
+            ht: profile("ht_profile", &g.ht_profile)?,
+            vt: profile("vt_profile", &g.vt_profile)?,
+        })
+    }
+
+    /// Table 2: span ratios in (0, 1], each pair summing to 1, gaps at least 0.
+    fn control_surfaces(&self, c: &ControlSurfaces) -> Result<(), ModelError> {
+        let table = "control_surfaces";
+        for (name, v) in [
+            ("aileron_tip_gap_m", c.aileron_tip_gap_m),
+            ("elevator_tip_gap_m", c.elevator_tip_gap_m),
+            ("rudder_tip_gap_m", c.rudder_tip_gap_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(self.err(table, name, format!("{v} must be >= 0")));
+            }
+        }
+        for (name, v) in [
+            ("aileron_span_ratio", c.aileron_span_ratio),
+            ("inboard_aileron_ratio", c.inboard_aileron_ratio),
+            ("outboard_aileron_ratio", c.outboard_aileron_ratio),
+            ("elevator_span_ratio", c.elevator_span_ratio),
+            ("inboard_elevator_ratio", c.inboard_elevator_ratio),
+            ("outboard_elevator_ratio", c.outboard_elevator_ratio),
+            ("rudder_span_ratio", c.rudder_span_ratio),
+            ("lower_rudder_ratio", c.lower_rudder_ratio),
+            ("upper_rudder_ratio", c.upper_rudder_ratio),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 1.0) {
+                return Err(self.err(table, name, format!("{v} must be in (0, 1]")));
+            }
+        }
+        for (a, b, x, y) in [
+            ("inboard_aileron_ratio", "outboard_aileron_ratio", c.inboard_aileron_ratio, c.outboard_aileron_ratio),
+            ("inboard_elevator_ratio", "outboard_elevator_ratio", c.inboard_elevator_ratio, c.outboard_elevator_ratio),
+            ("lower_rudder_ratio", "upper_rudder_ratio", c.lower_rudder_ratio, c.upper_rudder_ratio),
+        ] {
+            if (x + y - 1.0).abs() > 1e-9 {
+                return Err(self.err(table, format!("{a} + {b}"), format!("{x} + {y} must be 1")));
             }
         }
         Ok(())
@@ -658,6 +826,38 @@ mod tests {
         let text = conf1_text().replacen("n_modes = 8", "n_modes = 7", 1);
         let err = parse(&text).unwrap_err().to_string();
         assert!(err.contains("n_modes") && err.contains("8 or 9"), "{err}");
+    }
+
+    #[test]
+    fn naca_4_digit_profiles_parse_and_others_are_refused() {
+        assert_eq!(
+            Naca4::parse("NACA 2412").unwrap(),
+            Naca4 { max_camber: 0.02, camber_position: 0.4, thickness: 0.12 }
+        );
+        assert_eq!(Naca4::parse("naca0010").unwrap(), Naca4 { max_camber: 0.0, camber_position: 0.0, thickness: 0.1 });
+        assert_eq!(Naca4::parse(" NACA-0006 ").unwrap().thickness, 0.06);
+        for bad in ["NACA 23012", "NACA 241", "NACA 2012x", "Clark Y", "NACA 2012", "NACA 0000", "NACA", ""] {
+            let err = Naca4::parse(bad).unwrap_err();
+            assert!(err.contains("NACA 4-digit") && err.contains(&format!("{bad:?}")), "{bad}: {err}");
+        }
+        let err = parse(&conf1_text().replacen("\"NACA 0010\"", "\"NACA 64A010\"", 1)).unwrap_err().to_string();
+        assert!(err.contains("ht_profile") && err.contains("64A010"), "{err}");
+    }
+
+    #[test]
+    fn table_2_pairs_must_add_up() {
+        let m = parse(&conf1_text()).unwrap();
+        assert_eq!(m.control_surfaces.aileron_span_ratio, 0.3);
+        assert_eq!(m.profiles.wing.thickness, 0.12);
+        let text = conf1_text().replacen("outboard_aileron_ratio = 0.4", "outboard_aileron_ratio = 0.5", 1);
+        let err = parse(&text).unwrap_err().to_string();
+        assert!(
+            err.contains("control_surfaces") && err.contains("outboard_aileron_ratio") && err.contains("0.6 + 0.5"),
+            "{err}"
+        );
+        let text = conf1_text().replacen("fuselage_radius_m = 1.5", "fuselage_radius_m = -1.5", 1);
+        let err = parse(&text).unwrap_err().to_string();
+        assert!(err.contains("fuselage_radius_m") && err.contains("-1.5"), "{err}");
     }
 
     #[test]
