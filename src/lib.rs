@@ -12,6 +12,8 @@
 //!   convergence, the rigid-versus-flexible summary, the report).
 //! - [`jsbsim`]: the JSBSim aircraft and scripts generated from a configuration, and the names of
 //!   the socket exchange they share with the native listener.
+//! - [`flightgear`]: the FlightGear 3D model of the real-time aircraft (AC3D and model XML),
+//!   generated from the same data, its wing bending and control surfaces animated.
 //! - [`serve`]: the network services (the wire protocol, the lockstep daemon, the native
 //!   listener for real-time hosts) around the core.
 //!
@@ -21,6 +23,7 @@ pub mod atmosphere;
 pub mod campaign;
 pub mod control;
 pub mod flex;
+pub mod flightgear;
 pub mod jsbsim;
 pub mod model;
 pub mod reference;

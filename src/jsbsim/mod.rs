@@ -9,4 +9,4 @@ pub mod property;
 mod propulsion;
 pub mod realtime;
 pub mod scripts;
-mod xml;
+pub(crate) mod xml;
