@@ -55,7 +55,7 @@ pub fn surface_act_rad(surface: &str) -> String {
 
 /// The right wing tip's upward deflection (m) that FlightGear's 3D model bends the wing by: the
 /// real-time aircraft computes it from the modal coordinates (a visual approximation,
-/// docs/flightgear.md).
+/// docs/flightgear-model.md).
 pub const WING_TIP_UP_RIGHT_M: &str = "flexsim/wing-tip-up-right-m";
 /// The left wing tip's upward deflection (m), as [`WING_TIP_UP_RIGHT_M`].
 pub const WING_TIP_UP_LEFT_M: &str = "flexsim/wing-tip-up-left-m";

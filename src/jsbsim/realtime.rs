@@ -1,6 +1,6 @@
 //! The real-time variant `aircraft/confN-rt/`: the aircraft of [`super::aircraft`] with JSBSim's
-//! own sockets at its end (the exchange of [`super::exchange`], served by `flexsim serve-native`),
-//! and a FlightGear `-set.xml`. Pure: a model in, files out.
+//! own sockets at its end (the exchange of [`super::exchange`], served by `flexsim serve-native`).
+//! Pure: a model in, files out.
 
 use std::path::PathBuf;
 
@@ -38,7 +38,8 @@ pub fn native_name(model: &AircraftModel) -> String {
 }
 
 /// The real-time variant `aircraft/confN-rt/`: the aircraft with its sockets, its engine, initial
-/// condition and integrator system (the same as confN's), and `confN-rt-set.xml` for FlightGear.
+/// condition and integrator system (the same as confN's). FlightGear's files beside them come
+/// from `crate::flightgear`.
 pub fn generate_native(model: &AircraftModel, actuators: &Actuators, sockets: &NativeSockets) -> Vec<AircraftFile> {
     let name = native_name(model);
     let dir = PathBuf::from("aircraft").join(&name);
@@ -46,10 +47,7 @@ pub fn generate_native(model: &AircraftModel, actuators: &Actuators, sockets: &N
         relative_path: dir.join(format!("{name}.xml")),
         text: aircraft_xml(model, actuators, Some((&name, &|x: &mut Xml| native_exchange(x, model, sockets)))),
     };
-    let set =
-        AircraftFile { relative_path: dir.join(format!("{name}-set.xml")), text: flightgear_set_xml(model, sockets) };
-    let silence = AircraftFile { relative_path: dir.join(SILENCE), text: silence_xml(model) };
-    std::iter::once(main).chain(beside_the_aircraft(model, &dir)).chain([set, silence]).collect()
+    std::iter::once(main).chain(beside_the_aircraft(model, &dir)).collect()
 }
 
 /// JSBSim's own sockets in place of the lockstep bridge: the state out every frame, the five
@@ -134,60 +132,4 @@ fn wing_tips(x: &mut Xml, m: &AircraftModel) {
         x.close("fcs_function");
     }
     x.close("channel");
-}
-
-/// The FlightGear aircraft: the flight model is JSBSim's, from `confN-rt.xml` beside it, the 3D
-/// model `Models/confN-rt.xml` (src/flightgear/), no sound (FlightGear asks for a path, an empty
-/// file silences it), the eye in the cockpit.
-fn flightgear_set_xml(m: &AircraftModel, s: &NativeSockets) -> String {
-    let mut x = Xml::new(m);
-    let name = native_name(m);
-    x.open("PropertyList", &[]);
-    x.open("sim", &[]);
-    x.leaf(
-        "description",
-        &[],
-        &format!(
-            "{}: the flexible aircraft of da Silva, Paglione and Yoneyama; run `flexsim flightgear --conf {}`, or \
-             `flexsim serve-native --conf {}` (state lines to {}:{}, loads to port {}) and FlightGear",
-            name, m.name, m.name, s.listener_host, s.state_port, s.loads_port
-        ),
-    );
-    x.leaf("author", &[], "flexsim gen-aircraft");
-    x.comment("The FlightGear this aircraft was made for and flown in (Debian's 2020.3.16).");
-    x.leaf("minimum-fg-version", &[], MINIMUM_FG_VERSION);
-    x.leaf("flight-model", &[], "jsb");
-    x.leaf("aero", &[], &name);
-    x.open("model", &[]);
-    x.leaf("path", &[], &format!("Aircraft/{name}/Models/{name}.xml"));
-    x.close("model");
-    x.open("sound", &[]);
-    x.leaf("path", &[], &format!("Aircraft/{name}/{SILENCE}"));
-    x.close("sound");
-    x.comment("The pilot's eye: FlightGear's view offsets are x right, y up, z aft of the model's origin (the nose).");
-    x.open("view", &[("n", "0")]);
-    x.leaf("internal", &[("archive", "y")], "true");
-    x.open("config", &[]);
-    x.leaf("x-offset-m", &[("archive", "y")], "0");
-    x.leaf("y-offset-m", &[("archive", "y")], &format!("{}", 0.5 * m.geometry.fuselage_radius_m));
-    x.leaf("z-offset-m", &[("archive", "y")], &format!("{}", 2.0 * m.geometry.fuselage_radius_m));
-    x.leaf("pitch-offset-deg", &[], "-5");
-    x.close("config");
-    x.close("view");
-    x.close("sim");
-    x.close("PropertyList");
-    x.text
-}
-
-/// The oldest FlightGear the real-time aircraft is known to fly in.
-pub const MINIMUM_FG_VERSION: &str = "2020.3";
-/// The empty sound configuration, beside the set file.
-const SILENCE: &str = "silence.xml";
-
-fn silence_xml(m: &AircraftModel) -> String {
-    let mut x = Xml::new(m);
-    x.comment("No sound: the paper's aircraft has no engine noise model, and FlightGear wants a path.");
-    x.open("PropertyList", &[]);
-    x.close("PropertyList");
-    x.text
 }

@@ -178,10 +178,11 @@ def sample_flight(props: Props, flight: Flight, screenshot: bool) -> None:
 
 
 def take_screenshot(props: Props, out: Path) -> Path:
-    """The aircraft from outside, ahead and to the left, above the wing: FlightGear's screen capture."""
-    for line in ["set /sim/menubar/visibility false", "set /sim/current-view/view-number 1", "set /sim/current-view/heading-offset-deg 215",
-                 "set /sim/current-view/pitch-offset-deg -12", "set /sim/current-view/field-of-view 40",
-                 "set /sim/current-view/z-offset-m 75"]:
+    """The aircraft from outside, ahead and to the right, a little above, the sun behind the
+    camera: FlightGear's screen capture."""
+    for line in ["set /sim/menubar/visibility false", "set /sim/current-view/view-number 1",
+                 "set /sim/current-view/heading-offset-deg 150", "set /sim/current-view/pitch-offset-deg 8",
+                 "set /sim/current-view/field-of-view 24"]:
         props.send(line)
     time.sleep(3)
     before = set(out.glob("*.png"))

@@ -68,6 +68,7 @@ pub fn gen_aircraft(dir: &Path, out: &Path, sockets: &flexsim::jsbsim::realtime:
             .into_iter()
             .chain(flexsim::jsbsim::scripts::scripts(&m))
             .chain(flexsim::jsbsim::realtime::generate_native(&m, &actuators, sockets))
+            .chain(flexsim::flightgear::aircraft_files(&m, sockets))
             .chain(native);
         for f in files {
             let path = out.join(&f.relative_path);

@@ -317,7 +317,9 @@ fn fgfs_options(m: &AircraftModel, aircraft: &Path, loads: &Loads, telnet: u16, 
         "--prop:/environment/params/metar-updates-environment=false".into(),
         format!("--telnet={telnet}"),
         format!("--geometry={geometry}"),
-        "--timeofday=noon".into(),
+        // Midsummer noon at the start (FlightGear's default, Keflavik, 64 N): the sun high, the
+        // same light every run.
+        "--start-date-lat=2020:06:21:12:00:00".into(),
         "--disable-sound".into(),
         "--disable-ai-traffic".into(),
         "--disable-real-weather-fetch".into(),
@@ -352,7 +354,8 @@ fn write_aircraft(dir: &Path, m: &AircraftModel, sockets: &NativeSockets, out: &
     let actuators = Actuators::load(dir)?;
     let name = realtime::native_name(m);
     for f in realtime::generate_native(m, &actuators, sockets)
-    /*MODEL*/
+        .into_iter()
+        .chain(flexsim::flightgear::aircraft_files(m, sockets))
     {
         let path = out.join(&f.relative_path);
         if let Some(parent) = path.parent() {
