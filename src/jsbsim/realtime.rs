@@ -107,10 +107,11 @@ pub fn bending_modes(m: &AircraftModel) -> (usize, usize) {
     (first(true), first(false))
 }
 
-/// The wing tips' upward deflections for FlightGear's model: the paper's modal coordinates are
-/// each mode's largest deflection in metres (its Table 10 eta_1 is the first mode's "maximum
-/// deflection" it quotes), and its trim's eta_1 < 0 lifts the wing, so the right tip rises by
-/// -(eta_S + eta_A) and the left by -(eta_S - eta_A), S and A the first bending modes.
+/// The wing tips' upward deflections for FlightGear's model: the paper normalizes every mode so
+/// that eta_i = 1 is a largest displacement of 1 m (its Table 10 eta_1 is the first mode's
+/// "maximum deflection" it quotes), and its trim's eta_1 < 0 lifts the wing, so the right tip
+/// rises by -(eta_S + eta_A) and the left by -(eta_S - eta_A), S and A the first bending modes
+/// (the anti-symmetric sign is a convention: the paper gives no mode shapes).
 fn wing_tips(x: &mut Xml, m: &AircraftModel) {
     let (s, a) = bending_modes(m);
     x.comment(&format!(
