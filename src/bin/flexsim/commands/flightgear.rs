@@ -4,6 +4,7 @@
 use std::net::{SocketAddr, TcpListener, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -17,13 +18,14 @@ use flexsim::model::AircraftModel;
 use flexsim::units;
 
 use super::load;
-use super::serving::{ctrl_c, listen_native, native_exchange};
+use super::serving::{listen_native, native_exchange};
 use crate::args::{FlightGearArgs, LoadsArg, ServeNativeArgs};
 
 const APT: &str = "sudo apt-get install flightgear xvfb libgl1-mesa-dri";
 
 pub fn flightgear(dir: PathBuf, a: FlightGearArgs) -> Result<()> {
     let m = load(&dir, &a.conf)?;
+    watch_ctrl_c()?;
     let fgfs = find_fgfs(a.fgfs.as_deref())?;
     if a.headless && which("xvfb-run").is_none() {
         anyhow::bail!("--headless needs xvfb-run, which is not installed: {APT}");
@@ -66,6 +68,9 @@ pub fn flightgear(dir: PathBuf, a: FlightGearArgs) -> Result<()> {
             let child = Mutex::new(child);
             let state = trimmed_state(telnet, &child);
             stop_group(&child, pid)?;
+            if INTERRUPTED.load(Ordering::SeqCst) {
+                anyhow::bail!("interrupted in trim pass {pass}: FlightGear stopped, nothing flown");
+            }
             let (flow, inputs) = state?;
             let at_trim =
                 flexsim::flex::FlexStepper::new(model.clone(), zeta.clone(), level)?.start(flow, &inputs)?.loads;
@@ -142,9 +147,9 @@ pub fn flightgear(dir: PathBuf, a: FlightGearArgs) -> Result<()> {
     let stop = {
         let child = child.clone();
         async move {
-            tokio::select! {
-                () = ctrl_c() => {}
-                () = exited(child) => tracing::info!("FlightGear exited"),
+            exited(child).await;
+            if !INTERRUPTED.load(Ordering::SeqCst) {
+                tracing::info!("FlightGear exited");
             }
         }
     };
@@ -242,8 +247,11 @@ const START_TIMEOUT: Duration = Duration::from_secs(240);
 fn trimmed_state(port: u16, child: &Mutex<Child>) -> Result<(FlowCondition, RigidInputs)> {
     let deadline = std::time::Instant::now() + START_TIMEOUT;
     let mut props = loop {
-        if child.lock().map(|mut c| !matches!(c.try_wait(), Ok(None))).unwrap_or(true) {
-            anyhow::bail!("FlightGear stopped while trimming: see fgfs-trim.log in the run's folder");
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            anyhow::bail!("interrupted");
+        }
+        if !fgfs_running(child) {
+            anyhow::bail!("FlightGear stopped while trimming: see fgfs-trim-N.log in the run's folder");
         }
         if std::time::Instant::now() > deadline {
             anyhow::bail!("FlightGear did not fly within {} s", START_TIMEOUT.as_secs());
@@ -396,9 +404,36 @@ fn free_tcp_port() -> Result<u16> {
     Ok(TcpListener::bind("127.0.0.1:0").context("finding a free TCP port")?.local_addr()?.port())
 }
 
+/// Set by Ctrl-C (SIGINT), for every phase: the trim passes as much as the flight.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Ctrl-C from now on sets [`INTERRUPTED`] instead of killing this process, so that FlightGear is
+/// never left running without it.
+fn watch_ctrl_c() -> Result<()> {
+    let runtime =
+        tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
+    let mut sigint = runtime
+        .block_on(async { tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()) })
+        .context("installing the Ctrl-C handler")?;
+    std::thread::spawn(move || {
+        runtime.block_on(async {
+            if sigint.recv().await.is_some() {
+                tracing::info!("Ctrl-C: stopping FlightGear and the listener");
+                INTERRUPTED.store(true, Ordering::SeqCst);
+            }
+        })
+    });
+    Ok(())
+}
+
+fn fgfs_running(child: &Mutex<Child>) -> bool {
+    child.lock().map(|mut c| matches!(c.try_wait(), Ok(None))).unwrap_or(false)
+}
+
+/// Resolves when FlightGear exits or Ctrl-C comes.
 async fn exited(child: Arc<Mutex<Child>>) {
     loop {
-        if child.lock().map(|mut c| !matches!(c.try_wait(), Ok(None))).unwrap_or(true) {
+        if !fgfs_running(&child) || INTERRUPTED.load(Ordering::SeqCst) {
             return;
         }
         tokio::time::sleep(Duration::from_millis(200)).await;

@@ -130,7 +130,7 @@ pub async fn listen_native(
 
 /// Resolves on Ctrl-C. If the handler cannot be installed the daemon runs on (until killed)
 /// rather than stopping at once.
-pub async fn ctrl_c() {
+async fn ctrl_c() {
     if let Err(e) = tokio::signal::ctrl_c().await {
         tracing::warn!(error = %e, "no Ctrl-C handler; stop the daemon with a signal");
         std::future::pending::<()>().await;
