@@ -12,6 +12,7 @@ pub mod ac3d;
 pub mod airfoil;
 pub mod airframe;
 pub mod animation;
+pub mod script;
 pub mod set;
 
 use std::path::PathBuf;

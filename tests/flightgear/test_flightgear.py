@@ -89,22 +89,23 @@ def bending_modes() -> tuple[int, int]:
     return types.index("S") + 1, types.index("A") + 1
 
 
-def fly(tmp: Path, fg_home: Path, loads: str, screenshot: bool) -> Flight:
-    out = tmp / loads
+def fly(tmp: Path, fg_home: Path, loads: str, screenshot: bool, name: str | None = None,
+        options: tuple[str, ...] = (), flight_s: float = FLIGHT_S, every_s: float = 0.5) -> Flight:
+    out = tmp / (name or loads)
     probe = socket.socket()
     probe.bind(("127.0.0.1", 0))
     telnet = probe.getsockname()[1]
     probe.close()
     cmd = [
         str(FLEXSIM), "flightgear", "--conf", CONF, "--headless", "--loads", loads,
-        "--out", str(out), "--fg-home", str(fg_home), "--telnet", str(telnet),
+        "--out", str(out), "--fg-home", str(fg_home), "--telnet", str(telnet), *options,
         "--", f"--prop:/sim/paths/screenshot-dir={out}",
     ]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         props = connect(telnet, proc, out)
         flight = Flight(out=out, run=json.loads((out / "flightgear.json").read_text()))
-        sample_flight(props, flight, screenshot)
+        sample_flight(props, flight, screenshot, flight_s, every_s)
         props.close()
     finally:
         if proc.poll() is None:
@@ -152,29 +153,31 @@ def connect(port: int, proc: subprocess.Popen, out: Path) -> Props:
     pytest.fail(f"FlightGear did not fly within {START_TIMEOUT_S} s: {(out / 'fgfs.log').read_text()[-3000:]}")
 
 
-def sample_flight(props: Props, flight: Flight, screenshot: bool) -> None:
-    """Twice a second for FLIGHT_S of simulation time: time, attitude, altitude, loads, eta, tips."""
+def sample_flight(props: Props, flight: Flight, screenshot: bool, flight_s: float, every_s: float) -> None:
+    """Every `every_s` for `flight_s` of simulation time: time, attitude, altitude, loads, eta,
+    tips, the echo, the elevator command."""
     nm = n_modes()
     names = (["/fdm/jsbsim/simulation/sim-time-sec", "/orientation/pitch-deg", "/position/altitude-ft",
               "/orientation/roll-deg", "/fdm/jsbsim/velocities/vt-fps"]
              + [f"/fdm/jsbsim/{p}" for p in LOADS]
              + [f"/fdm/jsbsim/flexsim/eta-{i}" for i in range(1, nm + 1)]
              + ["/fdm/jsbsim/flexsim/wing-tip-up-right-m", "/fdm/jsbsim/flexsim/wing-tip-up-left-m",
-                "/fdm/jsbsim/flexsim/loads-time-sec"])
+                "/fdm/jsbsim/flexsim/loads-time-sec", "/fdm/jsbsim/fcs/elevator-cmd-norm"])
     t0 = None
     while True:
         wall = time.monotonic()
         values = [float(v) for v in props.get(*names)]
         s = {"wall": wall, "t": values[0], "pitch": values[1], "alt": values[2], "roll": values[3],
              "vt": values[4], "loads": values[5:10], "eta": values[10:10 + nm],
-             "tip_right": values[10 + nm], "tip_left": values[11 + nm], "echo": values[12 + nm]}
+             "tip_right": values[10 + nm], "tip_left": values[11 + nm], "echo": values[12 + nm],
+             "elevator": values[13 + nm]}
         flight.samples.append(s)
         t0 = s["t"] if t0 is None else t0
-        if screenshot and flight.screenshot is None and s["t"] - t0 > FLIGHT_S / 2:
+        if screenshot and flight.screenshot is None and s["t"] - t0 > flight_s / 2:
             flight.screenshot = take_screenshot(props, flight.out)
-        if s["t"] - t0 >= FLIGHT_S:
+        if s["t"] - t0 >= flight_s:
             return
-        time.sleep(0.5)
+        time.sleep(every_s)
 
 
 def take_screenshot(props: Props, out: Path) -> Path:
@@ -204,7 +207,61 @@ def flights(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Flight]:
         pytest.fail(f"{FLEXSIM} is missing: run `make build`")
     tmp = Path(os.environ.get("FLEXSIM_FG_OUT", tmp_path_factory.mktemp("flightgear")))
     fg_home = tmp / "fg-home"  # shared: the second flight starts without rebuilding the caches
-    return {"live": fly(tmp, fg_home, "live", screenshot=True), "held": fly(tmp, fg_home, "held", screenshot=False)}
+    return {
+        "live": fly(tmp, fg_home, "live", screenshot=True),
+        "held": fly(tmp, fg_home, "held", screenshot=False),
+        # The real-time doublet on FlightGear's controls; its trim needs no passes to show the wings.
+        "doublet": fly(tmp, fg_home, "live", screenshot=False, name="doublet", flight_s=DOUBLET_S, every_s=0.05,
+                       options=("--script", str(DOUBLET), "--trim-passes", "0")),
+    }
+
+
+DOUBLET = ROOT / "scripts" / f"{CONF}-rt_elevator_doublet.xml"
+DOUBLET_S = 8.0
+
+
+def ramps(script: Path) -> list[tuple[float, float, float]]:
+    """The doublet's events: (fire time, target, ramp time), in order."""
+    import xml.etree.ElementTree as ET
+
+    out = []
+    for event in ET.parse(script).getroot().iter("event"):
+        fire = float(event.find("condition").text.split()[-1])
+        for s in event.iter("set"):
+            assert s.get("name") == "fcs/elevator-cmd-norm" and s.get("action") == "FG_RAMP", ET.tostring(s)
+            out.append((fire, float(s.get("value")), float(s.get("tc"))))
+    out.sort()
+    assert all(b[0] >= a[0] + a[2] for a, b in zip(out, out[1:])), "each ramp ends before the next starts"
+    return out
+
+
+RAMPS = ramps(DOUBLET)
+
+
+def test_a_script_s_doublet_flies_on_flightgear_s_controls_and_bends_the_wings(flights: dict[str, Flight]) -> None:
+    doublet, live = flights["doublet"], flights["live"]
+    # JSBSim's elevator command follows the script's ramps (read here on their own), a FlightGear
+    # frame late at most: the command writes FlightGear's control once a picture.
+    def command(t: float) -> float:
+        value = 0.0
+        for fire, target, tc in RAMPS:
+            if t >= fire:
+                value = value + (target - value) * min(1.0, (t - fire) / tc) if t < fire + tc else target
+        return value
+    for s in doublet.samples:
+        recent = [command(s["t"] - LATE_S * k / 10) for k in range(11)]
+        assert min(recent) - 1e-9 <= s["elevator"] <= max(recent) + 1e-9, (s["t"], s["elevator"], recent)
+    assert min(s["elevator"] for s in doublet.samples) <= -0.049 and max(s["elevator"] for s in doublet.samples) >= 0.049
+    # The wings answer: eta_1 moves many times more than in the same seconds of cruise.
+    def swing(f: Flight) -> float:
+        eta = [s["eta"][0] for s in f.samples if s["t"] - f.samples[0]["t"] <= DOUBLET_S]
+        return max(eta) - min(eta)
+    assert swing(doublet) > 5 * swing(live), (swing(doublet), swing(live))
+    print(f"eta_1 swing: doublet {swing(doublet):.3f} m, cruise {swing(live):.4f} m")
+
+
+# How late FlightGear may apply a command: its frames here are 50-80 ms, a slow one 250 ms.
+LATE_S = 0.3
 
 
 def test_the_loads_flightgear_applies_are_the_listeners_replies(flights: dict[str, Flight]) -> None:

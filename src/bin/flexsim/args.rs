@@ -530,6 +530,11 @@ pub struct FlightGearArgs {
     /// (0.75 % in pitching moment for conf3) and the aircraft leaves its trim a little more.
     #[arg(long, default_value_t = 4)]
     pub trim_passes: u32,
+    /// A real-time script's manoeuvre (scripts/confN-rt_*.xml: its elevator, aileron and rudder
+    /// events), flown on FlightGear's controls on the JSBSim clock; FlightGear runs no JSBSim
+    /// scripts itself.
+    #[arg(long)]
+    pub script: Option<PathBuf>,
     /// The run's folder: the aircraft FlightGear loads, the listener's record (listener.csv),
     /// FlightGear's log (fgfs.log) and the run's ports (flightgear.json).
     #[arg(long, default_value = "runs/flightgear")]
@@ -544,7 +549,7 @@ pub struct FlightGearArgs {
     /// Run FlightGear on a virtual display (xvfb-run), for a machine without a screen.
     #[arg(long)]
     pub headless: bool,
-    /// The TCP port of FlightGear's property server (its --telnet; 0 picks a free one).
+    /// The TCP port of FlightGear's property server (fgfs --props=socket,bi,120,,PORT,tcp; 0 picks a free one).
     #[arg(long, default_value_t = 0)]
     pub telnet: u16,
     /// FlightGear's window size.

@@ -12,6 +12,7 @@ use anyhow::{Context, Result};
 
 use flexsim::control::actuator::Actuators;
 use flexsim::flex::{FlowCondition, Level, Loads, RigidInputs, Surfaces};
+use flexsim::flightgear::script::Schedule;
 use flexsim::jsbsim::property;
 use flexsim::jsbsim::realtime::{self, NativeSockets};
 use flexsim::model::AircraftModel;
@@ -25,6 +26,13 @@ const APT: &str = "sudo apt-get install flightgear xvfb libgl1-mesa-dri";
 
 pub fn flightgear(dir: PathBuf, a: FlightGearArgs) -> Result<()> {
     let m = load(&dir, &a.conf)?;
+    let schedule = match &a.script {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading --script {}", path.display()))?;
+            Some(Schedule::parse(&text).with_context(|| format!("--script {}", path.display()))?)
+        }
+        None => None,
+    };
     watch_ctrl_c()?;
     let fgfs = find_fgfs(a.fgfs.as_deref())?;
     if a.headless && which("xvfb-run").is_none() {
@@ -115,6 +123,10 @@ pub fn flightgear(dir: PathBuf, a: FlightGearArgs) -> Result<()> {
 
     let (child, pid) = launch.spawn(&options, &log_path)?;
     let child = Arc::new(Mutex::new(child));
+    let manoeuvre = schedule.map(|s| {
+        let child = child.clone();
+        std::thread::spawn(move || replay(&s, telnet, &child))
+    });
     let run = serde_json::json!({
         "conf": m.name,
         "level": format!("{level:?}"),
@@ -165,6 +177,14 @@ pub fn flightgear(dir: PathBuf, a: FlightGearArgs) -> Result<()> {
         }
     });
     let status = stop_group(&child, pid);
+    if let Some(thread) = manoeuvre {
+        match thread.join() {
+            Ok(Err(e)) if !INTERRUPTED.load(Ordering::SeqCst) => {
+                tracing::warn!("the script's manoeuvre stopped: {e:#}")
+            }
+            _ => {}
+        }
+    }
     served?;
     let status = status?;
     if listener_args.record.is_some() && a.loads == LoadsArg::Live {
@@ -240,29 +260,39 @@ fn coefficient_change(m: &AircraftModel, flow: FlowCondition, a: &Loads, b: &Loa
     a.to_array().iter().zip(b.to_array()).zip(scale).map(|((x, y), s)| (x - y).abs() / s).fold(0.0, f64::max)
 }
 
+/// How often FlightGear's property server reads its socket (it is also bounded by the pictures).
+const PROPS_HZ: u32 = 120;
+
 /// How long FlightGear may take to start and trim (scenery, a first navigation cache).
 const START_TIMEOUT: Duration = Duration::from_secs(240);
 
-/// The state FlightGear's JSBSim trimmed to, read from its property server once it flies.
-fn trimmed_state(port: u16, child: &Mutex<Child>) -> Result<(FlowCondition, RigidInputs)> {
+/// FlightGear's property server once its JSBSim flies (its clock has started after the trim).
+fn wait_flying(port: u16, child: &Mutex<Child>) -> Result<Props> {
     let deadline = std::time::Instant::now() + START_TIMEOUT;
-    let mut props = loop {
+    loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
             anyhow::bail!("interrupted");
         }
         if !fgfs_running(child) {
-            anyhow::bail!("FlightGear stopped while trimming: see fgfs-trim-N.log in the run's folder");
+            anyhow::bail!("FlightGear stopped before it flew: see its log in the run's folder");
         }
         if std::time::Instant::now() > deadline {
             anyhow::bail!("FlightGear did not fly within {} s", START_TIMEOUT.as_secs());
         }
         if let Ok(mut p) = Props::connect(port)
-            && p.get("/fdm/jsbsim/simulation/sim-time-sec").is_ok_and(|t| t > 0.1)
+            && p.get(SIM_TIME).is_ok_and(|t| t > 0.1)
         {
-            break p;
+            return Ok(p);
         }
         std::thread::sleep(Duration::from_millis(500));
-    };
+    }
+}
+
+const SIM_TIME: &str = "/fdm/jsbsim/simulation/sim-time-sec";
+
+/// The state FlightGear's JSBSim trimmed to, read from its property server once it flies.
+fn trimmed_state(port: u16, child: &Mutex<Child>) -> Result<(FlowCondition, RigidInputs)> {
+    let mut props = wait_flying(port, child)?;
     let mut get = |name: &str| props.get(&format!("/fdm/jsbsim/{name}"));
     let j = |i: usize| flexsim::jsbsim::exchange::REQUIRED_STATE[i];
     let flow = FlowCondition::new(get(j(0))? * units::M_PER_FT, get(j(1))? * units::KG_M3_PER_SLUG_FT3)?;
@@ -270,6 +300,36 @@ fn trimmed_state(port: u16, child: &Mutex<Child>) -> Result<(FlowCondition, Rigi
     let surfaces = Surfaces::from_array(surfaces.try_into().map_err(|_| anyhow::anyhow!("eight surfaces"))?);
     let inputs = RigidInputs::new(get(j(2))?, get(j(3))?, [get(j(4))?, get(j(5))?, get(j(6))?], surfaces)?;
     Ok((flow, inputs))
+}
+
+/// A script's manoeuvre on FlightGear's controls, on the JSBSim clock, until it has ended (or
+/// FlightGear or Ctrl-C stops the flight). FlightGear answers its property server once a
+/// picture, so a command changes at its frame rate (20-40 Hz here): the 0.1 s ramps of the
+/// real-time scripts become a few steps.
+fn replay(schedule: &Schedule, port: u16, child: &Mutex<Child>) -> Result<()> {
+    let mut props = wait_flying(port, child)?;
+    let controls = schedule.controls();
+    let mut sent = vec![f64::NAN; controls.len()];
+    loop {
+        if INTERRUPTED.load(Ordering::SeqCst) || !fgfs_running(child) {
+            return Ok(());
+        }
+        let t = props.get(SIM_TIME)?;
+        for (c, last) in controls.iter().zip(sent.iter_mut()) {
+            let v = c.flightgear_value(schedule.command_at(*c, t));
+            if v != *last {
+                props.set(c.flightgear_property(), v)?;
+                *last = v;
+            }
+        }
+        if t > schedule.end_s() {
+            // Answered after the last set: FlightGear has taken it before the connection closes.
+            props.get(SIM_TIME)?;
+            println!("flexsim flightgear: the script's manoeuvre has been flown (to {t:.1} s)");
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 /// FlightGear's property server (`--telnet`) in its data mode: one value per `get`.
@@ -285,6 +345,12 @@ impl Props {
         let mut props = Props { reader: std::io::BufReader::new(stream.try_clone()?), writer: stream };
         std::io::Write::write_all(&mut props.writer, b"data\r\n")?;
         Ok(props)
+    }
+
+    /// A value set: the data mode answers a `set` with nothing.
+    fn set(&mut self, path: &str, value: f64) -> Result<()> {
+        std::io::Write::write_all(&mut self.writer, format!("set {path} {value}\r\n").as_bytes())?;
+        Ok(())
     }
 
     fn get(&mut self, path: &str) -> Result<f64> {
@@ -323,7 +389,9 @@ fn fgfs_options(m: &AircraftModel, aircraft: &Path, loads: &Loads, telnet: u16, 
         // line above says; its default weather then drifts them from ISA towards its METAR's
         // (+5 K and +2 % pressure in 35 s, and the aircraft climbs). Frozen, they stay ISA.
         "--prop:/environment/params/metar-updates-environment=false".into(),
-        format!("--telnet={telnet}"),
+        // The property server; `--telnet=PORT` would poll it at 2.5 Hz (8 s for 20 reads, measured),
+        // this at every picture.
+        format!("--props=socket,bi,{PROPS_HZ},,{telnet},tcp"),
         format!("--geometry={geometry}"),
         // Midsummer noon at the start (FlightGear's default, Keflavik, 64 N): the sun high, the
         // same light every run.
