@@ -3,10 +3,13 @@ written whole by a rename as the case ends, so a stopped campaign keeps every fi
 the kept histories (histories/<id>.parquet), and results.parquet, every row of the plan's cases
 in plan order (pandas and polars read both the folder and the file)."""
 
+import contextlib
 import hashlib
 import json
 import os
-from typing import Dict, List, Optional
+import signal
+import threading
+from typing import Dict, Iterator, List, Optional
 
 import pandas as pd
 
@@ -26,11 +29,30 @@ def _write(frame: pd.DataFrame, path: str) -> None:
     os.replace(tmp, path)
 
 
+@contextlib.contextmanager
+def _ctrl_c_held() -> Iterator[None]:
+    """Ctrl-C waits until the block is done, then raises. pyarrow takes SIGINT over during its
+    I/O while Python's default handler is in place: a Ctrl-C there either came out half way
+    through a write (a .part left, a finished case lost) or, when its work ended first, was
+    dropped (the campaign flew on). With a handler of our own installed it leaves SIGINT alone."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pressed = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pressed and previous is signal.default_int_handler:
+        raise KeyboardInterrupt
+
 def write_case(out_dir: str, row: Row, history: Optional[pd.DataFrame]) -> None:
     """The case's history first, then its row: a row on disk means the case is whole."""
-    if history is not None:
-        _write(history, os.path.join(out_dir, "histories", f"{row['id']}.parquet"))
-    _write(pd.DataFrame([row]), os.path.join(out_dir, "cases", f"{row['id']}.parquet"))
+    with _ctrl_c_held():
+        if history is not None:
+            _write(history, os.path.join(out_dir, "histories", f"{row['id']}.parquet"))
+        _write(pd.DataFrame([row]), os.path.join(out_dir, "cases", f"{row['id']}.parquet"))
 
 
 def finished(out_dir: str) -> Dict[str, str]:
