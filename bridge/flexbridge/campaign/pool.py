@@ -28,6 +28,10 @@ def failed_row(case: dict, error: str) -> Row:
     return row
 
 
+# How long a stopped worker has to unwind its case before it is killed.
+STOP_GRACE_S = 2.0
+
+
 def _worker_init() -> None:
     # Ctrl-C reaches the whole process group: the campaign itself stops the workers, after
     # keeping every finished case.
@@ -81,10 +85,18 @@ class LocalPool:
                 self._executor = self._start()
 
     def stop(self) -> None:
-        """Stops at once: nothing waits for the cases still running."""
+        """Stops at once: nothing waits for the cases still running. A worker that outlives its
+        SIGTERM (seen under load: one blocked where Python could not run its handler) is killed,
+        else the exit would wait for it for good."""
         self._executor.shutdown(wait=False, cancel_futures=True)
-        for child in multiprocessing.active_children():
+        children = multiprocessing.active_children()
+        for child in children:
             child.terminate()
+        for child in children:
+            child.join(STOP_GRACE_S)
+            if child.is_alive():
+                child.kill()
+                child.join()
 
     def close(self) -> None:
         self._executor.shutdown(wait=True)
