@@ -187,7 +187,7 @@ pub fn flightgear(dir: PathBuf, a: FlightGearArgs) -> Result<()> {
     }
     served?;
     let status = status?;
-    if listener_args.record.is_some() && a.loads == LoadsArg::Live {
+    if a.loads == LoadsArg::Live {
         println!("flexsim flightgear: the listener's record is {}", record.display());
     }
     if let Some(code) = status.filter(|s| !s.success()).and_then(|s| s.code()) {
