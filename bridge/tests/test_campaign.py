@@ -21,6 +21,7 @@ from conftest import FLEXSIM, HANG_S, ROOT
 
 sys.path.insert(0, os.path.join(ROOT, "bridge"))
 from flexbridge.campaign.case import signal_names  # noqa: E402
+from flexbridge.campaign.pool import cores, udp_idle  # noqa: E402
 
 SMOKE = os.path.join(ROOT, "campaigns", "smoke.toml")
 FT = 0.3048
@@ -361,9 +362,25 @@ def test_bench_campaign_flies_every_count_and_transport_afresh(flexsim_bin, tmp_
     for r in report["runs"]:
         # Every case of every round flown: 2 gusts of 1.5 s at 120 Hz, 181 frames each; no speed asserted.
         assert (r["cases"], r["failed"], r["frames"], len(r["frames_per_s_rounds"])) == (2, 0, 362, 1)
+        # No --idle given: the runner's choice for this machine; in-process has no ends that wait.
+        assert r["idle"] == (udp_idle(r["workers"], cores()) if r["transport"] == "udp" else None), r
     refused = subprocess.run([flexsim_bin, "bench-campaign", spec, "--workers", "0,1"], cwd=ROOT,
                              capture_output=True, text=True, timeout=HANG_S)
     assert refused.returncode == 1 and "--workers has 0" in refused.stderr
+
+
+def test_a_udp_campaign_spins_only_with_a_core_for_each_end():
+    assert [udp_idle(n, 2) for n in (1, 2, 3)] == ["spin-then-block", "block", "block"]
+    assert [udp_idle(n, 8) for n in (1, 4, 5)] == ["spin-then-block", "spin-then-block", "block"]
+
+
+def test_an_idle_strategy_given_is_the_campaign_s(flexsim_bin, tmp_path):
+    spec = write_spec(tmp_path, 'confs = ["conf1"]\nlevels = ["rigid"]\n[gusts]\ngradients_ft = [30]\n'
+                                'directions = ["up"]\nafter_s = 0.2\n')
+    for idle, expected in ((["--idle", "spin", "--workers", "2"], "spin"), ([], udp_idle(cores(), cores()))):
+        out = tmp_path / f"out-{len(idle)}"
+        campaign(flexsim_bin, spec, "--transport", "udp", "--out", str(out), *idle)
+        assert json.loads((out / "campaign.json").read_text())["idle"] == expected
 
 
 def test_a_flexible_takes_a_csv_or_rows_not_both(tmp_path):

@@ -4,6 +4,7 @@ back the same (case, row, history) as each ends, in the order they end: a case's
 on the case alone, never on where or beside what it ran."""
 
 import multiprocessing
+import os
 import signal
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -11,6 +12,7 @@ from typing import Dict, Iterator, List, Optional, Tuple
 
 import pandas as pd
 
+from ..client import DEFAULT_IDLE
 from ..errors import BridgeError
 from .case import Row, factors, run_case
 
@@ -26,6 +28,23 @@ def failed_row(case: dict, error: str) -> Row:
     row = factors(case)
     row.update(completed=False, error=error, frames=0, sim_s=0.0, wall_s=0.0)
     return row
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def udp_idle(cases_at_once: int, cores: int) -> str:
+    """How a UDP case's two ends wait for each other unless the campaign is told (--idle). A case
+    is a lockstep pair, the bridge and its `flexsim serve`: spinning, each end keeps a core busy
+    while the other works, so with more ends than cores every round trip waits for the scheduler
+    to run the other end (cs25-gusts on 2 cores with 2 workers: 2,902 frames/s spinning, 8,698
+    blocking; README, Performance). Spinning pays only with a core for each end."""
+    return DEFAULT_IDLE if 2 * cases_at_once <= cores else "block"
 
 
 # How long a stopped worker has to unwind its case before it is killed.
@@ -104,6 +123,9 @@ class LocalPool:
     def describe(self) -> str:
         return f"{self.workers} local worker{'s' if self.workers != 1 else ''}"
 
+    def idle(self) -> str:
+        return udp_idle(self.workers, cores())
+
 
 class DaskPool:
     """The workers of the dask.distributed scheduler at `address`. A worker that dies takes its
@@ -148,3 +170,7 @@ class DaskPool:
     def describe(self) -> str:
         workers = len(self.client.scheduler_info().get("workers", {}))
         return f"the Dask scheduler at {self.address} ({workers} worker{'s' if workers != 1 else ''})"
+
+    def idle(self) -> str:
+        # A Dask worker runs a case on each of its threads, by default one per core.
+        return udp_idle(1, 1)

@@ -11,15 +11,7 @@ from typing import Optional, TextIO
 
 from ..errors import BridgeError
 from . import report, results
-from .pool import DaskPool, LocalPool
-
-
-def default_workers() -> int:
-    """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:
-        return os.cpu_count() or 1
+from .pool import DaskPool, LocalPool, cores
 
 
 def load_plan(out_dir: str) -> dict:
@@ -50,7 +42,11 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
         raise BridgeError(f"{out_dir} holds {len(done)} finished case(s) already: give --resume to keep "
                           f"them and run the rest, or another --out")
     todo = [c for c in cases if done.get(c["id"]) != hashes[c["id"]]]
-    pool = DaskPool(dask) if dask else LocalPool(workers or default_workers())
+    pool = DaskPool(dask) if dask else LocalPool(workers or cores())
+    idle = dict(settings.get("idle") or {})
+    if idle.get("strategy") is None:
+        idle["strategy"] = pool.idle()
+    settings["idle"] = idle
     where = pool.describe()
     print(f"flexsim campaign: {len(cases)} cases, {len(kept)} kept from before, {len(todo)} to fly "
           f"on {where}", file=stream, flush=True)
@@ -83,7 +79,8 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
     table = results.gather(out_dir, cases)
     summary = {"cases": len(cases), "flown": len(todo), "kept": len(kept), "failed": failed,
                "where": where, "transport": settings["transport"],
-               "workers": None if dask else (workers or default_workers()), "dask": dask,
+               "workers": None if dask else (workers or cores()), "dask": dask,
+               "idle": idle["strategy"] if settings["transport"] == "udp" else None,
                "frames": frames, "wall_s": wall_s, "frames_per_s": frames / wall_s if wall_s > 0 and frames else None}
     files = report.write(out_dir, plan, table, summary)
     summary.update(files)

@@ -98,7 +98,7 @@ pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
         let base = median(&fps[&(*t, 0)]);
         rows.push(serde_json::json!({
             "transport": transports[*t].name(), "workers": workers[*w], "cases": r["cases"], "failed": r["failed"],
-            "frames": r["frames"], "frames_per_s": median(runs), "frames_per_s_rounds": runs,
+            "idle": r["idle"], "frames": r["frames"], "frames_per_s": median(runs), "frames_per_s_rounds": runs,
             "scaling": median(runs) / base,
         }));
     }
@@ -109,8 +109,8 @@ pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
         return super::print_json(&report);
     }
     println!(
-        "| transport | workers | cases | frames | frames/s (median of {repeat}) | each round | over {} worker(s) |\n\
-         |---|---:|---:|---:|---:|---|---:|",
+        "| transport | workers | idle | cases | frames | frames/s (median of {repeat}) | each round | over {} worker(s) |\n\
+         |---|---:|---|---:|---:|---:|---|---:|",
         workers[0]
     );
     for r in &rows {
@@ -121,9 +121,10 @@ pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
             .map(|v| format!("{:.0}", v.as_f64().unwrap_or(f64::NAN)))
             .collect();
         println!(
-            "| {} | {} | {} | {} | {:.0} | {} | {:.2} |",
+            "| {} | {} | {} | {} | {} | {:.0} | {} | {:.2} |",
             r["transport"].as_str().unwrap_or("?"),
             r["workers"],
+            r["idle"].as_str().unwrap_or("-"),
             r["cases"],
             r["frames"],
             r["frames_per_s"].as_f64().unwrap_or(f64::NAN),
@@ -168,7 +169,8 @@ impl Prepared {
             "cache_tolerance": bridge.cache.relative_flow,
             "cached_flows": bridge.cache.flows,
             "histories": self.spec.histories,
-            "idle": { "strategy": bridge.idle.name(), "spin_us": bridge.idle.spin_us },
+            // Not given, the runner chooses by where the cases run (campaign/pool.py).
+            "idle": { "strategy": bridge.idle.idle.map(|_| bridge.idle.name()), "spin_us": bridge.idle.spin_us },
             "theory": self.theory,
             "cases": self.cases,
         });
