@@ -114,11 +114,14 @@ impl Layout {
         // stamp printed with fewer digits than that needs goes back onto the grid, and so does
         // the echo of a reply's time, so that the hold-back compares exact values.
         // dt is 0 while JSBSim suspends its integration (its initial-condition line): no grid then.
-        let grid = match opt(DT) {
-            Some(dt) if dt != 0.0 => Some(FrameGrid::new(dt)?),
+        let grid_dt = match opt(DT) {
+            Some(dt) if dt != 0.0 => Some(dt),
             _ => None,
         };
-        let on_grid = |t: f64| grid.as_ref().map_or(t, |g| g.snap(t));
+        if let Some(dt) = grid_dt {
+            in_range(FRAME_DT, dt, ranges::DT_S, None)?;
+        }
+        let on_grid = |t: f64| grid_dt.map_or(t, |dt| (t / dt).round() * dt);
         let time_s = on_grid(printed_s);
         let applied = match (opt(APPLIED), opt(APPLIED + 1), opt(APPLIED + 2), opt(APPLIED + 3), opt(APPLIED + 4)) {
             (Some(l), Some(y), Some(roll), Some(m), Some(n)) => Some([
@@ -140,22 +143,6 @@ impl Layout {
             conf_number: opt(CONF),
             applied_loads: applied,
         })
-    }
-}
-
-/// The host's frame grid: its frame time.
-struct FrameGrid {
-    dt_s: f64,
-}
-
-impl FrameGrid {
-    fn new(dt_s: f64) -> Result<FrameGrid, NativeError> {
-        in_range(FRAME_DT, dt_s, ranges::DT_S, None)?;
-        Ok(FrameGrid { dt_s })
-    }
-
-    fn snap(&self, t: f64) -> f64 {
-        (t / self.dt_s).round() * self.dt_s
     }
 }
 
