@@ -23,13 +23,13 @@ LOAD_PROPERTIES = [
 ]
 LOAD_NAMES = ["dL", "dY", "dRoll", "dM", "dN"]
 
-# What row_reads returns, in order: time (s), p q r (rad/s), phi theta psi (rad), h (m), nz (g),
-# throttle; the slice is the run the CSV line takes in one piece, between the state's beta and
-# its surfaces.
+# What row_reads returns, in order: time (s), p q r (rad/s), phi theta psi (rad), h (m), nz and
+# ny (g), throttle; the slice is the run the CSV line takes in one piece, between the state's beta
+# and its surfaces.
 ROW_READS = ("time_s", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad", "psi_rad", "h_m",
-             "nz_g", "throttle")
+             "nz_g", "ny_g", "throttle")
 READ_TIME = ROW_READS.index("time_s")
-READ_RATES_TO_NZ = slice(ROW_READS.index("p_rad_s"), ROW_READS.index("nz_g") + 1)
+READ_RATES_TO_NY = slice(ROW_READS.index("p_rad_s"), ROW_READS.index("ny_g") + 1)
 READ_THROTTLE = ROW_READS.index("throttle")
 
 # A property node of JSBSim's property tree (jsbsim.FGPropertyNode).
@@ -68,9 +68,9 @@ class Aircraft:
         self.alpha_dot = node("aero/flexsim/alphadot-rad_sec")
         self.beta_dot = node("aero/flexsim/betadot-rad_sec")
         self.phi, self.theta, self.psi = (node(f"attitude/{a}-rad") for a in ("phi", "theta", "psi"))
-        # JSBSim's accelerations/Nz divides forces of the frame before by the mass (its
-        # FGAuxiliary runs before the forces are summed): the CSV's nz is this frame's.
-        self.h, self.fz = node("position/h-sl-ft"), node("forces/fbz-total-lbs")
+        # JSBSim's accelerations/Nz and Ny divide forces of the frame before by the mass (its
+        # FGAuxiliary runs before the forces are summed): the CSV's nz and ny are this frame's.
+        self.h, self.fy, self.fz = node("position/h-sl-ft"), node("forces/fby-total-lbs"), node("forces/fbz-total-lbs")
         self.mass = node("inertia/mass-slugs")
         self.time = node("simulation/sim-time-sec")
         self.surfaces: List[Node] = [node(f"fcs/{s}-rad") for s in SURFACES]
@@ -103,7 +103,7 @@ def _frame_functions(plane: Aircraft) -> FrameFunctions:
     dt = plane.fdm.get_delta_t
     time_s, p, q, r = get(plane.time), get(plane.p), get(plane.q), get(plane.r)
     phi, theta, psi = get(plane.phi), get(plane.theta), get(plane.psi)
-    h, fz, mass, throttle = get(plane.h), get(plane.fz), get(plane.mass), get(plane.throttle)
+    h, fy, fz, mass, throttle = get(plane.h), get(plane.fy), get(plane.fz), get(plane.mass), get(plane.throttle)
     (set_l, f_l), (set_y, f_y), (set_roll, f_roll), (set_m, f_m), (set_n, f_n) = (
         (n.set_double_value, factor) for n, factor in plane.loads)
     pack = wire.STEP_DATAGRAM.pack
@@ -141,7 +141,8 @@ def _frame_functions(plane: Aircraft) -> FrameFunctions:
     def row_reads() -> tuple:
         """What the CSV line takes from JSBSim beside the state sent (ROW_READS), read once the
         loads are in."""
-        return (time_s(), p(), q(), r(), phi(), theta(), psi(), h() * FT_M, -fz() / (mass() * G0_FT_S2),
+        weight = mass() * G0_FT_S2
+        return (time_s(), p(), q(), r(), phi(), theta(), psi(), h() * FT_M, -fz() / weight, fy() / weight,
                 throttle())
 
     return state_values, step_datagram, set_loads, row_reads

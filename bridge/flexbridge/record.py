@@ -5,7 +5,7 @@ import csv
 from typing import Callable, List, Sequence, TextIO
 
 from . import wire
-from .aircraft import READ_RATES_TO_NZ, READ_THROTTLE, READ_TIME, SURFACES
+from .aircraft import READ_RATES_TO_NY, READ_THROTTLE, READ_TIME, SURFACES
 
 LOAD_COLUMNS = ["dL_N", "dY_N", "dRoll_N_m", "dM_N_m", "dN_N_m"]
 
@@ -21,7 +21,7 @@ def csv_header(n_modes: int, control: bool = False) -> List[str]:
     """The columns of a run's CSV with `n_modes` flexible modes (none: JSBSim alone), and with
     `control` a control law's (control_columns)."""
     return (["time_s", "V_m_s", "alpha_rad", "beta_rad", "p_rad_s", "q_rad_s", "r_rad_s", "phi_rad",
-             "theta_rad", "psi_rad", "h_m", "nz_g"] + [f"{s}_rad" for s in SURFACES] + ["throttle"]
+             "theta_rad", "psi_rad", "h_m", "nz_g", "ny_g"] + [f"{s}_rad" for s in SURFACES] + ["throttle"]
             + [f"eta{i + 1}" for i in range(n_modes)] + [f"eta_dot{i + 1}_1_s" for i in range(n_modes)]
             + LOAD_COLUMNS + (control_columns() if control else []))
 
@@ -36,7 +36,7 @@ def open_csv(path: str, n_modes: int, control: bool = False) -> TextIO:
 
 def _row_values() -> Callable[[Sequence[float], Sequence[float], tuple], tuple]:
     """row_values, with everything it uses a local of the closure: it runs once a frame."""
-    at_time, rates_to_nz, at_throttle = READ_TIME, READ_RATES_TO_NZ, READ_THROTTLE
+    at_time, rates_to_ny, at_throttle = READ_TIME, READ_RATES_TO_NY, READ_THROTTLE
     at_v, at_alpha, at_beta, surfaces = wire.STATE_V, wire.STATE_ALPHA, wire.STATE_BETA, wire.STATE_SURFACES
     loads_now, eta_of, eta_dot_of = wire.REPLY_LOADS, wire.reply_eta, wire.reply_eta_dot
 
@@ -44,7 +44,7 @@ def _row_values() -> Callable[[Sequence[float], Sequence[float], tuple], tuple]:
         """A frame's values in csv_header's columns: `state` as sent (wire order, STATE_*),
         `reads` from Aircraft.row_reads (aircraft.ROW_READS), `reply` flat (wire.REPLY_*): the
         modal state and the loads at the frame's time."""
-        return (reads[at_time], state[at_v], state[at_alpha], state[at_beta], *reads[rates_to_nz],
+        return (reads[at_time], state[at_v], state[at_alpha], state[at_beta], *reads[rates_to_ny],
                 *state[surfaces], reads[at_throttle], *eta_of(reply), *eta_dot_of(reply), *reply[loads_now])
 
     return row_values

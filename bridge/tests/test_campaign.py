@@ -157,6 +157,22 @@ def test_the_summary_and_the_figures_are_written(smoke):
     assert result["frames"] == int(pd.read_parquet(smoke / "results.parquet")["frames"].sum())
 
 
+def test_a_lateral_gust_is_read_by_ny(flexsim_bin, tmp_path):
+    spec = write_spec(tmp_path, 'confs = ["conf3"]\nlevels = ["rigid", "dynamic"]\nhistories = true\n'
+                                '[gusts]\ngradients_ft = [120]\ndirections = ["lateral"]\nafter_s = 1.0\n')
+    out = tmp_path / "out"
+    campaign(flexsim_bin, spec, "--out", str(out))
+    table = pd.read_parquet(out / "results.parquet").set_index("level")
+    for level, row in table.iterrows():
+        history = pd.read_parquet(out / "histories" / f"{row['id']}.parquet")
+        # A side gust moves the lateral load factor, hardly the normal one.
+        assert abs(row["ny_g_peak"]) > 10 * abs(row["nz_g_peak"]) > 0, (level, row["ny_g_peak"], row["nz_g_peak"])
+        assert history["ny_g"].abs().max() > 0.01, level
+    summary = (out / "summary.md").read_text()
+    drf = abs(table.loc["dynamic", "ny_g_peak"]) / abs(table.loc["rigid", "ny_g_peak"])
+    assert "|Δny| rigid" in summary and "|Δnz| rigid" not in summary and f"{drf:.3f}" in summary, summary
+
+
 def test_one_worker_gives_the_numbers_of_two(smoke, flexsim_bin, tmp_path):
     out = tmp_path / "one"
     campaign(flexsim_bin, SMOKE, "--out", str(out), "--workers", "1")

@@ -51,7 +51,8 @@ def old_row(plane, state, reply):
     g = lambda n: n.get_double_value()
     return ([g(plane.time), state.v_m_s, state.alpha_rad, state.beta_rad, g(plane.p),
              g(plane.q), g(plane.r), g(plane.phi), g(plane.theta), g(plane.psi),
-             g(plane.h) * FT_M, -g(plane.fz) / (g(plane.mass) * G0_FT_S2)] + list(state.surfaces_rad)
+             g(plane.h) * FT_M, -g(plane.fz) / (g(plane.mass) * G0_FT_S2),
+             g(plane.fy) / (g(plane.mass) * G0_FT_S2)] + list(state.surfaces_rad)
             + [g(plane.throttle)]
             + list(reply.eta) + list(reply.eta_dot) + list(reply.loads))
 

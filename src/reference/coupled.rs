@@ -48,6 +48,9 @@ pub struct Evaluation {
     /// The normal load factor as JSBSim's `accelerations/Nz` defines it: `-body_force_n[2] / (m g0)`.
     /// Along body z, not the lift axis: cos(theta) in level flight (body-axis thrust), not 1.
     pub nz: f64,
+    /// The lateral load factor, JSBSim's `accelerations/Ny`: `body_force_n[1] / (m g0)`, positive
+    /// to the right.
+    pub ny: f64,
 }
 
 impl<'a> CoupledModel<'a> {
@@ -159,14 +162,15 @@ impl<'a> CoupledModel<'a> {
         // out of the equations of motion, not out of the force (it has no body-z part anyway).
         let mut body_force_n = aero.body_force_n(rigid.alpha_rad, rigid.beta_rad);
         body_force_n[0] += t;
-        let nz = -body_force_n[2] / (self.model.mass.mass_kg * G0_M_S2);
+        let weight_n = self.model.mass.mass_kg * G0_M_S2;
+        let (nz, ny) = (-body_force_n[2] / weight_n, body_force_n[1] / weight_n);
 
         let mut x_dot = DVector::zeros(self.n_states());
         x_dot.rows_mut(0, RigidState::LEN).copy_from_slice(&rd.to_array());
         if self.level == Level::Dynamic {
             x_dot.rows_mut(RigidState::LEN, flex_dot.len()).copy_from(&flex_dot);
         }
-        Ok(Evaluation { x_dot, loads, eta, alpha_dot, beta_dot, body_force_n, nz })
+        Ok(Evaluation { x_dot, loads, eta, alpha_dot, beta_dot, body_force_n, nz, ny })
     }
 
     /// A standalone time simulation by classical RK4 with a fixed step (1 ms resolves the

@@ -171,6 +171,8 @@ pub fn replay_with_substep(
     let time = rec.column("time_s")?;
     let rigid: Vec<Vec<f64>> = RECORDED_RIGID_STATES.iter().map(|c| rec.column(c)).collect::<Result<_, _>>()?;
     let nz = rec.column("nz_g")?;
+    // Recordings made before the bridge wrote ny have none: nothing to compare then.
+    let ny = if rec.has_column("ny_g") { Some(rec.column("ny_g")?) } else { None };
     let surfaces: Vec<Vec<f64>> = SURFACES.iter().map(|s| rec.column(&format!("{s}_rad"))).collect::<Result<_, _>>()?;
     let throttle = rec.column("throttle")?;
     let (etas, eta_dots) = if level == Level::Rigid {
@@ -238,6 +240,9 @@ pub fn replay_with_substep(
         });
     }
     out.push(compare("nz", "g", &nz, &series(&|_, e| e.nz)));
+    if let Some(ny) = &ny {
+        out.push(compare("ny", "g", ny, &series(&|_, e| e.ny)));
+    }
     for (i, eta) in etas.iter().enumerate() {
         // The state at the dynamic level, the static equilibrium at the quasi-static one.
         out.push(compare(&format!("eta{}", i + 1), "1", eta, &series(&|_, e| e.eta[i])));

@@ -102,15 +102,15 @@ fn replay(csv: &Path, conf: &str, level: &str) -> Value {
         .unwrap()
 }
 
-/// Every configuration, manoeuvre and level at 120 Hz: every state and load of the run (V, h and
-/// nz as much as alpha and q, every eta_i and eta_dot_i) within 1 % of its excursion of the
+/// Every configuration, manoeuvre and level at 120 Hz: every state and load of the run (V, h, nz
+/// and ny as much as alpha and q, every eta_i and eta_dot_i) within 1 % of its excursion of the
 /// standalone reference model. What each manoeuvre must move, moved.
 #[test]
 fn every_state_of_every_manoeuvre_matches_the_reference_model() {
     let moves: [(&str, &[&str]); 3] = [
         ("elevator_doublet", &["V", "alpha", "q", "theta", "h", "nz"]),
-        ("aileron_pulse", &["beta", "p", "r", "phi", "psi"]),
-        ("rudder_doublet", &["beta", "p", "r", "phi", "psi"]),
+        ("aileron_pulse", &["beta", "p", "r", "phi", "psi", "ny"]),
+        ("rudder_doublet", &["beta", "p", "r", "phi", "psi", "ny"]),
     ];
     let runs: Vec<(String, &str, &str, &[&str])> = ["conf1", "conf2", "conf3"]
         .iter()

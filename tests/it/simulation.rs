@@ -86,6 +86,7 @@ fn reference_recording(c: &CoupledModel, modes: bool) -> String {
         "psi_rad",
         "h_m",
         "nz_g",
+        "ny_g",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -115,7 +116,7 @@ fn reference_recording(c: &CoupledModel, modes: bool) -> String {
         let e = c.evaluate(&x, &u).unwrap();
         let mut row = vec![time];
         row.extend(x.iter().take(10).copied());
-        row.push(e.nz);
+        row.extend([e.nz, e.ny]);
         row.extend(u.to_array());
         if modes {
             row.extend(e.eta.iter().copied());
@@ -141,10 +142,11 @@ fn a_reference_recording_replays_within_a_millionth() {
         let rec = Recording::parse(&reference_recording(&c, level != Level::Rigid)).unwrap();
         let states = replay(&c, &rec).unwrap();
         let n = match level {
-            Level::Dynamic => 11 + 2 * m.n_modes() + 5,
-            Level::QuasiStatic => 11 + m.n_modes() + 5,
+            // The ten rigid states, nz and ny.
+            Level::Dynamic => 12 + 2 * m.n_modes() + 5,
+            Level::QuasiStatic => 12 + m.n_modes() + 5,
             // JSBSim alone: no modes, and its loads are zeros, which are not compared.
-            Level::Rigid => 11,
+            Level::Rigid => 12,
         };
         assert_eq!(states.len(), n, "{level:?}: {:?}", states.iter().map(|s| &s.state).collect::<Vec<_>>());
         for s in &states {

@@ -18,7 +18,7 @@ from ..flexible import Flexible
 from ..record import LOAD_COLUMNS
 
 # The signals whose excursions a case reports, beside every eta_i (CSV columns, flexsim fly's).
-SIGNALS = ["nz_g", "q_rad_s", "alpha_rad", "beta_rad", "p_rad_s", "r_rad_s"] + LOAD_COLUMNS
+SIGNALS = ["nz_g", "ny_g", "q_rad_s", "alpha_rad", "beta_rad", "p_rad_s", "r_rad_s"] + LOAD_COLUMNS
 # What a turbulence case always returns of its history: the exceedance curves need them.
 TURBULENCE_HISTORY = ["time_s", "nz_g", "eta1"]
 # How many modes a case reports eta_i for, whatever its configuration has (absent ones are NaN).

@@ -61,16 +61,27 @@ def _levels(frame: pd.DataFrame) -> List[str]:
     return [lv for lv in LEVEL_ORDER if lv in set(frame["level"])]
 
 
+def load_factor(gusts: pd.DataFrame, direction: str) -> Tuple[str, str]:
+    """The load factor a gust of `direction` is read by, (signal, symbol): ny for a lateral gust
+    (nz hardly moves there), nz for a vertical one (and for rows written before ny was)."""
+    if direction == "lateral" and "ny_g_peak" in gusts.columns:
+        return "ny_g", "Δny"
+    return "nz_g", "Δnz"
+
+
 def gust_tables(gusts: pd.DataFrame) -> List[str]:
-    """Per configuration and direction: U_ds and the peak |dnz| and |deta1| of each level by
-    gradient, with each flexible level's dynamic response factor over the rigid one."""
+    """Per configuration and direction: U_ds and the peak load factor (|dnz|, |dny| for a lateral
+    gust) and |deta1| of each level by gradient, with each flexible level's dynamic response
+    factor over the rigid one."""
     lines = ["## CS 25.341(a) discrete gusts", "",
-             "Peak excursions from the trim: |Δnz| (g), |Δη1|; DRF = a flexible level's peak |Δnz| "
-             "over the rigid one's.", ""]
+             "Peak excursions from the trim: |Δnz| (g) for vertical gusts, |Δny| (g) for lateral ones, "
+             "|Δη1|; DRF = a flexible level's peak load factor over the rigid one's.", ""]
     levels = _levels(gusts)
     flexible = [lv for lv in levels if lv != "rigid"]
     for (conf, direction, damping, law), g in gusts.groupby(["conf", "direction", "damping", "law"], sort=False):
-        head = ["H (ft)", "U_ds TAS (m/s)"] + [f"|Δnz| {lv}" for lv in levels]
+        signal, symbol = load_factor(gusts, direction)
+        peak = f"{signal}_peak"
+        head = ["H (ft)", "U_ds TAS (m/s)"] + [f"|{symbol}| {lv}" for lv in levels]
         if "rigid" in levels:
             head += [f"DRF {lv}" for lv in flexible]
         head += [f"|Δη1| {lv}" for lv in flexible]
@@ -81,10 +92,11 @@ def gust_tables(gusts: pd.DataFrame) -> List[str]:
             by = {r.level: r for r in at.itertuples()}
             first = next(iter(by.values()))
             cells = [f"{h:g}", f"{first.u_ds_tas_m_s:.2f}"]
-            cells += [f"{abs(by[lv].nz_g_peak):.4f}" if lv in by else "" for lv in levels]
+            cells += [f"{abs(getattr(by[lv], peak)):.4f}" if lv in by else "" for lv in levels]
             if "rigid" in levels:
-                cells += [f"{abs(by[lv].nz_g_peak) / abs(by['rigid'].nz_g_peak):.3f}"
-                          if lv in by and "rigid" in by and by["rigid"].nz_g_peak != 0 else "" for lv in flexible]
+                cells += [f"{abs(getattr(by[lv], peak)) / abs(getattr(by['rigid'], peak)):.3f}"
+                          if lv in by and "rigid" in by and getattr(by["rigid"], peak) != 0 else ""
+                          for lv in flexible]
             cells += [f"{abs(by[lv].eta1_peak):.4g}" if lv in by else "" for lv in flexible]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
@@ -152,8 +164,9 @@ def _figure(rows: int, cols: int, size):
 
 
 def gust_figure(gusts: pd.DataFrame, path: str) -> str:
-    """Peak |Δnz| and |Δη1| against the gradient, a row per direction, a colour per configuration,
-    a line style per level: the rigid and the flexible envelopes side by side."""
+    """Peak |Δnz| (|Δny| for a lateral gust) and |Δη1| against the gradient, a row per direction,
+    a colour per configuration, a line style per level: the rigid and the flexible envelopes side
+    by side."""
     import matplotlib
     directions = list(dict.fromkeys(gusts["direction"]))
     confs = list(dict.fromkeys(gusts["conf"]))
@@ -161,19 +174,20 @@ def gust_figure(gusts: pd.DataFrame, path: str) -> str:
         fig, axes = _figure(len(directions), 2, (12, 4 * len(directions) + 1))
         for i, direction in enumerate(directions):
             d = gusts[gusts["direction"] == direction]
+            signal, symbol = load_factor(gusts, direction)
             for c, conf in enumerate(confs):
                 for level in _levels(d):
                     g = d[(d["conf"] == conf) & (d["level"] == level)].sort_values("gradient_ft")
                     if not len(g):
                         continue
                     style, marker = LEVEL_STYLE[level]
-                    for j, name in enumerate(("nz_g", "eta1")):
+                    for j, name in enumerate((signal, "eta1")):
                         if name == "eta1" and level == "rigid":
                             continue  # the rigid aircraft has no eta
                         axes[i][j].plot(g["gradient_ft"], g[f"{name}_peak"].abs(), linestyle=style,
                                         marker=marker, color=COLOURS[c % len(COLOURS)],
                                         label=f"{conf} {level}")
-            axes[i][0].set_ylabel(f"{direction} gust: peak |Δnz| (g)")
+            axes[i][0].set_ylabel(f"{direction} gust: peak |{symbol}| (g)")
             axes[i][1].set_ylabel(f"{direction} gust: peak |Δη1|")
             for ax in axes[i]:
                 ax.set_xlabel("gust gradient H (ft)")
