@@ -32,6 +32,18 @@ STATES = [
     ("theta_rad", "pitch attitude θ (deg)", DEG, 0.05),
     ("h_m", "altitude h (m)", 1.0, 1.0),
 ]
+# Drawn below STATES when a run moved any of them (an aileron or rudder input, a side gust); a
+# CSV written before ny was may lack ny_g.
+LATERAL_STATES = [
+    ("beta_rad", "sideslip β (deg)", DEG, 0.05),
+    ("p_rad_s", "roll rate p (deg/s)", DEG, 0.1),
+    ("r_rad_s", "yaw rate r (deg/s)", DEG, 0.1),
+    ("phi_rad", "bank angle φ (deg)", DEG, 0.05),
+    ("ny_g", "load factor n_y (g)", 1.0, 0.01),
+]
+# A lateral state moved when it left its first value by more than this (SI; a symmetric
+# manoeuvre leaves them at rounding, some 1e-10).
+LATERAL_STILL = 1e-6
 TIME = "time_s"
 # The modal amplitudes are scaled so that 1 is 1 m of peak deflection: a millimetre is the
 # smallest span worth seeing; the antisymmetric modes of a symmetric manoeuvre sit at 1e-16.
@@ -100,6 +112,8 @@ def read_run(path: str, label: Optional[str] = None) -> Run:
                 if name not in index:
                     raise PlotError(f"{path}: no column {name!r} in the header; expected a CSV "
                                     f"written by `flexsim fly --out` (columns time_s, alpha_rad, ...)")
+            state_columns = wanted[1:] + [s[0] for s in LATERAL_STATES if s[0] in index]
+            wanted = [TIME] + state_columns
             modes = sorted(int(m.group(1)) for m in map(ETA.match, header) if m)
             if modes != list(range(1, len(modes) + 1)):
                 raise PlotError(f"{path}: the eta columns are {', '.join(f'eta{i}' for i in modes)};"
@@ -126,10 +140,19 @@ def read_run(path: str, label: Optional[str] = None) -> Run:
     if not rows:
         raise PlotError(f"{path}: a header but no rows of data")
     data = np.array(rows, dtype=float).T
-    n_states = len(STATES)
+    n_states = len(state_columns)
     return Run(path=path, label=label, time_s=data[0],
-               states={s[0]: data[1 + k] for k, s in enumerate(STATES)},
+               states={name: data[1 + k] for k, name in enumerate(state_columns)},
                eta=[data[1 + n_states + i] for i in range(len(modes))])
+
+
+def shown_states(runs: Sequence[Run]) -> list:
+    """The state panels of a figure of `runs`: STATES, and LATERAL_STATES (those some run has)
+    when a run moved any of them."""
+    lateral = [s for s in LATERAL_STATES if any(s[0] in r.states for r in runs)]
+    moved = any(np.nanmax(np.abs(r.states[c] - r.states[c][0])) > LATERAL_STILL
+                for r in runs for c, *_ in lateral if c in r.states)
+    return STATES + (lateral if moved else [])
 
 
 def _is_float(text: str) -> bool:
@@ -188,7 +211,10 @@ def _build(runs: Sequence[Run], title: Optional[str]) -> Figure:
         raise PlotError("no runs to plot")
     flexible = [r for r in runs if r.flexible]
     n_modes = max((r.n_modes for r in flexible), default=0)
+    states = shown_states(runs)
     size = SIZE_WITH_MODES_IN if n_modes else SIZE_STATES_ONLY_IN
+    if len(states) > len(STATES):  # more panels, as tall each
+        size = (size[0], size[1] * max(1.0, len(states) / max(len(STATES), n_modes)))
     fig = Figure(figsize=size, dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     fig.get_layout_engine().set(h_pad=0.04, w_pad=0.08, hspace=0.0, wspace=0.04)
@@ -210,21 +236,22 @@ def _build(runs: Sequence[Run], title: Optional[str]) -> Figure:
             ax.set_xlabel("time (s)")
 
     outer = fig.add_gridspec(1, 2 if n_modes else 1)
-    left = outer[0, 0].subgridspec(len(STATES), 1)
+    left = outer[0, 0].subgridspec(len(states), 1)
     share = None
     handles = []
-    for k, (column, ylabel, factor, min_span) in enumerate(STATES):
+    for k, (column, ylabel, factor, min_span) in enumerate(states):
         ax = fig.add_subplot(left[k, 0], sharex=share)
         share = share or ax
-        ys = [r.states[column] * factor for r in runs]
-        lines = [draw(ax, r, y) for r, y in zip(runs, ys)]
+        having = [r for r in runs if column in r.states]
+        ys = [r.states[column] * factor for r in having]
+        lines = [draw(ax, r, y) for r, y in zip(having, ys)]
         if k == 0:
             handles = lines
             # Two lines when the modal column's title has two, so the top panels line up.
             two = n_modes and any(not r.flexible for r in runs)
             ax.set_title("rigid-body states" + ("\nall runs" if two else ""))
         _limit(ax, ys, min_span, " " + ylabel[ylabel.rindex("(") + 1:-1])
-        dress(ax, ylabel, bottom=k == len(STATES) - 1)
+        dress(ax, ylabel, bottom=k == len(states) - 1)
 
     if n_modes:
         right = outer[0, 1].subgridspec(n_modes, 1)
@@ -247,8 +274,8 @@ def _build(runs: Sequence[Run], title: Optional[str]) -> Figure:
     if t1 > t0:
         share.set_xlim(t0, t1)
     # Per column: each column's labels in one line (all together would pull them across).
-    fig.align_ylabels(fig.axes[:len(STATES)])
-    fig.align_ylabels(fig.axes[len(STATES):])
+    fig.align_ylabels(fig.axes[:len(states)])
+    fig.align_ylabels(fig.axes[len(states):])
     # The title is the legend's: constrained layout stacks a suptitle and an outside legend on
     # top of each other, and one block at the top reads as "what is this, which line is which".
     fig.legend(handles=handles, loc="outside upper center", ncols=min(len(runs), 5),

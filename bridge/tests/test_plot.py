@@ -10,6 +10,7 @@ import struct
 import subprocess
 import sys
 
+import pandas as pd
 import pytest
 
 from conftest import HANG_S, ROOT
@@ -117,6 +118,31 @@ def test_any_number_of_csvs_and_a_run_without_modes(flown, tmp_path, capsys):
     assert main(["plot", "--out", str(tmp_path / "four.png"), "--labels", "r,q,d,alone", *csvs]) == 0
     assert json.loads(capsys.readouterr().out)["runs"] == 4
     assert png_size(tmp_path / "four.png") == (1600, 1800)
+
+
+def test_a_lateral_manoeuvre_adds_the_lateral_panels(flexsim_bin, flown, tmp_path):
+    out = tmp_path / "rudder.csv"
+    p = subprocess.run([flexsim_bin, "fly", "scripts/conf3_rudder_doublet.xml", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=HANG_S)
+    assert p.returncode == 0, p.stderr
+    rudder, doublet = plot.read_run(str(out), "rudder"), plot.read_run(flown["dynamic"][0], "doublet")
+    lateral = [s[1] for s in plot.LATERAL_STATES]
+    fig = plot.build_figure([rudder])
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels[:len(plot.STATES) + len(lateral)] == [s[1] for s in plot.STATES] + lateral
+    assert len(fig.axes) == len(plot.STATES) + len(lateral) + 9
+    # Beside a symmetric run, whose lateral states sit at rounding, every run is drawn in them.
+    fig = plot.build_figure([doublet, rudder])
+    beta = fig.axes[len(plot.STATES)]
+    assert beta.get_ylabel() == lateral[0] and [ln.get_label() for ln in beta.get_lines()] == ["doublet", "rudder"]
+    # The doublet alone moves none: the longitudinal panels only.
+    assert len(plot.build_figure([doublet]).axes) == len(plot.STATES) + 9
+    # A CSV written before ny: the lateral panels it has.
+    old = tmp_path / "old.csv"
+    frame = pd.read_csv(out).drop(columns=["ny_g"])
+    frame.to_csv(old, index=False)
+    labels = [ax.get_ylabel() for ax in plot.build_figure([plot.read_run(str(old))]).axes]
+    assert "load factor n_y (g)" not in labels and lateral[0] in labels
 
 
 def test_a_missing_file_is_a_clear_error_not_a_traceback(tmp_path):

@@ -8,7 +8,7 @@ use nalgebra::Complex;
 
 use crate::reference::poles::Pole;
 use crate::study::identify::{closest, matrix_pencil};
-use crate::study::replay::{Recording, ReplayError};
+use crate::study::replay::{Recording, ReplayError, STILL};
 
 /// The signals whose peaks the summary shows: (CSV column, label, factor to the shown unit).
 const PEAK_SIGNALS: [(&str, &str, f64); 6] = [
@@ -18,6 +18,16 @@ const PEAK_SIGNALS: [(&str, &str, f64); 6] = [
     ("theta_rad", "theta (deg)", 180.0 / std::f64::consts::PI),
     ("h_m", "h (m)", 1.0),
     ("eta1", "eta1", 1.0),
+];
+
+/// The lateral-directional signals, shown beside PEAK_SIGNALS when the manoeuvre moved any of
+/// them (an aileron or rudder input, a side gust; a symmetric one leaves them at rounding).
+const LATERAL_SIGNALS: [(&str, &str, f64); 5] = [
+    ("beta_rad", "beta (deg)", 180.0 / std::f64::consts::PI),
+    ("p_rad_s", "p (deg/s)", 180.0 / std::f64::consts::PI),
+    ("r_rad_s", "r (deg/s)", 180.0 / std::f64::consts::PI),
+    ("phi_rad", "phi (deg)", 180.0 / std::f64::consts::PI),
+    ("ny_g", "ny (g)", 1.0),
 ];
 
 /// A mode as frequency and damping ratio.
@@ -75,7 +85,11 @@ pub fn summarize(
     closed_loop_poles: Option<&[Pole]>,
 ) -> Result<Summary, ReplayError> {
     let (mut peaks, mut rms) = (Vec::new(), Vec::new());
-    for (column, label, factor) in PEAK_SIGNALS {
+    let lateral = LATERAL_SIGNALS
+        .iter()
+        .any(|(column, ..)| runs.iter().filter_map(|(_, r)| r.column(column).ok()).any(|c| peak_excursion(&c) > STILL));
+    let shown = PEAK_SIGNALS.iter().chain(if lateral { &LATERAL_SIGNALS[..] } else { &[] });
+    for &(column, label, factor) in shown {
         let of =
             |f: fn(&[f64]) -> f64| runs.iter().map(|(_, r)| r.column(column).ok().map(|c| factor * f(&c))).collect();
         peaks.push((label.to_string(), of(peak_excursion)));
@@ -100,10 +114,14 @@ pub fn summarize(
         let time = run.column("time_s")?;
         let linear =
             |label: &str| poles.iter().find(|p| p.label == label && p.im > 0.0).map(|p| ModeEstimate::from(p.value()));
-        Ok(vec![
+        let mut modes = vec![
             identify(run, &time, free_from_s, "q_rad_s", "short period", 8.0, 20.0, linear("short period"))?,
             identify(run, &time, free_from_s, "eta1", "flexible mode 1", 6.0, 60.0, linear("flexible mode 1"))?,
-        ])
+        ];
+        if lateral {
+            modes.push(identify(run, &time, free_from_s, "r_rad_s", "dutch roll", 12.0, 20.0, linear("dutch roll"))?);
+        }
+        Ok(modes)
     };
     let n = runs.len();
     let (modes, closed_loop_modes) = match closed_loop_poles {
@@ -219,5 +237,49 @@ impl Summary {
             s.push('\n');
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A recording of 60 frames whose lateral states move by `lateral` (0: a symmetric manoeuvre).
+    fn recording(lateral: f64) -> Recording {
+        let mut csv =
+            String::from("time_s,alpha_rad,q_rad_s,nz_g,theta_rad,h_m,eta1,beta_rad,p_rad_s,r_rad_s,phi_rad,ny_g\n");
+        for k in 0..60 {
+            let (t, w) = (k as f64 / 120.0, (k as f64 * 0.3).sin());
+            let l = lateral * w;
+            let _ = writeln!(
+                csv,
+                "{t},{},{},{},0.02,10000,{},{l},{l},{l},{l},{l}",
+                0.02 + 1e-3 * w,
+                1e-3 * w,
+                1.0 + 0.01 * w,
+                0.1 * w
+            );
+        }
+        Recording::parse(&csv).unwrap()
+    }
+
+    fn labels(s: &Summary) -> Vec<&str> {
+        s.peaks.iter().map(|(l, _)| l.as_str()).collect()
+    }
+
+    #[test]
+    fn the_lateral_rows_and_the_dutch_roll_come_only_with_a_lateral_manoeuvre() {
+        let longitudinal = ["alpha (deg)", "q (deg/s)", "nz (g)", "theta (deg)", "h (m)", "eta1"];
+        // Rounding in the lateral states (a symmetric manoeuvre) is not a lateral manoeuvre.
+        let symmetric = recording(1e-10);
+        let s = summarize("doublet", &[("dynamic", &symmetric)], &[], None).unwrap();
+        assert_eq!(labels(&s), longitudinal);
+        assert!(s.modes.iter().all(|m| m.mode != "dutch roll"));
+        let lateral = recording(1e-3);
+        let s = summarize("rudder", &[("dynamic", &lateral)], &[], None).unwrap();
+        let lateral_rows = ["beta (deg)", "p (deg/s)", "r (deg/s)", "phi (deg)", "ny (g)"];
+        assert_eq!(labels(&s), [&longitudinal[..], &lateral_rows[..]].concat());
+        assert_eq!(s.rms.len(), s.peaks.len());
+        assert!(s.modes.iter().any(|m| m.mode == "dutch roll" && m.signal == "r_rad_s"));
     }
 }

@@ -326,6 +326,9 @@ fn compare_flies_a_modified_script_at_three_levels() {
     // modes, identified in JSBSim's free response, are the linear model's.
     let alpha = &s["peaks"][0][1];
     assert!(alpha[2].as_f64().unwrap() < alpha[0].as_f64().unwrap(), "{alpha}");
+    // A symmetric manoeuvre: no lateral rows, no Dutch roll to identify.
+    let labels: Vec<&str> = s["peaks"].as_array().unwrap().iter().map(|p| p[0].as_str().unwrap()).collect();
+    assert_eq!(labels, ["alpha (deg)", "q (deg/s)", "nz (g)", "theta (deg)", "h (m)", "eta1"]);
     assert!(alpha[0].as_f64().unwrap() > 1.0, "a 3 deg doublet should move alpha by more than 1 deg: {alpha}");
     for m in s["modes"].as_array().unwrap() {
         let (id, lin) = (&m["identified"], &m["linear"]);
@@ -334,6 +337,27 @@ fn compare_flies_a_modified_script_at_three_levels() {
         // The coupling holds the loads over each 1/120 s frame: light dampings shift by a few 1e-3.
         assert!((wi - wl).abs() < 0.01 * wl && (zi - zl).abs() < 0.01, "{m}");
     }
+}
+
+/// A rudder doublet's comparison shows what it moves: the lateral states beside the longitudinal
+/// ones, and the Dutch roll identified in JSBSim's free response, the linear model's.
+#[test]
+fn compare_of_a_rudder_doublet_shows_the_lateral_states_and_the_dutch_roll() {
+    let dir = temp_csv("compare-rudder");
+    flexsim(&["compare", "scripts/conf3_rudder_doublet.xml", "--out", dir.to_str().unwrap()]);
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("conf3_rudder_doublet-summary.json")).unwrap()).unwrap();
+    let peaks = s["peaks"].as_array().unwrap();
+    for label in ["beta (deg)", "p (deg/s)", "r (deg/s)", "phi (deg)", "ny (g)"] {
+        let row = peaks.iter().find(|p| p[0] == label).unwrap_or_else(|| panic!("no {label} row: {peaks:?}"));
+        assert!(row[1].as_array().unwrap().iter().all(|v| v.as_f64().unwrap() > 1e-3), "{label}: {row}");
+    }
+    let dutch = s["modes"].as_array().unwrap().iter().find(|m| m["mode"] == "dutch roll").expect("no dutch roll");
+    let (id, lin) = (&dutch["identified"], &dutch["linear"]);
+    let (wi, wl) = (id["frequency_rad_s"].as_f64().unwrap(), lin["frequency_rad_s"].as_f64().unwrap());
+    let (zi, zl) = (id["damping_ratio"].as_f64().unwrap(), lin["damping_ratio"].as_f64().unwrap());
+    assert!((wi - wl).abs() < 0.01 * wl && (zi - zl).abs() < 0.01, "{dutch}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `flexsim bench` end to end on a short run: the three ways flown (a script 2400 frames long,
