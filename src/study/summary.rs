@@ -68,6 +68,9 @@ pub struct Summary {
     /// When the pilot's last input moved (in the first run, which has no law): the free response
     /// starts there.
     pub free_from_s: f64,
+    /// What forces the runs throughout (turbulence), when something does: they have no free
+    /// response, and no mode is identified.
+    pub forced_by: Option<String>,
 }
 
 /// The label of the row of the control surfaces' activity: the largest of the eight actuator
@@ -77,12 +80,14 @@ pub const SURFACE_ACTIVITY: &str = "largest control-law surface (deg)";
 /// Summarizes `runs` (label, recording). The first has no control law (its surfaces are the
 /// pilot's). Without `closed_loop_poles` the last run is the dynamic one; with them, the last is
 /// the closed-loop run and the one before it the dynamic run open loop. `poles` are the linear
-/// model's at trim.
+/// model's at trim. `forced_by`: what disturbs the runs throughout, if anything (then only the
+/// linear model's modes are given).
 pub fn summarize(
     title: &str,
     runs: &[(&str, &Recording)],
     poles: &[Pole],
     closed_loop_poles: Option<&[Pole]>,
+    forced_by: Option<&str>,
 ) -> Result<Summary, ReplayError> {
     let (mut peaks, mut rms) = (Vec::new(), Vec::new());
     let lateral = LATERAL_SIGNALS
@@ -114,14 +119,23 @@ pub fn summarize(
         let time = run.column("time_s")?;
         let linear =
             |label: &str| poles.iter().find(|p| p.label == label && p.im > 0.0).map(|p| ModeEstimate::from(p.value()));
-        let mut modes = vec![
-            identify(run, &time, free_from_s, "q_rad_s", "short period", 8.0, 20.0, linear("short period"))?,
-            identify(run, &time, free_from_s, "eta1", "flexible mode 1", 6.0, 60.0, linear("flexible mode 1"))?,
-        ];
+        let mut wanted = vec![("q_rad_s", "short period", 8.0, 20.0), ("eta1", "flexible mode 1", 6.0, 60.0)];
         if lateral {
-            modes.push(identify(run, &time, free_from_s, "r_rad_s", "dutch roll", 12.0, 20.0, linear("dutch roll"))?);
+            wanted.push(("r_rad_s", "dutch roll", 12.0, 20.0));
         }
-        Ok(modes)
+        wanted
+            .into_iter()
+            .map(|(signal, mode, window_s, rate_hz)| match forced_by {
+                // A forced response is no free one: a fit there would be the forcing's, not the mode's.
+                Some(_) => Ok(ModeComparison {
+                    mode: mode.to_string(),
+                    signal: signal.to_string(),
+                    identified: None,
+                    linear: linear(mode),
+                }),
+                None => identify(run, &time, free_from_s, signal, mode, window_s, rate_hz, linear(mode)),
+            })
+            .collect()
     };
     let n = runs.len();
     let (modes, closed_loop_modes) = match closed_loop_poles {
@@ -136,6 +150,7 @@ pub fn summarize(
         modes,
         closed_loop_modes,
         free_from_s,
+        forced_by: forced_by.map(str::to_string),
     })
 }
 
@@ -207,8 +222,9 @@ impl Summary {
             }
             s.push('\n');
         }
+        let unidentified = if self.forced_by.is_some() { "not identified" } else { "not excited" };
         let cell = |m: Option<ModeEstimate>| {
-            m.map_or(("not excited".to_string(), "-".to_string()), |m| {
+            m.map_or((unidentified.to_string(), "-".to_string()), |m| {
                 (format!("{:.3}", m.frequency_rad_s), format!("{:.3}", m.damping_ratio))
             })
         };
@@ -218,12 +234,19 @@ impl Summary {
             if modes.is_empty() {
                 continue;
             }
-            let _ = writeln!(
-                s,
-                "Modes of the {run}, identified (matrix pencil) in its free response from t = {:.2} s, beside the \
-                    {model} at trim:\n",
-                self.free_from_s
-            );
+            let _ = match &self.forced_by {
+                Some(by) => writeln!(
+                    s,
+                    "Modes of the {model} at trim; none identified in the {run}: {by} forces it throughout, so it \
+                        has no free response to fit:\n"
+                ),
+                None => writeln!(
+                    s,
+                    "Modes of the {run}, identified (matrix pencil) in its free response from t = {:.2} s, beside \
+                        the {model} at trim:\n",
+                    self.free_from_s
+                ),
+            };
             let _ = writeln!(
                 s,
                 "| mode | signal | identified w (rad/s) | identified zeta | linear w (rad/s) | linear zeta |"
@@ -272,14 +295,32 @@ mod tests {
         let longitudinal = ["alpha (deg)", "q (deg/s)", "nz (g)", "theta (deg)", "h (m)", "eta1"];
         // Rounding in the lateral states (a symmetric manoeuvre) is not a lateral manoeuvre.
         let symmetric = recording(1e-10);
-        let s = summarize("doublet", &[("dynamic", &symmetric)], &[], None).unwrap();
+        let s = summarize("doublet", &[("dynamic", &symmetric)], &[], None, None).unwrap();
         assert_eq!(labels(&s), longitudinal);
         assert!(s.modes.iter().all(|m| m.mode != "dutch roll"));
         let lateral = recording(1e-3);
-        let s = summarize("rudder", &[("dynamic", &lateral)], &[], None).unwrap();
+        let s = summarize("rudder", &[("dynamic", &lateral)], &[], None, None).unwrap();
         let lateral_rows = ["beta (deg)", "p (deg/s)", "r (deg/s)", "phi (deg)", "ny (g)"];
         assert_eq!(labels(&s), [&longitudinal[..], &lateral_rows[..]].concat());
         assert_eq!(s.rms.len(), s.peaks.len());
         assert!(s.modes.iter().any(|m| m.mode == "dutch roll" && m.signal == "r_rad_s"));
+    }
+
+    #[test]
+    fn a_run_forced_throughout_has_no_mode_identified() {
+        let poles = [Pole { re: -0.8, im: 2.3, label: "short period".into() }];
+        let run = recording(1e-3);
+        let free = summarize("rudder", &[("dynamic", &run)], &poles, None, None).unwrap();
+        assert!(free.markdown().contains("free response from t = "));
+        let forced = summarize("turbulence", &[("dynamic", &run)], &poles, None, Some("JSBSim's turbulence")).unwrap();
+        assert!(forced.modes.iter().all(|m| m.identified.is_none()), "{:?}", forced.modes);
+        let short = forced.modes.iter().find(|m| m.mode == "short period").unwrap();
+        assert_eq!(short.linear, Some(ModeEstimate::from(poles[0].value())));
+        let md = forced.markdown();
+        assert!(
+            md.contains("JSBSim's turbulence forces it throughout") && md.contains("| not identified | - |"),
+            "{md}"
+        );
+        assert!(!md.contains("not excited"), "{md}");
     }
 }

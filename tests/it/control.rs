@@ -224,6 +224,12 @@ fn the_gust_law_alleviates_conf3_s_turbulence() {
     assert!(eta1[3] <= 0.7 * eta1[2], "eta1 RMS {} closed loop against {} open loop", eta1[3], eta1[2]);
     assert!(nz[3] <= nz[2], "nz RMS {} closed loop against {} open loop", nz[3], nz[2]);
     assert!(surfaces[3] < 3.0, "surface RMS {} deg", surfaces[3]);
+    // Turbulence forces every run throughout: no free response, so no mode is fitted to it.
+    for key in ["modes", "closed_loop_modes"] {
+        let modes = j[key].as_array().unwrap();
+        assert!(!modes.is_empty() && modes.iter().all(|m| m["identified"].is_null()), "{key}: {modes:?}");
+    }
+    assert!(j["forced_by"].as_str().unwrap().contains("turbulence"), "{}", j["forced_by"]);
     let c = columns(&out.join("conf3_turbulence-dynamic-control.csv"));
     assert!(surfaces_within_limits(&c) < 0.01);
 }

@@ -14,7 +14,7 @@ use flexsim::reference::rigid::ThrustCoupling;
 use flexsim::study::replay::Recording;
 use flexsim::study::summary;
 
-use crate::fly::{BridgeSetup, FlyOptions, RunLaw, RunStopped, default_csv, script_aircraft};
+use crate::fly::{BridgeSetup, FlyOptions, RunLaw, RunStopped, default_csv, script_aircraft, script_sets_turbulence};
 
 /// `<stem>-dynamic-control.csv` beside `<stem>-dynamic.csv`.
 fn closed_loop_csv(dynamic: &Path) -> String {
@@ -97,7 +97,8 @@ pub fn compare(
         None => format!("{stem}: {conf} rigid, quasi-static and dynamic"),
     };
     let named: Vec<(&str, &Recording)> = runs.iter().map(|r| r.0.as_str()).zip(&recordings).collect();
-    let summary = summary::summarize(&title, &named, &poles, closed.as_deref())?;
+    let forced = script_sets_turbulence(script)?.then_some("JSBSim's turbulence");
+    let summary = summary::summarize(&title, &named, &poles, closed.as_deref(), forced)?;
     let mut markdown = summary.markdown();
     for name in &stopped {
         let frames = recordings[runs.iter().position(|r| &r.0 == name).expect("a run")].rows.len();

@@ -406,6 +406,19 @@ pub fn script_dt(script: &Path) -> Result<f64> {
     }
 }
 
+/// Whether a JSBSim script turns on JSBSim's turbulence (`atmosphere/turb-type` nonzero, in its
+/// `<run>`'s properties or by an event): a run forced throughout, with no free response.
+pub fn script_sets_turbulence(script: &Path) -> Result<bool> {
+    const TURB_TYPE: &str = "atmosphere/turb-type";
+    let text = std::fs::read_to_string(script).with_context(|| format!("reading the script {}", script.display()))?;
+    let doc = roxmltree::Document::parse(&text).with_context(|| format!("{} is not XML", script.display()))?;
+    let nonzero = |v: Option<&str>| v.and_then(|v| v.trim().parse::<f64>().ok()).is_some_and(|v| v != 0.0);
+    Ok(doc.descendants().any(|n| {
+        (n.has_tag_name("property") && n.text().map(str::trim) == Some(TURB_TYPE) && nonzero(n.attribute("value")))
+            || (n.has_tag_name("set") && n.attribute("name") == Some(TURB_TYPE) && nonzero(n.attribute("value")))
+    }))
+}
+
 /// `DIR/<script stem>-<level>.csv`.
 pub fn default_csv(dir: &Path, script: &Path, level: Level) -> PathBuf {
     let stem = script.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
