@@ -171,6 +171,14 @@ def test_a_lateral_gust_is_read_by_ny(flexsim_bin, tmp_path):
     summary = (out / "summary.md").read_text()
     drf = abs(table.loc["dynamic", "ny_g_peak"]) / abs(table.loc["rigid", "ny_g_peak"])
     assert "|Δny| rigid" in summary and "|Δnz| rigid" not in summary and f"{drf:.3f}" in summary, summary
+    # The mode a side gust bends: conf3's first anti-symmetric one is eta2 (Table 9: S, A, A, ...),
+    # which moves far more than the symmetric eta1.
+    modes = json.loads((out / "plan.json").read_text())["modes"]["conf3"]
+    assert [m["symmetric"] for m in modes[:3]] == [True, False, False]
+    dynamic = table.loc["dynamic"]
+    assert abs(dynamic["eta2_peak"]) > 3 * abs(dynamic["eta1_peak"]), (dynamic["eta2_peak"], dynamic["eta1_peak"])
+    row = next(line for line in summary.splitlines() if line.startswith("| 120 |"))
+    assert "|Δη2| dynamic" in summary and row.endswith(f"| {abs(dynamic['eta2_peak']):.4g} |"), (row, summary)
 
 
 def test_one_worker_gives_the_numbers_of_two(smoke, flexsim_bin, tmp_path):

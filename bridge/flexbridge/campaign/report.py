@@ -34,7 +34,7 @@ def write(out_dir: str, plan: dict, table: pd.DataFrame, summary: dict) -> Dict[
     done = table[table["completed"]] if len(table) else table
     gusts = done[done["kind"] == "gust"] if len(done) else done
     if len(gusts):
-        lines += gust_tables(gusts)
+        lines += gust_tables(gusts, plan.get("modes") or {})
         figures.append(gust_figure(gusts, os.path.join(out_dir, "gusts.png")))
     turbulence = done[done["kind"] == "turbulence"] if len(done) else done
     if len(turbulence):
@@ -69,13 +69,21 @@ def load_factor(gusts: pd.DataFrame, direction: str) -> Tuple[str, str]:
     return "nz_g", "Δnz"
 
 
-def gust_tables(gusts: pd.DataFrame) -> List[str]:
+def first_antisymmetric(modes: Dict[str, list], conf: str) -> Optional[int]:
+    """The number (1-based, eta_i) of `conf`'s first anti-symmetric mode in plan.json's "modes"
+    (Table 9 with each mode's symmetry); None without one, or with a plan written before."""
+    return next((i + 1 for i, m in enumerate(modes.get(conf, [])) if not m.get("symmetric", True)), None)
+
+
+def gust_tables(gusts: pd.DataFrame, modes: Dict[str, list]) -> List[str]:
     """Per configuration and direction: U_ds and the peak load factor (|dnz|, |dny| for a lateral
     gust) and |deta1| of each level by gradient, with each flexible level's dynamic response
-    factor over the rigid one."""
+    factor over the rigid one; a lateral gust's table adds the first anti-symmetric mode, the
+    one it bends (eta1 is symmetric)."""
     lines = ["## CS 25.341(a) discrete gusts", "",
              "Peak excursions from the trim: |Δnz| (g) for vertical gusts, |Δny| (g) for lateral ones, "
-             "|Δη1|; DRF = a flexible level's peak load factor over the rigid one's.", ""]
+             "|Δη1|, and for lateral gusts the first anti-symmetric mode's |Δηk|; DRF = a flexible "
+             "level's peak load factor over the rigid one's.", ""]
     levels = _levels(gusts)
     flexible = [lv for lv in levels if lv != "rigid"]
     for (conf, direction, damping, law), g in gusts.groupby(["conf", "direction", "damping", "law"], sort=False):
@@ -85,6 +93,9 @@ def gust_tables(gusts: pd.DataFrame) -> List[str]:
         if "rigid" in levels:
             head += [f"DRF {lv}" for lv in flexible]
         head += [f"|Δη1| {lv}" for lv in flexible]
+        anti = first_antisymmetric(modes, conf) if direction == "lateral" else None
+        if anti is not None:
+            head += [f"|Δη{anti}| {lv}" for lv in flexible]
         lines += [f"### {conf}, {direction} gust" + ("" if damping == "stable" else f", dampings {damping}")
                   + ("" if law == "none" else f", law {law}"), "",
                   "| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
@@ -98,6 +109,8 @@ def gust_tables(gusts: pd.DataFrame) -> List[str]:
                           if lv in by and "rigid" in by and getattr(by["rigid"], peak) != 0 else ""
                           for lv in flexible]
             cells += [f"{abs(by[lv].eta1_peak):.4g}" if lv in by else "" for lv in flexible]
+            if anti is not None:
+                cells += [f"{abs(getattr(by[lv], f'eta{anti}_peak')):.4g}" if lv in by else "" for lv in flexible]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     return lines

@@ -142,6 +142,8 @@ struct Prepared {
     stem: String,
     cases: Vec<Case>,
     theory: Vec<Prediction>,
+    /// Each configuration's flexible modes (Table 9), for the report's mode columns.
+    modes: BTreeMap<String, Vec<flexsim::model::Mode>>,
 }
 
 impl Prepared {
@@ -155,7 +157,8 @@ impl Prepared {
         let theory = flexsim::campaign::theory::predictions(&cases, &models)
             .context("predicting the turbulence cases' RMS from the linear model")?;
         let stem = spec_path.file_stem().map_or_else(|| "campaign".into(), |s| s.to_string_lossy().into_owned());
-        Ok(Prepared { spec_path: spec_path.to_path_buf(), spec, stem, cases, theory })
+        let modes = models.into_iter().map(|(conf, m)| (conf, m.modes)).collect();
+        Ok(Prepared { spec_path: spec_path.to_path_buf(), spec, stem, cases, theory, modes })
     }
     /// `out`/plan.json for flying over `transport` (the folder made); the folder, absolute, and the file.
     fn write(&self, out: &Path, bridge: &fly::BridgeSetup, transport: fly::Transport) -> Result<(PathBuf, PathBuf)> {
@@ -172,6 +175,7 @@ impl Prepared {
             // Not given, the runner chooses by where the cases run (campaign/pool.py).
             "idle": { "strategy": bridge.idle.idle.map(|_| bridge.idle.name()), "spin_us": bridge.idle.spin_us },
             "theory": self.theory,
+            "modes": self.modes,
             "cases": self.cases,
         });
         let plan_file = out.join("plan.json");
