@@ -42,7 +42,7 @@ LATERAL_STATES = [
     ("ny_g", "load factor n_y (g)", 1.0, 0.01),
 ]
 # A lateral state moved when it left its first value by more than this (SI; a symmetric
-# manoeuvre leaves them at rounding, some 1e-10).
+# manoeuvre leaves them at rounding, some 1e-10): the summary's rule, flexsim::study::replay::STILL.
 LATERAL_STILL = 1e-6
 TIME = "time_s"
 # The modal amplitudes are scaled so that 1 is 1 m of peak deflection: a millimetre is the

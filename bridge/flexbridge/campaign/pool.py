@@ -6,6 +6,7 @@ on the case alone, never on where or beside what it ran."""
 import multiprocessing
 import os
 import signal
+import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Dict, Iterator, List, Optional, Tuple
@@ -111,8 +112,10 @@ class LocalPool:
         children = multiprocessing.active_children()
         for child in children:
             child.terminate()
+        # One grace for them all, not one each: they unwind side by side.
+        deadline = time.monotonic() + STOP_GRACE_S
         for child in children:
-            child.join(STOP_GRACE_S)
+            child.join(max(0.0, deadline - time.monotonic()))
             if child.is_alive():
                 child.kill()
                 child.join()

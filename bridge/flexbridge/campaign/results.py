@@ -47,6 +47,7 @@ def _ctrl_c_held() -> Iterator[None]:
     if pressed and previous is signal.default_int_handler:
         raise KeyboardInterrupt
 
+
 def write_case(out_dir: str, row: Row, history: Optional[pd.DataFrame]) -> None:
     """The case's history first, then its row: a row on disk means the case is whole."""
     with _ctrl_c_held():
