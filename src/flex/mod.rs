@@ -46,8 +46,10 @@ pub enum FlexError {
             aerodynamic stiffness cancels the structural one)"
     )]
     NoEquilibrium { speed_m_s: f64, density_kg_m3: f64 },
-    #[error("the Schur decomposition of a half of the flexible model did not converge")]
-    NoSchurForm,
+    #[error(
+        "a half of the flexible model has no well-conditioned eigenbasis (its Schur iteration did not converge, or two of its aeroelastic eigenvalues coincide): the generalized force tables under aircraft/ do not make a usable model"
+    )]
+    NoEigenbasis,
     #[error("a half of the flexible model has {found} modes; the stepper takes at most {max}")]
     TooManyModes { found: usize, max: usize },
     /// Only a diverging damping set (conf1's flutter set) gets here, after many seconds of
@@ -411,7 +413,7 @@ pub const MAX_CACHED_FLOWS: usize = 64;
 pub enum CacheOptionError {
     #[error("--cache-tolerance {0}: give a relative change of V and rho from 0 (no reuse) to below 0.1")]
     Tolerance(f64),
-    #[error("--cached-flows {0}: keep at most {MAX_CACHED_FLOWS} flow conditions a session (each some 16 kB)")]
+    #[error("--cached-flows {0}: keep at most {MAX_CACHED_FLOWS} flow conditions a session (each some 20 kB)")]
     Flows(usize),
 }
 
@@ -456,8 +458,67 @@ impl Default for CacheTolerance {
 pub struct FrameOutput {
     pub loads: Loads,
     pub loads_next: Loads,
-    pub eta: Vec<f64>,
-    pub eta_dot: Vec<f64>,
+    pub eta: Modal,
+    pub eta_dot: Modal,
+}
+
+/// One value per mode, held inline (a slice by `Deref`): a frame allocates nothing (two vectors
+/// on the heap were a twentieth of a frame's work).
+#[derive(Clone, Copy)]
+pub struct Modal {
+    len: usize,
+    values: [f64; MAX_MODES],
+}
+
+/// The most modes a stepper takes (as many per half as [`FlexError::TooManyModes`] allows).
+pub const MAX_MODES: usize = 2 * part::MAX_HALF_MODES;
+
+impl Modal {
+    /// `len` zeros. Panics beyond [`MAX_MODES`].
+    pub fn zeros(len: usize) -> Modal {
+        assert!(len <= MAX_MODES, "{len} modes: at most {MAX_MODES}");
+        Modal { len, values: [0.0; MAX_MODES] }
+    }
+
+    /// A copy of `values`. Panics beyond [`MAX_MODES`].
+    pub fn from_slice(values: &[f64]) -> Modal {
+        let mut m = Modal::zeros(values.len());
+        m.copy_from_slice(values);
+        m
+    }
+}
+
+impl std::ops::Deref for Modal {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        &self.values[..self.len]
+    }
+}
+
+impl std::ops::DerefMut for Modal {
+    fn deref_mut(&mut self) -> &mut [f64] {
+        &mut self.values[..self.len]
+    }
+}
+
+impl<'a> IntoIterator for &'a Modal {
+    type Item = &'a f64;
+    type IntoIter = std::slice::Iter<'a, f64>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl PartialEq for Modal {
+    fn eq(&self, other: &Modal) -> bool {
+        **self == **other
+    }
+}
+
+impl std::fmt::Debug for Modal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        (**self).fmt(f)
+    }
 }
 
 #[cfg(test)]

@@ -13,10 +13,10 @@
 //!
 //! The two systems a frame solves depend on the flow condition through one scalar each: the
 //! static stiffness K - qd Sw cw C_eta through qd, the aerodynamic mass diag(mu) - qd Sw cw
-//! (cw/2V)^2 C_eta_ddot through rho. Each is factored once, as a diagonal times (I - s T) with T
-//! in real Schur form (an orthogonal Q, T quasi-upper-triangular), so that a frame's solve at any
-//! s is two orthogonal products and a back substitution ([`Shifted`]): exact for every flow
-//! condition, with no factorization per frame.
+//! (cw/2V)^2 C_eta_ddot through rho. Each is decomposed once, as a diagonal times (I - s X) with
+//! X = V B V^-1 block diagonal in a real eigenbasis, so that a frame's solve at any s is two
+//! products and a 1 x 1 or 2 x 2 solve per eigenvalue, all independent ([`Shifted`]): exact for
+//! every flow condition, with no factorization per frame.
 
 use nalgebra::DMatrix;
 
@@ -31,9 +31,9 @@ const SYMMETRIC_LOADS: [&str; 2] = ["dL", "dM"];
 /// How an input column of Table 14 is made dimensional: rates by `bw/2V` (p, r) or `cw/2V` (q).
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Rate {
-    None,
-    Span,
-    Chord,
+    None = 0,
+    Span = 1,
+    Chord = 2,
 }
 
 /// The scalars a flow condition contributes to the equations.
@@ -63,100 +63,169 @@ impl Scalars {
         }
     }
 
-    fn rate(&self, r: Rate) -> f64 {
-        match r {
-            Rate::None => 1.0,
-            Rate::Span => self.span,
-            Rate::Chord => self.chord,
-        }
+    /// The scale of each kind of input, indexed by [`Rate`].
+    fn rate_scales(&self) -> [f64; 3] {
+        [1.0, self.span, self.chord]
     }
 }
 
-/// `x = (D (I - s X))^-1 b` for a fixed diagonal D and matrix X and any scalar s, with
-/// X = Q T Q^T in real Schur form: x = Q (I - s T)^-1 Q^T D^-1 b, T quasi-upper-triangular (its
-/// 2 x 2 blocks are X's complex eigenvalue pairs). Q is orthogonal, so the solve is as accurate
-/// as a factorization of the whole matrix at s would be.
+/// `x = (D (I - s X))^-1 b` for a fixed diagonal D and matrix X and any scalar s, with X
+/// block-diagonalized, X = V B V^-1: x = V (I - s B)^-1 V^-1 D^-1 b. B's blocks are those of X's
+/// real Schur form T = Q^T X Q (1 x 1 for a real eigenvalue, 2 x 2 for a complex pair), V = Q W
+/// with W the block upper triangular matrix that takes T to its diagonal blocks (Bavely and
+/// Stewart). Each block is solved on its own: with a back substitution through T instead, each
+/// row waited for the one below it, and the six solves of a frame were a quarter of its time.
+/// The solve is as accurate as V is well conditioned, checked when it is made.
 #[derive(Debug, Clone)]
 pub(super) struct Shifted {
     n: usize,
-    /// Row-major, n x n.
-    q: Vec<f64>,
-    t: Vec<f64>,
-    d_inv: Vec<f64>,
+    /// V^-1 D^-1 and V by columns (each product a sum of columns, which vectorizes).
+    left: Vec<f64>,
+    right: Vec<f64>,
+    /// B: its diagonal and, where row r closes a 2 x 2 block with row r - 1, the block's
+    /// entries above and below the diagonal in `above[r]` and `below[r]`.
+    diag: Vec<f64>,
+    closes_block: Vec<bool>,
+    above: Vec<f64>,
+    below: Vec<f64>,
 }
 
+/// The largest condition number of V (Frobenius norms) a [`Shifted`] accepts: a solve's relative
+/// error is about this times the rounding, 2e-10. The paper's configurations have at most 540.
+const MAX_CONDITION: f64 = 1e6;
+
 impl Shifted {
-    /// For `D (I - s X)` with `X = D^-1 M`: the systems here are `diag - s M`.
+    /// For `D (I - s X)` with `X = D^-1 M`: the systems here are `diag - s M`. None when X's
+    /// Schur iteration does not converge or two of its blocks' eigenvalues (nearly) coincide.
     fn new(diag: &[f64], m: &DMatrix<f64>) -> Option<Shifted> {
         let n = diag.len();
-        let d_inv: Vec<f64> = diag.iter().map(|d| 1.0 / d).collect();
-        let x = DMatrix::from_fn(n, n, |i, j| d_inv[i] * m[(i, j)]);
+        let x = DMatrix::from_fn(n, n, |i, j| m[(i, j)] / diag[i]);
         let (q, t) = nalgebra::Schur::try_new(x, f64::EPSILON, 10_000)?.unpack();
-        let rows = |a: &DMatrix<f64>| {
-            (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).map(|(i, j)| a[(i, j)]).collect::<Vec<f64>>()
-        };
-        Some(Shifted { n, q: rows(&q), t: rows(&t), d_inv })
+        // T's diagonal blocks, (first row, size).
+        let mut blocks = vec![];
+        let mut r = 0;
+        while r < n {
+            let size = if r + 1 < n && t[(r + 1, r)] != 0.0 { 2 } else { 1 };
+            blocks.push((r, size));
+            r += size;
+        }
+        // T W = W B, block by block: T_ii W_ij - W_ij T_jj = -sum over i < k <= j of T_ik W_kj,
+        // a Sylvester equation of at most 4 unknowns, from the diagonal up.
+        let mut w = DMatrix::<f64>::identity(n, n);
+        for (bj, &(j0, pj)) in blocks.iter().enumerate() {
+            for &(i0, pi) in blocks[..bj].iter().rev() {
+                let (k0, len) = (i0 + pi, j0 + pj - (i0 + pi));
+                let rhs = -(t.view((i0, k0), (pi, len)) * w.view((k0, j0), (len, pj)));
+                let tii = t.view((i0, i0), (pi, pi)).clone_owned();
+                let tjj = t.view((j0, j0), (pj, pj)).clone_owned();
+                let sylvester = DMatrix::<f64>::identity(pj, pj).kronecker(&tii)
+                    - tjj.transpose().kronecker(&DMatrix::<f64>::identity(pi, pi));
+                let z = sylvester.lu().solve(&rhs.reshape_generic(nalgebra::Dyn(pi * pj), nalgebra::Const::<1>))?;
+                w.view_mut((i0, j0), (pi, pj)).copy_from_slice(z.as_slice());
+            }
+        }
+        let w_inv = w.solve_upper_triangular(&DMatrix::identity(n, n))?;
+        let condition = w.norm() * w_inv.norm();
+        // NaN (an overflowing W) is refused too.
+        if condition.is_nan() || condition > MAX_CONDITION {
+            return None;
+        }
+        let v_inv = w_inv * q.transpose();
+        let left = DMatrix::from_fn(n, n, |i, j| v_inv[(i, j)] / diag[j]);
+        let closes_block: Vec<bool> = (0..n).map(|r| r > 0 && t[(r, r - 1)] != 0.0).collect();
+        let off = |r: usize, i: usize, j: usize| if closes_block[r] { t[(i, j)] } else { 0.0 };
+        Some(Shifted {
+            n,
+            left: left.as_slice().to_vec(),
+            right: (q * w).as_slice().to_vec(),
+            diag: (0..n).map(|r| t[(r, r)]).collect(),
+            above: (0..n).map(|r| off(r, r.saturating_sub(1), r)).collect(),
+            below: (0..n).map(|r| off(r, r, r.saturating_sub(1))).collect(),
+            closes_block,
+        })
     }
 
     /// b = (D (I - s X))^-1 b; false when that matrix is singular.
+    #[inline(always)]
     fn solve(&self, s: f64, b: &mut [f64]) -> bool {
-        // The halves have 4 or 5 modes: with the size known at compile time the loops unroll and
-        // the bounds checks go.
+        // The halves have 4 or 5 modes: with the size a constant the loops unroll and the
+        // bounds checks go.
         match self.n {
-            4 => self.solve_n::<4>(s, b),
-            5 => self.solve_n::<5>(s, b),
-            _ => self.solve_n::<MAX_HALF_MODES>(s, b),
+            4 => self.solve_n::<4>(4, s, b),
+            5 => self.solve_n::<5>(5, s, b),
+            n => self.solve_n::<MAX_HALF_MODES>(n, s, b),
         }
     }
 
     #[inline(always)]
-    fn solve_n<const N: usize>(&self, s: f64, b: &mut [f64]) -> bool {
-        let n = self.n.min(N);
-        let (q, t) = (&self.q[..n * n], &self.t[..n * n]);
-        let mut c = [0.0; N];
-        for i in 0..n {
-            c[i] = b[i] * self.d_inv[i];
-        }
-        // w = Q^T c
+    fn solve_n<const N: usize>(&self, n: usize, s: f64, b: &mut [f64]) -> bool {
+        let (left, right, b) = (&self.left[..n * n], &self.right[..n * n], &mut b[..n]);
+        // w = V^-1 D^-1 b
         let mut w = [0.0; N];
-        for i in 0..n {
-            for j in 0..n {
-                w[j] += q[i * n + j] * c[i];
+        for j in 0..n {
+            for i in 0..n {
+                w[i] += left[j * n + i] * b[j];
             }
         }
-        // (I - s T) w = w, from the bottom, a 2 x 2 block at a time where T has one; what is
-        // solved already moves to the right.
-        let tail =
-            |row: usize, from: usize, w: &[f64; N]| -> f64 { (from..n).map(|j| t[row * n + j] * w[j]).sum::<f64>() };
-        let mut i = n;
-        while i > 0 {
-            let r = i - 1;
-            if r > 0 && t[r * n + r - 1] != 0.0 {
+        // (I - s B) w = w, block by block, with the pivots' inverses first, in one go (their
+        // divisions vectorize; past n they are 1).
+        let mut pivots = [1.0; N];
+        self.pivots(s, &mut pivots[..n]);
+        let mut inv = [1.0; N];
+        for (i, p) in inv.iter_mut().zip(&pivots) {
+            *i = 1.0 / p;
+        }
+        let (diag, closes_block) = (&self.diag[..n], &self.closes_block[..n]);
+        let (above, below) = (&self.above[..n], &self.below[..n]);
+        for r in 0..n {
+            if closes_block[r] {
+                // [a -s above; -s below d]^-1 = [d s above; s below a] / det
                 let p = r - 1;
-                let (cp, cr) = (w[p] + s * tail(p, r + 1, &w), w[r] + s * tail(r, r + 1, &w));
-                let (a, b12, c21, d) =
-                    (1.0 - s * t[p * n + p], -s * t[p * n + r], -s * t[r * n + p], 1.0 - s * t[r * n + r]);
-                let det = a * d - b12 * c21;
-                if det == 0.0 || !det.is_finite() {
-                    return false;
-                }
-                w[p] = (cp * d - b12 * cr) / det;
-                w[r] = (a * cr - c21 * cp) / det;
-                i -= 2;
-            } else {
-                let diag = 1.0 - s * t[r * n + r];
-                if diag == 0.0 || !diag.is_finite() {
-                    return false;
-                }
-                w[r] = (w[r] + s * tail(r, r + 1, &w)) / diag;
-                i -= 1;
+                let (a, d) = (1.0 - s * diag[p], 1.0 - s * diag[r]);
+                let (cp, cr) = (w[p], w[r]);
+                w[p] = (d * cp + s * above[r] * cr) * inv[r];
+                w[r] = (a * cr + s * below[r] * cp) * inv[r];
+            } else if r + 1 == n || !closes_block[r + 1] {
+                w[r] *= inv[r];
             }
         }
-        // b = Q w
-        for i in 0..n {
-            b[i] = (0..n).map(|j| q[i * n + j] * w[j]).sum();
+        // b = V w
+        let mut x = [0.0; N];
+        for j in 0..n {
+            for i in 0..n {
+                x[i] += right[j * n + i] * w[j];
+            }
         }
-        true
+        b.copy_from_slice(&x[..n]);
+        // A zero or non-finite pivot makes the result non-finite, so the pivots are looked at
+        // only then: a singular matrix, or a non-finite b (the caller's to report).
+        b.iter().all(|v| v.is_finite()) || self.regular(s)
+    }
+
+    /// Each block's pivot of (I - s B): 1 - s b_rr, and a 2 x 2 block's determinant in its
+    /// second row (its first row's entry is then not a pivot).
+    #[inline(always)]
+    fn pivots(&self, s: f64, out: &mut [f64]) {
+        let n = out.len();
+        let (diag, closes_block) = (&self.diag[..n], &self.closes_block[..n]);
+        let (above, below) = (&self.above[..n], &self.below[..n]);
+        for r in 0..n {
+            out[r] = 1.0 - s * diag[r];
+        }
+        for r in 1..n {
+            if closes_block[r] {
+                out[r] = out[r - 1] * out[r] - s * s * above[r] * below[r];
+            }
+        }
+    }
+
+    /// Whether every pivot of (I - s B) is finite and non-zero.
+    #[cold]
+    fn regular(&self, s: f64) -> bool {
+        let mut pivots = vec![0.0; self.n];
+        self.pivots(s, &mut pivots);
+        let first_of_block = |r: usize| r + 1 < self.n && self.closes_block[r + 1];
+        (0..self.n).all(|r| first_of_block(r) || (pivots[r] != 0.0 && pivots[r].is_finite()))
     }
 }
 
@@ -173,9 +242,11 @@ pub(super) struct Part {
     mu: Vec<f64>,
     stiffness: Vec<f64>,
     damping: Vec<f64>,
-    /// Tables 15/18/21 and 14 beside each other, [C_eta | C_eta_dot | C_lag1 | C_lag2 | C_u],
-    /// nm x (4nm + m): a mode's aerodynamic force is one product over [x scaled; u scaled].
-    forces: Vec<f64>,
+    /// Tables 15/18/21 beside each other, [C_eta | C_eta_dot | C_lag1 | C_lag2] (nm x 4nm): a
+    /// mode's aerodynamic force from the state is one product over x scaled; Table 14's
+    /// columns of this half's inputs, C_u (nm x m).
+    state_forces: Vec<f64>,
+    input_forces: Vec<f64>,
     /// C_eta_ddot (nm x nm), for the state matrix.
     accel_forces: Vec<f64>,
     /// Tables 13/16/19 the same way, [L_eta | L_eta_dot | L_lag1 | L_lag2 | L_eta_ddot],
@@ -192,7 +263,7 @@ pub(super) struct Part {
 
 impl Part {
     /// The symmetric and the anti-symmetric half (a half without modes is left out). None when
-    /// a half's matrices have no Schur form (they always do; the iteration could fail to converge).
+    /// a half's matrices have no usable eigenbasis ([`Shifted::new`]).
     pub(super) fn split(model: &AircraftModel, zeta: &[f64]) -> Option<Vec<Part>> {
         [true, false]
             .into_iter()
@@ -237,16 +308,16 @@ impl Part {
                 .iter()
                 .map(|&i| 2.0 * model.modes[i].mu_kg_m2 * zeta[i] * model.modes[i].omega_rad_s)
                 .collect(),
-            forces: beside(
+            state_forces: beside(
                 &[
                     (&gf[var(FlexVar::Eta)], m),
                     (&gf[var(FlexVar::EtaDot)], m),
                     (&gf[var(FlexVar::Lag1)], m),
                     (&gf[var(FlexVar::Lag2)], m),
-                    (&model.genforce_rigid, &inputs),
                 ],
                 m,
             ),
+            input_forces: beside(&[(&model.genforce_rigid, &inputs)], m),
             accel_forces: beside(&[(&gf[var(FlexVar::EtaDdot)], m)], m),
             load_rows: beside(
                 &[
@@ -280,94 +351,56 @@ impl Part {
         4 * self.modes.len()
     }
 
-    /// Scratch a frame needs: [x scaled; u scaled], or [x scaled; eta_ddot scaled].
-    pub(super) fn scratch_len(&self) -> usize {
-        let nm = self.n_modes();
-        4 * nm + self.inputs.len().max(nm)
-    }
-
-    /// z = [x with eta_dot times cw/2V; u with the rates made dimensional], into `z`.
-    fn scaled(&self, s: &Scalars, x: &[f64], u: &[f64], z: &mut [f64]) {
-        let nm = self.n_modes();
-        z[..4 * nm].copy_from_slice(x);
-        z[nm..2 * nm].iter_mut().for_each(|v| *v *= s.chord);
-        for ((o, v), r) in z[4 * nm..].iter_mut().zip(u).zip(&self.rates) {
-            *o = v * s.rate(*r);
-        }
-    }
-
-    /// The static aeroelastic equilibrium eta of the inputs `u` (this half's, physical units):
-    /// (K - qd Sw cw C_eta) eta = qd Sw cw C_u u. False when that matrix is singular (static
-    /// divergence).
-    pub(super) fn static_eta(&self, s: &Scalars, u: &[f64], eta: &mut [f64], scratch: &mut [f64]) -> bool {
+    /// The static aeroelastic equilibrium eta of the inputs `u` (all of them, physical units;
+    /// this half takes its own): (K - qd Sw cw C_eta) eta = qd Sw cw C_u u, with the right-hand
+    /// side, the inputs' generalized forces, left in `input_forces` for [`Part::loads`] at the same
+    /// flow condition. False when that matrix is singular (static divergence).
+    #[inline(always)]
+    pub(super) fn static_eta(&self, s: &Scalars, u: &[f64], eta: &mut [f64], input_forces: &mut [f64]) -> bool {
         let (nm, m) = (self.n_modes(), self.inputs.len());
-        let us = &mut scratch[..m];
-        for ((o, v), r) in us.iter_mut().zip(u).zip(&self.rates) {
-            *o = v * s.rate(*r);
+        let scales = s.rate_scales();
+        let mut us = [0.0; MAX_HALF_INPUTS];
+        for ((o, &j), &r) in us.iter_mut().zip(&self.inputs).zip(&self.rates) {
+            *o = u[j] * scales[r as usize];
         }
-        for (i, e) in eta.iter_mut().enumerate() {
-            *e = s.force * dot(&self.forces[i * (4 * nm + m) + 4 * nm..(i + 1) * (4 * nm + m)], us);
+        for (i, f) in input_forces[..nm].iter_mut().enumerate() {
+            *f = s.force * dot(&self.input_forces[i * m..(i + 1) * m], &us[..m]);
         }
+        eta[..nm].copy_from_slice(&input_forces[..nm]);
         self.statics.solve(s.force, eta)
     }
 
-    /// The state that `x_dot = A x + [rate; 0; 0; 0]` is at rest in, x1 = A^-1 [rate; 0; 0; 0]:
-    /// the quasi-steady response to the static eta moving at `rate`. Its eta_dot is the rate,
-    /// each lag the rate over its root, and eta balances the forces they make:
-    /// (K - qd Sw cw C_eta) eta = (qd Sw cw (cw/2V) C_eta_dot - D) eta_dot + qd Sw cw sum C_lag lag.
-    pub(super) fn rate_response(&self, s: &Scalars, rate: &[f64], x1: &mut [f64], scratch: &mut [f64]) -> bool {
-        let (nm, m) = (self.n_modes(), self.inputs.len());
-        x1[..nm].fill(0.0);
-        x1[nm..2 * nm].copy_from_slice(rate);
-        for (n_lag, root) in self.lag_roots.iter().enumerate() {
-            let a = s.lag * root;
-            for (l, r) in x1[(2 + n_lag) * nm..(3 + n_lag) * nm].iter_mut().zip(rate) {
-                *l = r / a;
-            }
-        }
-        let z = &mut scratch[..4 * nm + m];
-        z[..4 * nm].copy_from_slice(x1);
+    /// The loads (this half's rows) at state `x`, with `input_forces` those [`Part::static_eta`]
+    /// left at this flow condition: Eq 64 solved for eta_ddot, then Eqs 52-56. False when the
+    /// aerodynamic mass matrix is singular.
+    #[inline(always)]
+    pub(super) fn loads(&self, s: &Scalars, x: &[f64], input_forces: &[f64], y: &mut [f64]) -> bool {
+        let nm = self.n_modes();
+        // [x with eta_dot times cw/2V; (cw/2V)^2 eta_ddot]: each load row's one product.
+        let mut z = [0.0; 5 * MAX_HALF_MODES];
+        z[..4 * nm].copy_from_slice(&x[..4 * nm]);
         z[nm..2 * nm].iter_mut().for_each(|v| *v *= s.chord);
-        let mut eta = [0.0; MAX_HALF_MODES];
-        for (i, e) in eta[..nm].iter_mut().enumerate() {
-            *e = s.force * dot(&self.forces[i * (4 * nm + m)..i * (4 * nm + m) + 4 * nm], &z[..4 * nm])
-                - self.damping[i] * rate[i];
-        }
-        if !self.statics.solve(s.force, &mut eta[..nm]) {
-            return false;
-        }
-        x1[..nm].copy_from_slice(&eta[..nm]);
-        true
-    }
-
-    /// The loads (this half's rows) at state `x` and inputs `u`: Eq 64 solved for eta_ddot, then
-    /// Eqs 52-56. False when the aerodynamic mass matrix is singular.
-    pub(super) fn loads(&self, s: &Scalars, x: &[f64], u: &[f64], y: &mut [f64], scratch: &mut [f64]) -> bool {
-        let (nm, m) = (self.n_modes(), self.inputs.len());
-        let z = &mut scratch[..4 * nm + m];
-        self.scaled(s, x, u, z);
         // (diag(mu) - qd Sw cw (cw/2V)^2 C_eta_ddot) eta_ddot = Q(eta, eta_dot, lags, u).
         let mut rhs = [0.0; MAX_HALF_MODES];
         for (i, r) in rhs[..nm].iter_mut().enumerate() {
-            *r = s.force * dot(&self.forces[i * (4 * nm + m)..(i + 1) * (4 * nm + m)], z)
+            *r = s.force * dot(&self.state_forces[i * 4 * nm..(i + 1) * 4 * nm], &z[..4 * nm]) + input_forces[i]
                 - self.stiffness[i] * x[i]
                 - self.damping[i] * x[nm + i];
         }
         if !self.mass.solve(s.force * s.chord * s.chord, &mut rhs[..nm]) {
             return false;
         }
-        // [x scaled; (cw/2V)^2 eta_ddot]: the loads' one product per row.
-        let z = &mut z[..5 * nm];
-        for (o, a) in z[4 * nm..].iter_mut().zip(&rhs[..nm]) {
+        for (o, a) in z[4 * nm..5 * nm].iter_mut().zip(&rhs[..nm]) {
             *o = s.chord * s.chord * a;
         }
         for (k, out) in y.iter_mut().enumerate() {
-            *out = s.qd * self.load_area[k] * dot(&self.load_rows[k * 5 * nm..(k + 1) * 5 * nm], z);
+            *out = s.qd * self.load_area[k] * dot(&self.load_rows[k * 5 * nm..(k + 1) * 5 * nm], &z[..5 * nm]);
         }
         true
     }
 
     /// The loads at the static equilibrium `eta` (eta_dot, the lags and eta_ddot all zero).
+    #[inline(always)]
     pub(super) fn static_loads(&self, s: &Scalars, eta: &[f64], y: &mut [f64]) {
         let nm = self.n_modes();
         for (k, out) in y.iter_mut().enumerate() {
@@ -384,8 +417,7 @@ impl Part {
         let m_inv = (diag(&self.mu) - accel * (s.force * s.chord * s.chord)).try_inverse()?;
         // Generalized forces per unit of each state block: the aerodynamic ones (eta_dot's by
         // cw/2V), less the structure's stiffness and damping.
-        let m = self.inputs.len();
-        let mut forces = DMatrix::from_fn(nm, 4 * nm, |i, j| self.forces[i * (4 * nm + m) + j] * s.force);
+        let mut forces = DMatrix::from_fn(nm, 4 * nm, |i, j| self.state_forces[i * 4 * nm + j] * s.force);
         forces.view_mut((0, nm), (nm, nm)).scale_mut(s.chord);
         for i in 0..nm {
             forces[(i, i)] -= self.stiffness[i];
@@ -407,7 +439,7 @@ impl Part {
 
 /// Eight partial sums: enough independent additions in flight to hide their latency (the
 /// products here are 4 to 60 long).
-#[inline]
+#[inline(always)]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     const LANES: usize = 8;
     let n = a.len().min(b.len());
@@ -425,6 +457,8 @@ pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// The most modes a half may have: the paper's configurations have 4 and 5.
 pub(super) const MAX_HALF_MODES: usize = 16;
+/// The most inputs a half has (7 each).
+const MAX_HALF_INPUTS: usize = GENFORCE_COLUMNS.len();
 
 #[cfg(test)]
 mod tests {
@@ -461,10 +495,11 @@ mod tests {
                     let pm = p.n_modes();
                     let global = |k: usize| (k / pm) * nm + p.modes[k % pm];
                     let xp: Vec<f64> = (0..p.n_states()).map(|k| x[global(k)]).collect();
-                    let up: Vec<f64> = p.inputs.iter().map(|&j| u[j]).collect();
-                    let mut scratch = vec![0.0; p.scratch_len()];
+                    let mut eta = vec![0.0; pm];
+                    let mut input_forces = vec![0.0; pm];
+                    assert!(p.static_eta(&s, u.as_slice(), &mut eta, &mut input_forces));
                     let mut yp = vec![0.0; p.loads.len()];
-                    assert!(p.loads(&s, &xp, &up, &mut yp, &mut scratch));
+                    assert!(p.loads(&s, &xp, &input_forces, &mut yp));
                     for (k, &r) in p.loads.iter().enumerate() {
                         assert!(
                             (yp[k] - y[r]).abs() <= 1e-10 * y.amax(),
@@ -473,19 +508,8 @@ mod tests {
                             y[r]
                         );
                     }
-                    let mut eta = vec![0.0; pm];
-                    assert!(p.static_eta(&s, &up, &mut eta, &mut scratch));
                     for (k, &i) in p.modes.iter().enumerate() {
                         assert!((eta[k] - eta_s[i]).abs() <= 1e-12 * eta_s.amax(), "{name}: eta{}", i + 1);
-                    }
-                    // The rate response is at rest: A x1 = [rate; 0; 0; 0].
-                    let rate: Vec<f64> = (0..pm).map(|i| 0.3 - 0.1 * i as f64).collect();
-                    let mut x1 = vec![0.0; p.n_states()];
-                    assert!(p.rate_response(&s, &rate, &mut x1, &mut scratch));
-                    let ax1 = p.state_matrix(&s).unwrap() * DVector::from_column_slice(&x1);
-                    for (k, v) in ax1.iter().enumerate() {
-                        let want = if k < pm { rate[k] } else { 0.0 };
-                        assert!((v - want).abs() <= 1e-9, "{name}: (A x1)[{k}] = {v}, want {want}");
                     }
                     let a = p.state_matrix(&s).unwrap();
                     for r in 0..p.n_states() {
@@ -514,7 +538,7 @@ mod tests {
         let diag = [2.0, 3.0, 5.0];
         let m = DMatrix::from_row_slice(3, 3, &[0.0, 4.0, 1.0, -4.0, 0.5, 0.0, 1.0, 0.0, 1.5]);
         let solver = Shifted::new(&diag, &m).unwrap();
-        assert!(solver.t[3] != 0.0 || solver.t[7] != 0.0, "no 2 x 2 block: {:?}", solver.t);
+        assert!(solver.closes_block.contains(&true), "no 2 x 2 block: {solver:?}");
         for s in [0.0, 0.3, -1.7, 12.0] {
             let a = DMatrix::from_diagonal(&DVector::from_row_slice(&diag)) - &m * s;
             let b = DVector::from_row_slice(&[1.0, -2.0, 0.5]);
@@ -527,5 +551,17 @@ mod tests {
         }
         let one = Shifted::new(&[1.0], &DMatrix::from_element(1, 1, 2.0)).unwrap();
         assert!(!one.solve(0.5, &mut [1.0]));
+    }
+
+    /// A matrix with no eigenbasis, or one too ill-conditioned to solve in, is refused when the
+    /// solver is made, not solved wrongly later.
+    #[test]
+    fn a_defective_matrix_has_no_shifted_solver() {
+        for second in [1.0, 1.0 + 1e-9] {
+            let m = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 0.0, second]);
+            assert!(Shifted::new(&[1.0, 1.0], &m).is_none(), "eigenvalues 1 and {second}");
+        }
+        let m = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 0.0, 1.5]);
+        assert!(Shifted::new(&[1.0, 1.0], &m).is_some());
     }
 }

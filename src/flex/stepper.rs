@@ -9,20 +9,21 @@
 //! next step (docs/coupling.md derives the exchange and its order).
 //!
 //! The advance splits the state into its static aeroelastic equilibrium at the frame's flow and
-//! inputs and the quasi-steady response to its rate of change, both computed exactly every
-//! frame, and what is left, which the exact transition of the linear system carries over the
-//! frame. Only that transition is cached per flow condition (with its first-order correction
-//! for the flow's change): the large static part of the loads (conf3's pitching moment is about
-//! -1.4e5 N m at trim) follows V and rho exactly, and a cached matrix only acts on the small
-//! remainder.
+//! inputs, computed exactly every frame, and what is left, which the exact solution of the
+//! linear system carries over the frame: its transition, and what the equilibrium's rate of
+//! change adds. Only those two matrices are cached per flow condition (with their first-order
+//! correction for the flow's change): the large static part of the loads (conf3's pitching
+//! moment is about -1.4e5 N m at trim) follows V and rho exactly, and a cached matrix only acts
+//! on the small remainder and on the rate.
 
 use std::sync::Arc;
 
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 
 use super::part::{MAX_HALF_MODES, Part, Scalars};
 use super::{
-    CacheTolerance, FlexError, FlowCondition, FrameOutput, Level, Loads, N_FLEX_INPUTS, RigidInputs, check_damping,
+    CacheTolerance, FlexError, FlowCondition, FrameOutput, Level, Loads, Modal, N_FLEX_INPUTS, RigidInputs,
+    check_damping,
 };
 use crate::model::AircraftModel;
 
@@ -42,26 +43,26 @@ pub struct FlexStepper {
     stepped: bool,
     cache: Vec<Cached>,
     discretizations: u64,
-    scratch: Vec<f64>,
     z: Vec<f64>,
-    x1: Vec<f64>,
 }
 
-/// One frame, per half: the state [eta, eta_dot, lag1, lag2], the inputs, the static
-/// equilibrium eta; and the frame's flow, loads and the time to the next frame.
+/// One frame, per half: the state [eta, eta_dot, lag1, lag2], the inputs' generalized forces,
+/// the static equilibrium eta; and the frame's flow, loads and the time to the next frame.
 #[derive(Clone)]
 struct Snapshot {
     x: Vec<Vec<f64>>,
-    u: Vec<Vec<f64>>,
+    input_forces: Vec<Vec<f64>>,
     eta_static: Vec<Vec<f64>>,
     flow: FlowCondition,
     loads: [f64; 5],
     dt_next_s: f64,
 }
 
-/// The state transition Ad = exp(A dt_s) of each half at one flow condition, and its
-/// derivatives with respect to V and rho there, by columns: within the tolerance the transition is
-/// Ad + dAd/dV (V - V0) + dAd/drho (rho - rho0), off by the square of the flow's change.
+/// Each half's frame at one flow condition: the transition Ad = exp(A dt_s) and what a unit
+/// rate of the static equilibrium adds over the frame, G = (I - Ad) A^-1 [I; 0; 0; 0], with their
+/// derivatives with respect to V and rho there: within the tolerance the frame is
+/// [Ad | G] + d[Ad | G]/dV (V - V0) + d[Ad | G]/drho (rho - rho0), off by the square of the
+/// flow's change.
 #[derive(Clone)]
 struct Cached {
     flow: FlowCondition,
@@ -69,7 +70,7 @@ struct Cached {
     halves: Vec<Columns>,
 }
 
-/// A half's corrected transition [Ad | dAd/dV | dAd/drho] (n x 3n) by columns: the product is
+/// A half's corrected frame [Ad G | d/dV | d/drho] (n x 3(n + nm)) by columns: the product is
 /// a sum of columns scaled by z's entries, vectorized down the rows with no horizontal sums
 /// (with a dot product per row, conf3's frame took a quarter more instructions).
 #[derive(Clone)]
@@ -79,7 +80,8 @@ struct Columns {
 }
 
 impl Columns {
-    /// out = [Ad | dAd/dV | dAd/drho] z.
+    /// out = [Ad G | d/dV | d/drho] z.
+    #[inline(always)]
     fn apply(&self, z: &[f64], out: &mut [f64]) {
         // The halves have 16 or 20 states: with the size known at compile time the sums stay in
         // registers. Written as blocks of four rows, the compiler keeps each block in vector
@@ -118,11 +120,11 @@ impl Columns {
 impl FlexStepper {
     pub fn new(model: Arc<AircraftModel>, zeta: Vec<f64>, level: Level) -> Result<Self, FlexError> {
         check_damping(&model, &zeta)?;
-        let parts = Part::split(&model, &zeta).ok_or(FlexError::NoSchurForm)?;
+        let parts = Part::split(&model, &zeta).ok_or(FlexError::NoEigenbasis)?;
         let per_half = |len: &dyn Fn(&Part) -> usize| parts.iter().map(|p| vec![0.0; len(p)]).collect::<Vec<_>>();
         let snapshot = Snapshot {
             x: per_half(&|p| p.n_states()),
-            u: per_half(&|p| p.inputs.len()),
+            input_forces: per_half(&|p| p.n_modes()),
             eta_static: per_half(&|p| p.n_modes()),
             // No flow condition yet (outside the type's range on purpose): read only once a
             // frame or an equilibrium has set it.
@@ -133,9 +135,8 @@ impl FlexStepper {
         if let Some(p) = parts.iter().find(|p| p.n_modes() > MAX_HALF_MODES) {
             return Err(FlexError::TooManyModes { found: p.n_modes(), max: MAX_HALF_MODES });
         }
-        let scratch = vec![0.0; parts.iter().map(Part::scratch_len).max().unwrap_or(0)];
-        let n = parts.iter().map(Part::n_states).max().unwrap_or(0);
-        let z = vec![0.0; 3 * n];
+        let columns = parts.iter().map(|p| p.n_states() + p.n_modes()).max().unwrap_or(0);
+        let z = vec![0.0; 3 * columns];
         Ok(FlexStepper {
             model,
             level,
@@ -146,8 +147,6 @@ impl FlexStepper {
             stepped: false,
             cache: Vec::new(),
             discretizations: 0,
-            scratch,
-            x1: vec![0.0; n],
             z,
         })
     }
@@ -172,12 +171,15 @@ impl FlexStepper {
         x
     }
 
-    /// The most memory the cache of transitions takes (`flows` entries of [Ad | dAd/dV |
-    /// dAd/drho] per half): what a session's size is made of (conf3 at 16 flows: 252 kB; the
-    /// rest of a stepper is some 10 kB).
+    /// The most memory the cache of transitions takes (`flows` entries of [Ad G | d/dV | d/drho]
+    /// per half, n x 3(n + nm)): what a session's size is made of (conf3 at 16 flows: 315 kB;
+    /// the rest of a stepper is some 10 kB).
     pub fn max_cache_bytes(&self) -> usize {
-        let entry: usize =
-            self.parts.iter().map(|p| 3 * p.n_states() * p.n_states() * std::mem::size_of::<f64>()).sum();
+        let entry: usize = self
+            .parts
+            .iter()
+            .map(|p| 3 * p.n_states() * (p.n_states() + p.n_modes()) * std::mem::size_of::<f64>())
+            .sum();
         entry * self.tolerance.flows
     }
 
@@ -300,12 +302,10 @@ impl FlexStepper {
     }
 
     /// The static equilibrium eta of each half at this frame, into `next`.
+    #[inline(always)]
     fn statics(&mut self, s: &Scalars, flow: FlowCondition, u: &[f64; N_FLEX_INPUTS]) -> Result<(), FlexError> {
         for (h, p) in self.parts.iter().enumerate() {
-            for (slot, &j) in self.next.u[h].iter_mut().zip(&p.inputs) {
-                *slot = u[j];
-            }
-            if !p.static_eta(s, &self.next.u[h], &mut self.next.eta_static[h], &mut self.scratch) {
+            if !p.static_eta(s, u, &mut self.next.eta_static[h], &mut self.next.input_forces[h]) {
                 return Err(FlexError::NoEquilibrium { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 });
             }
         }
@@ -324,15 +324,51 @@ impl FlexStepper {
         loads
     }
 
-    /// One frame. With x_s the static equilibrium of the frame's inputs at its flow and x1 the
-    /// quasi-steady response to its rate of change (both exact; x1 at the mid-frame flow, x_s
-    /// moving linearly from the last frame's over the frame, the inputs' first-order hold), the
-    /// rest e obeys e_dot = A e, and over the frame
-    /// `x_k = x_s,k + x1 + Ad (x_(k-1) - x_s,(k-1) - x1)` with Ad = exp(A dt): exact for a ramp
-    /// input at a constant flow condition. Only Ad comes from the cache (at the mid-frame flow
-    /// condition, corrected to first order for its distance from the cached one), and it acts
-    /// only on what is left once the equilibrium and its quasi-steady lag are taken out.
+    /// One frame. With x_s the static equilibrium of the frame's inputs at its flow (exact),
+    /// moving linearly from the last frame's at r = (eta_s,k - eta_s,(k-1)) / dt (the inputs'
+    /// first-order hold), the state that rests under that motion is x1 = A^-1 [r; 0; 0; 0], the
+    /// rest e = x - x_s - x1 obeys e_dot = A e, and over the frame
+    /// `x_k = x_s,k + Ad (x_(k-1) - x_s,(k-1)) + G r` with Ad = exp(A dt), G = (I - Ad) A^-1
+    /// [I; 0; 0; 0]: exact for a ramp input at a constant flow condition. Ad and G come from the
+    /// cache (at the mid-frame flow condition, corrected to first order for its distance from the
+    /// cached one) and act only on what is left once the equilibrium is taken out, and on its
+    /// rate. Nothing in the frame waits for a solve but the loads: computing x1 by a solve every
+    /// frame, the transition could only start once it was done, and the frame took a fifth longer.
     fn frame(
+        &mut self,
+        flow: FlowCondition,
+        inputs: &RigidInputs,
+        elapsed_s: Option<f64>,
+        dt_next_s: f64,
+        accept: &mut dyn FnMut(&FrameOutput) -> Result<(), FlexError>,
+    ) -> Result<FrameOutput, FlexError> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX, checked just above.
+            return unsafe { self.frame_avx(flow, inputs, elapsed_s, dt_next_s, accept) };
+        }
+        self.frame_any(flow, inputs, elapsed_s, dt_next_s, accept)
+    }
+
+    /// The same frame compiled for AVX, whose products go four wide instead of two (conf3's
+    /// frame: 7,747 instructions instead of 10,893). Rust never fuses or reorders a floating-point
+    /// operation it is not asked to, whatever the target features, so every number is the bit
+    /// the baseline build gives: the same run on any x86-64 machine (tested).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn frame_avx(
+        &mut self,
+        flow: FlowCondition,
+        inputs: &RigidInputs,
+        elapsed_s: Option<f64>,
+        dt_next_s: f64,
+        accept: &mut dyn FnMut(&FrameOutput) -> Result<(), FlexError>,
+    ) -> Result<FrameOutput, FlexError> {
+        self.frame_any(flow, inputs, elapsed_s, dt_next_s, accept)
+    }
+
+    #[inline(always)]
+    fn frame_any(
         &mut self,
         flow: FlowCondition,
         inputs: &RigidInputs,
@@ -349,8 +385,8 @@ impl FlexStepper {
             let out = FrameOutput {
                 loads: Loads::default(),
                 loads_next: Loads::default(),
-                eta: vec![0.0; self.model.n_modes()],
-                eta_dot: vec![0.0; self.model.n_modes()],
+                eta: Modal::zeros(self.model.n_modes()),
+                eta_dot: Modal::zeros(self.model.n_modes()),
             };
             accept(&out)?;
             return Ok(out);
@@ -365,50 +401,37 @@ impl FlexStepper {
             }
         } else if self.stepped {
             let mid = self.mid_flow(flow);
-            let mid_scalars = Scalars::new(&self.model, mid.speed_m_s, mid.density_kg_m3);
             found = self.cached(mid, elapsed);
             let transition = match found {
                 Some(i) => &self.cache[i],
                 None => &*fresh.insert(discretize(&self.model, &self.parts, mid, elapsed)?),
             };
+            let (dv, drho) =
+                (mid.speed_m_s - transition.flow.speed_m_s, mid.density_kg_m3 - transition.flow.density_kg_m3);
             for (h, p) in self.parts.iter().enumerate() {
                 let (nm, n) = (p.n_modes(), p.n_states());
                 let (now, next) = (&self.now, &mut self.next);
-                let rate = &mut self.z[..nm];
-                for ((r, new), old) in rate.iter_mut().zip(&next.eta_static[h]).zip(&now.eta_static[h]) {
-                    *r = (new - old) / elapsed;
-                }
-                // A^-1 at the mid-frame flow condition.
-                let x1 = &mut self.x1[..n];
-                if !p.rate_response(&mid_scalars, &self.z[..nm], x1, &mut self.scratch) {
-                    return Err(FlexError::NoEquilibrium {
-                        speed_m_s: mid.speed_m_s,
-                        density_kg_m3: mid.density_kg_m3,
-                    });
-                }
-                // The corrected transition [Ad | dAd/dV | dAd/drho] applied to
-                // [e; (V - V0) e; (rho - rho0) e].
-                let (dv, drho) =
-                    (mid.speed_m_s - transition.flow.speed_m_s, mid.density_kg_m3 - transition.flow.density_kg_m3);
-                let (e, by_flow) = self.z[..3 * n].split_at_mut(n);
-                for ((e, x), x1) in e.iter_mut().zip(&now.x[h]).zip(x1.iter()) {
-                    *e = x - x1;
-                }
+                // z = [e; r; (V - V0) [e; r]; (rho - rho0) [e; r]]: e the state less its last
+                // static equilibrium, r the equilibrium's rate over the frame.
+                let w = n + nm;
+                let (base, by_flow) = self.z[..3 * w].split_at_mut(w);
+                let (e, rate) = base.split_at_mut(n);
+                e.copy_from_slice(&now.x[h]);
                 for (e, eta) in e.iter_mut().zip(&now.eta_static[h]) {
                     *e -= eta;
                 }
-                let (by_v, by_rho) = by_flow.split_at_mut(n);
-                for ((v, r), e) in by_v.iter_mut().zip(by_rho.iter_mut()).zip(e.iter()) {
-                    *v = dv * e;
-                    *r = drho * e;
+                for ((r, new), old) in rate.iter_mut().zip(&next.eta_static[h]).zip(&now.eta_static[h]) {
+                    *r = (new - old) / elapsed;
+                }
+                let (by_v, by_rho) = by_flow.split_at_mut(w);
+                for ((v, r), b) in by_v.iter_mut().zip(by_rho.iter_mut()).zip(base.iter()) {
+                    *v = dv * b;
+                    *r = drho * b;
                 }
                 let x = &mut next.x[h];
-                transition.halves[h].apply(&self.z[..3 * n], x);
-                for ((o, x1), eta) in x.iter_mut().zip(x1.iter()).zip(&next.eta_static[h]) {
-                    *o += x1 + eta;
-                }
-                for (o, x1) in x[nm..].iter_mut().zip(&x1[nm..]) {
-                    *o += x1;
+                transition.halves[h].apply(&self.z[..3 * w], x);
+                for (o, eta) in x.iter_mut().zip(&next.eta_static[h]) {
+                    *o += eta;
                 }
             }
         } else {
@@ -424,7 +447,7 @@ impl FlexStepper {
             let yp = &mut y[..p.loads.len()];
             if self.level == Level::QuasiStatic {
                 p.static_loads(&s, &self.next.eta_static[h], yp);
-            } else if !p.loads(&s, &self.next.x[h], &self.next.u[h], yp, &mut self.scratch) {
+            } else if !p.loads(&s, &self.next.x[h], &self.next.input_forces[h], yp) {
                 return Err(FlexError::SingularMass { speed_m_s: flow.speed_m_s, density_kg_m3: flow.density_kg_m3 });
             }
             for (k, &r) in p.loads.iter().enumerate() {
@@ -474,7 +497,7 @@ impl FlexStepper {
     /// A frame's loads and modal state, with `ahead` the loads to apply next.
     fn output_of(&self, frame: &Snapshot, ahead: [f64; 5]) -> FrameOutput {
         let nm = self.model.n_modes();
-        let (mut eta, mut eta_dot) = (vec![0.0; nm], vec![0.0; nm]);
+        let (mut eta, mut eta_dot) = (Modal::zeros(nm), Modal::zeros(nm));
         for (p, x) in self.parts.iter().zip(&frame.x) {
             for (k, &i) in p.modes.iter().enumerate() {
                 eta[i] = x[k];
@@ -491,23 +514,36 @@ fn set_static(x: &mut [f64], eta: &[f64]) {
     x[..eta.len()].copy_from_slice(eta);
 }
 
-/// Each half's Ad = exp(A dt_s) at a flow condition.
+/// Each half's [Ad | G] at a flow condition, with its flow derivatives.
 fn discretize(model: &AircraftModel, parts: &[Part], flow: FlowCondition, dt_s: f64) -> Result<Cached, FlexError> {
     let (v, rho) = (flow.speed_m_s, flow.density_kg_m3);
-    let singular = FlexError::SingularMass { speed_m_s: v, density_kg_m3: rho };
     let halves = parts
         .iter()
         .map(|p| {
-            let ad = |v: f64, rho: f64| {
-                p.state_matrix(&Scalars::new(model, v, rho)).map(|a| (a * dt_s).exp()).ok_or(singular.clone())
+            let (nm, n) = (p.n_modes(), p.n_states());
+            let frame = |v: f64, rho: f64| {
+                let a = p
+                    .state_matrix(&Scalars::new(model, v, rho))
+                    .ok_or(FlexError::SingularMass { speed_m_s: v, density_kg_m3: rho })?;
+                // A^-1 [I; 0; 0; 0]: the state x_dot = A x + [r; 0; 0; 0] rests in, per unit r.
+                let rest = a
+                    .clone()
+                    .lu()
+                    .solve(&DMatrix::identity(n, nm))
+                    .ok_or(FlexError::NoEquilibrium { speed_m_s: v, density_kg_m3: rho })?;
+                let ad = (a * dt_s).exp();
+                let g = (DMatrix::identity(n, n) - &ad) * rest;
+                let mut m = DMatrix::zeros(n, n + nm);
+                m.view_mut((0, 0), (n, n)).copy_from(&ad);
+                m.view_mut((0, n), (n, nm)).copy_from(&g);
+                Ok::<_, FlexError>(m)
             };
             // Central differences: off by (FD_STEP)^2 of the third derivative, 1e-8 relative,
             // and by rounding of 1e-16 / FD_STEP.
             let (hv, hr) = (FD_STEP * v, FD_STEP * rho);
-            let by_v = (ad(v + hv, rho)? - ad(v - hv, rho)?) / (2.0 * hv);
-            let by_rho = (ad(v, rho + hr)? - ad(v, rho - hr)?) / (2.0 * hr);
-            let (a, n) = (ad(v, rho)?, p.n_states());
-            let values = [a, by_v, by_rho].iter().flat_map(|m| m.as_slice().iter().copied()).collect();
+            let by_v = (frame(v + hv, rho)? - frame(v - hv, rho)?) / (2.0 * hv);
+            let by_rho = (frame(v, rho + hr)? - frame(v, rho - hr)?) / (2.0 * hr);
+            let values = [frame(v, rho)?, by_v, by_rho].iter().flat_map(|m| m.as_slice().iter().copied()).collect();
             Ok(Columns { n, values })
         })
         .collect::<Result<Vec<_>, FlexError>>()?;
@@ -542,12 +578,43 @@ mod tests {
         Arc::new(AircraftModel::load_named(&dir, name).unwrap())
     }
 
+    /// The frame built for AVX and the baseline one give the same bits, frame after frame, at
+    /// both flexible levels, with the flow moving (cached transitions corrected and refreshed).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx_frame_is_the_baseline_frame_to_the_bit() {
+        assert!(std::arch::is_x86_feature_detected!("avx"), "this test needs a CPU with AVX");
+        let bits = |o: &FrameOutput| -> Vec<u64> {
+            let loads = o.loads.to_array().into_iter().chain(o.loads_next.to_array());
+            loads.chain(o.eta.iter().chain(o.eta_dot.iter()).copied()).map(f64::to_bits).collect()
+        };
+        for name in ["conf1", "conf3"] {
+            for level in [Level::QuasiStatic, Level::Dynamic] {
+                let (mut avx, mut baseline) = (stepper(name, level), stepper(name, level));
+                avx.set_equilibrium(moving(0.0), &smooth(0.0)).unwrap();
+                baseline.set_equilibrium(moving(0.0), &smooth(0.0)).unwrap();
+                let dt = 1.0 / 120.0;
+                for k in 0..1200 {
+                    let t = k as f64 * dt;
+                    let (flow, u) = (moving(t), smooth(t));
+                    // SAFETY: the CPU has AVX (asserted above).
+                    let a = unsafe { avx.frame_avx(flow, &u, None, dt, &mut |_| Ok(())) }.unwrap();
+                    let b = baseline.frame_any(flow, &u, None, dt, &mut |_| Ok(())).unwrap();
+                    assert_eq!(bits(&a), bits(&b), "{name} {level:?} frame {k}");
+                }
+                assert_eq!(avx.discretizations(), baseline.discretizations());
+                assert!(level == Level::QuasiStatic || avx.discretizations() > 1, "the cache was never refreshed");
+            }
+        }
+    }
+
     /// The unrolled product adds the same terms in the same order as the plain one.
     #[test]
     fn the_unrolled_transition_product_is_the_plain_one() {
         for n in [16, 20] {
-            let columns = Columns { n, values: (0..3 * n * n).map(|i| (i as f64 * 0.37).sin()).collect() };
-            let z: Vec<f64> = (0..3 * n).map(|i| (i as f64 * 0.11).cos()).collect();
+            let width = 3 * (n + n / 4);
+            let columns = Columns { n, values: (0..n * width).map(|i| (i as f64 * 0.37).sin()).collect() };
+            let z: Vec<f64> = (0..width).map(|i| (i as f64 * 0.11).cos()).collect();
             let (mut fast, mut plain) = (vec![0.0; n], vec![1.0; n]);
             columns.apply(&z, &mut fast);
             columns.apply_any(&z, &mut plain);
@@ -821,9 +888,9 @@ mod tests {
         assert_eq!(kept, 3);
         assert_eq!(small, 5);
         assert!(small > kept, "{small} transitions with 2 kept, {kept} with 16");
-        assert_eq!(s.max_cache_bytes(), 2 * 3 * 2 * 16 * 16 * 8);
+        assert_eq!(s.max_cache_bytes(), 2 * 3 * 2 * 16 * (16 + 4) * 8);
         let conf3 = FlexStepper::new(conf("conf3"), conf("conf3").damping_stable.clone(), Level::Dynamic).unwrap();
-        assert_eq!(conf3.max_cache_bytes(), 16 * 3 * (20 * 20 + 16 * 16) * 8);
+        assert_eq!(conf3.max_cache_bytes(), 16 * 3 * (20 * 25 + 16 * 20) * 8);
     }
 
     /// The daemon's budget relies on it: the query says beforehand exactly which frames compute

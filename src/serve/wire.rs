@@ -277,7 +277,9 @@ fn options() -> impl Options {
 /// The bytes of a datagram. A datagram larger than [`MAX_DATAGRAM`] (only possible with a long
 /// string or damping list) comes out whole, so that tests can send one; [`decode`] rejects it.
 pub fn encode(datagram: &Datagram) -> Vec<u8> {
-    let mut out = Vec::with_capacity(256);
+    // Room for any datagram a peer accepts, so that writing one never grows the buffer (a Step
+    // reply of 9 modes is past 256 bytes: growing it was a tenth of the daemon's work a frame).
+    let mut out = Vec::with_capacity(MAX_DATAGRAM);
     // Without the size limit (it guards decoding), writing these plain types into a Vec cannot
     // fail; were it ever to, the empty datagram sent would be refused by any peer as malformed.
     let unlimited = bincode::DefaultOptions::new().with_fixint_encoding().with_little_endian();

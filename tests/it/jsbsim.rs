@@ -194,8 +194,9 @@ fn the_doublets_converge_at_second_order_and_the_readme_has_the_table() {
     );
 }
 
-/// The only approximation the daemon makes: a state transition reused within 0.3 % of its flow
-/// condition, corrected to first order. Over conf1's turbulence script (the airspeed wanders over
+/// The only approximation the daemon makes: a frame's matrices (the state transition and what
+/// the static equilibrium's rate adds) reused within 0.3 % of their flow condition, corrected to
+/// first order. Over conf1's turbulence script (the airspeed wanders over
 /// 220-230 m/s) no state, mode or load differs from a run without the cache by more than 0.1 %
 /// of its excursion (measured: 4e-5).
 #[test]

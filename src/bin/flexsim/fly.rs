@@ -115,8 +115,8 @@ pub struct CacheArgs {
     #[arg(long, value_name = "REL")]
     pub cache_tolerance: Option<f64>,
     /// How many flow conditions' transitions each session keeps (default 16). A session's memory
-    /// is about this many times 12 kB (conf1) or 16 kB (conf3), plus 10 kB: with the default
-    /// 256 sessions of conf3, some 67 MB (docs/threat-model.md). Fewer means more
+    /// is about this many times 15 kB (conf1) or 20 kB (conf3), plus 10 kB: with the default
+    /// 256 sessions of conf3, some 84 MB (docs/threat-model.md). Fewer means more
     /// re-discretizations in turbulence, none means one every frame.
     #[arg(long, value_name = "N")]
     pub cached_flows: Option<usize>,

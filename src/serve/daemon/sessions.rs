@@ -518,8 +518,8 @@ fn step_reply(token: u64, seq: u64, out: FrameOutput, commands: Vec<f64>) -> Vec
         seq,
         loads: out.loads.to_array(),
         loads_next: out.loads_next.to_array(),
-        eta: out.eta,
-        eta_dot: out.eta_dot,
+        eta: out.eta.to_vec(),
+        eta_dot: out.eta_dot.to_vec(),
         commands,
     };
     wire::encode(&Datagram::new(Body::StepReply(reply)))
@@ -541,7 +541,7 @@ fn flex_fault(e: FlexError) -> Fault {
         | FlexError::SingularFlowAngleRates { .. }
         | FlexError::NoEquilibrium { .. }
         | FlexError::TooManyModes { .. }
-        | FlexError::NoSchurForm => Fault::new(ErrorCode::Internal, e.to_string()),
+        | FlexError::NoEigenbasis => Fault::new(ErrorCode::Internal, e.to_string()),
         FlexError::Diverged { .. } => Fault::new(
             ErrorCode::Diverged,
             format!(

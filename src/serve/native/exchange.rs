@@ -603,6 +603,7 @@ fn watch_echo(f: &mut Flying, echo: Option<f64>) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::flex::Modal;
     use crate::jsbsim::exchange::loads_properties;
     use crate::jsbsim::property;
     use std::path::Path;
@@ -961,7 +962,7 @@ mod tests {
         assert_eq!(gap.event, Event::Started(Start::Gap));
         let row = gap.row.unwrap();
         assert!(row.replied && row.flight == 2, "a gap is the same flight");
-        assert_eq!(row.out.eta_dot, vec![0.0; 8], "at the static equilibrium");
+        assert_eq!(*row.out.eta_dot, [0.0; 8], "at the static equilibrium");
         assert_eq!(x.stats().gaps, 1);
     }
 
@@ -1063,8 +1064,8 @@ mod tests {
                 pitch_n_m: -0.0,
                 yaw_n_m: 5.0,
             },
-            eta: vec![-1.234_567_890_123_456_7e-300; 9],
-            eta_dot: vec![],
+            eta: Modal::from_slice(&[-1.234_567_890_123_456_7e-300; 9]),
+            eta_dot: Modal::zeros(0),
         };
         let commands = [-1.234_567_890_123_456_7e-3, 0.349, -0.0, 0.0, 1e-300, -1e-9, 0.25, -0.125];
         let reply = reply_text(123456.789, 123456.789, &out, &commands).unwrap();
@@ -1082,7 +1083,7 @@ mod tests {
             ),
             "read back exactly"
         );
-        let bad = FrameOutput { eta: vec![f64::NAN], ..out.clone() };
+        let bad = FrameOutput { eta: Modal::from_slice(&[f64::NAN]), ..out.clone() };
         assert!(matches!(reply_text(1.0, 1.0, &bad, &commands), Err(NativeError::NotFinite(_))));
         let mut bad_command = commands;
         bad_command[3] = f64::INFINITY;
