@@ -74,7 +74,8 @@ impl Scalars {
 /// real Schur form T = Q^T X Q (1 x 1 for a real eigenvalue, 2 x 2 for a complex pair), V = Q W
 /// with W the block upper triangular matrix that takes T to its diagonal blocks (Bavely and
 /// Stewart). Each block is solved on its own: with a back substitution through T instead, each
-/// row waited for the one below it, and the six solves of a frame were a quarter of its time.
+/// row waited for the one below it, and leaving the frame's solves out took over a third off
+/// its time.
 /// The solve is as accurate as V is well conditioned, checked when it is made.
 #[derive(Debug, Clone)]
 pub(super) struct Shifted {
@@ -102,13 +103,11 @@ impl Shifted {
         let x = DMatrix::from_fn(n, n, |i, j| m[(i, j)] / diag[i]);
         let (q, t) = nalgebra::Schur::try_new(x, f64::EPSILON, 10_000)?.unpack();
         // T's diagonal blocks, (first row, size).
-        let mut blocks = vec![];
-        let mut r = 0;
-        while r < n {
-            let size = if r + 1 < n && t[(r + 1, r)] != 0.0 { 2 } else { 1 };
-            blocks.push((r, size));
-            r += size;
-        }
+        let closes_block: Vec<bool> = (0..n).map(|r| r > 0 && t[(r, r - 1)] != 0.0).collect();
+        let blocks: Vec<(usize, usize)> = (0..n)
+            .filter(|&r| !closes_block[r])
+            .map(|r| (r, if r + 1 < n && closes_block[r + 1] { 2 } else { 1 }))
+            .collect();
         // T W = W B, block by block: T_ii W_ij - W_ij T_jj = -sum over i < k <= j of T_ik W_kj,
         // a Sylvester equation of at most 4 unknowns, from the diagonal up.
         let mut w = DMatrix::<f64>::identity(n, n);
@@ -132,7 +131,6 @@ impl Shifted {
         }
         let v_inv = w_inv * q.transpose();
         let left = DMatrix::from_fn(n, n, |i, j| v_inv[(i, j)] / diag[j]);
-        let closes_block: Vec<bool> = (0..n).map(|r| r > 0 && t[(r, r - 1)] != 0.0).collect();
         let off = |r: usize, i: usize, j: usize| if closes_block[r] { t[(i, j)] } else { 0.0 };
         Some(Shifted {
             n,
@@ -457,7 +455,7 @@ pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// The most modes a half may have: the paper's configurations have 4 and 5.
 pub(super) const MAX_HALF_MODES: usize = 16;
-/// The most inputs a half has (7 each).
+/// Room for a half's inputs: all of Table 14's columns (each half takes 7 of them).
 const MAX_HALF_INPUTS: usize = GENFORCE_COLUMNS.len();
 
 #[cfg(test)]

@@ -332,8 +332,8 @@ impl FlexStepper {
     /// [I; 0; 0; 0]: exact for a ramp input at a constant flow condition. Ad and G come from the
     /// cache (at the mid-frame flow condition, corrected to first order for its distance from the
     /// cached one) and act only on what is left once the equilibrium is taken out, and on its
-    /// rate. Nothing in the frame waits for a solve but the loads: computing x1 by a solve every
-    /// frame, the transition could only start once it was done, and the frame took a fifth longer.
+    /// rate. The transition waits only for the static equilibrium's solve: with x1 computed by a
+    /// second solve every frame, it waited for both, and the frame took a fifth longer.
     fn frame(
         &mut self,
         flow: FlowCondition,
