@@ -81,6 +81,17 @@ class Aircraft:
         # A control law's commands (the actuators' inputs) and the actuators' outputs.
         self.commands: List[Node] = [node(f"fcs/{s}-cmd-rad") for s in SURFACES]
         self.actuators: List[Node] = [node(f"fcs/{s}-act-rad") for s in SURFACES]
+        # The state's 18 values in wire order, each getter() * scale (SI), and the loads' setters
+        # with their SI to JSBSim factors: what the frame functions and the in-process core's
+        # frame (inprocess.InProcessClient.core_frame) read and write.
+        get = lambda n: n.get_double_value
+        self.state_reads: List[Tuple[Callable[[], float], float]] = [
+            (get(self.vt), FT_M), (get(self.rho), SLUG_FT3_KG_M3), (get(self.alpha), 1.0), (get(self.beta), 1.0),
+            *((get(n), 1.0) for n in (self.p_aero, self.q_aero, self.r_aero, self.alpha_dot, self.beta_dot)),
+            *((get(n), 1.0) for n in self.surfaces), (fdm.get_delta_t, 1.0)]
+        self.load_writes: List[Tuple[Callable[[float], None], float]] = [
+            (n.set_double_value, factor) for n, factor in self.loads]
+        self.command_setters: List[Callable[[float], None]] = [n.set_double_value for n in self.commands]
         self.state_values, self.step_datagram, self.set_loads, self.row_reads = _frame_functions(self)
         self.set_commands, self.actuator_reads = _control_functions(self)
 
@@ -104,17 +115,15 @@ def _frame_functions(plane: Aircraft) -> FrameFunctions:
     time_s, p, q, r = get(plane.time), get(plane.p), get(plane.q), get(plane.r)
     phi, theta, psi = get(plane.phi), get(plane.theta), get(plane.psi)
     h, fy, fz, mass, throttle = get(plane.h), get(plane.fy), get(plane.fz), get(plane.mass), get(plane.throttle)
-    (set_l, f_l), (set_y, f_y), (set_roll, f_roll), (set_m, f_m), (set_n, f_n) = (
-        (n.set_double_value, factor) for n, factor in plane.loads)
+    (set_l, f_l), (set_y, f_y), (set_roll, f_roll), (set_m, f_m), (set_n, f_n) = plane.load_writes
     pack = wire.STEP_DATAGRAM.pack
     magic, version, kind = wire.MAGIC, wire.VERSION, wire.STEP
     isfinite = math.isfinite
+    reads = plane.state_reads
 
     def state_values() -> tuple:
         """The FlightState's 18 values in wire order, SI."""
-        return (vt() * FT_M, rho() * SLUG_FT3_KG_M3, alpha(), beta(), p_aero(), q_aero(), r_aero(),
-                alpha_dot(), beta_dot(), dei(), deo(), dasi(), daso(), daai(), daao(), drl(), dru(),
-                dt())
+        return tuple([read() * scale for read, scale in reads])
 
     def step_datagram(token: int, seq: int) -> bytes:
         """Step `seq` of the current state: the bytes of wire.step(token, seq, flight_state()),
@@ -152,7 +161,7 @@ def _control_functions(plane: Aircraft) -> Tuple[Callable[[Sequence[float]], Non
     """Setting a control law's eight commands (rad, SURFACES order) into fcs/<s>-cmd-rad, all or
     none (the daemon never sends a non-finite one; a bridge does not pass one on), and reading
     the eight actuator outputs fcs/<s>-act-rad."""
-    setters = [n.set_double_value for n in plane.commands]
+    setters = plane.command_setters
     getters = [n.get_double_value for n in plane.actuators]
     isfinite = math.isfinite
 

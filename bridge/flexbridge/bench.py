@@ -2,6 +2,7 @@
 daemon) and `profile_frames` (where a lockstep frame's time goes). The timings are what `python -m
 flexbridge bench` prints; no test asserts them."""
 
+import math
 import os
 import time
 from typing import TYPE_CHECKING, Dict, Optional, Sequence
@@ -11,6 +12,7 @@ from .aircraft import Aircraft
 from .client import Client, ClientOptions, DaemonError, Session
 from .errors import BridgeError
 from .fdm import load_fdm
+from .inprocess import CORE_DONE
 from .lockstep import Lockstep, set_up
 from .transport import CoreOptions, connect
 from .watch import DEFAULT_ETA_BOUND, EtaWatch
@@ -28,26 +30,34 @@ def profile_frames(fdm: "jsbsim.FGFDMExec", plane: Aircraft, client: Session, fi
                    frames: int) -> Dict[str, float]:
     """Where a lockstep frame's time goes, in microseconds (means over `frames` frames, flown on
     from `first_seq`): the frame loop's four parts, each between two clock readings (the readings
-    add some 0.1 us to each). Apart from Lockstep.fly, so that the loop a run flies has no clock."""
+    add some 0.1 us to each). In-process, the first three are timed inside the core's frame
+    (_core.Frame.advance_profiled). Apart from Lockstep.fly, so that the loop a run flies has no
+    clock."""
     clock = time.perf_counter_ns
-    # The request as the transport takes it: the packed Step, or (in-process) the state values.
-    request = plane.state_values if client.takes_values else plane.step_datagram
     step, set_loads, run_jsbsim = client.step_datagram, plane.set_loads, fdm.run
+    core = client.core_frame(plane, math.inf, False)
     token = client.token
     spent = [0, 0, 0, 0]
     for seq in range(first_seq, first_seq + frames):
-        t0 = clock()
-        sent = request() if client.takes_values else request(token, seq)
-        t1 = clock()
-        reply = step(seq, sent)
-        t2 = clock()
-        set_loads(reply[wire.REPLY_LOADS_NEXT])
-        t3 = clock()
+        if core is not None:
+            status, (read, exchange, write) = core.advance_profiled(seq)
+            if status != CORE_DONE:
+                raise BridgeError(f"the profile's frame {seq} was not taken (core status {status})")
+            t3 = clock()
+        else:
+            t0 = clock()
+            sent = plane.step_datagram(token, seq)
+            t1 = clock()
+            reply = step(seq, sent)
+            t2 = clock()
+            set_loads(reply[wire.REPLY_LOADS_NEXT])
+            t3 = clock()
+            read, exchange, write = t1 - t0, t2 - t1, t3 - t2
         run_jsbsim()
         t4 = clock()
-        spent[0] += t1 - t0
-        spent[1] += t2 - t1
-        spent[2] += t3 - t2
+        spent[0] += read
+        spent[1] += exchange
+        spent[2] += write
         spent[3] += t4 - t3
     return {part: ns / frames / 1e3 for part, ns in zip(PROFILE_PARTS, spent)}
 

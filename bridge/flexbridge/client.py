@@ -27,9 +27,12 @@ import select
 import socket
 import time
 from dataclasses import dataclass
-from typing import Callable, Optional, Sequence
+from typing import TYPE_CHECKING, Callable, Optional, Sequence
 
 from . import wire
+
+if TYPE_CHECKING:
+    from .aircraft import Aircraft
 
 # Equilibrium seqs live in the upper half of the u64 range: their replies can never be taken for
 # a Step's (both are StepReply, matched by seq), and they increase over a session as the daemon
@@ -95,10 +98,6 @@ class Session:
     inprocess.InProcessClient to the daemon's core in this process. Both send the same bytes and
     take the same replies, so a run's numbers do not depend on the transport."""
 
-    # Whether step_datagram takes the frame's state values (Aircraft.state_values) instead of
-    # their datagram (Aircraft.step_datagram).
-    takes_values = False
-
     def __init__(self) -> None:
         self.token = 0
         self.n_modes = 0
@@ -114,6 +113,11 @@ class Session:
 
     def close(self) -> None:
         raise NotImplementedError
+
+    def core_frame(self, plane: "Aircraft", eta_bound: float, control: bool) -> Optional[object]:
+        """The frame loop's work done in the daemon's core, where the transport has one
+        (inprocess.InProcessClient); None: the loop does it (lockstep.Lockstep)."""
+        return None
 
     def open(self, conf: str, level: str, damping: Sequence[float], initial_equilibrium: bool,
              state: wire.FlightState, control: bool = False) -> wire.Welcome:

@@ -153,7 +153,7 @@ class Flexible:
 
     @property
     def _reply(self) -> tuple:
-        return self._loop.last[0]
+        return self._loop.last_reply()
 
     @property
     def frames(self) -> int:

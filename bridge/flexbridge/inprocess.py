@@ -7,10 +7,11 @@ holds the CSVs of both to each other); what goes is the round trip, the kernel's
 frame. Nothing is lost or reordered in a call, so there is no resend and no timeout.
 """
 
-from typing import Callable, Optional, Sequence
+from typing import Callable, Optional
 
 from . import wire
-from .client import EQUILIBRIUM_SEQ_BASE, DaemonError, Session, error_of
+from .aircraft import Aircraft
+from .client import DaemonError, Session, error_of
 from .errors import BridgeError
 
 try:
@@ -18,6 +19,12 @@ try:
 except ImportError as e:  # a source tree without the built extension
     _core = None
     _CORE_MISSING = str(e)
+
+# What a core frame's advance(seq) did (bridge/src/lib.rs): everything (0), everything with an
+# |eta_i| past the bound, nothing as a load or command is not finite, nothing as the reply is
+# not the frame's StepReply, nothing as there was no reply.
+CORE_DONE, CORE_ETA_PASSED, CORE_UNCHECKED, CORE_REFUSED, CORE_NO_REPLY = (
+    (_core.DONE, _core.ETA_PASSED, _core.UNCHECKED, _core.REFUSED, _core.NO_REPLY) if _core else range(5))
 
 
 def core_daemon(aircraft_dir: str, cache_tolerance: Optional[float] = None,
@@ -40,9 +47,7 @@ def core_daemon(aircraft_dir: str, cache_tolerance: Optional[float] = None,
 
 class InProcessClient(Session):
     """One session with a daemon core in this process (`core_daemon`); the methods of Session,
-    but `step_datagram` takes the frame's state values, not their datagram (`takes_values`)."""
-
-    takes_values = True
+    and the frame loop's in-process half (`core_frame`)."""
 
     def __init__(self, daemon: "_core.Daemon") -> None:
         super().__init__()
@@ -76,38 +81,16 @@ class InProcessClient(Session):
             raise DaemonError(f"flexsim daemon: answered {what} with a {type(decoded).__name__}")
         return decoded if step_seq is None else wire.step_reply_tuple(decoded)
 
-    def open(self, *args, **kwargs) -> wire.Welcome:
-        """Session.open, then the per-frame path made for this session (`_step_path`)."""
-        welcome = super().open(*args, **kwargs)
-        self.step_datagram = self._step_path()
-        return welcome
+    def core_frame(self, plane: Aircraft, eta_bound: float, control: bool) -> "_core.Frame":
+        """The open session's frame in the core (`_core.Frame`): `advance(seq)` reads the state
+        through `plane`'s getters, exchanges Step `seq` and sets the loads (and, with `control`,
+        the law's commands) through its setters; `eta_bound` is the watch's (inf: none)."""
+        return self._core.frame(self.token, plane.state_reads, plane.load_writes,
+                                plane.command_setters if control else [], eta_bound)
 
-    def _step_path(self) -> Callable[..., tuple]:
-        """step_datagram for the open session, as a closure over its token: a frame is one call
-        into the core (`_core.Daemon.step`: the Step datagram made of the 18 state values, its
-        exchange and the reply's unpacking, in Rust; the same bytes as a Python pack and unpack,
-        some 3 us less). Anything but this session's StepReply of that seq (an Error) goes the
-        general way."""
-        core_step, token, general = self._core.step, self.token, self._request
-        limit = EQUILIBRIUM_SEQ_BASE
-
-        def step_datagram(seq: int, state: Sequence[float],
-                          while_waiting: Optional[Callable[[], None]] = None) -> tuple:
-            """Step `seq` of the rigid state `state` (Aircraft.state_values: 18 values, wire
-            order), its reply flat; `while_waiting` runs after it."""
-            if self.closed or seq >= limit:
-                return Session.step_datagram(self, seq, wire.step(token, seq, wire.FlightState.unpack(state)),
-                                             while_waiting)
-            flat = core_step(token, seq, state)
-            if while_waiting is not None:
-                while_waiting()
-            if type(flat) is tuple:
-                return flat
-            if flat is None:
-                raise DaemonError(f"flexsim daemon: no reply to Step {seq}")
-            return general(b"", None, None, seq, None, flat)
-
-        return step_datagram
+    def refused(self, seq: int, reply: bytes) -> None:
+        """Raises the error of `reply`, Step `seq`'s answer that the core's frame did not take."""
+        self._request(b"", None, None, seq, None, reply)
 
     def close(self) -> None:
         """Closes the session in the core (its memory freed); idempotent."""

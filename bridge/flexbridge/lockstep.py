@@ -23,6 +23,7 @@ from .aircraft import Aircraft
 from .client import ClientOptions, DaemonError, Session
 from .errors import BridgeError, RunStopped
 from .fdm import load_fdm, script_end_s
+from .inprocess import CORE_ETA_PASSED, CORE_NO_REPLY, CORE_UNCHECKED
 from .progress import Progress
 from .record import control_text, control_values, open_csv, row_text, row_values
 from .transport import CoreOptions, connect
@@ -57,8 +58,9 @@ class Lockstep:
         self.fdm, self.plane, self.client, self.result = fdm, plane, client, result
         self.control = control and client is not None
         self.frames = 0
-        # The reply of the last frame flown (flat, wire.REPLY_*), for a caller's own loop.
-        self.last = [NO_REPLY]
+        # The reply of the last frame flown (flat, wire.REPLY_*), for a caller's own loop: set by
+        # frame_function.
+        self.last_reply: Callable[[], tuple] = lambda: NO_REPLY
 
     def trim(self) -> int:
         """The coupled trim of the current state, the law at rest (the daemon restarts it at the
@@ -77,8 +79,9 @@ class Lockstep:
         (lockstep runs only), each frame's values in the CSV's columns go to it instead, as a
         tuple: what the line would hold, without the 45 us of formatting. Everything a frame uses
         is a local name of the closure: at JSBSim's 10 us a frame, each attribute lookup saved
-        is measurable."""
-        plane, client, last = self.plane, self.client, self.last
+        is measurable. In-process, the frame's reads, exchange and writes are one call into the
+        core (the session's `core_frame`), with the same values in the same order."""
+        plane, client, last = self.plane, self.client, [NO_REPLY]
         now_s = plane.time.get_double_value
         clear_trim = plane.trim_completed.set_double_value
         trimmed = plane.trim_completed.get_double_value
@@ -90,15 +93,14 @@ class Lockstep:
         control, set_commands, actuator_reads = self.control, plane.set_commands, plane.actuator_reads
         commands_of = wire.reply_commands
         coupled_trim = self.trim
-        # (datagram, row reads, reply, actuator reads or None) of the frame whose line is not written yet
+        recording = out is not None or rows is not None
+        bound = watch.bound if watch.bound is not None else math.inf
+        core = client.core_frame(plane, bound, control) if client is not None else None
+        # (datagram, row reads, reply, actuator reads or None) of the frame whose line is not
+        # written yet (over UDP)
         pending = None
 
-        def flush() -> None:
-            nonlocal pending
-            if pending is None:
-                return
-            (sent, reads, reply, acts), pending = pending, None
-            state = sent if values else step_state(sent)
+        def write(state: tuple, reads: tuple, reply: tuple, acts: Optional[tuple]) -> None:
             if rows is not None:
                 row = row_values(state, reads, reply)
                 rows(row if acts is None else row + control_values(reply, acts))
@@ -106,38 +108,75 @@ class Lockstep:
             line = line_of(state, reads, reply)
             out.write(line if acts is None else line[:-2] + control_text(reply, acts) + "\r\n")
 
+        def flush() -> None:
+            nonlocal pending
+            if pending is not None:
+                (sent, reads, reply, acts), pending = pending, None
+                write(step_state(sent), reads, reply, acts)
+
+        def taken(seq: int, reply: tuple) -> None:
+            """The loads (and commands) of `reply` into JSBSim, its etas watched."""
+            set_loads(reply[loads_next])
+            if control:
+                set_commands(commands_of(reply))
+            eta = eta_of(reply)
+            # Not max |eta_i| <= bound (as check has it, NaN included), without a call
+            # per frame; check then flags the frame, once.
+            if eta and not (max(eta) <= bound and min(eta) >= -bound):
+                watch.check(seq, now_s(), eta)
+
+        def run_on() -> bool:
+            clear_trim(0)
+            running = run_jsbsim()
+            if client is not None and trimmed() == 1:
+                # The script trimmed JSBSim with stale loads: redo it with the flexibility.
+                coupled_trim()
+            return running
+
+        if core is not None:
+            advance, state_of, reply_of, refusal = core.advance, core.state, core.reply, core.refusal
+            self.last_reply = lambda: reply_of() or NO_REPLY
+
+            def unusual(seq: int, status: int) -> None:
+                """What the core left to the loop (_core.Frame's statuses): the watch's flag, or
+                the error of a reply it did not take."""
+                if status == CORE_ETA_PASSED:
+                    watch.check(seq, now_s(), eta_of(reply_of()))
+                    return
+                if status == CORE_NO_REPLY:
+                    raise DaemonError(f"flexsim daemon: no reply to Step {seq}")
+                if status == CORE_UNCHECKED:  # a non-finite load or command: refused by name
+                    taken(seq, wire.step_reply_tuple(wire.decode_reply(refusal())))
+                else:
+                    client.refused(seq, refusal())
+                raise DaemonError(f"flexsim daemon: Step {seq}'s reply was not taken (status {status})")
+
+            def frame(seq: int) -> bool:
+                status = advance(seq)
+                if status:
+                    unusual(seq, status)
+                if recording:
+                    write(state_of(), row_reads(), reply_of(), actuator_reads() if control else None)
+                return run_on()
+
+            return frame, flush
+
+        self.last_reply = lambda: last[0]
         step = client.step_datagram if client is not None else None
         token = client.token if client is not None else 0
-        values = client is not None and client.takes_values
-        bound = watch.bound if watch.bound is not None else math.inf
 
         def frame(seq: int) -> bool:
             nonlocal pending
             if step is not None:
-                sent = state_values() if values else step_datagram(token, seq)
+                sent = step_datagram(token, seq)
                 reply = step(seq, sent, flush if pending is not None else None)
-                set_loads(reply[loads_next])
-                if control:
-                    set_commands(commands_of(reply))
-                eta = eta_of(reply)
-                # Not max |eta_i| <= bound (as check has it, NaN included), without a call
-                # per frame; check then flags the frame, once.
-                if eta and not (max(eta) <= bound and min(eta) >= -bound):
-                    watch.check(seq, now_s(), eta)
+                taken(seq, reply)
                 last[0] = reply
-            else:
-                reply = NO_REPLY
-            if out is not None or rows is not None:
-                if step is not None:
+                if recording:
                     pending = (sent, row_reads(), reply, actuator_reads() if control else None)
-                else:
-                    out.write(line_of(state_values(), row_reads(), reply))
-            clear_trim(0)
-            running = run_jsbsim()
-            if step is not None and trimmed() == 1:
-                # The script trimmed JSBSim with stale loads: redo it with the flexibility.
-                coupled_trim()
-            return running
+            elif recording:
+                write(state_values(), row_reads(), NO_REPLY, None)
+            return run_on()
 
         return frame, flush
 

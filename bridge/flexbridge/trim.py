@@ -156,7 +156,7 @@ def trim_only(root: str, *, port: Optional[int], host: str = "127.0.0.1", aircra
         raise BridgeError("the coupled trim needs a daemon: give --port, or --transport inprocess")
     try:
         client.open(aircraft, level, damping, True, plane.flight_state())
-        iterations = trim_jsbsim(fdm, plane, client, TRIM_FULL)
+        trim_jsbsim(fdm, plane, client, TRIM_FULL)
         state = plane.flight_state()
         reply = client.equilibrium(state)
         return {

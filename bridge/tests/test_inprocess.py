@@ -12,8 +12,14 @@ import sys
 import pytest
 
 from conftest import HANG_S, ROOT, start_serve
-from flexbridge import BridgeError, ClientOptions, DaemonError, Flexible
+from flexbridge import BridgeError, ClientOptions, DaemonError, Flexible, wire
+from flexbridge.aircraft import LOAD_PROPERTIES, Aircraft
+from flexbridge.client import Session
 from flexbridge.fdm import jsbsim
+from flexbridge.inprocess import CORE_DONE, CORE_NO_REPLY, CORE_UNCHECKED
+from flexbridge.lockstep import Lockstep, set_up
+from flexbridge.transport import connect
+from flexbridge.watch import EtaWatch
 
 SCRIPT = "scripts/conf1_elevator_doublet.xml"
 
@@ -51,18 +57,21 @@ def test_your_own_loop_in_process_flies_what_flexsim_fly_flies_over_udp(flexsim_
     assert (tmp_path / "own.csv").read_bytes() == (tmp_path / "udp.csv").read_bytes()
 
 
-def test_with_dampings_a_diverging_run_stops_at_the_same_frame_with_the_same_csv(flexsim_bin, tmp_path):
+def test_with_dampings_a_diverging_run_stops_at_the_same_frame_with_the_same_csv(flexsim_bin, tmp_path, capsys):
     # conf1's flutter dampings (Table 12, all 0.02): the run diverges until JSBSim's alpha leaves
-    # the model's range, and the daemon refuses that frame; every frame before is in the CSV.
+    # the model's range, and the daemon refuses that frame; every frame before is in the CSV. On
+    # the way, the same frame is flagged for passing the eta bound.
     damping = [0.02] * 8
     stderr = fly_udp(flexsim_bin, SCRIPT, tmp_path / "udp.csv", "--damping", ",".join(map(str, damping)),
                      check=False)
     refused = re.search(r"flexbridge: error: (flexsim daemon: .*\(error 5\))", stderr).group(1)
+    flagged = re.search(r"flexbridge: warning: .*passed --eta-bound.*", stderr).group(0)
     for name, kwargs in [("in.csv", {}), ("spawned.csv", dict(transport="udp", flexsim_bin=flexsim_bin))]:
         with pytest.raises(DaemonError) as e:
             fly_own_loop(str(tmp_path / name), damping=damping, **kwargs)
         assert str(e.value) == refused
         assert (tmp_path / name).read_bytes() == (tmp_path / "udp.csv").read_bytes()
+        assert flagged in capsys.readouterr().err.splitlines()
 
 
 def test_a_control_law_flies_the_same_in_process(flexsim_bin, tmp_path):
@@ -212,6 +221,81 @@ def test_a_closed_flexible_refuses_and_leaves_the_fdm_as_it_was(tmp_path):
         flex.run()
     with pytest.raises(BridgeError, match="closed"):
         flex.trim()
+    assert same(snapshot(fdm), before)
+
+
+def loop_of(fdm, client):
+    """The frame function of a lockstep loop over `client`, its session opened (and trimmed, as
+    the script asks) by set_up at the dynamic level, a FakeCoreSession's by hand."""
+    plane = Aircraft(fdm)
+    result = {"conf": fdm.get_model_name(), "trim_iterations": 0}
+    if isinstance(client, FakeCoreSession):
+        client.token = 7
+    else:
+        set_up(fdm, plane, client, result, "dynamic", (), False)
+    frame, _ = Lockstep(fdm, plane, client, result).frame_function(None, EtaWatch(None))
+    return plane, frame
+
+
+def test_the_core_s_frame_reads_and_writes_what_the_loop_would_and_a_closed_session_refuses():
+    fdm = loaded()
+    client = connect("inprocess", os.path.join(ROOT, "aircraft"), port=None)
+    plane, frame = loop_of(fdm, client)
+    core = client.core_frame(plane, math.inf, False)
+    assert frame(0) and frame(1)
+    assert core.advance(2) == CORE_DONE
+    assert core.state() == plane.state_values()
+    reply = core.reply()
+    assert reply[wire.REPLY_SEQ] == 2 and len(wire.reply_eta(reply)) == 8
+    for (name, factor), load in zip(LOAD_PROPERTIES, reply[wire.REPLY_LOADS_NEXT]):
+        assert fdm[name] == load * factor, name
+    client.close()
+    before = snapshot(fdm)
+    with pytest.raises(BridgeError, match="this session is closed: open a new one"):
+        frame(3)
+    assert same(snapshot(fdm), before)
+
+
+class FakeCore:
+    """A core's frame that answers every advance with `status`; `refused` its reply not taken."""
+
+    def __init__(self, status, refused=None):
+        self.status, self.refused = status, refused
+
+    def advance(self, seq):
+        return self.status
+
+    def refusal(self):
+        return self.refused
+
+    state = reply = lambda self: None
+
+
+class FakeCoreSession(Session):
+    def __init__(self, core):
+        super().__init__()
+        self.core = core
+
+    def core_frame(self, plane, eta_bound, control):
+        return self.core
+
+    def close(self):
+        pass
+
+
+@pytest.mark.parametrize("core, error, message", [
+    # A non-finite load: nothing set, and the loop's own setter names it.
+    (FakeCore(CORE_UNCHECKED, wire.step_reply(7, 0, [0.0] * 5, [1.0, 2.0, 3.0, math.nan, 5.0], [0.1] * 8,
+                                              [0.0] * 8)),
+     BridgeError, "the daemon sent a non-finite load dM = nan; it is not passed to JSBSim"),
+    (FakeCore(CORE_NO_REPLY), DaemonError, "flexsim daemon: no reply to Step 0"),
+])
+def test_what_the_core_s_frame_does_not_take_is_the_loop_s_error_with_nothing_set(core, error, message):
+    fdm = loaded()
+    _, frame = loop_of(fdm, FakeCoreSession(core))
+    before = snapshot(fdm)
+    with pytest.raises(error, match=re.escape(message)):
+        frame(0)
     assert same(snapshot(fdm), before)
 
 

@@ -1,15 +1,15 @@
 """One case of a campaign: its script flown in lockstep (flexbridge.Flexible, the same frame
 loop as `flexsim fly`) from the case alone, and its figures: the peak and RMS excursion of each
-signal from its value at the disturbance's onset. Runs in a worker process, local or Dask's."""
+signal from its value at the disturbance's onset. Runs in a worker process, local or Dask's; it
+imports pandas only for a history it keeps (a worker's start-up is part of a campaign's time)."""
 
 import math
 import os
 import tempfile
 import time
-from typing import Any, Dict, List, Optional, Tuple
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import pandas as pd
 
 from ..client import DEFAULT_IDLE, DEFAULT_SPIN_US, ClientOptions, DaemonError
 from ..errors import BridgeError
@@ -25,6 +25,9 @@ TURBULENCE_HISTORY = ["time_s", "nz_g", "eta1"]
 MAX_MODES = 9
 
 Row = Dict[str, Any]
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def signal_names() -> List[str]:
@@ -43,18 +46,20 @@ def factors(case: dict) -> Row:
             "onset_s": case["onset_s"]}
 
 
-def excursions(history: pd.DataFrame, onset_s: float) -> Row:
+def excursions(columns: Sequence[str], history: np.ndarray, onset_s: float) -> Row:
     """For every signal of signal_names(): `<s>_peak`, the excursion from the value at the onset
     of largest magnitude (signed), and `<s>_rms`, the RMS of the excursion, over the frames from
-    the onset on; NaN for a signal the history lacks or a history with no frame past the onset."""
-    t = history["time_s"].to_numpy()
+    the onset on; NaN for a signal the history (a frame a row, `columns` its columns) lacks or a
+    history with no frame past the onset."""
+    at = {name: j for j, name in enumerate(columns)}
+    t = history[:, at["time_s"]] if "time_s" in at else np.empty(0)
     # The frame at the onset: the disturbance is zero there (a one-minus-cosine starts at 0).
     start = int(np.searchsorted(t, onset_s - 1e-6))
     row: Row = {}
     for name in signal_names():
         peak = rms = math.nan
-        if name in history.columns and start < len(t):
-            x = history[name].to_numpy()[start:]
+        if name in at and start < len(t):
+            x = history[start:, at[name]]
             d = x - x[0]
             i = int(np.argmax(np.abs(d)))
             peak, rms = float(d[i]), float(np.sqrt(np.mean(d * d)))
@@ -69,7 +74,7 @@ def _options(settings: dict) -> ClientOptions:
                          spin_us=idle.get("spin_us") if idle.get("spin_us") is not None else DEFAULT_SPIN_US)
 
 
-def run_case(case: dict, settings: dict) -> Tuple[Row, Optional[pd.DataFrame]]:
+def run_case(case: dict, settings: dict) -> Tuple[Row, Optional["pd.DataFrame"]]:
     """Flies `case` (a plan.json case) with `settings` (the plan's root, transport, cache and
     histories) and returns its row and the history to keep (all columns with "histories", nz and
     eta1 for a turbulence case, else None). A case that cannot finish (a refused frame, a script
@@ -108,18 +113,14 @@ def run_case(case: dict, settings: dict) -> Tuple[Row, Optional[pd.DataFrame]]:
             row["error"] = str(e)
         except Exception as e:  # JSBSim's own exceptions, a bad file: recorded, the campaign goes on
             row["error"] = f"{type(e).__name__}: {e}"
-        if columns:
-            history = pd.DataFrame(frames, columns=columns)
+    history = np.array(frames, dtype=float).reshape(len(frames), len(columns))
     row["wall_s"] = time.perf_counter() - started
-    if history is not None and len(history):
-        row["sim_s"] = float(history["time_s"].iloc[-1])
-        row.update(excursions(history, case["onset_s"]))
-    else:
-        row.update(excursions(pd.DataFrame({"time_s": []}), case["onset_s"]))
-    keep = None
-    if history is not None:
-        if settings.get("histories"):
-            keep = history
-        elif case["kind"] == "turbulence":
-            keep = history[[c for c in TURBULENCE_HISTORY if c in history.columns]]
-    return row, keep
+    if len(history):
+        row["sim_s"] = float(history[-1, columns.index("time_s")])
+    row.update(excursions(columns, history, case["onset_s"]))
+    kept = columns if settings.get("histories") else TURBULENCE_HISTORY if case["kind"] == "turbulence" else []
+    kept = [c for c in kept if c in columns]
+    if not kept:
+        return row, None
+    import pandas as pd
+    return row, pd.DataFrame(history[:, [columns.index(c) for c in kept]], columns=kept)

@@ -9,15 +9,16 @@ import signal
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from typing import Dict, Iterator, List, Optional, Tuple
-
-import pandas as pd
+from typing import TYPE_CHECKING, Dict, Iterator, List, Optional, Tuple
 
 from ..client import DEFAULT_IDLE
 from ..errors import BridgeError
 from .case import Row, factors, run_case
 
-Result = Tuple[dict, Row, Optional[pd.DataFrame]]
+if TYPE_CHECKING:  # a worker imports this module: pandas only where a history is kept
+    import pandas as pd
+
+Result = Tuple[dict, Row, Optional["pd.DataFrame"]]
 
 # How many times a local pool is rebuilt after a worker process died (JSBSim crashed) before
 # the cases still to run are recorded as failed.
@@ -43,7 +44,7 @@ def udp_idle(cases_at_once: int, cores: int) -> str:
     """How a UDP case's two ends wait for each other unless the campaign is told (--idle). A case
     is a lockstep pair, the bridge and its `flexsim serve`: spinning, each end keeps a core busy
     while the other works, so with more ends than cores every round trip waits for the scheduler
-    to run the other end (cs25-gusts on 2 cores with 2 workers: 2,902 frames/s spinning, 8,698
+    to run the other end (cs25-gusts on 2 cores with 2 workers: 3,430 frames/s spinning, 13,860
     blocking; README, Performance). Spinning pays only with a core for each end."""
     return DEFAULT_IDLE if 2 * cases_at_once <= cores else "block"
 

@@ -73,7 +73,7 @@ pub enum Transport {
     /// A daemon here on a loopback UDP port (the design for daemons and hosts: docs/protocol.md).
     Udp,
     /// The same daemon core compiled into the bridge's Python package (flexbridge._core): no
-    /// socket, the same numbers, some twice the frames a second (README, Performance).
+    /// socket, the same numbers, two and a half times the frames a second (README, Performance).
     Inprocess,
 }
 
