@@ -20,6 +20,7 @@ import pytest
 from conftest import FLEXSIM, HANG_S, ROOT
 
 sys.path.insert(0, os.path.join(ROOT, "bridge"))
+from flexbridge.campaign import report  # noqa: E402
 from flexbridge.campaign.case import signal_names  # noqa: E402
 from flexbridge.campaign.pool import cores, udp_idle  # noqa: E402
 
@@ -173,8 +174,11 @@ def test_a_lateral_gust_is_read_by_ny(flexsim_bin, tmp_path):
     assert "|Δny| rigid" in summary and "|Δnz| rigid" not in summary and f"{drf:.3f}" in summary, summary
     # The mode a side gust bends: conf3's first anti-symmetric one is eta2 (Table 9: S, A, A, ...),
     # which moves far more than the symmetric eta1.
-    modes = json.loads((out / "plan.json").read_text())["modes"]["conf3"]
+    plan_modes = json.loads((out / "plan.json").read_text())["modes"]
+    modes = plan_modes["conf3"]
     assert [m["symmetric"] for m in modes[:3]] == [True, False, False]
+    # ... and the one the figure's lateral row draws; a vertical gust's is eta1.
+    assert [report.bent_mode(plan_modes, "conf3", d) for d in ("lateral", "up")] == ["eta2", "eta1"]
     dynamic = table.loc["dynamic"]
     assert abs(dynamic["eta2_peak"]) > 3 * abs(dynamic["eta1_peak"]), (dynamic["eta2_peak"], dynamic["eta1_peak"])
     row = next(line for line in summary.splitlines() if line.startswith("| 120 |"))

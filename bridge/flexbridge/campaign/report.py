@@ -1,5 +1,6 @@
-"""A campaign's summary (summary.md) and figures: for gusts, the peak load-factor and eta1
-excursions against the gradient, a line per configuration and level, and the dynamic response
+"""A campaign's summary (summary.md) and figures: for gusts, the peak load-factor excursions and
+those of the mode the gust bends (eta1; a lateral gust's first anti-symmetric mode) against the
+gradient, a line per configuration and level, and the dynamic response
 factor (a flexible level's peak over the rigid one's); for turbulence, the RMS over the seeds
 beside the linear model's prediction, and the exceedance curves of nz and eta1. Reads only the
 results table, the plan and the kept histories."""
@@ -35,7 +36,7 @@ def write(out_dir: str, plan: dict, table: pd.DataFrame, summary: dict) -> Dict[
     gusts = done[done["kind"] == "gust"] if len(done) else done
     if len(gusts):
         lines += gust_tables(gusts, plan.get("modes") or {})
-        figures.append(gust_figure(gusts, os.path.join(out_dir, "gusts.png")))
+        figures.append(gust_figure(gusts, plan.get("modes") or {}, os.path.join(out_dir, "gusts.png")))
     turbulence = done[done["kind"] == "turbulence"] if len(done) else done
     if len(turbulence):
         lines += turbulence_table(turbulence, plan.get("theory") or [])
@@ -176,10 +177,19 @@ def _figure(rows: int, cols: int, size):
     return fig, fig.subplots(rows, cols, squeeze=False)
 
 
-def gust_figure(gusts: pd.DataFrame, path: str) -> str:
-    """Peak |Δnz| (|Δny| for a lateral gust) and |Δη1| against the gradient, a row per direction,
-    a colour per configuration, a line style per level: the rigid and the flexible envelopes side
-    by side."""
+def bent_mode(modes: Dict[str, list], conf: str, direction: str) -> str:
+    """The mode a gust of `direction` bends, as its row's signal: eta1 (the first wing bending,
+    symmetric) for a vertical gust, the first anti-symmetric mode for a lateral one (eta1 where
+    the plan does not say which that is)."""
+    anti = first_antisymmetric(modes, conf) if direction == "lateral" else None
+    return f"eta{anti or 1}"
+
+
+def gust_figure(gusts: pd.DataFrame, modes: Dict[str, list], path: str) -> str:
+    """Peak |Δnz| (|Δny| for a lateral gust) and the peak |Δη| of the mode the gust bends
+    (bent_mode: η1 for a vertical gust, the first anti-symmetric mode for a lateral one) against
+    the gradient, a row per direction, a colour per configuration, a line style per level: the
+    rigid and the flexible envelopes side by side."""
     import matplotlib
     directions = list(dict.fromkeys(gusts["direction"]))
     confs = list(dict.fromkeys(gusts["conf"]))
@@ -188,20 +198,22 @@ def gust_figure(gusts: pd.DataFrame, path: str) -> str:
         for i, direction in enumerate(directions):
             d = gusts[gusts["direction"] == direction]
             signal, symbol = load_factor(gusts, direction)
+            bent = {conf: bent_mode(modes, conf, direction) for conf in confs}
             for c, conf in enumerate(confs):
                 for level in _levels(d):
                     g = d[(d["conf"] == conf) & (d["level"] == level)].sort_values("gradient_ft")
                     if not len(g):
                         continue
                     style, marker = LEVEL_STYLE[level]
-                    for j, name in enumerate((signal, "eta1")):
-                        if name == "eta1" and level == "rigid":
+                    for j, name in enumerate((signal, bent[conf])):
+                        if j == 1 and level == "rigid":
                             continue  # the rigid aircraft has no eta
+                        label = f"{conf} {level}" + (f", η{name[3:]}" if j == 1 and name != "eta1" else "")
                         axes[i][j].plot(g["gradient_ft"], g[f"{name}_peak"].abs(), linestyle=style,
-                                        marker=marker, color=COLOURS[c % len(COLOURS)],
-                                        label=f"{conf} {level}")
+                                        marker=marker, color=COLOURS[c % len(COLOURS)], label=label)
             axes[i][0].set_ylabel(f"{direction} gust: peak |{symbol}| (g)")
-            axes[i][1].set_ylabel(f"{direction} gust: peak |Δη1|")
+            bends = "|Δη1|" if set(bent.values()) == {"eta1"} else "|Δη| of the first anti-symmetric mode"
+            axes[i][1].set_ylabel(f"{direction} gust: peak {bends}")
             for ax in axes[i]:
                 ax.set_xlabel("gust gradient H (ft)")
                 ax.grid(True, alpha=0.3)
