@@ -373,6 +373,12 @@ def test_the_turbulence_monte_carlo_agrees_with_the_linear_model_within_ten_perc
             measured, se = monte_carlo_rms(runs[f"{name}_rms"].to_numpy())
             assert abs(measured / t[key] - 1) < 0.10, (t["conf"], t["level"], name, measured, se, t[key])
             assert f"{t[key]:.4g}" in p.stdout and f"{measured:.4g} ± {se:.2g}" in p.stdout, p.stdout
+    # Without `histories`, a turbulence case keeps what the exceedance curves draw: the vertical
+    # response and the lateral one, its configuration's first anti-symmetric mode (eta2 in both).
+    for conf, case_id in table.groupby("conf")["id"].first().items():
+        kept = pd.read_parquet(out / "histories" / f"{case_id}.parquet")
+        assert list(kept.columns) == ["time_s", "nz_g", "eta1", "ny_g", "eta2"], (conf, list(kept.columns))
+        assert kept["ny_g"].abs().max() > 0 and kept["eta2"].abs().max() > 0, conf
 
 
 def test_bench_campaign_flies_every_count_and_transport_afresh(flexsim_bin, tmp_path):

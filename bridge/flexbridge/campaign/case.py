@@ -19,8 +19,9 @@ from ..record import LOAD_COLUMNS
 
 # The signals whose excursions a case reports, beside every eta_i (CSV columns, flexsim fly's).
 SIGNALS = ["nz_g", "ny_g", "q_rad_s", "alpha_rad", "beta_rad", "p_rad_s", "r_rad_s"] + LOAD_COLUMNS
-# What a turbulence case always returns of its history: the exceedance curves need them.
-TURBULENCE_HISTORY = ["time_s", "nz_g", "eta1"]
+# What a turbulence case always returns of its history, for the exceedance curves: the vertical
+# response (nz, eta1) and the lateral one (ny, and the first anti-symmetric mode: lateral_mode).
+TURBULENCE_HISTORY = ["time_s", "nz_g", "eta1", "ny_g"]
 # How many modes a case reports eta_i for, whatever its configuration has (absent ones are NaN).
 MAX_MODES = 9
 
@@ -33,6 +34,20 @@ if TYPE_CHECKING:
 def signal_names() -> List[str]:
     """Every signal a row has figures of: SIGNALS, then eta1..eta9."""
     return SIGNALS + [f"eta{i + 1}" for i in range(MAX_MODES)]
+
+
+def first_antisymmetric(modes: Dict[str, list], conf: str) -> Optional[int]:
+    """The number (1-based, eta_i) of `conf`'s first anti-symmetric mode in plan.json's "modes"
+    (Table 9 with each mode's symmetry); None without one, or with a plan written before."""
+    return next((i + 1 for i, m in enumerate(modes.get(conf, [])) if not m.get("symmetric", True)), None)
+
+
+def lateral_mode(modes: Dict[str, list], conf: str) -> Optional[str]:
+    """The signal of the mode a side gust or lateral turbulence bends most: `conf`'s first
+    anti-symmetric one (eta1, the first wing bending, is symmetric); None if the plan does not
+    say."""
+    anti = first_antisymmetric(modes, conf)
+    return None if anti is None else f"eta{anti}"
 
 
 def factors(case: dict) -> Row:
@@ -118,8 +133,12 @@ def run_case(case: dict, settings: dict) -> Tuple[Row, Optional["pd.DataFrame"]]
     if len(history):
         row["sim_s"] = float(history[-1, columns.index("time_s")])
     row.update(excursions(columns, history, case["onset_s"]))
-    kept = columns if settings.get("histories") else TURBULENCE_HISTORY if case["kind"] == "turbulence" else []
-    kept = [c for c in kept if c in columns]
+    kept = []
+    if settings.get("histories"):
+        kept = columns
+    elif case["kind"] == "turbulence":
+        kept = TURBULENCE_HISTORY + [lateral_mode(settings.get("modes") or {}, case["conf"]) or "eta1"]
+    kept = [c for c in dict.fromkeys(kept) if c in columns]
     if not kept:
         return row, None
     import pandas as pd

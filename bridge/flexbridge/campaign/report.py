@@ -1,9 +1,9 @@
 """A campaign's summary (summary.md) and figures: for gusts, the peak load-factor excursions and
 those of the mode the gust bends (eta1; a lateral gust's first anti-symmetric mode) against the
-gradient, a line per configuration and level, and the dynamic response
-factor (a flexible level's peak over the rigid one's); for turbulence, the RMS over the seeds
-beside the linear model's prediction, and the exceedance curves of nz and eta1. Reads only the
-results table, the plan and the kept histories."""
+gradient, a line per configuration and level, and the dynamic response factor (a flexible level's
+peak over the rigid one's); for turbulence, the RMS over the seeds beside the linear model's
+prediction, and the exceedance curves of nz and eta1, ny and the first anti-symmetric mode. Reads
+only the results table, the plan and the kept histories."""
 
 import math
 import os
@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from . import results
+from .case import first_antisymmetric, lateral_mode
 
 LEVEL_ORDER = ["rigid", "quasi-static", "dynamic"]
 LEVEL_STYLE = {"rigid": ("-", "o"), "quasi-static": (":", "s"), "dynamic": ("--", "^")}
@@ -40,7 +41,8 @@ def write(out_dir: str, plan: dict, table: pd.DataFrame, summary: dict) -> Dict[
     turbulence = done[done["kind"] == "turbulence"] if len(done) else done
     if len(turbulence):
         lines += turbulence_table(turbulence, plan.get("theory") or [])
-        figures.append(exceedance_figure(out_dir, turbulence, os.path.join(out_dir, "turbulence.png")))
+        figures.append(exceedance_figure(out_dir, turbulence, plan.get("modes") or {},
+                                         os.path.join(out_dir, "turbulence.png")))
     scripts = done[done["kind"] == "script"] if len(done) else done
     if len(scripts):
         lines += script_table(scripts)
@@ -68,12 +70,6 @@ def load_factor(gusts: pd.DataFrame, direction: str) -> Tuple[str, str]:
     if direction == "lateral" and "ny_g_peak" in gusts.columns:
         return "ny_g", "Δny"
     return "nz_g", "Δnz"
-
-
-def first_antisymmetric(modes: Dict[str, list], conf: str) -> Optional[int]:
-    """The number (1-based, eta_i) of `conf`'s first anti-symmetric mode in plan.json's "modes"
-    (Table 9 with each mode's symmetry); None without one, or with a plan written before."""
-    return next((i + 1 for i, m in enumerate(modes.get(conf, [])) if not m.get("symmetric", True)), None)
 
 
 def gust_tables(gusts: pd.DataFrame, modes: Dict[str, list]) -> List[str]:
@@ -181,8 +177,7 @@ def bent_mode(modes: Dict[str, list], conf: str, direction: str) -> str:
     """The mode a gust of `direction` bends, as its row's signal: eta1 (the first wing bending,
     symmetric) for a vertical gust, the first anti-symmetric mode for a lateral one (eta1 where
     the plan does not say which that is)."""
-    anti = first_antisymmetric(modes, conf) if direction == "lateral" else None
-    return f"eta{anti or 1}"
+    return (lateral_mode(modes, conf) if direction == "lateral" else None) or "eta1"
 
 
 def gust_figure(gusts: pd.DataFrame, modes: Dict[str, list], path: str) -> str:
@@ -236,16 +231,20 @@ def exceedances(x: np.ndarray, levels: np.ndarray) -> np.ndarray:
     return counts
 
 
-def exceedance_figure(out_dir: str, turbulence: pd.DataFrame, path: str) -> str:
-    """Exceedances per second of Δnz and Δη1 against the level, a curve per configuration and
-    level, every seed's history pooled."""
+def exceedance_figure(out_dir: str, turbulence: pd.DataFrame, modes: Dict[str, list], path: str) -> str:
+    """Exceedances per second against the level, a curve per configuration and level, every
+    seed's history pooled: of Δnz and Δη1 (the vertical response), and of Δny and the first
+    anti-symmetric mode's Δη (lateral_mode: the lateral one; histories kept before it was
+    leave that row's curves out)."""
     import matplotlib
     with matplotlib.rc_context(RC):
-        fig, axes = _figure(1, 2, (13, 5))
+        fig, axes = _figure(2, 2, (13, 10))
         for c, ((conf, level, damping, law), g) in enumerate(turbulence.groupby(GROUP, sort=False)):
             style, _ = LEVEL_STYLE[level]
-            for j, name in enumerate(("nz_g", "eta1")):
-                if name == "eta1" and level == "rigid":
+            label = f"{conf} {level}" + ("" if law == "none" else f" {law}")
+            anti = lateral_mode(modes, conf)
+            for (i, j), name in zip(((0, 0), (0, 1), (1, 0), (1, 1)), ("nz_g", "eta1", "ny_g", anti)):
+                if name is None or (j == 1 and level == "rigid"):
                     continue
                 runs = []
                 for case_id in g["id"]:
@@ -262,14 +261,17 @@ def exceedance_figure(out_dir: str, turbulence: pd.DataFrame, path: str) -> str:
                 counts = sum(exceedances(x, levels) for x, _ in runs)
                 seconds = sum(s for _, s in runs)
                 rate = np.where(counts > 0, counts / seconds, np.nan)
-                label = f"{conf} {level}" + ("" if law == "none" else f" {law}")
-                axes[0][j].semilogy(levels, rate, linestyle=style, color=COLOURS[c % len(COLOURS)], label=label)
+                axes[i][j].semilogy(levels, rate, linestyle=style, color=COLOURS[c % len(COLOURS)],
+                                    label=label + (f", η{name[3:]}" if (i, j) == (1, 1) else ""))
         axes[0][0].set_xlabel("Δnz from trim (g)")
         axes[0][1].set_xlabel("Δη1 from trim")
-        for ax in axes[0]:
+        axes[1][0].set_xlabel("Δny from trim (g)")
+        axes[1][1].set_xlabel("Δη of the first anti-symmetric mode, from trim")
+        for ax in (a for row in axes for a in row):
             ax.set_ylabel("exceedances per second")
             ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize="small")
+            if ax.lines:
+                ax.legend(fontsize="small")
         fig.suptitle("Turbulence: exceedance curves over every seed")
         fig.tight_layout()
         fig.savefig(path)

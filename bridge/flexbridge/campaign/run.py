@@ -34,7 +34,8 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
     is not given, or the Dask scheduler does not answer; KeyboardInterrupt after stopping."""
     plan = load_plan(out_dir)
     cases = plan["cases"]
-    settings = {k: plan.get(k) for k in ("root", "transport", "cache_tolerance", "cached_flows", "histories", "idle")}
+    settings = {k: plan.get(k) for k in ("root", "transport", "cache_tolerance", "cached_flows", "histories", "idle",
+                                         "modes")}
     hashes = {c["id"]: results.case_hash(c) for c in cases}
     done = results.finished(out_dir)
     kept = [c for c in cases if done.get(c["id"]) == hashes[c["id"]]]
