@@ -135,13 +135,21 @@ class Lockstep:
 
         if core is not None:
             advance, state_of, reply_of, refusal = core.advance, core.state, core.reply, core.refusal
-            self.last_reply = lambda: reply_of() or NO_REPLY
+
+            def last_reply() -> tuple:
+                """The frame's reply, made a tuple once for every read of it (a user's loop
+                reading eta and the loads each frame)."""
+                if last[0] is None:
+                    last[0] = reply_of() or NO_REPLY
+                return last[0]
+
+            self.last_reply = last_reply
 
             def unusual(seq: int, status: int) -> None:
                 """What the core left to the loop (_core.Frame's statuses): the watch's flag, or
                 the error of a reply it did not take."""
                 if status == CORE_ETA_PASSED:
-                    watch.check(seq, now_s(), eta_of(reply_of()))
+                    watch.check(seq, now_s(), eta_of(last_reply()))
                     return
                 if status == CORE_NO_REPLY:
                     raise DaemonError(f"flexsim daemon: no reply to Step {seq}")
@@ -153,10 +161,11 @@ class Lockstep:
 
             def frame(seq: int) -> bool:
                 status = advance(seq)
+                last[0] = None
                 if status:
                     unusual(seq, status)
                 if recording:
-                    write(state_of(), row_reads(), reply_of(), actuator_reads() if control else None)
+                    write(state_of(), row_reads(), last_reply(), actuator_reads() if control else None)
                 return run_on()
 
             return frame, flush

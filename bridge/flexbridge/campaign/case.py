@@ -91,8 +91,8 @@ def _options(settings: dict) -> ClientOptions:
 
 def run_case(case: dict, settings: dict) -> Tuple[Row, Optional["pd.DataFrame"]]:
     """Flies `case` (a plan.json case) with `settings` (the plan's root, transport, cache and
-    histories) and returns its row and the history to keep (all columns with "histories", nz and
-    eta1 for a turbulence case, else None). A case that cannot finish (a refused frame, a script
+    histories) and returns its row and the history to keep (all columns with "histories";
+    TURBULENCE_HISTORY and the lateral mode for a turbulence case; else None). A case that cannot finish (a refused frame, a script
     JSBSim cannot load) is a row with its error and the frames it flew: the campaign goes on."""
     root = os.environ.get("FLEXSIM_ROOT") or settings["root"]
     row = factors(case)
