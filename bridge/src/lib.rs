@@ -205,9 +205,9 @@ impl CoreFrame {
             wire::encode(&Datagram::new(Body::Step(Frame { token, seq, state: FlightState::from_values(values) })));
         mark(0);
         let reply = self.daemon.borrow_mut(py).sessions.handle(Instant::now(), HERE, &request);
-        let layout = reply.as_ref().map(|r| ReplyLayout::of(r, token, seq));
+        let layout = reply.as_deref().and_then(|r| ReplyLayout::of(r, token, seq));
         mark(1);
-        let (Some(reply), Some(layout)) = (reply, layout) else { return Ok(NO_REPLY) };
+        let Some(reply) = reply else { return Ok(NO_REPLY) };
         let Some(layout) = layout else {
             self.refusal = Some(reply);
             return Ok(REFUSED);
@@ -245,7 +245,7 @@ struct ReplyLayout {
 }
 
 impl ReplyLayout {
-    const HEADER: usize = 10;
+    const HEADER: usize = wire::HEADER_LEN;
     const LOADS: usize = Self::HEADER + 16;
 
     fn word(raw: &[u8], at: usize) -> Option<u64> {

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from . import results
-from .case import first_antisymmetric, lateral_mode
+from .case import lateral_mode
 
 LEVEL_ORDER = ["rigid", "quasi-static", "dynamic"]
 LEVEL_STYLE = {"rigid": ("-", "o"), "quasi-static": (":", "s"), "dynamic": ("--", "^")}
@@ -90,9 +90,9 @@ def gust_tables(gusts: pd.DataFrame, modes: Dict[str, list]) -> List[str]:
         if "rigid" in levels:
             head += [f"DRF {lv}" for lv in flexible]
         head += [f"|Δη1| {lv}" for lv in flexible]
-        anti = first_antisymmetric(modes, conf) if direction == "lateral" else None
-        if anti is not None:
-            head += [f"|Δη{anti}| {lv}" for lv in flexible]
+        bent = bent_mode(modes, conf, direction)
+        if bent != "eta1":
+            head += [f"|Δη{bent[3:]}| {lv}" for lv in flexible]
         lines += [f"### {conf}, {direction} gust" + ("" if damping == "stable" else f", dampings {damping}")
                   + ("" if law == "none" else f", law {law}"), "",
                   "| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
@@ -106,8 +106,8 @@ def gust_tables(gusts: pd.DataFrame, modes: Dict[str, list]) -> List[str]:
                           if lv in by and "rigid" in by and getattr(by["rigid"], peak) != 0 else ""
                           for lv in flexible]
             cells += [f"{abs(by[lv].eta1_peak):.4g}" if lv in by else "" for lv in flexible]
-            if anti is not None:
-                cells += [f"{abs(getattr(by[lv], f'eta{anti}_peak')):.4g}" if lv in by else "" for lv in flexible]
+            if bent != "eta1":
+                cells += [f"{abs(getattr(by[lv], f'{bent}_peak')):.4g}" if lv in by else "" for lv in flexible]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     return lines
