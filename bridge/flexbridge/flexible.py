@@ -285,11 +285,15 @@ def _start_serve(aircraft_dir: str, core: CoreOptions, flexsim_bin: Optional[Pat
     # lines would only repeat what this Flexible does (RUST_LOG set by the user wins).
     env = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", "warn")}
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, env=env)
-    line = proc.stdout.readline()
-    if "listening on" not in line:
+    try:
+        line = proc.stdout.readline()
+        if "listening on" not in line:
+            raise BridgeError(f"`{' '.join(args)}` did not start (its message is above)")
+        return proc, ("127.0.0.1", int(line.rsplit(":", 1)[1]))
+    except BaseException:
+        # Whatever stops us here (a campaign worker's SIGTERM as the campaign is stopped), the
+        # daemon is not ours to leave behind: nobody else knows it is there.
         proc.kill()
         proc.wait()
-        raise BridgeError(f"`{' '.join(args)}` did not start (its message is above)")
-    port = int(line.rsplit(":", 1)[1])
-    return proc, ("127.0.0.1", port)
+        raise
 
