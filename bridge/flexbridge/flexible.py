@@ -210,8 +210,7 @@ class Flexible:
         finally:
             self._out, self._client = None, None
             if self._serve is not None:
-                self._serve.terminate()
-                self._serve.wait()
+                _stop_serve(self._serve)
                 self._serve = None
 
     def __enter__(self) -> "Flexible":
@@ -273,8 +272,10 @@ def _start_serve(aircraft_dir: str, core: CoreOptions, flexsim_bin: Optional[Pat
                  options: ClientOptions) -> Tuple[subprocess.Popen, Tuple[str, int]]:
     """`flexsim serve` on a free loopback port for these aircraft, waiting for datagrams by the
     client's strategy (`options.idle`; its spin budget the daemon's own), and its address."""
+    # --stop-with-stdin: the daemon stops when the pipe it reads closes, which the kernel does
+    # however this process ends (a campaign worker killed after its grace runs no clean-up).
     args = [_flexsim(aircraft_dir, flexsim_bin), "serve", "--bind", "127.0.0.1:0", "--aircraft-dir", aircraft_dir,
-            "--idle", options.idle]
+            "--idle", options.idle, "--stop-with-stdin"]
     if core.cache_tolerance is not None:
         args += ["--cache-tolerance", repr(core.cache_tolerance)]
     if core.cached_flows is not None:
@@ -284,7 +285,7 @@ def _start_serve(aircraft_dir: str, core: CoreOptions, flexsim_bin: Optional[Pat
     # Its warnings go where ours do (a pipe nobody reads would fill and stop it); its session
     # lines would only repeat what this Flexible does (RUST_LOG set by the user wins).
     env = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", "warn")}
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, env=env)
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stdin=subprocess.PIPE, text=True, env=env)
     try:
         line = proc.stdout.readline()
         if "listening on" not in line:
@@ -293,7 +294,18 @@ def _start_serve(aircraft_dir: str, core: CoreOptions, flexsim_bin: Optional[Pat
     except BaseException:
         # Whatever stops us here (a campaign worker's SIGTERM as the campaign is stopped), the
         # daemon is not ours to leave behind: nobody else knows it is there.
-        proc.kill()
-        proc.wait()
+        _stop_serve(proc, kill=True)
         raise
+
+
+def _stop_serve(proc: subprocess.Popen, kill: bool = False) -> None:
+    """Stops a daemon of _start_serve's and closes its pipes."""
+    if kill:
+        proc.kill()
+    else:
+        proc.terminate()
+    proc.wait()
+    for pipe in (proc.stdin, proc.stdout):
+        if pipe is not None:
+            pipe.close()
 

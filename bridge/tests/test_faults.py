@@ -298,3 +298,48 @@ def test_a_non_finite_load_stops_the_run_before_jsbsim_sees_it(tmp_path):
     assert e.value.result["frames"] == 30 and e.value.result["completed"] is False
     header, rows = read_csv(out)
     assert len(rows) == 30
+
+
+KILLED_BRIDGE = """
+import sys, time
+from flexbridge.fdm import load_fdm
+from flexbridge.flexible import Flexible
+flex = Flexible(load_fdm(sys.argv[1], sys.argv[2], None), conf="conf1", level="dynamic", transport="udp",
+                flexsim_bin=sys.argv[3])
+for _ in range(10):
+    flex.run()
+print(flex._serve.pid, flush=True)
+time.sleep(HANG_S)
+"""
+
+
+def alive(proc) -> bool:
+    """Whether a psutil.Process still runs (a zombie has stopped: only its parent's wait is missing)."""
+    import psutil
+    try:
+        return proc.status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
+def test_a_killed_bridge_takes_the_daemon_it_started_with_it(flexsim_bin):
+    # SIGKILL runs none of the bridge's clean-up (a campaign worker that outlived its grace gets
+    # one): the daemon it started must stop by itself, not serve nobody for good.
+    import psutil
+    code = KILLED_BRIDGE.replace("HANG_S", str(HANG_S))
+    env = {**os.environ, "PYTHONPATH": os.path.join(ROOT, "bridge")}
+    bridge_proc = subprocess.Popen([sys.executable, "-c", code, ROOT, DOUBLET, flexsim_bin], cwd=ROOT, env=env,
+                                   stdout=subprocess.PIPE, text=True)
+    try:
+        serve = psutil.Process(int(bridge_proc.stdout.readline()))
+        assert "serve" in serve.cmdline()
+        bridge_proc.kill()
+        bridge_proc.wait(timeout=HANG_S)
+        deadline = time.monotonic() + HANG_S
+        while alive(serve):
+            assert time.monotonic() < deadline, f"flexsim serve {serve.pid} outlived the bridge that started it"
+            time.sleep(0.02)
+    finally:
+        if bridge_proc.poll() is None:
+            bridge_proc.kill()
+        bridge_proc.stdout.close()

@@ -414,6 +414,49 @@ fn the_binary_serves_on_a_free_port() {
     panic!("the daemon did not stop on SIGINT");
 }
 
+/// `--stop-with-stdin`: the daemon stops, cleanly, when its standard input closes (the program
+/// that started it has gone), and Ctrl-C still stops it while that input stays open.
+#[test]
+fn with_stop_with_stdin_the_daemon_stops_when_its_input_closes() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+
+    let start = || {
+        let mut child = flexsim_cmd()
+            .args(["serve", "--bind", "127.0.0.1:0", "--stop-with-stdin"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        assert!(line.starts_with("flexsim serve: listening on "), "{line:?}");
+        child
+    };
+    let stopped = |mut child: std::process::Child, how: &str| {
+        let deadline = std::time::Instant::now() + WAIT;
+        while std::time::Instant::now() < deadline {
+            if let Some(status) = child.try_wait().unwrap() {
+                assert!(status.success(), "exit after {how}: {status}");
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        panic!("the daemon did not stop after {how}");
+    };
+
+    let mut child = start();
+    drop(child.stdin.take());
+    stopped(child, "its standard input closed");
+
+    let child = start();
+    let _ = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status();
+    stopped(child, "SIGINT with its standard input open");
+}
+
 // ---- the bad-input suite --------------------------------------------------------------------
 
 // The daemon's log, captured in-process (`support::Log`): the lines of the test's own thread

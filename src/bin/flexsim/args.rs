@@ -377,6 +377,10 @@ pub struct ServeArgs {
     /// it; docs/protocol.md): its commands come back in every StepReply.
     #[arg(long, value_name = "LAW.json")]
     pub control: Option<PathBuf>,
+    /// Stop when standard input ends. A program that starts a daemon for itself gives it a pipe
+    /// there, so that the daemon never outlives it, even when it is killed (flexbridge does).
+    #[arg(long)]
+    pub stop_with_stdin: bool,
 }
 
 /// The arguments of `flexsim bench`.

@@ -15,7 +15,7 @@ use super::load;
 use crate::args::*;
 
 pub fn serve(dir: PathBuf, a: ServeArgs) -> Result<()> {
-    let ServeArgs { bind, max_sessions, idle_timeout_s, idle, cache, control, .. } = a;
+    let ServeArgs { bind, max_sessions, idle_timeout_s, idle, cache, control, stop_with_stdin } = a;
     let control = match &control {
         Some(path) => Some(super::control::law_for(&Actuators::load(&dir)?, path, None, None)?),
         None => None,
@@ -33,12 +33,13 @@ pub fn serve(dir: PathBuf, a: ServeArgs) -> Result<()> {
             compute_budget: true,
             control,
         },
+        stop_with_stdin,
     )?;
     Ok(())
 }
 
 /// The daemon on its own tokio runtime: only this subcommand needs one.
-fn run_daemon(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
+fn run_daemon(bind: SocketAddr, config: DaemonConfig, stop_with_stdin: bool) -> Result<()> {
     config.check()?;
     if AircraftModel::available(&config.aircraft_dir).is_empty() {
         anyhow::bail!(
@@ -59,9 +60,46 @@ fn run_daemon(bind: SocketAddr, config: DaemonConfig) -> Result<()> {
             )
         })?;
         println!("flexsim serve: listening on {}", socket.local_addr()?);
-        daemon::run(socket, config, ctrl_c()).await?;
+        let shutdown = async move {
+            if stop_with_stdin {
+                tokio::select! {
+                    () = ctrl_c() => {}
+                    () = stdin_closed() => {}
+                }
+            } else {
+                ctrl_c().await;
+            }
+        };
+        daemon::run(socket, config, shutdown).await?;
         Ok(())
     })
+}
+
+/// Resolves when standard input ends: the program that started this daemon with a pipe there
+/// has gone, however it went (a SIGKILL runs none of its clean-up, but the kernel closes its
+/// end of the pipe). Read on a thread of its own, not the runtime's blocking pool, whose
+/// shutdown would wait for a read that may never end.
+async fn stdin_closed() {
+    use std::io::Read;
+    let (closed, on_close) = tokio::sync::oneshot::channel::<()>();
+    std::thread::spawn(move || {
+        let mut stdin = std::io::stdin().lock();
+        let mut sink = [0u8; 256];
+        loop {
+            match stdin.read(&mut sink) {
+                Ok(0) => break,
+                Ok(_) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => {
+                    tracing::warn!(error = %e, "standard input unreadable: taken as closed");
+                    break;
+                }
+            }
+        }
+        let _ = closed.send(());
+    });
+    let _ = on_close.await;
+    tracing::info!("standard input closed: the program that started this daemon has gone; shutting down");
 }
 
 /// The native listener on its own tokio runtime.
