@@ -408,6 +408,55 @@ def test_a_udp_campaign_spins_only_with_a_core_for_each_end():
     assert [udp_idle(n, 8) for n in (1, 4, 5)] == ["spin-then-block", "spin-then-block", "block"]
 
 
+def test_cases_are_flown_longest_first_and_only_the_order_changes():
+    from flexbridge.campaign.run import frames_of, longest_first
+
+    def script(end, dt="0.008333333333333333"):
+        return f'<runscript name="x">\n  <use aircraft="conf1" initialize="cruise"/>\n  <run start="0" end="{end}" dt="{dt}">\n'
+
+    assert frames_of(script(6)) == pytest.approx(720)
+    assert frames_of(script(60, "0.01")) == pytest.approx(6000)
+    assert frames_of(script(60, "0.01"), end_s=30.0) == pytest.approx(3000)
+    assert frames_of("<runscript/>") == frames_of(script(6, "0")) == frames_of(script("six")) == 0
+    plan = [{"id": i, "level": level, "script_text": script(end)}
+            for i, (level, end) in enumerate([("rigid", 6), ("dynamic", 6), ("rigid", 60), ("quasi-static", 6),
+                                              ("dynamic", 6), ("rigid", 6)])]
+    order = longest_first(plan)
+    assert [c["id"] for c in order] == [2, 1, 4, 3, 0, 5]  # ties keep the plan's order
+    assert sorted(order, key=lambda c: c["id"]) == plan
+
+
+@pytest.mark.parametrize("signum, raised", [(signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, SystemExit)])
+def test_a_signal_during_a_case_s_write_waits_for_the_write(tmp_path, signum, raised):
+    # A worker is stopped with SIGTERM, the campaign with Ctrl-C: either, arriving while a
+    # case's files are written, reaches its handler once the row is whole, not half way.
+    from flexbridge.campaign import results
+
+    def stop(sig, frame):
+        raise SystemExit(128 + sig)
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    real_write = results._write
+    seen = []
+
+    def write_then_signal(table, path, **options):
+        os.kill(os.getpid(), signum)
+        real_write(table, path, **options)
+        seen.append(path)
+
+    results._write = write_then_signal
+    try:
+        with pytest.raises(raised):
+            results.write_case(str(tmp_path), {"id": "a", "frames": 3}, pd.DataFrame({"time_s": [0.0, 1.0]}))
+    finally:
+        results._write = real_write
+        signal.signal(signal.SIGTERM, previous)
+    assert len(seen) == 2  # the history and the row, both written before the signal was taken
+    assert pd.read_parquet(tmp_path / "cases" / "a.parquet").to_dict("records") == [{"id": "a", "frames": 3}]
+    assert pd.read_parquet(tmp_path / "histories" / "a.parquet")["time_s"].tolist() == [0.0, 1.0]
+    assert not list(tmp_path.rglob("*.part"))
+
+
 def test_an_idle_strategy_given_is_the_campaign_s(flexsim_bin, tmp_path):
     spec = write_spec(tmp_path, 'confs = ["conf1"]\nlevels = ["rigid"]\n[gusts]\ngradients_ft = [30]\n'
                                 'directions = ["up"]\nafter_s = 0.2\n')

@@ -1,7 +1,8 @@
 """Where a campaign's cases run: a pool of local worker processes (`--workers N`), or the workers
-of an existing dask.distributed scheduler (`--dask ADDRESS`). Both take the same cases and give
-back the same (case, row, history) as each ends, in the order they end: a case's numbers depend
-on the case alone, never on where or beside what it ran."""
+of an existing dask.distributed scheduler (`--dask ADDRESS`). Both take the same cases, write
+each case's files into the campaign's folder as it ends (results.write_case) and give back its
+(case, row), in the order they end: a case's numbers depend on the case alone, never on where
+or beside what it ran."""
 
 import multiprocessing
 import os
@@ -13,12 +14,13 @@ from typing import TYPE_CHECKING, Dict, Iterator, List, Optional, Tuple
 
 from ..client import DEFAULT_IDLE
 from ..errors import BridgeError
+from . import results
 from .case import Row, factors, run_case
 
 if TYPE_CHECKING:  # a worker imports this module: pandas only where a history is kept
     import pandas as pd
 
-Result = Tuple[dict, Row, Optional["pd.DataFrame"]]
+Result = Tuple[dict, Row]
 
 # How many times a local pool is rebuilt after a worker process died (JSBSim crashed) before
 # the cases still to run are recorded as failed.
@@ -66,6 +68,27 @@ def _exit_on_sigterm(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
 
 
+def keep(out_dir: str, case_hash: str, row: Row, history: Optional["pd.DataFrame"]) -> Row:
+    """The case's files written into the campaign's folder, its row marked with the hash of the
+    case it is (results.finished)."""
+    row["case_hash"] = case_hash
+    results.write_case(out_dir, row, history)
+    return row
+
+
+def _fly_and_keep(case: dict, settings: dict, out_dir: str, case_hash: str) -> Row:
+    """A local worker's case: flown, and its files written by the worker itself. Written by the
+    campaign's process instead, every case's files were a serial step beside all the workers,
+    on their cores: cs25-gusts on 2 workers took 10 % longer for its 2.5 ms a case, and a pool
+    of some 20 workers would wait for it."""
+    try:
+        return keep(out_dir, case_hash, *run_case(case, settings))
+    except SystemExit as stop:
+        # LocalPool.stop's SIGTERM, the case unwound (its `flexsim serve` stopped): the worker
+        # ends here, instead of going on to the next case queued for it.
+        os._exit(stop.code if isinstance(stop.code, int) else 1)
+
+
 class LocalPool:
     """`workers` processes of this machine (spawned: each its own JSBSim and core)."""
 
@@ -77,30 +100,31 @@ class LocalPool:
         return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
                                    initializer=_worker_init)
 
-    def run(self, cases: List[dict], settings: dict) -> Iterator[Result]:
+    def run(self, cases: List[dict], settings: dict, out_dir: str, hashes: Dict[str, str]) -> Iterator[Result]:
         todo = list(cases)
         rebuilds = 0
         while todo:
-            running: Dict[Future, dict] = {self._executor.submit(run_case, c, settings): c for c in todo}
+            running: Dict[Future, dict] = {
+                self._executor.submit(_fly_and_keep, c, settings, out_dir, hashes[c["id"]]): c for c in todo}
             broken = False
             while running:
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
                 for f in finished:
                     case = running.pop(f)
                     try:
-                        row, history = f.result()
+                        row = f.result()
                     except BrokenProcessPool:
                         broken = True
                         continue
                     todo.remove(case)
-                    yield case, row, history
+                    yield case, row
             if broken:
                 self._executor.shutdown(wait=False, cancel_futures=True)
                 if rebuilds == POOL_REBUILDS:
                     for case in todo:
-                        yield case, failed_row(case, "a worker process died running this case or one beside it "
-                                                     f"({POOL_REBUILDS + 1} times): run it alone with --workers 1 "
-                                                     "to see which"), None
+                        row = failed_row(case, "a worker process died running this case or one beside it "
+                                               f"({POOL_REBUILDS + 1} times): run it alone with --workers 1 to see which")
+                        yield case, keep(out_dir, hashes[case["id"]], row, None)
                     return
                 rebuilds += 1
                 self._executor = self._start()
@@ -151,7 +175,7 @@ class DaskPool:
                               f"(`dask scheduler`, README Campaigns) and give the address it prints, or "
                               f"drop --dask to run on this machine's cores") from e
 
-    def run(self, cases: List[dict], settings: dict) -> Iterator[Result]:
+    def run(self, cases: List[dict], settings: dict, out_dir: str, hashes: Dict[str, str]) -> Iterator[Result]:
         from distributed import as_completed
         futures = {self.client.submit(run_case, c, settings, pure=False): c for c in cases}
         self._futures = list(futures)
@@ -162,7 +186,8 @@ class DaskPool:
             except Exception as e:  # KilledWorker, a worker without flexbridge: the case's error
                 row, history = failed_row(case, f"on the Dask cluster: {type(e).__name__}: {e}"), None
             f.release()
-            yield case, row, history
+            # A cluster's workers need not see this folder: the campaign writes what they send.
+            yield case, keep(out_dir, hashes[case["id"]], row, history)
 
     def stop(self) -> None:
         self.client.cancel(self._futures)

@@ -5,11 +5,13 @@ results.parquet, the summary and the figures. Ctrl-C stops at once, every finish
 
 import json
 import os
+import re
 import sys
 import time
-from typing import Optional, TextIO
+from typing import List, Optional, TextIO
 
 from ..errors import BridgeError
+from ..wire import LEVELS
 from . import report, results
 from .pool import DaskPool, LocalPool, cores
 
@@ -42,7 +44,7 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
     if done and not resume:
         raise BridgeError(f"{out_dir} holds {len(done)} finished case(s) already: give --resume to keep "
                           f"them and run the rest, or another --out")
-    todo = [c for c in cases if done.get(c["id"]) != hashes[c["id"]]]
+    todo = longest_first([c for c in cases if done.get(c["id"]) != hashes[c["id"]]])
     pool = DaskPool(dask) if dask else LocalPool(workers or cores())
     idle = dict(settings.get("idle") or {})
     if idle.get("strategy") is None:
@@ -54,9 +56,7 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
     bar = _bar(len(cases), len(kept), stream)
     started, frames, failed = time.perf_counter(), 0, 0
     try:
-        for case, row, history in pool.run(todo, settings):
-            row["case_hash"] = hashes[case["id"]]
-            results.write_case(out_dir, row, history)
+        for case, row in pool.run(todo, settings, out_dir, hashes):
             frames += int(row["frames"])
             if not row["completed"]:
                 failed += 1
@@ -89,6 +89,32 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
         json.dump(summary, f, indent=2)
         f.write("\n")
     return summary
+
+
+_RUN = re.compile(r"<run\b[^>]*>")
+_ATTRIBUTE = re.compile(r'\b(start|end|dt)\s*=\s*"([^"]*)"')
+
+
+def frames_of(script_text: str, end_s: Optional[float] = None) -> float:
+    """The frames a script's <run> asks for, (end - start) / dt, up to `end_s` (a case's own
+    end); 0 when the script does not say."""
+    run = _RUN.search(script_text)
+    try:
+        at = dict(_ATTRIBUTE.findall(run.group(0))) if run else {}
+        end = float(at["end"]) if end_s is None else min(float(at["end"]), end_s)
+        return max(0.0, (end - float(at.get("start", 0))) / float(at["dt"]))
+    except (KeyError, ValueError, ZeroDivisionError):
+        return 0.0
+
+
+def longest_first(cases: List[dict]) -> List[dict]:
+    """`cases` in the order to fly them: the longest first (more frames, then the more flexible
+    level: a flexible level's trim is the coupled one, several JSBSim trims; cs25-gusts: 25 ms a
+    rigid case, 60-120 ms a dynamic one), so that a campaign does not end with one worker flying
+    a long case while the others wait for it (the LPT rule). The order changes no number: a
+    case's row is its own, and results.parquet is in the plan's order."""
+    return sorted(cases, key=lambda c: (frames_of(c["script_text"], c.get("end_s")), LEVELS.get(c["level"], 0)),
+                  reverse=True)
 
 
 def _bar(total: int, initial: int, stream: TextIO):
