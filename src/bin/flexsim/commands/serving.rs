@@ -53,6 +53,7 @@ fn run_daemon(bind: SocketAddr, config: DaemonConfig, stop_with_stdin: bool) -> 
     let runtime =
         tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
     runtime.block_on(async {
+        let interrupted = ctrl_c();
         let socket = tokio::net::UdpSocket::bind(bind).await.with_context(|| {
             format!(
                 "cannot listen on UDP {bind}: is another `flexsim serve` using it? pass --bind \
@@ -63,11 +64,11 @@ fn run_daemon(bind: SocketAddr, config: DaemonConfig, stop_with_stdin: bool) -> 
         let shutdown = async move {
             if stop_with_stdin {
                 tokio::select! {
-                    () = ctrl_c() => {}
+                    () = interrupted => {}
                     () = stdin_closed() => {}
                 }
             } else {
-                ctrl_c().await;
+                interrupted.await;
             }
         };
         daemon::run(socket, config, shutdown).await?;
@@ -107,7 +108,7 @@ pub fn serve_native(dir: PathBuf, args: ServeNativeArgs) -> Result<()> {
     let (exchange, record) = native_exchange(&dir, &args)?;
     let runtime =
         tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the tokio runtime")?;
-    runtime.block_on(listen_native(args.listen, args.reply, exchange, record, ctrl_c()))
+    runtime.block_on(async { listen_native(args.listen, args.reply, exchange, record, ctrl_c()).await })
 }
 
 /// The listener's state and its record file, as `serve-native` sets them up.
@@ -166,12 +167,22 @@ pub async fn listen_native(
     Ok(())
 }
 
-/// Resolves on Ctrl-C. If the handler cannot be installed the daemon runs on (until killed)
-/// rather than stopping at once.
-async fn ctrl_c() {
-    if let Err(e) = tokio::signal::ctrl_c().await {
-        tracing::warn!(error = %e, "no Ctrl-C handler; stop the daemon with a signal");
-        std::future::pending::<()>().await;
+/// Resolves on Ctrl-C. The handler is in place once this returns, so that a service made to say
+/// it listens only after calling it stops cleanly on a Ctrl-C right after that line (not by the
+/// signal's default action). If it cannot be installed the service runs on (until killed)
+/// rather than stopping at once. Called in the runtime.
+fn ctrl_c() -> impl std::future::Future<Output = ()> {
+    let interrupt = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt());
+    async move {
+        match interrupt {
+            Ok(mut interrupt) => {
+                interrupt.recv().await;
+                tracing::info!("Ctrl-C: shutting down");
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "no Ctrl-C handler; stop the daemon with a signal");
+                std::future::pending::<()>().await;
+            }
+        }
     }
-    tracing::info!("Ctrl-C: shutting down");
 }
