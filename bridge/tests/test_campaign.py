@@ -185,9 +185,19 @@ def test_a_lateral_gust_is_read_by_ny(flexsim_bin, tmp_path):
     assert "|Δη2| dynamic" in summary and row.endswith(f"| {abs(dynamic['eta2_peak']):.4g} |"), (row, summary)
 
 
-def test_one_worker_gives_the_numbers_of_two(smoke, flexsim_bin, tmp_path):
+@pytest.mark.parametrize("on_cores, written_by", [(None, "campaign"), (1, "workers")])
+def test_one_worker_gives_the_numbers_of_two(smoke, flexsim_bin, tmp_path, on_cores, written_by):
+    # One worker with a core to spare leaves the case files to the campaign's process; held to
+    # one core, it writes them itself. The same files either way.
     out = tmp_path / "one"
-    campaign(flexsim_bin, SMOKE, "--out", str(out), "--workers", "1")
+    first = sorted(os.sched_getaffinity(0))[:on_cores or None]
+    if on_cores is None and len(first) < 2:
+        pytest.skip("one core: a single worker has none to spare")
+    p = subprocess.run([flexsim_bin, "campaign", SMOKE, "--out", str(out), "--workers", "1"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=HANG_S,
+                       preexec_fn=lambda: os.sched_setaffinity(0, first))
+    assert p.returncode == 0, p.stderr
+    assert json.loads((out / "campaign.json").read_text())["case_files_written_by"] == written_by
     pd.testing.assert_frame_equal(figures(pd.read_parquet(out / "results.parquet")),
                                   figures(pd.read_parquet(smoke / "results.parquet")), check_exact=True)
 

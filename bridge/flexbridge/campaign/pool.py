@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING, Dict, Iterator, List, Optional, Tuple
 
 from ..client import DEFAULT_IDLE
 from ..errors import BridgeError
-from . import results
 from .case import Row, factors, run_case
 
 if TYPE_CHECKING:  # a worker imports this module: pandas only where a history is kept
@@ -71,18 +70,18 @@ def _exit_on_sigterm(signum: int, frame: object) -> None:
 def keep(out_dir: str, case_hash: str, row: Row, history: Optional["pd.DataFrame"]) -> Row:
     """The case's files written into the campaign's folder, its row marked with the hash of the
     case it is (results.finished)."""
+    from . import results  # pyarrow: only in a worker that writes
     row["case_hash"] = case_hash
     results.write_case(out_dir, row, history)
     return row
 
 
-def _fly_and_keep(case: dict, settings: dict, out_dir: str, case_hash: str) -> Row:
-    """A local worker's case: flown, and its files written by the worker itself. Written by the
-    campaign's process instead, every case's files were a serial step beside all the workers,
-    on their cores: cs25-gusts on 2 workers took 10 % longer for its 2.5 ms a case, and a pool
-    of some 20 workers would wait for it."""
+def _fly(case: dict, settings: dict, out_dir: Optional[str], case_hash: str) -> Tuple[Row, Optional["pd.DataFrame"]]:
+    """A local worker's case, flown: its row and history, or with `out_dir` its files written
+    there by the worker itself (and no history sent back)."""
     try:
-        return keep(out_dir, case_hash, *run_case(case, settings))
+        row, history = run_case(case, settings)
+        return (row, history) if out_dir is None else (keep(out_dir, case_hash, row, history), None)
     except SystemExit as stop:
         # LocalPool.stop's SIGTERM, the case unwound (its `flexsim serve` stopped): the worker
         # ends here, instead of going on to the next case queued for it.
@@ -94,6 +93,12 @@ class LocalPool:
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
+        # Who writes a case's files as it ends (some 2.5 ms a gust case, more with a history). With a
+        # core to spare, the campaign's process, beside the workers; else each worker its own:
+        # the campaign's process writing them would be a serial step on the workers' cores
+        # (cs25-gusts on 2 workers and 2 cores: 10 % of its time; a pool of some 20 workers
+        # would wait for it). Either way the same files.
+        self.workers_write = workers >= cores()
         self._executor = self._start()
 
     def _start(self) -> ProcessPoolExecutor:
@@ -104,20 +109,21 @@ class LocalPool:
         todo = list(cases)
         rebuilds = 0
         while todo:
+            folder = out_dir if self.workers_write else None
             running: Dict[Future, dict] = {
-                self._executor.submit(_fly_and_keep, c, settings, out_dir, hashes[c["id"]]): c for c in todo}
+                self._executor.submit(_fly, c, settings, folder, hashes[c["id"]]): c for c in todo}
             broken = False
             while running:
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
                 for f in finished:
                     case = running.pop(f)
                     try:
-                        row = f.result()
+                        row, history = f.result()
                     except BrokenProcessPool:
                         broken = True
                         continue
                     todo.remove(case)
-                    yield case, row
+                    yield case, row if self.workers_write else keep(out_dir, hashes[case["id"]], row, history)
             if broken:
                 self._executor.shutdown(wait=False, cancel_futures=True)
                 if rebuilds == POOL_REBUILDS:
@@ -160,6 +166,9 @@ class DaskPool:
     cases with it; the scheduler runs them again on another (a case that kills three workers is
     recorded as failed, Dask's KilledWorker)."""
 
+    # A cluster's workers need not see the campaign's folder: the campaign writes what they send.
+    workers_write = False
+
     def __init__(self, address: str, timeout_s: float = 10.0) -> None:
         try:
             from distributed import Client
@@ -186,7 +195,6 @@ class DaskPool:
             except Exception as e:  # KilledWorker, a worker without flexbridge: the case's error
                 row, history = failed_row(case, f"on the Dask cluster: {type(e).__name__}: {e}"), None
             f.release()
-            # A cluster's workers need not see this folder: the campaign writes what they send.
             yield case, keep(out_dir, hashes[case["id"]], row, history)
 
     def stop(self) -> None:

@@ -82,6 +82,7 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
                "where": where, "transport": settings["transport"],
                "workers": None if dask else (workers or cores()), "dask": dask,
                "idle": idle["strategy"] if settings["transport"] == "udp" else None,
+               "case_files_written_by": "workers" if pool.workers_write else "campaign",
                "frames": frames, "wall_s": wall_s, "frames_per_s": frames / wall_s if wall_s > 0 and frames else None}
     files = report.write(out_dir, plan, table, summary)
     summary.update(files)
