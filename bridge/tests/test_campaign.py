@@ -445,7 +445,10 @@ def test_a_signal_during_a_case_s_write_waits_for_the_write(tmp_path, signum, ra
     def stop(sig, frame):
         raise SystemExit(128 + sig)
 
-    previous = signal.signal(signal.SIGTERM, stop)
+    # The handlers a campaign and its workers have (a test run in the background may have been
+    # started with SIGINT ignored, and then has no KeyboardInterrupt to raise).
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, stop),
+                signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler)}
     real_write = results._write
     seen = []
 
@@ -460,7 +463,8 @@ def test_a_signal_during_a_case_s_write_waits_for_the_write(tmp_path, signum, ra
             results.write_case(str(tmp_path), {"id": "a", "frames": 3}, pd.DataFrame({"time_s": [0.0, 1.0]}))
     finally:
         results._write = real_write
-        signal.signal(signal.SIGTERM, previous)
+        for signum_, handler in previous.items():
+            signal.signal(signum_, handler)
     assert len(seen) == 2  # the history and the row, both written before the signal was taken
     assert pd.read_parquet(tmp_path / "cases" / "a.parquet").to_dict("records") == [{"id": "a", "frames": 3}]
     assert pd.read_parquet(tmp_path / "histories" / "a.parquet")["time_s"].tolist() == [0.0, 1.0]

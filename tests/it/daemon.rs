@@ -401,60 +401,37 @@ fn the_binary_serves_on_a_free_port() {
 
     let interrupted =
         Command::new("kill").args(["-INT", &child.id().to_string()]).status().map(|s| s.success()).unwrap_or(false);
+    assert!(interrupted, "kill -INT failed");
+    exits_cleanly(child, "SIGINT");
+}
+
+/// Waits for `child` to exit after `how` (WAIT at most) and holds that it exited cleanly.
+fn exits_cleanly(mut child: std::process::Child, how: &str) {
     let deadline = std::time::Instant::now() + WAIT;
-    while interrupted && std::time::Instant::now() < deadline {
+    while std::time::Instant::now() < deadline {
         if let Some(status) = child.try_wait().unwrap() {
-            assert!(status.success(), "exit after Ctrl-C: {status}");
+            assert!(status.success(), "exit after {how}: {status}");
             return;
         }
         std::thread::sleep(Duration::from_millis(20));
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    panic!("the daemon did not stop on SIGINT");
+    panic!("the daemon did not stop after {how}");
 }
 
 /// `--stop-with-stdin`: the daemon stops, cleanly, when its standard input closes (the program
 /// that started it has gone), and Ctrl-C still stops it while that input stays open.
 #[test]
 fn with_stop_with_stdin_the_daemon_stops_when_its_input_closes() {
-    use std::io::{BufRead, BufReader};
-    use std::process::Stdio;
-
-    let start = || {
-        let mut child = flexsim_cmd()
-            .args(["serve", "--bind", "127.0.0.1:0", "--stop-with-stdin"])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        assert!(line.starts_with("flexsim serve: listening on "), "{line:?}");
-        child
-    };
-    let stopped = |mut child: std::process::Child, how: &str| {
-        let deadline = std::time::Instant::now() + WAIT;
-        while std::time::Instant::now() < deadline {
-            if let Some(status) = child.try_wait().unwrap() {
-                assert!(status.success(), "exit after {how}: {status}");
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        child.kill().unwrap();
-        child.wait().unwrap();
-        panic!("the daemon did not stop after {how}");
-    };
-
-    let mut child = start();
+    let (mut child, addr) = serve(&["--bind", "127.0.0.1:0", "--stop-with-stdin"]);
+    assert!(addr.is_some(), "the daemon listens");
     drop(child.stdin.take());
-    stopped(child, "its standard input closed");
+    exits_cleanly(child, "its standard input closed");
 
-    let child = start();
+    let (child, _) = serve(&["--bind", "127.0.0.1:0", "--stop-with-stdin"]);
     let _ = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status();
-    stopped(child, "SIGINT with its standard input open");
+    exits_cleanly(child, "SIGINT with its standard input open");
 }
 
 // ---- the bad-input suite --------------------------------------------------------------------
@@ -870,7 +847,8 @@ async fn the_session_cap_refuses_without_amplification_and_idle_expiry_frees_a_p
     d.stop().await;
 }
 
-/// `flexsim serve` with its stderr, on a free loopback port.
+/// `flexsim serve` with its stderr and a pipe on its standard input (`--stop-with-stdin`), on a
+/// free loopback port.
 fn serve(args: &[&str]) -> (std::process::Child, Option<SocketAddr>) {
     use std::io::{BufRead, BufReader};
     use std::process::Stdio;
@@ -878,6 +856,7 @@ fn serve(args: &[&str]) -> (std::process::Child, Option<SocketAddr>) {
         .arg("serve")
         .args(args)
         .env_remove("RUST_LOG")
+        .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

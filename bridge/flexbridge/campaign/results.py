@@ -1,8 +1,8 @@
 """A campaign's results on disk, in its folder DIR: one Parquet file a case (cases/<id>.parquet,
 written whole by a rename as the case ends, so a stopped campaign keeps every finished case),
 the kept histories (histories/<id>.parquet), and results.parquet, every row of the plan's cases
-in plan order (pandas and polars read both the folder and the file). A local worker writes its
-cases' files itself, and imports this module: pandas only where a table is read."""
+in plan order (pandas and polars read both the folder and the file). A local worker with no core
+to spare writes its cases' files itself (pool.py): pandas is imported only where a table is read."""
 
 import contextlib
 import hashlib
