@@ -16,7 +16,7 @@ use tokio::net::UdpSocket;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
-use crate::support::{Log, aircraft_dir, bits, core, encode, flexsim_cmd};
+use crate::support::{Log, aircraft_dir, bits, core, encode, flexsim_cmd, sigint, wait_until};
 
 const DT_S: f64 = 1.0 / 120.0;
 const WAIT: Duration = Duration::from_secs(5);
@@ -356,7 +356,7 @@ async fn initial_1_starts_at_the_static_equilibrium() {
 #[test]
 fn the_binary_serves_on_a_free_port() {
     use std::io::{BufRead, BufReader};
-    use std::process::{Command, Stdio};
+    use std::process::Stdio;
 
     let mut child = flexsim_cmd()
         .args(["serve", "--bind", "127.0.0.1:0"])
@@ -399,25 +399,18 @@ fn the_binary_serves_on_a_free_port() {
         &local_step(&mut mine, &cruise(0.02)),
     );
 
-    let interrupted =
-        Command::new("kill").args(["-INT", &child.id().to_string()]).status().map(|s| s.success()).unwrap_or(false);
-    assert!(interrupted, "kill -INT failed");
+    assert!(sigint(&child), "kill -INT failed");
     exits_cleanly(child, "SIGINT");
 }
 
-/// Waits for `child` to exit after `how` (WAIT at most) and holds that it exited cleanly.
+/// Holds that `child` exits, cleanly, within WAIT after `how` (killed if it does not).
 fn exits_cleanly(mut child: std::process::Child, how: &str) {
-    let deadline = std::time::Instant::now() + WAIT;
-    while std::time::Instant::now() < deadline {
-        if let Some(status) = child.try_wait().unwrap() {
-            assert!(status.success(), "exit after {how}: {status}");
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
+    let status = wait_until(&mut child, WAIT);
+    if status.is_none() {
+        child.kill().unwrap();
+        child.wait().unwrap();
     }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    panic!("the daemon did not stop after {how}");
+    assert!(status.is_some_and(|s| s.success()), "the daemon did not stop cleanly after {how}: {status:?}");
 }
 
 /// `--stop-with-stdin`: the daemon stops, cleanly, when its standard input closes (the program
@@ -430,7 +423,7 @@ fn with_stop_with_stdin_the_daemon_stops_when_its_input_closes() {
     exits_cleanly(child, "its standard input closed");
 
     let (child, _) = serve(&["--bind", "127.0.0.1:0", "--stop-with-stdin"]);
-    let _ = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status();
+    assert!(sigint(&child), "kill -INT failed");
     exits_cleanly(child, "SIGINT with its standard input open");
 }
 
@@ -870,14 +863,10 @@ fn serve(args: &[&str]) -> (std::process::Child, Option<SocketAddr>) {
 /// SIGINT, then everything the daemon wrote on stderr.
 fn interrupt(mut child: std::process::Child) -> String {
     use std::io::Read;
-    let _ = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status();
-    let deadline = std::time::Instant::now() + WAIT;
-    while child.try_wait().unwrap().is_none() {
-        if std::time::Instant::now() > deadline {
-            child.kill().unwrap();
-            panic!("the daemon did not stop on SIGINT");
-        }
-        std::thread::sleep(Duration::from_millis(20));
+    sigint(&child);
+    if wait_until(&mut child, WAIT).is_none() {
+        child.kill().unwrap();
+        panic!("the daemon did not stop on SIGINT");
     }
     let mut stderr = String::new();
     child.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();

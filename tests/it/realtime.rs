@@ -11,11 +11,11 @@ use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use crate::support::{flexsim_cmd, python};
+use crate::support::{flexsim_cmd, python, sigint, wait_until};
 
 /// JSBSim's real-time loop busy-waits on a whole core: one run at a time on a 2-core machine.
 static ONE_HOST_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -42,21 +42,6 @@ fn scratch(name: &str) -> PathBuf {
 /// A port nobody holds now (JSBSim binds its input on every interface).
 fn free_port() -> u16 {
     UdpSocket::bind("0.0.0.0:0").unwrap().local_addr().unwrap().port()
-}
-
-fn interrupt(child: &Child) -> bool {
-    Command::new("kill").args(["-INT", &child.id().to_string()]).status().map(|s| s.success()).unwrap_or(false)
-}
-
-fn wait_until(child: &mut Child, deadline: Duration) -> Option<ExitStatus> {
-    let end = Instant::now() + deadline;
-    while Instant::now() < end {
-        if let Some(status) = child.try_wait().unwrap() {
-            return Some(status);
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    None
 }
 
 /// `flexsim serve-native` as a child process, its log in a file, its frames recorded.
@@ -104,7 +89,7 @@ impl Listener {
 
     /// Ctrl-C, as a user would stop it; its log.
     fn stop(mut self) -> String {
-        let interrupted = interrupt(&self.child);
+        let interrupted = sigint(&self.child);
         let status = wait_until(&mut self.child, Duration::from_secs(10));
         let log = std::fs::read_to_string(&self.log).unwrap_or_default();
         assert!(

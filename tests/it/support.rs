@@ -3,8 +3,9 @@
 
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Child, Command, ExitStatus};
 use std::sync::{Arc, Mutex, Once};
+use std::time::{Duration, Instant};
 
 use flexsim::flex::{FlowCondition, RigidInputs, Surfaces};
 use flexsim::model::AircraftModel;
@@ -40,6 +41,23 @@ pub fn flexsim_cmd() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_flexsim"));
     c.current_dir(root());
     c
+}
+
+/// Ctrl-C (SIGINT) to `child`, as a user stops a service; whether `kill` sent it.
+pub fn sigint(child: &Child) -> bool {
+    Command::new("kill").args(["-INT", &child.id().to_string()]).status().map(|s| s.success()).unwrap_or(false)
+}
+
+/// `child`'s exit status once it has exited, or None if it is still running after `deadline`.
+pub fn wait_until(child: &mut Child, deadline: Duration) -> Option<ExitStatus> {
+    let end = Instant::now() + deadline;
+    while Instant::now() < end {
+        if let Some(status) = child.try_wait().unwrap() {
+            return Some(status);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    None
 }
 
 /// A CSV as columns by name.
