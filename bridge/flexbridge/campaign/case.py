@@ -92,8 +92,9 @@ def _options(settings: dict) -> ClientOptions:
 def run_case(case: dict, settings: dict) -> Tuple[Row, Optional["pd.DataFrame"]]:
     """Flies `case` (a plan.json case) with `settings` (the plan's root, transport, cache and
     histories) and returns its row and the history to keep (all columns with "histories";
-    TURBULENCE_HISTORY and the lateral mode for a turbulence case; else None). A case that cannot finish (a refused frame, a script
-    JSBSim cannot load) is a row with its error and the frames it flew: the campaign goes on."""
+    TURBULENCE_HISTORY and the lateral mode for a turbulence case; else None). A case that
+    cannot finish (a refused frame, a script JSBSim cannot load) is a row with its error and the
+    frames it flew: the campaign goes on."""
     root = os.environ.get("FLEXSIM_ROOT") or settings["root"]
     row = factors(case)
     row.update(completed=False, error="", frames=0, sim_s=0.0, wall_s=0.0)
@@ -137,7 +138,8 @@ def run_case(case: dict, settings: dict) -> Tuple[Row, Optional["pd.DataFrame"]]
     if settings.get("histories"):
         kept = columns
     elif case["kind"] == "turbulence":
-        kept = TURBULENCE_HISTORY + [lateral_mode(settings.get("modes") or {}, case["conf"]) or "eta1"]
+        anti = lateral_mode(settings.get("modes") or {}, case["conf"])
+        kept = TURBULENCE_HISTORY + ([anti] if anti else [])
     kept = [c for c in dict.fromkeys(kept) if c in columns]
     if not kept:
         return row, None

@@ -108,8 +108,8 @@ class LocalPool:
     def run(self, cases: List[dict], settings: dict, out_dir: str, hashes: Dict[str, str]) -> Iterator[Result]:
         todo = list(cases)
         rebuilds = 0
+        folder = out_dir if self.workers_write else None
         while todo:
-            folder = out_dir if self.workers_write else None
             running: Dict[Future, dict] = {
                 self._executor.submit(_fly, c, settings, folder, hashes[c["id"]]): c for c in todo}
             broken = False
