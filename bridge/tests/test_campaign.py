@@ -5,6 +5,7 @@ case runs."""
 
 import json
 import math
+import multiprocessing
 import os
 import shutil
 import signal
@@ -22,7 +23,7 @@ from conftest import FLEXSIM, HANG_S, ROOT
 sys.path.insert(0, os.path.join(ROOT, "bridge"))
 from flexbridge.campaign import report  # noqa: E402
 from flexbridge.campaign.case import signal_names  # noqa: E402
-from flexbridge.campaign.pool import cores, udp_idle  # noqa: E402
+from flexbridge.campaign.pool import UDP_IDLE, LocalPool, cores  # noqa: E402
 
 SMOKE = os.path.join(ROOT, "campaigns", "smoke.toml")
 FT = 0.3048
@@ -47,7 +48,7 @@ def write_spec(tmp_path, text, name="spec.toml"):
 
 def finished_rows(out):
     """The case files a campaign folder holds so far."""
-    return sorted((out / "cases").glob("*.parquet")) if (out / "cases").is_dir() else []
+    return sorted((out / "cases").glob("*.json")) if (out / "cases").is_dir() else []
 
 
 def figures(table):
@@ -267,7 +268,7 @@ def test_ctrl_c_stops_at_once_and_keeps_every_finished_case(flexsim_bin, tmp_pat
     assert 3 <= len(kept) < 48 and "--resume` runs the rest" in stderr, stderr
     assert f"{len(kept)} of 48 cases are kept" in stderr, stderr
     for f in kept:
-        assert pd.read_parquet(f)["completed"].item()
+        assert json.loads(f.read_text())["completed"]
     assert not list((out / "cases").glob("*.part")), "a row half written"
     # Nothing of the campaign lives on: no worker, no case's `flexsim serve`.
     time.sleep(0.5)
@@ -407,15 +408,35 @@ def test_bench_campaign_flies_every_count_and_transport_afresh(flexsim_bin, tmp_
         # Every case of every round flown: 2 gusts of 1.5 s at 120 Hz, 181 frames each; no speed asserted.
         assert (r["cases"], r["failed"], r["frames"], len(r["frames_per_s_rounds"])) == (2, 0, 362, 1)
         # No --idle given: the runner's choice for this machine; in-process has no ends that wait.
-        assert r["idle"] == (udp_idle(r["workers"], cores()) if r["transport"] == "udp" else None), r
+        assert r["idle"] == (UDP_IDLE if r["transport"] == "udp" else None), r
     refused = subprocess.run([flexsim_bin, "bench-campaign", spec, "--workers", "0,1"], cwd=ROOT,
                              capture_output=True, text=True, timeout=HANG_S)
     assert refused.returncode == 1 and "--workers has 0" in refused.stderr
 
 
-def test_a_udp_campaign_spins_only_with_a_core_for_each_end():
-    assert [udp_idle(n, 2) for n in (1, 2, 3)] == ["spin-then-block", "block", "block"]
-    assert [udp_idle(n, 8) for n in (1, 4, 5)] == ["spin-then-block", "spin-then-block", "block"]
+def where_i_run(meet) -> tuple:
+    """A pool task: this worker's pid, its cores and a child process's, once `meet` (a barrier
+    of every worker) says that each worker has taken one."""
+    meet.wait(timeout=HANG_S)
+    child = subprocess.run([sys.executable, "-c", "import os; print(sorted(os.sched_getaffinity(0)))"],
+                           capture_output=True, text=True, check=True)
+    return os.getpid(), sorted(os.sched_getaffinity(0)), json.loads(child.stdout)
+
+
+def test_a_pinned_pool_gives_each_worker_a_core_of_its_own_which_its_children_share():
+    # A blocking UDP case's daemon is a child of its worker (`flexsim serve`): it shares the core.
+    workers = min(2, cores())
+    pool = LocalPool(workers)
+    pool.pinned = True
+    executor = pool._start()
+    try:
+        meet = multiprocessing.get_context("spawn").Manager().Barrier(workers)
+        seen = [f.result(timeout=HANG_S) for f in [executor.submit(where_i_run, meet) for _ in range(workers)]]
+    finally:
+        executor.shutdown()
+    assert len({pid for pid, _, _ in seen}) == workers, seen
+    assert sorted(core for _, mine, _ in seen for core in mine) == sorted(os.sched_getaffinity(0))[:workers], seen
+    assert all(len(mine) == 1 and child == mine for _, mine, child in seen), seen
 
 
 def test_cases_are_flown_longest_first_and_only_the_order_changes():
@@ -449,35 +470,79 @@ def test_a_signal_during_a_case_s_write_waits_for_the_write(tmp_path, signum, ra
     # started with SIGINT ignored, and then has no KeyboardInterrupt to raise).
     previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, stop),
                 signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler)}
-    real_write = results._write
+    real_write = results._write_file
     seen = []
 
-    def write_then_signal(table, path, **options):
+    def write_then_signal(path, data):
         os.kill(os.getpid(), signum)
-        real_write(table, path, **options)
+        real_write(path, data)
         seen.append(path)
 
-    results._write = write_then_signal
+    results._write_file = write_then_signal
     try:
         with pytest.raises(raised):
             results.write_case(str(tmp_path), {"id": "a", "frames": 3}, pd.DataFrame({"time_s": [0.0, 1.0]}))
     finally:
-        results._write = real_write
+        results._write_file = real_write
         for signum_, handler in previous.items():
             signal.signal(signum_, handler)
     assert len(seen) == 2  # the history and the row, both written before the signal was taken
-    assert pd.read_parquet(tmp_path / "cases" / "a.parquet").to_dict("records") == [{"id": "a", "frames": 3}]
+    assert json.loads((tmp_path / "cases" / "a.json").read_text()) == {"id": "a", "frames": 3}
     assert pd.read_parquet(tmp_path / "histories" / "a.parquet")["time_s"].tolist() == [0.0, 1.0]
     assert not list(tmp_path.rglob("*.part"))
 
 
+def test_a_case_row_keeps_every_value_exactly_and_a_row_cut_short_is_not_finished(tmp_path):
+    from flexbridge.campaign import results
+    rows = [{"id": "a", "case_hash": "h1", "seed": None, "frames": 721, "completed": True, "error": "",
+             "nz_g_peak": 0.1 + 0.2, "eta9_peak": math.nan, "q_rad_s_peak": -math.inf, "tiny": 5e-324},
+            {"id": "b", "case_hash": "h2", "seed": 7, "frames": 3, "completed": False, "error": "diverged: 1e300",
+             "nz_g_peak": -1 / 3, "eta9_peak": 1.0, "q_rad_s_peak": math.inf, "tiny": -0.0}]
+    # A case that never returned: its factors and error, no figures.
+    lost = {"id": "d", "seed": None, "frames": 0, "completed": False, "error": "a worker died", "case_hash": "h4"}
+    for row in rows + [lost]:
+        results.write_case(str(tmp_path), row, None)
+    (tmp_path / "cases" / "c.json").write_text('{"id": "c", "case_hash": "h3", "fra')
+    assert results.finished(str(tmp_path)) == {"a": "h1", "b": "h2", "d": "h4"}
+    table = results.gather(str(tmp_path), [{"id": i} for i in ("d", "b", "c", "a")])  # plan order, c missing
+    assert table["id"].tolist() == ["d", "b", "a"] and list(table.columns) == list(rows[0])
+    assert table.iloc[0][["nz_g_peak", "eta9_peak", "tiny"]].isna().all()
+    back = pd.read_parquet(tmp_path / "results.parquet")
+    pd.testing.assert_frame_equal(back, table, check_exact=True)
+    for got, row in zip(back.to_dict("records")[1:], [rows[1], rows[0]]):
+        for key, value in row.items():
+            if isinstance(value, float):
+                assert got[key] == value or (math.isnan(got[key]) and math.isnan(value)), key
+                assert math.copysign(1, got[key]) == math.copysign(1, value), key
+            elif value is None:
+                assert got[key] is None or math.isnan(got[key]), key
+            else:
+                assert got[key] == value, key
+    assert back["frames"].dtype.kind == "i" and back["completed"].dtype == bool
+
+
+def test_a_worker_writing_rows_imports_neither_pyarrow_nor_pandas(tmp_path):
+    # pyarrow imports pandas on its first conversion of Python values: 0.5 s a worker, a tenth of
+    # a short campaign on two workers (README, Performance).
+    code = ("import sys\nfrom flexbridge.campaign.pool import keep\n"
+            f"keep({str(tmp_path)!r}, 'h', {{'id': 'a', 'frames': 3}}, None)\n"
+            "print(sorted(m for m in ('pyarrow', 'pandas') if m in sys.modules))")
+    p = subprocess.run([sys.executable, "-c", code], cwd=os.path.join(ROOT, "bridge"), capture_output=True,
+                       text=True, timeout=HANG_S, check=True)
+    assert p.stdout.strip() == "[]", p.stdout
+    assert json.loads((tmp_path / "cases" / "a.json").read_text()) == {"id": "a", "frames": 3, "case_hash": "h"}
+
+
 def test_an_idle_strategy_given_is_the_campaign_s(flexsim_bin, tmp_path):
+    # Not given, a UDP campaign blocks, each worker pinned with its daemon to a core of its own;
+    # spinning ends are never pinned (each would wait out the other's polling).
     spec = write_spec(tmp_path, 'confs = ["conf1"]\nlevels = ["rigid"]\n[gusts]\ngradients_ft = [30]\n'
                                 'directions = ["up"]\nafter_s = 0.2\n')
-    for idle, expected in ((["--idle", "spin", "--workers", "2"], "spin"), ([], udp_idle(cores(), cores()))):
+    for idle, expected in ((["--idle", "spin", "--workers", "2"], ("spin", False)), ([], (UDP_IDLE, True))):
         out = tmp_path / f"out-{len(idle)}"
         campaign(flexsim_bin, spec, "--transport", "udp", "--out", str(out), *idle)
-        assert json.loads((out / "campaign.json").read_text())["idle"] == expected
+        done = json.loads((out / "campaign.json").read_text())
+        assert (done["idle"], done["workers_pinned"]) == expected, done
 
 
 def test_a_flexible_takes_a_csv_or_rows_not_both(tmp_path):

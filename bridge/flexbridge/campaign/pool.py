@@ -12,11 +12,12 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Dict, Iterator, List, Optional, Tuple
 
-from ..client import DEFAULT_IDLE
 from ..errors import BridgeError
 from .case import Row, factors, run_case
 
 if TYPE_CHECKING:  # a worker imports this module: pandas only where a history is kept
+    from multiprocessing.sharedctypes import Synchronized
+
     import pandas as pd
 
 Result = Tuple[dict, Row]
@@ -41,26 +42,33 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
-def udp_idle(cases_at_once: int, cores: int) -> str:
-    """How a UDP case's two ends wait for each other unless the campaign is told (--idle). A case
-    is a lockstep pair, the bridge and its `flexsim serve`: spinning, each end keeps a core busy
-    while the other works, so with more ends than cores every round trip waits for the scheduler
-    to run the other end (cs25-gusts on 2 cores with 2 workers: 3,430 frames/s spinning, 13,860
-    blocking; README, Performance). Spinning pays only with a core for each end."""
-    return DEFAULT_IDLE if 2 * cases_at_once <= cores else "block"
+# How a UDP case's two ends wait for each other unless the campaign is told (--idle): they block.
+# A case is a lockstep pair, the bridge and its `flexsim serve`. Spinning, each end keeps a core
+# busy while the other works, so with more ends than cores every round trip waits for the
+# scheduler to run the other end (cs25-gusts on 2 cores with 2 workers: 3,430 frames/s
+# spinning, 13,860 blocking); and a blocking pair on one core of its own (LocalPool pins it)
+# flies one worker as fast as a spinning pair on two (docs/campaigns.md).
+UDP_IDLE = "block"
 
 
 # How long a stopped worker has to unwind its case before it is killed.
 STOP_GRACE_S = 2.0
 
 
-def _worker_init() -> None:
+def _worker_init(pin_to: Optional[List[int]], started: "Synchronized[int]") -> None:
     # Ctrl-C reaches the whole process group: the campaign itself stops the workers, after
     # keeping every finished case.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Stopped (LocalPool.stop), a worker unwinds its case: a UDP case's `flexsim serve` stops
     # with it instead of living on.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    if pin_to:
+        # The next core of the list for each worker that starts: one core each, which the UDP
+        # daemon a case starts from here inherits.
+        with started.get_lock():
+            mine = pin_to[started.value % len(pin_to)]
+            started.value += 1
+        os.sched_setaffinity(0, {mine})
 
 
 def _exit_on_sigterm(signum: int, frame: object) -> None:
@@ -93,19 +101,29 @@ class LocalPool:
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
-        # Who writes a case's files as it ends (some 2.5 ms a gust case, more with a history). With a
-        # core to spare, the campaign's process, beside the workers; else each worker its own:
-        # the campaign's process writing them would be a serial step on the workers' cores
-        # (cs25-gusts on 2 workers and 2 cores: 10 % of its time; a pool of some 20 workers
-        # would wait for it). Either way the same files.
+        # Who writes a case's files as it ends (a row 0.12 ms, a turbulence history 2.4 ms more).
+        # With a core to spare, the campaign's process, beside the workers; else each worker its
+        # own: the campaign's process writing them would be a serial step on the workers' cores
+        # (when rows were Parquet, cs25-gusts on 2 workers and 2 cores: 10 % of its time; a pool
+        # of some 20 workers would wait for it). Either way the same files.
         self.workers_write = workers >= cores()
-        self._executor = self._start()
+        self.pinned = False
+        self._executor: Optional[ProcessPoolExecutor] = None
 
     def _start(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_worker_init)
+        context = multiprocessing.get_context("spawn")
+        pin_to = sorted(os.sched_getaffinity(0)) if self.pinned else None
+        return ProcessPoolExecutor(self.workers, mp_context=context, initializer=_worker_init,
+                                   initargs=(pin_to, context.Value("i", 0)))
 
     def run(self, cases: List[dict], settings: dict, out_dir: str, hashes: Dict[str, str]) -> Iterator[Result]:
+        # A blocking UDP pair pinned to one core of its own: its two wake-ups a frame stay on that
+        # core (cs25-gusts on 1 worker here: 9,072-12,017 frames/s, against 4,951-6,165 with the
+        # ends on two cores; on 2 workers the same either way). Not spinning ends: pinned to one
+        # core, each waits out the other's polling (1,800 frames/s).
+        self.pinned = (settings.get("transport") == "udp" and (settings.get("idle") or {}).get("strategy") == "block"
+                       and self.workers <= cores() and hasattr(os, "sched_setaffinity"))
+        self._executor = self._start()
         todo = list(cases)
         rebuilds = 0
         folder = out_dir if self.workers_write else None
@@ -139,7 +157,8 @@ class LocalPool:
         """Stops at once: nothing waits for the cases still running. A worker that outlives its
         SIGTERM (seen under load: one blocked where Python could not run its handler) is killed,
         else the exit would wait for it for good."""
-        self._executor.shutdown(wait=False, cancel_futures=True)
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
         children = multiprocessing.active_children()
         for child in children:
             child.terminate()
@@ -152,13 +171,11 @@ class LocalPool:
                 child.join()
 
     def close(self) -> None:
-        self._executor.shutdown(wait=True)
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)
 
     def describe(self) -> str:
         return f"{self.workers} local worker{'s' if self.workers != 1 else ''}"
-
-    def idle(self) -> str:
-        return udp_idle(self.workers, cores())
 
 
 class DaskPool:
@@ -168,6 +185,7 @@ class DaskPool:
 
     # A cluster's workers need not see the campaign's folder: the campaign writes what they send.
     workers_write = False
+    pinned = False
 
     def __init__(self, address: str, timeout_s: float = 10.0) -> None:
         try:
@@ -207,7 +225,3 @@ class DaskPool:
     def describe(self) -> str:
         workers = len(self.client.scheduler_info().get("workers", {}))
         return f"the Dask scheduler at {self.address} ({workers} worker{'s' if workers != 1 else ''})"
-
-    def idle(self) -> str:
-        # A Dask worker runs a case on each of its threads, by default one per core.
-        return udp_idle(1, 1)

@@ -13,7 +13,7 @@ from typing import List, Optional, TextIO
 from ..errors import BridgeError
 from ..wire import LEVELS
 from . import report, results
-from .pool import DaskPool, LocalPool, cores
+from .pool import UDP_IDLE, DaskPool, LocalPool, cores
 
 
 def load_plan(out_dir: str) -> dict:
@@ -48,16 +48,17 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
     pool = DaskPool(dask) if dask else LocalPool(workers or cores())
     idle = dict(settings.get("idle") or {})
     if idle.get("strategy") is None:
-        idle["strategy"] = pool.idle()
+        idle["strategy"] = UDP_IDLE
     settings["idle"] = idle
     where = pool.describe()
     print(f"flexsim campaign: {len(cases)} cases, {len(kept)} kept from before, {len(todo)} to fly "
           f"on {where}", file=stream, flush=True)
     bar = _bar(len(cases), len(kept), stream)
-    started, frames, failed = time.perf_counter(), 0, 0
+    started, frames, failed, in_cases_s = time.perf_counter(), 0, 0, 0.0
     try:
         for case, row in pool.run(todo, settings, out_dir, hashes):
             frames += int(row["frames"])
+            in_cases_s += float(row["wall_s"])
             if not row["completed"]:
                 failed += 1
                 _note(bar, stream, f"flexsim campaign: case {case['id']} failed: {row['error']}")
@@ -82,8 +83,11 @@ def run_campaign(out_dir: str, *, workers: Optional[int] = None, dask: Optional[
                "where": where, "transport": settings["transport"],
                "workers": None if dask else (workers or cores()), "dask": dask,
                "idle": idle["strategy"] if settings["transport"] == "udp" else None,
-               "case_files_written_by": "workers" if pool.workers_write else "campaign",
-               "frames": frames, "wall_s": wall_s, "frames_per_s": frames / wall_s if wall_s > 0 and frames else None}
+               "case_files_written_by": "workers" if pool.workers_write else "campaign", "workers_pinned": pool.pinned,
+               "frames": frames, "wall_s": wall_s, "frames_per_s": frames / wall_s if wall_s > 0 and frames else None,
+               # What the cases took, each from its start to its end, summed: the rest of the
+               # workers' time (workers x wall_s) is the pool's start, writing and waiting.
+               "cases_wall_s": in_cases_s}
     files = report.write(out_dir, plan, table, summary)
     summary.update(files)
     with open(os.path.join(out_dir, "campaign.json"), "w") as f:

@@ -25,8 +25,8 @@ pub enum WaitArg {
 pub struct WaitArgs {
     /// How each end (the daemon, the bridge) waits for the next datagram: block (no CPU while
     /// waiting, a scheduler wake-up per datagram), spin-then-block (poll for --spin-us, then
-    /// block; the default, but a campaign blocks when its cases' ends outnumber the cores) or
-    /// spin (a core busy for the whole run).
+    /// block; the default, but a campaign blocks, each local worker and its daemon pinned to a
+    /// core of their own) or spin (a core busy for the whole run).
     #[arg(long, value_enum)]
     pub idle: Option<WaitArg>,
     /// spin-then-block's polling budget in microseconds (default: each end's own; the daemon's is 200).

@@ -65,6 +65,10 @@ pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
     // Rounds go through every count in turn, so that a slow minute of the machine falls on
     // each alike; each count's figure is its median over the rounds.
     let mut fps: BTreeMap<(usize, usize), Vec<f64>> = BTreeMap::new();
+    // Where the time goes: the cases' own time summed, and the share of the workers' time
+    // (workers x wall) spent in cases; the rest is the pool's start, writing and waiting.
+    let mut in_cases: BTreeMap<(usize, usize), Vec<f64>> = BTreeMap::new();
+    let mut busy: BTreeMap<(usize, usize), Vec<f64>> = BTreeMap::new();
     let mut last = BTreeMap::new();
     for _ in 0..repeat {
         for (t, &transport) in transports.iter().enumerate() {
@@ -80,9 +84,11 @@ pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
                     "--workers".into(),
                     n.to_string(),
                 ])?;
-                fps.entry((t, w))
-                    .or_default()
-                    .push(r["frames_per_s"].as_f64().context("the campaign reported no frames per second")?);
+                let figure = |key: &str| r[key].as_f64().with_context(|| format!("the campaign reported no {key}"));
+                let (cases_s, wall_s) = (figure("cases_wall_s")?, figure("wall_s")?);
+                fps.entry((t, w)).or_default().push(figure("frames_per_s")?);
+                in_cases.entry((t, w)).or_default().push(cases_s);
+                busy.entry((t, w)).or_default().push(cases_s / (n as f64 * wall_s));
                 last.insert((t, w), r);
             }
         }
@@ -96,10 +102,15 @@ pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
     for ((t, w), runs) in &fps {
         let r = &last[&(*t, *w)];
         let base = median(&fps[&(*t, 0)]);
+        let key = (*t, *w);
         rows.push(serde_json::json!({
             "transport": transports[*t].name(), "workers": workers[*w], "cases": r["cases"], "failed": r["failed"],
-            "idle": r["idle"], "frames": r["frames"], "frames_per_s": median(runs), "frames_per_s_rounds": runs,
-            "scaling": median(runs) / base,
+            "idle": r["idle"], "pinned": r["workers_pinned"], "frames": r["frames"], "frames_per_s": median(runs),
+            "frames_per_s_rounds": runs, "scaling": median(runs) / base,
+            // scaling = (workers / base workers) x (busy / base busy) / case_time: the cases'
+            // own slowdown beside each other (the machine), and the time outside them (the pool).
+            "busy": median(&busy[&key]), "busy_rounds": busy[&key],
+            "case_time": median(&in_cases[&key]) / median(&in_cases[&(*t, 0)]), "cases_wall_s_rounds": in_cases[&key],
         }));
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -109,8 +120,9 @@ pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
         return super::print_json(&report);
     }
     println!(
-        "| transport | workers | idle | cases | frames | frames/s (median of {repeat}) | each round | over {} worker(s) |\n\
-         |---|---:|---|---:|---:|---:|---|---:|",
+        "| transport | workers | idle | cases | frames | frames/s (median of {repeat}) | each round | over {} worker(s) | \
+         workers' time in cases | a case's time over {0} worker(s) |\n\
+         |---|---:|---|---:|---:|---:|---|---:|---:|---:|",
         workers[0]
     );
     for r in &rows {
@@ -120,16 +132,23 @@ pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
             .flatten()
             .map(|v| format!("{:.0}", v.as_f64().unwrap_or(f64::NAN)))
             .collect();
+        let idle = match (r["idle"].as_str(), r["pinned"].as_bool()) {
+            (Some(idle), Some(true)) => format!("{idle}, pinned"),
+            (Some(idle), _) => idle.to_string(),
+            (None, _) => "-".into(),
+        };
+        let number = |key: &str| r[key].as_f64().unwrap_or(f64::NAN);
         println!(
-            "| {} | {} | {} | {} | {} | {:.0} | {} | {:.2} |",
+            "| {} | {} | {idle} | {} | {} | {:.0} | {} | {:.2} | {:.0} % | {:.2} |",
             r["transport"].as_str().unwrap_or("?"),
             r["workers"],
-            r["idle"].as_str().unwrap_or("-"),
             r["cases"],
             r["frames"],
-            r["frames_per_s"].as_f64().unwrap_or(f64::NAN),
+            number("frames_per_s"),
             rounds.join(", "),
-            r["scaling"].as_f64().unwrap_or(f64::NAN)
+            number("scaling"),
+            100.0 * number("busy"),
+            number("case_time")
         );
     }
     Ok(())
