@@ -45,8 +45,8 @@ def cores() -> int:
 # How a UDP case's two ends wait for each other unless the campaign is told (--idle): they block.
 # A case is a lockstep pair, the bridge and its `flexsim serve`. Spinning, each end keeps a core
 # busy while the other works, so with more ends than cores every round trip waits for the
-# scheduler to run the other end (cs25-gusts on 2 cores with 2 workers: 3,430 frames/s
-# spinning, 13,860 blocking); and a blocking pair on one core of its own (LocalPool pins it)
+# scheduler to run the other end (cs25-gusts on 2 cores with 2 workers: 3,473-3,855 frames/s
+# spinning, 12,997-19,834 blocking); and a blocking pair on one core of its own (LocalPool pins it)
 # flies one worker as fast as a spinning pair on two (docs/campaigns.md).
 UDP_IDLE = "block"
 

@@ -107,8 +107,9 @@ pub fn bench_campaign(dir: PathBuf, a: BenchCampaignArgs) -> Result<()> {
             "transport": transports[*t].name(), "workers": workers[*w], "cases": r["cases"], "failed": r["failed"],
             "idle": r["idle"], "pinned": r["workers_pinned"], "frames": r["frames"], "frames_per_s": median(runs),
             "frames_per_s_rounds": runs, "scaling": median(runs) / base,
-            // scaling = (workers / base workers) x (busy / base busy) / case_time: the cases'
-            // own slowdown beside each other (the machine), and the time outside them (the pool).
+            // scaling ~ (workers / base workers) x (busy / base busy) / case_time, exact round by
+            // round and close for the medians: the cases' own slowdown beside each other (the
+            // machine), and the time outside them (the pool).
             "busy": median(&busy[&key]), "busy_rounds": busy[&key],
             "case_time": median(&in_cases[&key]) / median(&in_cases[&(*t, 0)]), "cases_wall_s_rounds": in_cases[&key],
         }));
